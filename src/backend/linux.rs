@@ -1,0 +1,1 @@
+//! Linux backends via linux-embedded-hal: `SpidevDevice` (mode 3) and `I2cdev`.

@@ -1,0 +1,32 @@
+//! l3gd20d: an ST L3GD20 gyroscope heading daemon for indoor wheeled robots.
+//!
+//! Data flow (DESIGN.md section 1):
+//!
+//! ```text
+//! device (spidev | i2c-dev | mock) -> driver -> acquire thread -> SPSC ring
+//!     -> correction thread (pipeline, pure) -> publish (iceoryx2)
+//! recording (replay) ----------------------------^
+//! ```
+//!
+//! Module rooms follow that flow: [`driver`] knows the chip and nothing of
+//! Linux; [`backend`] provides the buses (Linux and the register-level mock
+//! device); [`acquire`] drains the FIFO and stamps samples; [`pipeline`] turns
+//! samples into a corrected heading with no I/O and no clock; [`publish`]
+//! carries it over iceoryx2; [`daemon`] wires the threads; [`config`],
+//! [`recording`], [`sim`] and [`cli`] are the edges.
+
+pub mod acquire;
+pub mod backend;
+pub mod cli;
+pub mod config;
+pub mod daemon;
+pub mod driver;
+pub mod evaluate;
+pub mod pipeline;
+pub mod publish;
+pub mod recording;
+pub mod sample;
+pub mod sim;
+pub mod state;
+
+pub use sample::{HeadingOutput, MotionState, Sample};

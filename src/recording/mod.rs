@@ -1,0 +1,3 @@
+//! Recording format v1 (DESIGN.md section 4): streaming reader and writer.
+
+pub mod replay;

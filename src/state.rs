@@ -1,0 +1,1 @@
+//! Persisted state: the bias/temperature table and learned calibration, written atomically.
