@@ -18,6 +18,7 @@
 pub mod acquire;
 pub mod backend;
 pub mod cli;
+pub mod clock;
 pub mod config;
 pub mod daemon;
 pub mod driver;
@@ -26,6 +27,7 @@ pub mod pipeline;
 pub mod publish;
 pub mod recording;
 pub mod sample;
+pub mod signal;
 pub mod sim;
 pub mod state;
 
