@@ -7,6 +7,9 @@
 //! from the timestamps); the stages of DESIGN.md section 3 replace it.
 
 pub mod calibrate;
+pub mod calibration;
+
+pub use calibration::Calibration;
 
 use serde::{Deserialize, Serialize};
 
