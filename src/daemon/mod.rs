@@ -1,6 +1,8 @@
 //! `l3gd20d run` and `l3gd20d record`: the acquisition thread, the correction
 //! thread and the control plane, wired together.
 
+pub mod rt;
+
 use std::path::PathBuf;
 use std::process::ExitCode;
 
