@@ -1,1 +1,781 @@
 //! The L3GD20 / L3GD20H / L3G4200D driver over embedded-hal 1.0 `SpiDevice` or `I2c`.
+//!
+//! It knows the chip and nothing of Linux: [`L3gd20`] is generic over an
+//! [`Interface`] ([`SpiInterface`] or [`I2cInterface`]). Control registers
+//! are shadowed, so changing a setting is a read-modify-write of the shadow
+//! and one bus write, never a bus read.
+//!
+//! FIFO facts the driver depends on (datasheet section 4.2 / 7.15-7.16, and
+//! application note AN4505 section 5):
+//! - the FIFO is enabled with CTRL_REG5.FIFO_EN and its mode set in
+//!   FIFO_CTRL_REG.FM; switching to bypass mode empties it, which is how it is
+//!   reset before entering stream mode;
+//! - FIFO_SRC_REG.FSS counts unread samples; EMPTY means none. FSS has only
+//!   five bits, so a full FIFO (32 samples, OVRN set) cannot be told apart by
+//!   FSS alone: the driver takes OVRN as "32 stored" (see [`FifoStatus`]);
+//! - with the FIFO enabled, a burst read from OUT_X_L auto-increments to
+//!   OUT_Z_H and wraps back to OUT_X_L, each wrap popping the next sample, so
+//!   `level` samples are one read of `6 * level` bytes.
+
+pub mod interface;
+pub mod registers;
+
+use std::fmt;
+
+pub use interface::{I2cInterface, Interface, SlaveAddr, SpiInterface};
+use registers::{
+    CtrlReg1, CtrlReg2, CtrlReg3, CtrlReg4, CtrlReg5, FIFO_DEPTH, FifoCtrlReg, FifoSrcReg,
+    Register, StatusReg, WhoAmI,
+};
+
+/// Driver errors, generic over the bus error `E`, which they keep.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Error<E> {
+    /// The bus failed.
+    Comm(E),
+    /// WHO_AM_I held a value no supported chip has.
+    WrongDeviceId(u8),
+    /// A setting out of range; the text names it.
+    InvalidSetting(&'static str),
+}
+
+impl<E> From<E> for Error<E> {
+    fn from(e: E) -> Self {
+        Error::Comm(e)
+    }
+}
+
+impl<E: fmt::Debug> fmt::Display for Error<E> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Error::Comm(e) => write!(f, "gyro bus error: {e:?}"),
+            Error::WrongDeviceId(v) => write!(
+                f,
+                "unexpected WHO_AM_I 0x{v:02x}: not an L3GD20 (0xd4), L3GD20H (0xd7) or L3G4200D (0xd3)"
+            ),
+            Error::InvalidSetting(what) => write!(f, "invalid gyro setting: {what}"),
+        }
+    }
+}
+
+impl<E: fmt::Debug> std::error::Error for Error<E> {}
+
+/// The parts this driver recognises by WHO_AM_I.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Chip {
+    L3gd20,
+    L3gd20h,
+    L3g4200d,
+}
+
+impl Chip {
+    pub fn from_who_am_i(v: u8) -> Option<Chip> {
+        match v {
+            WhoAmI::L3GD20 => Some(Chip::L3gd20),
+            WhoAmI::L3GD20H => Some(Chip::L3gd20h),
+            WhoAmI::L3G4200D => Some(Chip::L3g4200d),
+            _ => None,
+        }
+    }
+
+    pub fn who_am_i(self) -> u8 {
+        match self {
+            Chip::L3gd20 => WhoAmI::L3GD20,
+            Chip::L3gd20h => WhoAmI::L3GD20H,
+            Chip::L3g4200d => WhoAmI::L3G4200D,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Chip::L3gd20 => "L3GD20",
+            Chip::L3gd20h => "L3GD20H",
+            Chip::L3g4200d => "L3G4200D",
+        }
+    }
+
+    /// Nominal output data rate of a DR code on this part (the real rate
+    /// differs by the oscillator tolerance; acquisition measures it).
+    pub fn odr_hz(self, code: OdrCode) -> f64 {
+        let table: [f64; 4] = match self {
+            Chip::L3gd20 => [95.0, 190.0, 380.0, 760.0],
+            Chip::L3gd20h | Chip::L3g4200d => [100.0, 200.0, 400.0, 800.0],
+        };
+        table[code.bits() as usize]
+    }
+
+    /// The DR code whose nominal rate is exactly `hz` on this part.
+    pub fn odr_code_for_hz(self, hz: f64) -> Option<OdrCode> {
+        (0..4)
+            .map(OdrCode)
+            .find(|&c| (self.odr_hz(c) - hz).abs() < 1e-9)
+    }
+
+    /// Low-pass cut-off in Hz for a DR/BW pair, where the datasheet gives
+    /// one: L3GD20 table 21 and L3G4200D table 21. `None` for the L3GD20H
+    /// (its table depends on LOW_ODR and has gaps) and for BW codes > 3.
+    pub fn bandwidth_hz(self, code: OdrCode, bw: u8) -> Option<f64> {
+        let table: [[f64; 4]; 4] = match self {
+            Chip::L3gd20 => [
+                [12.5, 25.0, 25.0, 25.0],
+                [12.5, 25.0, 50.0, 70.0],
+                [20.0, 25.0, 50.0, 100.0],
+                [30.0, 35.0, 50.0, 100.0],
+            ],
+            Chip::L3g4200d => [
+                [12.5, 25.0, 25.0, 25.0],
+                [12.5, 25.0, 50.0, 70.0],
+                [20.0, 25.0, 50.0, 110.0],
+                [30.0, 35.0, 50.0, 110.0],
+            ],
+            Chip::L3gd20h => return None,
+        };
+        table[code.bits() as usize].get(bw as usize).copied()
+    }
+}
+
+impl fmt::Display for Chip {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// The DR bits of CTRL_REG1 (0..=3). Its rate depends on the chip: see
+/// [`Chip::odr_hz`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, PartialOrd, Ord)]
+pub struct OdrCode(u8);
+
+impl OdrCode {
+    /// 95 Hz on the L3GD20, 100 Hz on the others.
+    pub const DR0: OdrCode = OdrCode(0);
+    /// 190 / 200 Hz.
+    pub const DR1: OdrCode = OdrCode(1);
+    /// 380 / 400 Hz.
+    pub const DR2: OdrCode = OdrCode(2);
+    /// 760 / 800 Hz.
+    pub const DR3: OdrCode = OdrCode(3);
+
+    pub fn new(code: u8) -> Option<OdrCode> {
+        (code <= 3).then_some(OdrCode(code))
+    }
+
+    /// The DR field of a CTRL_REG1 value.
+    pub fn from_ctrl_reg1(v: u8) -> OdrCode {
+        OdrCode(CtrlReg1(v).dr())
+    }
+
+    pub fn bits(self) -> u8 {
+        self.0
+    }
+}
+
+/// Full scale (CTRL_REG4.FS).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum FullScale {
+    #[default]
+    Dps250,
+    Dps500,
+    Dps2000,
+}
+
+impl FullScale {
+    /// Degrees per second per digit (datasheet table 4: 8.75 / 17.50 / 70
+    /// mdps/digit).
+    pub fn sensitivity_dps(self) -> f64 {
+        match self {
+            FullScale::Dps250 => 8.75e-3,
+            FullScale::Dps500 => 17.5e-3,
+            FullScale::Dps2000 => 70e-3,
+        }
+    }
+
+    pub fn dps(self) -> u32 {
+        match self {
+            FullScale::Dps250 => 250,
+            FullScale::Dps500 => 500,
+            FullScale::Dps2000 => 2000,
+        }
+    }
+
+    /// 250, 500 or 2000 (245 too: the L3GD20H datasheet's name for 250).
+    pub fn from_dps(dps: u32) -> Option<FullScale> {
+        match dps {
+            245 | 250 => Some(FullScale::Dps250),
+            500 => Some(FullScale::Dps500),
+            2000 => Some(FullScale::Dps2000),
+            _ => None,
+        }
+    }
+
+    /// The FS field value (00, 01, 10).
+    pub fn bits(self) -> u8 {
+        match self {
+            FullScale::Dps250 => 0b00,
+            FullScale::Dps500 => 0b01,
+            FullScale::Dps2000 => 0b10,
+        }
+    }
+
+    /// Decodes the FS field; 11 is 2000 dps as well.
+    pub fn from_bits(fs: u8) -> FullScale {
+        match fs & 0b11 {
+            0b00 => FullScale::Dps250,
+            0b01 => FullScale::Dps500,
+            _ => FullScale::Dps2000,
+        }
+    }
+}
+
+/// FIFO_CTRL_REG.FM.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum FifoMode {
+    /// FIFO off; OUT_* hold the newest sample. Also resets the FIFO.
+    Bypass,
+    /// Fills to 32 then stops until reset through bypass.
+    Fifo,
+    /// Fills to 32 then overwrites the oldest (OVRN set).
+    #[default]
+    Stream,
+    StreamToFifo,
+    BypassToStream,
+}
+
+impl FifoMode {
+    pub fn bits(self) -> u8 {
+        match self {
+            FifoMode::Bypass => 0b000,
+            FifoMode::Fifo => 0b001,
+            FifoMode::Stream => 0b010,
+            FifoMode::StreamToFifo => 0b011,
+            FifoMode::BypassToStream => 0b100,
+        }
+    }
+
+    /// Decodes FM; reserved codes (101..111) give `None`.
+    pub fn from_bits(fm: u8) -> Option<FifoMode> {
+        match fm & 0b111 {
+            0b000 => Some(FifoMode::Bypass),
+            0b001 => Some(FifoMode::Fifo),
+            0b010 => Some(FifoMode::Stream),
+            0b011 => Some(FifoMode::StreamToFifo),
+            0b100 => Some(FifoMode::BypassToStream),
+            _ => None,
+        }
+    }
+}
+
+/// What [`L3gd20::configure`] sets.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Settings {
+    /// DR code; the rate depends on the chip ([`Chip::odr_hz`]).
+    pub odr: OdrCode,
+    /// BW code 0..=3 ([`Chip::bandwidth_hz`]).
+    pub bandwidth: u8,
+    pub full_scale: FullScale,
+    /// Block data update, so a sample's low and high bytes always belong together.
+    pub bdu: bool,
+    pub fifo_mode: FifoMode,
+    /// FIFO watermark level 0..=31 (FIFO_SRC.WTM is set when level >= it).
+    pub fifo_watermark: u8,
+    /// Data ready on INT2 (CTRL_REG3.I2_DRDY).
+    pub int2_data_ready: bool,
+    /// FIFO watermark on INT2 (CTRL_REG3.I2_WTM).
+    pub int2_watermark: bool,
+}
+
+impl Default for Settings {
+    /// 95 Hz (L3GD20; 100 Hz on the others), the narrowest bandwidth, 250
+    /// dps, BDU on, stream mode with watermark 16 signalled on INT2.
+    fn default() -> Self {
+        Settings {
+            odr: OdrCode::DR0,
+            bandwidth: 0,
+            full_scale: FullScale::Dps250,
+            bdu: true,
+            fifo_mode: FifoMode::Stream,
+            fifo_watermark: 16,
+            int2_data_ready: false,
+            int2_watermark: true,
+        }
+    }
+}
+
+impl Settings {
+    pub fn validate(&self) -> Result<(), &'static str> {
+        if self.bandwidth > 3 {
+            return Err("bandwidth code must be 0..=3");
+        }
+        if self.fifo_watermark > 31 {
+            return Err("fifo watermark must be 0..=31");
+        }
+        Ok(())
+    }
+
+    /// CTRL_REG1 for these settings: powered up, all three axes on.
+    pub fn ctrl_reg1(&self) -> u8 {
+        (self.odr.bits() << CtrlReg1::DR_SHIFT)
+            | ((self.bandwidth & 0b11) << CtrlReg1::BW_SHIFT)
+            | CtrlReg1::PD
+            | CtrlReg1::ZEN
+            | CtrlReg1::XEN
+            | CtrlReg1::YEN
+    }
+
+    pub fn ctrl_reg3(&self) -> u8 {
+        let mut v = 0;
+        if self.int2_data_ready {
+            v |= CtrlReg3::I2_DRDY;
+        }
+        if self.int2_watermark {
+            v |= CtrlReg3::I2_WTM;
+        }
+        v
+    }
+
+    /// CTRL_REG4: BDU, FS; little endian, 4-wire SPI.
+    pub fn ctrl_reg4(&self) -> u8 {
+        let bdu = if self.bdu { CtrlReg4::BDU } else { 0 };
+        bdu | (self.full_scale.bits() << CtrlReg4::FS_SHIFT)
+    }
+
+    /// CTRL_REG5: FIFO_EN unless bypass; high-pass off.
+    pub fn ctrl_reg5(&self) -> u8 {
+        if self.fifo_mode == FifoMode::Bypass {
+            0
+        } else {
+            CtrlReg5::FIFO_EN
+        }
+    }
+
+    pub fn fifo_ctrl(&self) -> u8 {
+        fifo_ctrl(self.fifo_mode, self.fifo_watermark)
+    }
+}
+
+fn fifo_ctrl(mode: FifoMode, watermark: u8) -> u8 {
+    (mode.bits() << FifoCtrlReg::FM_SHIFT) | (watermark & FifoCtrlReg::WTM_MASK)
+}
+
+/// FIFO_SRC_REG, decoded.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct FifoStatus {
+    /// Unread samples, 0..=32: 0 when EMPTY, 32 when OVRN (the FIFO is full;
+    /// FSS has five bits and cannot say 32), FSS otherwise.
+    pub level: u8,
+    /// Level >= watermark.
+    pub watermark: bool,
+    /// The FIFO is full and (in stream mode) its oldest sample is being lost.
+    pub overrun: bool,
+    pub empty: bool,
+}
+
+impl FifoStatus {
+    pub fn from_bits(v: u8) -> FifoStatus {
+        let empty = v & FifoSrcReg::EMPTY != 0;
+        let overrun = v & FifoSrcReg::OVRN != 0;
+        let level = if empty {
+            0
+        } else if overrun {
+            FIFO_DEPTH as u8
+        } else {
+            v & FifoSrcReg::FSS_MASK
+        };
+        FifoStatus {
+            level,
+            watermark: v & FifoSrcReg::WTM != 0,
+            overrun,
+            empty,
+        }
+    }
+}
+
+/// STATUS_REG, decoded (the flags the driver uses, and the raw byte).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct Status {
+    /// ZYXOR: a new sample overwrote one that was not read.
+    pub xyz_overrun: bool,
+    /// ZYXDA: a new X, Y, Z sample is available.
+    pub xyz_data_available: bool,
+    pub raw: u8,
+}
+
+impl Status {
+    pub fn from_bits(v: u8) -> Status {
+        Status {
+            xyz_overrun: v & StatusReg::ZYXOR != 0,
+            xyz_data_available: v & StatusReg::ZYXDA != 0,
+            raw: v,
+        }
+    }
+}
+
+/// The result of one FIFO drain.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct FifoBatch {
+    /// Samples written to the front of the output array, oldest first.
+    pub count: usize,
+    /// The FIFO was full when its status was read: samples were (or were
+    /// about to be) lost before this batch.
+    pub overrun: bool,
+}
+
+/// Decodes one little-endian X, Y, Z sample (6 bytes from OUT_X_L).
+pub fn decode_sample(b: &[u8; 6]) -> [i16; 3] {
+    [
+        i16::from_le_bytes([b[0], b[1]]),
+        i16::from_le_bytes([b[2], b[3]]),
+        i16::from_le_bytes([b[4], b[5]]),
+    ]
+}
+
+/// Decodes up to `count` consecutive 6-byte samples from `bytes` into `out`;
+/// returns how many it decoded (never more than fit in either slice).
+pub fn decode_fifo(bytes: &[u8], count: usize, out: &mut [[i16; 3]]) -> usize {
+    let n = count.min(bytes.len() / 6).min(out.len());
+    for (o, chunk) in out[..n].iter_mut().zip(bytes.chunks_exact(6)) {
+        *o = [
+            i16::from_le_bytes([chunk[0], chunk[1]]),
+            i16::from_le_bytes([chunk[2], chunk[3]]),
+            i16::from_le_bytes([chunk[4], chunk[5]]),
+        ];
+    }
+    n
+}
+
+/// The driver. Shadows CTRL_REG1..5 and FIFO_CTRL_REG, which start at their
+/// reset values: [`L3gd20::configure`] writes them all, so after a re-probe
+/// (for example, after the chip lost power) it brings the chip back.
+#[derive(Debug)]
+pub struct L3gd20<IFACE> {
+    iface: IFACE,
+    chip: Option<Chip>,
+    settings: Option<Settings>,
+    ctrl1: u8,
+    ctrl2: u8,
+    ctrl3: u8,
+    ctrl4: u8,
+    ctrl5: u8,
+    fifo_ctrl: u8,
+}
+
+impl<SPI> L3gd20<SpiInterface<SPI>> {
+    pub fn new_with_spi(spi: SPI) -> Self {
+        Self::new(SpiInterface::new(spi))
+    }
+}
+
+impl<SPI> L3gd20<SpiInterface<SPI>> {
+    /// Gives the SPI device back.
+    pub fn destroy(self) -> SPI {
+        self.iface.release()
+    }
+}
+
+impl<I2C> L3gd20<I2cInterface<I2C>> {
+    pub fn new_with_i2c(i2c: I2C, addr: SlaveAddr) -> Self {
+        Self::new(I2cInterface::new(i2c, addr))
+    }
+
+    /// Gives the I2C bus back.
+    pub fn destroy(self) -> I2C {
+        self.iface.release()
+    }
+}
+
+impl<IFACE> L3gd20<IFACE> {
+    /// A driver over any [`Interface`].
+    pub fn new(iface: IFACE) -> Self {
+        L3gd20 {
+            iface,
+            chip: None,
+            settings: None,
+            ctrl1: CtrlReg1::RESET,
+            ctrl2: CtrlReg2::RESET,
+            ctrl3: CtrlReg3::RESET,
+            ctrl4: CtrlReg4::RESET,
+            ctrl5: CtrlReg5::RESET,
+            fifo_ctrl: FifoCtrlReg::RESET,
+        }
+    }
+
+    /// Gives the interface back.
+    pub fn release(self) -> IFACE {
+        self.iface
+    }
+
+    pub fn interface_mut(&mut self) -> &mut IFACE {
+        &mut self.iface
+    }
+
+    /// The chip found by the last successful [`L3gd20::probe`].
+    pub fn chip(&self) -> Option<Chip> {
+        self.chip
+    }
+
+    /// The settings of the last successful [`L3gd20::configure`].
+    pub fn settings(&self) -> Option<Settings> {
+        self.settings
+    }
+
+    /// Nominal ODR of the configured rate on the probed chip.
+    pub fn odr_hz(&self) -> Option<f64> {
+        Some(self.chip?.odr_hz(self.settings?.odr))
+    }
+
+    /// The shadowed control registers: CTRL_REG1..5, FIFO_CTRL_REG.
+    pub fn shadow(&self) -> [u8; 6] {
+        [
+            self.ctrl1,
+            self.ctrl2,
+            self.ctrl3,
+            self.ctrl4,
+            self.ctrl5,
+            self.fifo_ctrl,
+        ]
+    }
+}
+
+impl<IFACE: Interface> L3gd20<IFACE> {
+    /// Reads WHO_AM_I and recognises the chip.
+    pub fn probe(&mut self) -> Result<Chip, Error<IFACE::Error>> {
+        let v = self.iface.read_register(Register::WHO_AM_I)?;
+        let chip = Chip::from_who_am_i(v).ok_or(Error::WrongDeviceId(v))?;
+        self.chip = Some(chip);
+        Ok(chip)
+    }
+
+    /// Writes the whole configuration, in this order: CTRL_REG4 (BDU, FS),
+    /// CTRL_REG3 (INT2 routing), FIFO_CTRL_REG in bypass (empties the FIFO),
+    /// CTRL_REG5 (FIFO_EN), FIFO_CTRL_REG in the chosen mode with the
+    /// watermark, and CTRL_REG1 last (ODR, bandwidth, power up, axes on), so
+    /// the first sample is taken with everything else already set. The
+    /// bypass write is skipped when the chosen mode is bypass.
+    pub fn configure(&mut self, s: &Settings) -> Result<(), Error<IFACE::Error>> {
+        s.validate().map_err(Error::InvalidSetting)?;
+        self.write_ctrl4(s.ctrl_reg4())?;
+        self.write_ctrl3(s.ctrl_reg3())?;
+        if s.fifo_mode != FifoMode::Bypass {
+            self.write_fifo_ctrl(fifo_ctrl(FifoMode::Bypass, s.fifo_watermark))?;
+        }
+        self.write_ctrl5(s.ctrl_reg5())?;
+        self.write_fifo_ctrl(s.fifo_ctrl())?;
+        self.write_ctrl1(s.ctrl_reg1())?;
+        self.settings = Some(*s);
+        Ok(())
+    }
+
+    /// Empties the FIFO by passing through bypass mode and returns to the
+    /// configured mode.
+    pub fn reset_fifo(&mut self) -> Result<(), Error<IFACE::Error>> {
+        let keep = self.fifo_ctrl;
+        self.write_fifo_ctrl(keep & FifoCtrlReg::WTM_MASK)?;
+        self.write_fifo_ctrl(keep)
+    }
+
+    /// Reads FIFO_SRC_REG.
+    pub fn fifo_status(&mut self) -> Result<FifoStatus, Error<IFACE::Error>> {
+        Ok(FifoStatus::from_bits(
+            self.iface.read_register(FifoSrcReg::ADDR)?,
+        ))
+    }
+
+    /// Reads FIFO_SRC_REG, then drains the `level` samples it reports in one
+    /// burst read of `6 * level` bytes from OUT_X_L; oldest first in `out`.
+    pub fn read_fifo(
+        &mut self,
+        out: &mut [[i16; 3]; FIFO_DEPTH],
+    ) -> Result<FifoBatch, Error<IFACE::Error>> {
+        let st = self.fifo_status()?;
+        let n = st.level as usize;
+        if n == 0 {
+            return Ok(FifoBatch {
+                count: 0,
+                overrun: st.overrun,
+            });
+        }
+        let mut bytes = [0u8; 6 * FIFO_DEPTH];
+        self.iface
+            .read_registers(Register::OUT_X_L, &mut bytes[..6 * n])?;
+        let count = decode_fifo(&bytes[..6 * n], n, out);
+        Ok(FifoBatch {
+            count,
+            overrun: st.overrun,
+        })
+    }
+
+    /// Reads one sample from OUT_X_L..OUT_Z_H (bypass mode: the newest).
+    pub fn read_sample(&mut self) -> Result<[i16; 3], Error<IFACE::Error>> {
+        let mut b = [0u8; 6];
+        self.iface.read_registers(Register::OUT_X_L, &mut b)?;
+        Ok(decode_sample(&b))
+    }
+
+    pub fn read_status(&mut self) -> Result<Status, Error<IFACE::Error>> {
+        Ok(Status::from_bits(
+            self.iface.read_register(StatusReg::ADDR)?,
+        ))
+    }
+
+    /// OUT_TEMP: a signed byte, about -1 digit per degC, offset uncalibrated.
+    pub fn read_temperature(&mut self) -> Result<i8, Error<IFACE::Error>> {
+        Ok(self.iface.read_register(Register::OUT_TEMP)? as i8)
+    }
+
+    /// Power-down mode (CTRL_REG1.PD = 0); the other bits are kept, so
+    /// [`L3gd20::power_up`] restores the configured rate.
+    pub fn power_down(&mut self) -> Result<(), Error<IFACE::Error>> {
+        self.write_ctrl1(self.ctrl1 & !CtrlReg1::PD)
+    }
+
+    pub fn power_up(&mut self) -> Result<(), Error<IFACE::Error>> {
+        self.write_ctrl1(self.ctrl1 | CtrlReg1::PD)
+    }
+
+    /// Sets the FIFO watermark alone (read-modify-write of the shadow).
+    pub fn set_fifo_watermark(&mut self, wtm: u8) -> Result<(), Error<IFACE::Error>> {
+        if wtm > 31 {
+            return Err(Error::InvalidSetting("fifo watermark must be 0..=31"));
+        }
+        self.write_fifo_ctrl((self.fifo_ctrl & !FifoCtrlReg::WTM_MASK) | wtm)?;
+        if let Some(s) = self.settings.as_mut() {
+            s.fifo_watermark = wtm;
+        }
+        Ok(())
+    }
+
+    fn write_ctrl1(&mut self, v: u8) -> Result<(), Error<IFACE::Error>> {
+        self.iface.write_register(CtrlReg1::ADDR, v)?;
+        self.ctrl1 = v;
+        Ok(())
+    }
+
+    fn write_ctrl3(&mut self, v: u8) -> Result<(), Error<IFACE::Error>> {
+        self.iface.write_register(CtrlReg3::ADDR, v)?;
+        self.ctrl3 = v;
+        Ok(())
+    }
+
+    fn write_ctrl4(&mut self, v: u8) -> Result<(), Error<IFACE::Error>> {
+        self.iface.write_register(CtrlReg4::ADDR, v)?;
+        self.ctrl4 = v;
+        Ok(())
+    }
+
+    fn write_ctrl5(&mut self, v: u8) -> Result<(), Error<IFACE::Error>> {
+        self.iface.write_register(CtrlReg5::ADDR, v)?;
+        self.ctrl5 = v;
+        Ok(())
+    }
+
+    fn write_fifo_ctrl(&mut self, v: u8) -> Result<(), Error<IFACE::Error>> {
+        self.iface.write_register(FifoCtrlReg::ADDR, v)?;
+        self.fifo_ctrl = v;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn full_fifo_reads_as_32_samples_whatever_fss_says() {
+        // OVRN with FSS = 11111 or 00000: both are a full FIFO.
+        assert_eq!(FifoStatus::from_bits(0b1101_1111).level, 32);
+        assert_eq!(FifoStatus::from_bits(0b1100_0000).level, 32);
+        assert!(FifoStatus::from_bits(0b1100_0000).overrun);
+    }
+
+    #[test]
+    fn empty_fifo_has_level_zero() {
+        let s = FifoStatus::from_bits(0b0010_0000);
+        assert_eq!(s.level, 0);
+        assert!(s.empty && !s.overrun && !s.watermark);
+    }
+
+    #[test]
+    fn fss_gives_level_below_full() {
+        let s = FifoStatus::from_bits(0b1001_0001);
+        assert_eq!(s.level, 17);
+        assert!(s.watermark && !s.empty && !s.overrun);
+    }
+
+    #[test]
+    fn decode_fifo_is_little_endian_and_bounded() {
+        let bytes = [
+            0x01, 0x00, 0xFF, 0xFF, 0x00, 0x80, 0x34, 0x12, 0, 0, 0xFF, 0x7F,
+        ];
+        let mut out = [[0i16; 3]; 4];
+        assert_eq!(decode_fifo(&bytes, 5, &mut out), 2);
+        assert_eq!(out[0], [1, -1, i16::MIN]);
+        assert_eq!(out[1], [0x1234, 0, i16::MAX]);
+        let mut small = [[0i16; 3]; 1];
+        assert_eq!(decode_fifo(&bytes, 2, &mut small), 1);
+        assert_eq!(decode_fifo(&bytes[..5], 1, &mut small), 0);
+    }
+
+    #[test]
+    fn odr_tables_differ_per_chip() {
+        assert_eq!(Chip::L3gd20.odr_hz(OdrCode::DR0), 95.0);
+        assert_eq!(Chip::L3gd20.odr_hz(OdrCode::DR3), 760.0);
+        assert_eq!(Chip::L3gd20h.odr_hz(OdrCode::DR0), 100.0);
+        assert_eq!(Chip::L3g4200d.odr_hz(OdrCode::DR3), 800.0);
+        assert_eq!(Chip::L3gd20.odr_code_for_hz(380.0), Some(OdrCode::DR2));
+        assert_eq!(Chip::L3gd20.odr_code_for_hz(400.0), None);
+        assert_eq!(Chip::L3gd20.bandwidth_hz(OdrCode::DR3, 3), Some(100.0));
+        assert_eq!(Chip::L3gd20.bandwidth_hz(OdrCode::DR3, 4), None);
+        assert_eq!(Chip::L3gd20h.bandwidth_hz(OdrCode::DR0, 0), None);
+    }
+
+    #[test]
+    fn odr_code_rejects_values_above_three() {
+        assert_eq!(OdrCode::new(3), Some(OdrCode::DR3));
+        assert_eq!(OdrCode::new(4), None);
+        assert_eq!(OdrCode::from_ctrl_reg1(0xCF), OdrCode::DR3);
+    }
+
+    #[test]
+    fn full_scale_round_trips() {
+        for fs in [FullScale::Dps250, FullScale::Dps500, FullScale::Dps2000] {
+            assert_eq!(FullScale::from_dps(fs.dps()), Some(fs));
+            assert_eq!(FullScale::from_bits(fs.bits()), fs);
+        }
+        assert_eq!(FullScale::from_bits(0b11), FullScale::Dps2000);
+        assert_eq!(FullScale::from_dps(1000), None);
+        assert_eq!(FullScale::Dps500.sensitivity_dps(), 17.5e-3);
+    }
+
+    #[test]
+    fn fifo_mode_round_trips_and_rejects_reserved_codes() {
+        for m in [
+            FifoMode::Bypass,
+            FifoMode::Fifo,
+            FifoMode::Stream,
+            FifoMode::StreamToFifo,
+            FifoMode::BypassToStream,
+        ] {
+            assert_eq!(FifoMode::from_bits(m.bits()), Some(m));
+        }
+        assert_eq!(FifoMode::from_bits(0b101), None);
+    }
+
+    #[test]
+    fn invalid_settings_are_named() {
+        let s = Settings {
+            fifo_watermark: 32,
+            ..Settings::default()
+        };
+        assert_eq!(s.validate(), Err("fifo watermark must be 0..=31"));
+        let s = Settings {
+            bandwidth: 4,
+            ..Settings::default()
+        };
+        assert_eq!(s.validate(), Err("bandwidth code must be 0..=3"));
+    }
+
+    #[test]
+    fn wrong_device_id_message_names_the_value() {
+        let e: Error<()> = Error::WrongDeviceId(0x33);
+        assert!(e.to_string().contains("0x33"), "{e}");
+    }
+}
