@@ -463,3 +463,29 @@ fn i2c_alternative_address_is_used() {
     assert_eq!(drv.probe(), Ok(Chip::L3gd20));
     drv.destroy().done();
 }
+
+mod pure {
+    use l3gd20d::driver::{FifoStatus, decode_fifo};
+    use proptest::prelude::*;
+
+    proptest! {
+        #[test]
+        fn decode_fifo_inverts_little_endian_encoding(
+            samples in proptest::collection::vec(any::<[i16; 3]>(), 0..=32)
+        ) {
+            let bytes = super::le_samples(&samples);
+            let mut out = [[0i16; 3]; 32];
+            let n = decode_fifo(&bytes, samples.len(), &mut out);
+            prop_assert_eq!(n, samples.len());
+            prop_assert_eq!(&out[..n], &samples[..]);
+        }
+
+        #[test]
+        fn fifo_level_is_always_within_the_fifo_depth(v in any::<u8>()) {
+            let s = FifoStatus::from_bits(v);
+            prop_assert!(s.level <= 32);
+            prop_assert_eq!(s.empty, s.level == 0 && v & 0x20 != 0);
+            prop_assert_eq!(s.level == 32, v & 0x40 != 0 && v & 0x20 == 0);
+        }
+    }
+}
