@@ -1,1 +1,0 @@
-//! A register-level L3GD20 emulator implementing embedded-hal `SpiDevice` and `I2c`.
