@@ -56,6 +56,9 @@ pub enum Push {
 #[derive(Clone, Debug, Default)]
 pub struct Fifo {
     levels: VecDeque<[i16; 3]>,
+    /// FIFO mode filled up: collecting stops until the FIFO is reset
+    /// (bypass), even if the host reads levels out in the meantime.
+    stopped: bool,
 }
 
 impl Fifo {
@@ -69,6 +72,7 @@ impl Fifo {
 
     pub fn clear(&mut self) {
         self.levels.clear();
+        self.stopped = false;
     }
 
     pub fn front(&self) -> Option<[i16; 3]> {
@@ -81,13 +85,26 @@ impl Fifo {
 
     /// Pushes in FIFO mode (stop when full) or stream mode (overwrite the
     /// oldest when full). Other modes do not collect; the caller decides.
+    ///
+    /// FIFO mode: "when the FIFO is full it stops collecting data and the
+    /// content remains unchanged" until bypass is selected; so it stays
+    /// stopped after the host reads some levels out.
     pub fn push(&mut self, mode: FifoMode, s: [i16; 3]) -> Push {
+        if mode == FifoMode::Fifo && self.stopped {
+            return Push::Discarded;
+        }
         if self.levels.len() < FIFO_DEPTH {
             self.levels.push_back(s);
+            if mode == FifoMode::Fifo && self.levels.len() == FIFO_DEPTH {
+                self.stopped = true;
+            }
             return Push::Stored;
         }
         match mode {
-            FifoMode::Fifo => Push::Discarded,
+            FifoMode::Fifo => {
+                self.stopped = true;
+                Push::Discarded
+            }
             _ => {
                 self.levels.pop_front();
                 self.levels.push_back(s);
@@ -105,12 +122,14 @@ impl Fifo {
     ///   the first level is read. It does not say how many were lost.
     /// - WTM: the register table says "FIFO filling is equal or higher than
     ///   WTM level" (AN4505's prose says "exceeds"); we follow the table:
-    ///   level >= WTM. With WTM = 0 the flag is therefore always set.
+    ///   level >= WTM. An empty FIFO never reports a watermark (the mock's
+    ///   reading of the degenerate WTM = 0 case), so FIFO_SRC after reset
+    ///   is 0x20.
     /// - EMPTY: no unread level.
     pub fn src_reg(&self, wtm: u8) -> u8 {
         let level = self.levels.len();
         let mut v = (level.min(fifo_src::FSS_MASK as usize)) as u8;
-        if level >= (wtm & 0x1F) as usize {
+        if level > 0 && level >= (wtm & 0x1F) as usize {
             v |= fifo_src::WTM;
         }
         if level == FIFO_DEPTH {
@@ -151,6 +170,23 @@ mod tests {
         assert_eq!(f.push(FifoMode::Fifo, s(99)), Push::Discarded);
         assert_eq!(f.front(), Some(s(0)));
         assert_eq!(f.len(), 32);
+        f.pop();
+        assert_eq!(
+            f.push(FifoMode::Fifo, s(100)),
+            Push::Discarded,
+            "stays stopped"
+        );
+        assert_eq!(f.len(), 31);
+        f.clear();
+        assert_eq!(f.push(FifoMode::Fifo, s(101)), Push::Stored);
+    }
+
+    #[test]
+    fn empty_fifo_reports_no_watermark_even_at_wtm_zero() {
+        let mut f = Fifo::default();
+        assert_eq!(f.src_reg(0), fifo_src::EMPTY);
+        f.push(FifoMode::Stream, s(1));
+        assert_eq!(f.src_reg(0), fifo_src::WTM | 1);
     }
 
     #[test]
