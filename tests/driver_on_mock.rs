@@ -303,3 +303,58 @@ fn out_temp_reads_through_the_driver() {
     clock.set_ns(20_000_000);
     assert_eq!(drv.read_temperature().unwrap(), -6);
 }
+
+#[test]
+fn acquirer_on_the_mock_gets_every_sample_then_flags_gap_after_an_overrun() {
+    use l3gd20d::acquire::{AcquireConfig, Acquirer, Stamped};
+    use l3gd20d::sample::flags;
+
+    let clock = VirtualClock::new(0);
+    let mock = MockL3gd20::new(MockConfig::default(), clock.clone(), Ramp { n: 0 });
+    let h = mock.handle();
+    let cfg = AcquireConfig {
+        settings: settings(0, FullScale::Dps250),
+        // The ramp never repeats, but keep the check out of a count test.
+        stuck_samples: None,
+        ..AcquireConfig::default()
+    };
+    let mut acq = Acquirer::new(L3gd20::new_with_spi(mock), clock.clone(), cfg);
+    let mut out: Vec<Stamped> = Vec::new();
+    acq.step(&mut out).unwrap(); // probes and configures at t = 0
+    let period_ns = (WATERMARK as f64 * 1e9 / 95.0).ceil() as u64;
+    let mut t = 0;
+    while t < RUN_NS {
+        t = (t + period_ns).min(RUN_NS);
+        clock.set_ns(t);
+        assert!(!acq.step(&mut out).unwrap().overrun);
+    }
+    assert_eq!(out.len(), 950);
+    assert!(
+        out.iter()
+            .enumerate()
+            .all(|(i, s)| s.raw == ramp(i + 1) && s.flags == 0)
+    );
+    assert_eq!(
+        out.last().unwrap().t_ns,
+        RUN_NS,
+        "the newest sample carries the read time"
+    );
+
+    // A one-second stall: 95 more samples into 32 levels.
+    clock.set_ns(RUN_NS + 1_000_000_000);
+    let r = acq.step(&mut out).unwrap();
+    assert!(r.overrun);
+    assert_eq!(r.count, 32);
+    let batch = &out[950..];
+    assert_eq!(batch[0].flags & flags::GAP, flags::GAP);
+    assert!(batch[1..].iter().all(|s| s.flags & flags::GAP == 0));
+    assert!(batch.iter().zip(1014..=1045).all(|(s, n)| s.raw == ramp(n)));
+    assert_eq!(h.counters().fifo_lost, 1045 - 950 - 32);
+    assert_eq!(acq.counters().snapshot().overruns, 1);
+
+    clock.set_ns(RUN_NS + 1_000_000_000 + period_ns);
+    let r = acq.step(&mut out).unwrap();
+    assert!(!r.overrun);
+    assert!(out[982..].iter().all(|s| s.flags & flags::GAP == 0));
+    assert_eq!(out[982].raw, ramp(1046));
+}
