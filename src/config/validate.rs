@@ -1,0 +1,371 @@
+//! Range and combination checks on a parsed [`Config`]. Pure: each problem
+//! names its dotted key; [`super::locate`] adds the line.
+
+use std::collections::BTreeSet;
+use std::ops::Range;
+use std::path::Path;
+
+use iceoryx2::prelude::{FileName, SemanticString, ServiceName};
+
+use super::{Bus, Config};
+
+/// One thing wrong with a config, at a dotted key (`device.spi_speed_hz`,
+/// `acquire.cpu_affinity[1]`). `span` is set when the parser located it exactly.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Problem {
+    pub key: String,
+    pub message: String,
+    pub span: Option<Range<usize>>,
+}
+
+/// The L3GD20's SPI clock limit (datasheet: fc(SPC) max 10 MHz).
+pub const SPI_MAX_HZ: u32 = 10_000_000;
+/// Below this a full FIFO (32 x 6 bytes) takes longer than a watermark period to read.
+pub const SPI_MIN_HZ: u32 = 10_000;
+/// ODR codes 00..11: L3GD20, then L3GD20H / L3G4200D.
+pub const ODR_HZ: [u32; 8] = [95, 190, 380, 760, 100, 200, 400, 800];
+pub const FULL_SCALE_DPS: [u32; 3] = [250, 500, 2000];
+pub const I2C_ADDRESSES: [u8; 2] = [0x6B, 0x6A];
+/// Two full hardware FIFOs: a smaller ring would drop on any scheduling hiccup.
+pub const RING_MIN: usize = 64;
+pub const RING_MAX: usize = 1 << 20;
+/// glibc's CPU_SETSIZE.
+pub const MAX_CPU: usize = 1024;
+
+struct Checker(Vec<Problem>);
+
+impl Checker {
+    fn fail(&mut self, key: impl Into<String>, message: impl Into<String>) {
+        self.0.push(Problem {
+            key: key.into(),
+            message: message.into(),
+            span: None,
+        });
+    }
+
+    fn interval(&mut self, key: &str, v: f64, min: f64, max: f64) {
+        if !(v.is_finite() && (min..=max).contains(&v)) {
+            self.fail(key, format!("{v} s is outside {min}..={max} s"));
+        }
+    }
+
+    fn non_empty_path(&mut self, key: &str, p: &Path) {
+        if p.as_os_str().is_empty() {
+            self.fail(key, "must not be empty");
+        }
+    }
+}
+
+/// Every problem in `c`, in table order; empty when the config is valid.
+pub fn validate(c: &Config) -> Vec<Problem> {
+    let mut k = Checker(Vec::new());
+    let d = &c.device;
+
+    if let Some(p) = &d.path {
+        k.non_empty_path("device.path", p);
+        let file = p.file_name().and_then(|f| f.to_str()).unwrap_or("");
+        match d.bus {
+            Bus::Spi if file.starts_with("i2c-") => k.fail(
+                "device.path",
+                format!("{} is an i2c-dev node but bus = \"spi\"", p.display()),
+            ),
+            Bus::I2c if file.starts_with("spidev") => k.fail(
+                "device.path",
+                format!("{} is a spidev node but bus = \"i2c\"", p.display()),
+            ),
+            _ => {}
+        }
+    }
+    if d.spi_speed_hz > SPI_MAX_HZ {
+        k.fail(
+            "device.spi_speed_hz",
+            format!("{} is above the L3GD20's 10 MHz maximum", d.spi_speed_hz),
+        );
+    } else if d.spi_speed_hz < SPI_MIN_HZ {
+        k.fail(
+            "device.spi_speed_hz",
+            format!(
+                "{} is below {SPI_MIN_HZ} Hz, too slow to drain the FIFO",
+                d.spi_speed_hz
+            ),
+        );
+    }
+    if !I2C_ADDRESSES.contains(&d.i2c_address) {
+        k.fail(
+            "device.i2c_address",
+            format!(
+                "0x{:02X} is not an L3GD20 address (0x6B with SDO high, 0x6A with SDO low)",
+                d.i2c_address
+            ),
+        );
+    }
+    if !ODR_HZ.contains(&d.odr_hz) {
+        k.fail(
+            "device.odr_hz",
+            format!(
+                "{} Hz is not an output data rate of the L3GD20 (95, 190, 380, 760) \
+                 or L3GD20H (100, 200, 400, 800)",
+                d.odr_hz
+            ),
+        );
+    }
+    if !FULL_SCALE_DPS.contains(&d.full_scale_dps) {
+        k.fail(
+            "device.full_scale_dps",
+            format!("{} is not 250, 500 or 2000 deg/s", d.full_scale_dps),
+        );
+    }
+    if d.bandwidth > 3 {
+        k.fail(
+            "device.bandwidth",
+            format!("{} is outside 0..=3", d.bandwidth),
+        );
+    }
+    if !(1..=31).contains(&d.fifo_watermark) {
+        k.fail(
+            "device.fifo_watermark",
+            format!("{} is outside 1..=31 samples", d.fifo_watermark),
+        );
+    }
+    if let Some(g) = &d.drdy_gpio {
+        k.non_empty_path("device.drdy_gpio.chip", &g.chip);
+        if d.bus == Bus::Mock {
+            k.fail(
+                "device.drdy_gpio",
+                "the mock device has no interrupt line (bus = \"mock\" polls); remove drdy_gpio",
+            );
+        }
+    }
+    if d.mock_profile.is_empty()
+        || !d
+            .mock_profile
+            .chars()
+            .all(|ch| ch.is_ascii_alphanumeric() || ch == '-' || ch == '_')
+    {
+        k.fail(
+            "device.mock_profile",
+            format!(
+                "{:?} is not a profile name (letters, digits, '-', '_')",
+                d.mock_profile
+            ),
+        );
+    }
+
+    let a = &c.acquire;
+    if !(RING_MIN..=RING_MAX).contains(&a.ring_capacity) {
+        k.fail(
+            "acquire.ring_capacity",
+            format!(
+                "{} is outside {RING_MIN}..={RING_MAX} samples",
+                a.ring_capacity
+            ),
+        );
+    }
+    if a.rt_priority > 99 {
+        k.fail(
+            "acquire.rt_priority",
+            format!(
+                "{} is outside 0..=99 (0 = no real-time, 1..=99 SCHED_FIFO)",
+                a.rt_priority
+            ),
+        );
+    }
+    let mut seen = BTreeSet::new();
+    for (i, &cpu) in a.cpu_affinity.iter().enumerate() {
+        let key = format!("acquire.cpu_affinity[{i}]");
+        if cpu >= MAX_CPU {
+            k.fail(key, format!("core {cpu} is not below {MAX_CPU}"));
+        } else if !seen.insert(cpu) {
+            k.fail(key, format!("core {cpu} is listed twice"));
+        }
+    }
+
+    let p = &c.publish;
+    if let Err(e) = validate_service_prefix(&p.service_prefix) {
+        k.fail("publish.service_prefix", e);
+    }
+    if let Some(root) = &p.iceoryx2_root_path {
+        let bytes = root.as_os_str().as_encoded_bytes();
+        if !root.is_absolute() {
+            k.fail(
+                "publish.iceoryx2_root_path",
+                format!("{} is not an absolute path", root.display()),
+            );
+        } else if iceoryx2::prelude::Path::new(bytes).is_err() {
+            k.fail(
+                "publish.iceoryx2_root_path",
+                format!("{} is not a valid iceoryx2 path", root.display()),
+            );
+        }
+    }
+    if let Some(prefix) = &p.iceoryx2_prefix
+        && (prefix.is_empty() || FileName::new(prefix.as_bytes()).is_err())
+    {
+        k.fail(
+            "publish.iceoryx2_prefix",
+            format!("{prefix:?} is not a valid iceoryx2 file prefix (a file name, no '/')"),
+        );
+    }
+    k.interval(
+        "publish.status_interval_s",
+        p.status_interval_s,
+        0.01,
+        3600.0,
+    );
+
+    k.non_empty_path("state.directory", &c.state.directory);
+    k.interval(
+        "state.save_interval_s",
+        c.state.save_interval_s,
+        1.0,
+        86400.0,
+    );
+
+    if let Some(f) = &c.calibration.file {
+        k.non_empty_path("calibration.file", f);
+    }
+
+    if c.log.level.trim().is_empty() {
+        k.fail("log.level", "must not be empty (e.g. \"info\")");
+    } else if let Err(e) = tracing_subscriber::EnvFilter::builder().parse(&c.log.level) {
+        k.fail(
+            "log.level",
+            format!("{:?} is not a RUST_LOG-style filter: {e}", c.log.level),
+        );
+    }
+    k.0
+}
+
+/// Checks an iceoryx2 service-name prefix (`[publish] service_prefix` or
+/// `--service-prefix`): non-empty, ASCII letters, digits, `-`, `_`, `.` and
+/// `/`-separated non-empty segments, short enough that `{prefix}/control` is a
+/// valid iceoryx2 service name.
+pub fn validate_service_prefix(prefix: &str) -> Result<(), String> {
+    if prefix.is_empty() {
+        return Err("must not be empty".to_string());
+    }
+    if let Some(bad) = prefix
+        .chars()
+        .find(|&ch| !(ch.is_ascii_alphanumeric() || "-_./".contains(ch)))
+    {
+        return Err(format!(
+            "{prefix:?} contains {bad:?}; use letters, digits, '-', '_', '.', '/'"
+        ));
+    }
+    if prefix.split('/').any(str::is_empty) {
+        return Err(format!(
+            "{prefix:?} has an empty segment (leading, trailing or double '/')"
+        ));
+    }
+    let longest = format!("{prefix}/heading");
+    if longest.len() > ServiceName::max_len() || ServiceName::new(&longest).is_err() {
+        return Err(format!(
+            "{prefix:?} is too long for iceoryx2 service names ({} bytes at most with \"/heading\")",
+            ServiceName::max_len()
+        ));
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn keys(c: &Config) -> Vec<String> {
+        validate(c).into_iter().map(|p| p.key).collect()
+    }
+
+    #[test]
+    fn the_defaults_are_valid() {
+        assert_eq!(validate(&Config::default()), vec![]);
+    }
+
+    #[test]
+    fn spi_speed_above_10_mhz_is_refused() {
+        let mut c = Config::default();
+        c.device.spi_speed_hz = 10_000_000;
+        assert!(keys(&c).is_empty());
+        c.device.spi_speed_hz = 10_000_001;
+        assert_eq!(keys(&c), ["device.spi_speed_hz"]);
+    }
+
+    #[test]
+    fn every_listed_rate_is_accepted_and_others_are_not() {
+        let mut c = Config::default();
+        for odr in ODR_HZ {
+            c.device.odr_hz = odr;
+            assert!(keys(&c).is_empty(), "{odr}");
+        }
+        c.device.odr_hz = 96;
+        assert_eq!(keys(&c), ["device.odr_hz"]);
+    }
+
+    #[test]
+    fn a_gpio_with_the_mock_bus_is_a_combination_error() {
+        let mut c = Config::default();
+        c.device.drdy_gpio = Some(super::super::GpioLine {
+            chip: "/dev/gpiochip0".into(),
+            line: 4,
+        });
+        assert!(keys(&c).is_empty());
+        c.device.bus = Bus::Mock;
+        assert_eq!(keys(&c), ["device.drdy_gpio"]);
+    }
+
+    #[test]
+    fn a_path_of_the_other_bus_is_refused() {
+        let mut c = Config::default();
+        c.device.path = Some("/dev/i2c-1".into());
+        assert_eq!(keys(&c), ["device.path"]);
+        c.device.bus = Bus::I2c;
+        assert!(keys(&c).is_empty());
+    }
+
+    #[test]
+    fn duplicate_cores_name_the_array_item() {
+        let mut c = Config::default();
+        c.acquire.cpu_affinity = vec![1, 2, 1, 5000];
+        assert_eq!(
+            keys(&c),
+            ["acquire.cpu_affinity[2]", "acquire.cpu_affinity[3]"]
+        );
+    }
+
+    #[test]
+    fn service_prefixes_follow_the_rules() {
+        for ok in ["l3gd20d", "robot1/gyro", "test-42_a.b"] {
+            assert_eq!(validate_service_prefix(ok), Ok(()), "{ok}");
+        }
+        for bad in [
+            "",
+            "/l3gd20d",
+            "a//b",
+            "a/",
+            "with space",
+            "ü",
+            &"x".repeat(250),
+        ] {
+            assert!(validate_service_prefix(bad).is_err(), "{bad:?}");
+        }
+    }
+
+    #[test]
+    fn a_bad_log_filter_is_refused() {
+        let mut c = Config::default();
+        c.log.level = "l3gd20d=loud".into();
+        assert_eq!(keys(&c), ["log.level"]);
+        c.log.level = "warn,l3gd20d::daemon=debug".into();
+        assert!(keys(&c).is_empty());
+    }
+
+    #[test]
+    fn intervals_reject_nan_and_zero() {
+        let mut c = Config::default();
+        c.publish.status_interval_s = f64::NAN;
+        c.state.save_interval_s = 0.0;
+        assert_eq!(
+            keys(&c),
+            ["publish.status_interval_s", "state.save_interval_s"]
+        );
+    }
+}
