@@ -23,6 +23,7 @@ pub mod config;
 pub mod daemon;
 pub mod driver;
 pub mod evaluate;
+pub mod logging;
 pub mod pipeline;
 pub mod publish;
 pub mod recording;

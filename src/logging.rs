@@ -1,0 +1,296 @@
+//! Logging: tracing with native journald records (structured fields) when
+//! running under systemd, plain text on stderr otherwise, filtered by
+//! `RUST_LOG` when set, else by `[log] level`.
+//!
+//! Event fields become journal fields without a prefix (`device = %path`
+//! becomes `DEVICE=/dev/spidev0.0`, queryable with `journalctl DEVICE=...`),
+//! so avoid the field names journald gives meaning to (`priority`,
+//! `message` other than the event's own, `syslog_identifier`, `code_*`).
+
+use std::io::IsTerminal;
+use std::os::fd::AsFd;
+use std::sync::Mutex;
+
+use tracing_subscriber::layer::SubscriberExt;
+use tracing_subscriber::{EnvFilter, Layer, Registry, reload};
+
+use crate::config::{LogConfig, LogFormat};
+
+/// Where records go once [`init`] has run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Sink {
+    /// Native journald records.
+    Journald,
+    /// Text on stderr; `timestamps` is false when stderr is itself the journal
+    /// (it stamps every line already).
+    Stderr { timestamps: bool },
+}
+
+/// The installed subscriber: change its filter on SIGHUP with [`LogHandle::set_filter`].
+#[derive(Clone)]
+pub struct LogHandle {
+    filter: reload::Handle<EnvFilter, Registry>,
+    sink: Sink,
+}
+
+impl std::fmt::Debug for LogHandle {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LogHandle")
+            .field("sink", &self.sink)
+            .field("filter", &self.current_filter())
+            .finish()
+    }
+}
+
+impl LogHandle {
+    pub fn sink(&self) -> Sink {
+        self.sink
+    }
+
+    /// Applies `config.level` (unless `RUST_LOG` is set, which keeps winning).
+    /// The sink (`format`) cannot change after [`init`].
+    pub fn set_filter(&self, config: &LogConfig) -> anyhow::Result<()> {
+        let (filter, warning) = build_filter(env_rust_log().as_deref(), &config.level)?;
+        self.filter
+            .reload(filter)
+            .map_err(|e| anyhow::anyhow!("cannot change the log filter: {e}"))?;
+        if let Some(w) = warning {
+            tracing::warn!("{w}");
+        }
+        Ok(())
+    }
+
+    /// The filter in effect, as directives (`info`, `warn,l3gd20d=debug`).
+    pub fn current_filter(&self) -> String {
+        self.filter
+            .with_current(|f| f.to_string())
+            .unwrap_or_default()
+    }
+}
+
+static INSTALLED: Mutex<Option<LogHandle>> = Mutex::new(None);
+
+/// Installs the global subscriber. A second call does not install another:
+/// it applies the new filter to the installed one and returns its handle.
+/// Fails (without panicking) only when some other global subscriber was
+/// installed first, or the filter does not parse.
+pub fn init(config: &LogConfig) -> anyhow::Result<LogHandle> {
+    let mut installed = INSTALLED.lock().unwrap_or_else(|p| p.into_inner());
+    if let Some(handle) = installed.as_ref() {
+        handle.set_filter(config)?;
+        return Ok(handle.clone());
+    }
+    let (filter, filter_warning) = build_filter(env_rust_log().as_deref(), &config.level)?;
+    let journal_stream = std::env::var("JOURNAL_STREAM").ok();
+    let wanted = choose_sink(config.format, journal_stream.as_deref(), stderr_id());
+
+    let mut warnings: Vec<String> = filter_warning.into_iter().collect();
+    let (filter_layer, filter_handle) = reload::Layer::new(filter);
+    let (journald, sink) = match wanted {
+        Sink::Journald => match tracing_journald::layer() {
+            Ok(layer) => (
+                Some(
+                    layer
+                        .with_syslog_identifier("l3gd20d".to_string())
+                        .with_field_prefix(None),
+                ),
+                Sink::Journald,
+            ),
+            Err(e) => {
+                warnings.push(format!(
+                    "journald is not reachable ({e}); logging to stderr instead"
+                ));
+                (
+                    None,
+                    Sink::Stderr {
+                        timestamps: journal_stream.is_none(),
+                    },
+                )
+            }
+        },
+        stderr => (None, stderr),
+    };
+    let text = match sink {
+        Sink::Journald => None,
+        Sink::Stderr { timestamps } => {
+            let layer = tracing_subscriber::fmt::layer()
+                .compact()
+                .with_writer(std::io::stderr)
+                .with_ansi(std::io::stderr().is_terminal());
+            Some(if timestamps {
+                layer.boxed()
+            } else {
+                layer.without_time().boxed()
+            })
+        }
+    };
+    let subscriber = Registry::default()
+        .with(filter_layer)
+        .with(journald)
+        .with(text);
+    tracing::subscriber::set_global_default(subscriber)
+        .map_err(|e| anyhow::anyhow!("cannot install the logger: {e}"))?;
+    for w in warnings {
+        tracing::warn!("{w}");
+    }
+    let handle = LogHandle {
+        filter: filter_handle,
+        sink,
+    };
+    *installed = Some(handle.clone());
+    Ok(handle)
+}
+
+fn env_rust_log() -> Option<String> {
+    std::env::var("RUST_LOG")
+        .ok()
+        .filter(|s| !s.trim().is_empty())
+}
+
+/// The filter from `RUST_LOG` when set and valid, else from the config level;
+/// a bad `RUST_LOG` falls back to the config with a warning (a typo in the
+/// environment must not stop the daemon), a bad config level is an error.
+fn build_filter(
+    rust_log: Option<&str>,
+    level: &str,
+) -> anyhow::Result<(EnvFilter, Option<String>)> {
+    let parse = |s: &str| EnvFilter::builder().parse(s);
+    // The config level is checked even when RUST_LOG overrides it, so a bad
+    // config fails the same way with and without the variable.
+    let from_config = parse(level)
+        .map_err(|e| crate::cli::usage(anyhow::anyhow!("log.level: {level:?}: {e}")))?;
+    match rust_log.map(|env| (env, parse(env))) {
+        None => Ok((from_config, None)),
+        Some((_, Ok(f))) => Ok((f, None)),
+        Some((env, Err(e))) => Ok((
+            from_config,
+            Some(format!(
+                "RUST_LOG={env:?} is not a valid filter ({e}); using log.level {level:?}"
+            )),
+        )),
+    }
+}
+
+/// Device and inode of stderr, to compare with `JOURNAL_STREAM`.
+fn stderr_id() -> Option<(u64, u64)> {
+    let fd = std::io::stderr();
+    let fd = fd.as_fd();
+    let mut st = std::mem::MaybeUninit::<libc::stat>::uninit();
+    // SAFETY: fstat writes a `stat` into the buffer we own; the fd is stderr,
+    // borrowed for the call.
+    let rc = unsafe { libc::fstat(std::os::fd::AsRawFd::as_raw_fd(&fd), st.as_mut_ptr()) };
+    if rc != 0 {
+        return None;
+    }
+    // SAFETY: fstat returned 0, so it filled the struct.
+    let st = unsafe { st.assume_init() };
+    Some((st.st_dev, st.st_ino))
+}
+
+/// Is stderr the journal stream systemd gave us? `JOURNAL_STREAM` is
+/// `DEVICE:INODE` of that stream (systemd.exec(5)); a child started from a
+/// service's shell inherits the variable with a different stderr, hence the
+/// comparison rather than the mere presence.
+fn stderr_is_journal(journal_stream: Option<&str>, stderr: Option<(u64, u64)>) -> bool {
+    let parsed = journal_stream.and_then(|v| {
+        let (dev, ino) = v.split_once(':')?;
+        Some((dev.parse::<u64>().ok()?, ino.parse::<u64>().ok()?))
+    });
+    parsed.is_some() && parsed == stderr
+}
+
+/// The sink for a configured format, given `JOURNAL_STREAM` and stderr's identity.
+pub fn choose_sink(
+    format: LogFormat,
+    journal_stream: Option<&str>,
+    stderr: Option<(u64, u64)>,
+) -> Sink {
+    let under_journal = stderr_is_journal(journal_stream, stderr);
+    match format {
+        LogFormat::Journald => Sink::Journald,
+        LogFormat::Auto if under_journal => Sink::Journald,
+        LogFormat::Auto | LogFormat::Stderr => Sink::Stderr {
+            timestamps: !under_journal,
+        },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn auto_picks_journald_only_when_stderr_is_the_journal_stream() {
+        let id = Some((64769, 12345));
+        assert_eq!(
+            choose_sink(LogFormat::Auto, Some("64769:12345"), id),
+            Sink::Journald
+        );
+        assert_eq!(
+            choose_sink(LogFormat::Auto, Some("64769:999"), id),
+            Sink::Stderr { timestamps: true }
+        );
+        assert_eq!(
+            choose_sink(LogFormat::Auto, None, id),
+            Sink::Stderr { timestamps: true }
+        );
+        assert_eq!(
+            choose_sink(LogFormat::Auto, Some("garbage"), id),
+            Sink::Stderr { timestamps: true }
+        );
+    }
+
+    #[test]
+    fn explicit_formats_are_obeyed() {
+        let id = Some((1, 2));
+        assert_eq!(choose_sink(LogFormat::Journald, None, id), Sink::Journald);
+        assert_eq!(
+            choose_sink(LogFormat::Stderr, Some("1:2"), id),
+            Sink::Stderr { timestamps: false }
+        );
+    }
+
+    #[test]
+    fn rust_log_wins_over_the_config_and_a_bad_one_falls_back() {
+        let (f, w) = build_filter(Some("debug"), "warn").unwrap();
+        assert_eq!((f.to_string(), w), ("debug".to_string(), None));
+        let (f, w) = build_filter(Some("x=loud"), "warn").unwrap();
+        assert_eq!(f.to_string(), "warn");
+        assert!(w.unwrap().contains("RUST_LOG"));
+        let (f, _) = build_filter(None, "warn,l3gd20d=debug").unwrap();
+        let shown = f.to_string();
+        assert!(
+            shown.contains("l3gd20d=debug") && shown.contains("warn"),
+            "{shown}"
+        );
+        assert!(build_filter(None, "l3gd20d=loud").is_err());
+        assert!(build_filter(Some("debug"), "l3gd20d=loud").is_err());
+    }
+
+    #[test]
+    fn init_twice_does_not_panic_and_the_second_call_sets_the_filter() {
+        let quiet = LogConfig {
+            level: "off".into(),
+            format: LogFormat::Stderr,
+        };
+        let first = init(&quiet).unwrap();
+        let second = init(&LogConfig {
+            level: "error".into(),
+            ..quiet.clone()
+        })
+        .unwrap();
+        let expected = env_rust_log()
+            .filter(|e| EnvFilter::builder().parse(e).is_ok())
+            .unwrap_or_else(|| "error".to_string());
+        assert_eq!(second.current_filter(), expected);
+        assert_eq!(first.current_filter(), expected);
+        first.set_filter(&quiet).unwrap();
+        assert!(
+            init(&LogConfig {
+                level: "l3gd20d=loud".into(),
+                ..quiet
+            })
+            .is_err()
+        );
+    }
+}
