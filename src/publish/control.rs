@@ -1,0 +1,200 @@
+//! The control plane on `{prefix}/control`: typed requests and responses over
+//! the plain wire structs, and a small client (used by tests and tools).
+
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, bail};
+use iceoryx2::prelude::*;
+
+use super::message::{ControlCode, ControlRequestV1, ControlResponseV1, StatusV1, request_kind};
+use super::services::PublishSettings;
+
+/// What a client asks the daemon.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ControlRequest {
+    /// Set the current heading (radians, counter-clockwise positive).
+    SetHeading { heading_rad: f64 },
+    /// Restart the start-up calibration; the robot must stand still.
+    Recalibrate,
+    /// Just return the status.
+    GetStatus,
+}
+
+impl ControlRequest {
+    pub fn to_wire(self) -> ControlRequestV1 {
+        let (kind, arg) = match self {
+            ControlRequest::SetHeading { heading_rad } => (request_kind::SET_HEADING, heading_rad),
+            ControlRequest::Recalibrate => (request_kind::RECALIBRATE, 0.0),
+            ControlRequest::GetStatus => (request_kind::GET_STATUS, 0.0),
+        };
+        ControlRequestV1 {
+            kind,
+            reserved: 0,
+            arg,
+        }
+    }
+
+    /// Decodes a request from any client; what cannot be served is the code to
+    /// answer with.
+    pub fn from_wire(w: &ControlRequestV1) -> Result<Self, ControlCode> {
+        match w.kind {
+            request_kind::SET_HEADING if w.arg.is_finite() => {
+                Ok(ControlRequest::SetHeading { heading_rad: w.arg })
+            }
+            request_kind::SET_HEADING => Err(ControlCode::InvalidArgument),
+            request_kind::RECALIBRATE => Ok(ControlRequest::Recalibrate),
+            request_kind::GET_STATUS => Ok(ControlRequest::GetStatus),
+            _ => Err(ControlCode::UnknownRequest),
+        }
+    }
+}
+
+/// The daemon's answer: a code and its status after handling the request.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ControlResponse {
+    pub code: ControlCode,
+    pub status: StatusV1,
+}
+
+impl ControlResponse {
+    pub fn ok(status: StatusV1) -> Self {
+        ControlResponse {
+            code: ControlCode::Ok,
+            status,
+        }
+    }
+
+    pub fn error(code: ControlCode, status: StatusV1) -> Self {
+        ControlResponse { code, status }
+    }
+
+    pub fn to_wire(self) -> ControlResponseV1 {
+        ControlResponseV1 {
+            code: self.code as u32,
+            reserved: 0,
+            status: self.status,
+        }
+    }
+
+    /// An unknown code from a newer daemon reads as `Internal`.
+    pub fn from_wire(w: &ControlResponseV1) -> Self {
+        ControlResponse {
+            code: ControlCode::from_u32(w.code).unwrap_or(ControlCode::Internal),
+            status: w.status,
+        }
+    }
+}
+
+type ControlService = iceoryx2::service::port_factory::request_response::PortFactory<
+    ipc::Service,
+    ControlRequestV1,
+    (),
+    ControlResponseV1,
+    (),
+>;
+
+/// A control client: opens `{prefix}/control` (never creates it).
+pub struct ControlClient {
+    _node: Node<ipc::Service>,
+    _service: ControlService,
+    client:
+        iceoryx2::port::client::Client<ipc::Service, ControlRequestV1, (), ControlResponseV1, ()>,
+}
+
+impl ControlClient {
+    pub fn open(settings: &PublishSettings) -> anyhow::Result<Self> {
+        let names = settings.names()?;
+        let node = settings.node("l3gd20d-control")?;
+        let service = node
+            .service_builder(&names.control)
+            .request_response::<ControlRequestV1, ControlResponseV1>()
+            .open()
+            .with_context(|| format!("cannot open {}", names.control.as_str()))?;
+        let client = service
+            .client_builder()
+            .create()
+            .with_context(|| format!("cannot create a client on {}", names.control.as_str()))?;
+        Ok(ControlClient {
+            _node: node,
+            _service: service,
+            client,
+        })
+    }
+
+    /// Sends one request and waits up to `timeout` for the answer (polling:
+    /// the daemon answers from its correction loop, within a batch period).
+    pub fn request(
+        &self,
+        request: ControlRequest,
+        timeout: Duration,
+    ) -> anyhow::Result<ControlResponse> {
+        let pending = self
+            .client
+            .send_copy(request.to_wire())
+            .context("cannot send the control request")?;
+        let deadline = Instant::now() + timeout;
+        loop {
+            if let Some(response) = pending
+                .receive()
+                .context("cannot receive the control response")?
+            {
+                return Ok(ControlResponse::from_wire(response.payload()));
+            }
+            if Instant::now() >= deadline {
+                bail!("no control response within {timeout:?} (is the daemon running?)");
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn requests_round_trip_through_the_wire_form() {
+        for r in [
+            ControlRequest::SetHeading { heading_rad: -1.25 },
+            ControlRequest::Recalibrate,
+            ControlRequest::GetStatus,
+        ] {
+            assert_eq!(ControlRequest::from_wire(&r.to_wire()), Ok(r));
+        }
+    }
+
+    #[test]
+    fn unknown_kind_and_non_finite_heading_are_refused_with_a_code() {
+        let w = ControlRequestV1 {
+            kind: 77,
+            reserved: 0,
+            arg: 0.0,
+        };
+        assert_eq!(
+            ControlRequest::from_wire(&w),
+            Err(ControlCode::UnknownRequest)
+        );
+        let w = ControlRequestV1 {
+            kind: request_kind::SET_HEADING,
+            reserved: 0,
+            arg: f64::NAN,
+        };
+        assert_eq!(
+            ControlRequest::from_wire(&w),
+            Err(ControlCode::InvalidArgument)
+        );
+    }
+
+    #[test]
+    fn responses_round_trip_and_unknown_codes_read_as_internal() {
+        let status = StatusV1 {
+            samples: 42,
+            ..Default::default()
+        };
+        let r = ControlResponse::error(ControlCode::Rejected, status);
+        assert_eq!(ControlResponse::from_wire(&r.to_wire()), r);
+        let mut w = r.to_wire();
+        w.code = 1000;
+        assert_eq!(ControlResponse::from_wire(&w).code, ControlCode::Internal);
+    }
+}

@@ -1,0 +1,543 @@
+//! The payloads that cross process boundaries. Each is `#[repr(C)]` plain data
+//! with an explicit iceoryx2 type name, so clients in other languages can
+//! declare the same struct (clients/python/README.md lists every offset).
+//! iceoryx2 checks only the type name, size and alignment when a client opens
+//! a service: a change of layout is a new type name (`HeadingV2`), never a
+//! silent change.
+
+use std::f64::consts::{PI, TAU};
+
+use iceoryx2::prelude::ZeroCopySend;
+
+use crate::sample::{HeadingOutput, MotionState, wrap_deg};
+
+/// `l3gd20d::HeadingV1`: one corrected heading sample (DESIGN.md section 4).
+///
+/// | offset | field | type |
+/// |---|---|---|
+/// | 0 | timestamp_ns | u64 |
+/// | 8 | sequence | u64 |
+/// | 16 | heading_rad | f64 |
+/// | 24 | heading_unwrapped_rad | f64 |
+/// | 32 | yaw_rate_rad_s | f64 |
+/// | 40 | heading_std_rad | f64 |
+/// | 48 | bias_rad_s | f32 |
+/// | 52 | temperature_c | f32 |
+/// | 56 | motion_state | u32 |
+/// | 60 | flags | u32 |
+///
+/// Size 64, alignment 8.
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("l3gd20d::HeadingV1")]
+#[repr(C)]
+pub struct HeadingV1 {
+    /// CLOCK_MONOTONIC time of the sample, ns.
+    pub timestamp_ns: u64,
+    /// +1 per published sample, from 0 when the publisher starts.
+    pub sequence: u64,
+    /// Heading wrapped to [-pi, pi), counter-clockwise positive.
+    pub heading_rad: f64,
+    /// Cumulative heading, 0 at start.
+    pub heading_unwrapped_rad: f64,
+    /// Corrected yaw rate, rad/s.
+    pub yaw_rate_rad_s: f64,
+    /// One-sigma uncertainty of the heading, rad.
+    pub heading_std_rad: f64,
+    /// Current z bias estimate, rad/s.
+    pub bias_rad_s: f32,
+    /// Relative temperature, degC above the start-up reading.
+    pub temperature_c: f32,
+    /// 0 calibrating, 1 still, 2 straight, 3 turning ([`MotionState`]).
+    pub motion_state: u32,
+    /// Bits of [`crate::sample::flags`].
+    pub flags: u32,
+}
+
+impl HeadingV1 {
+    /// The iceoryx2 type name, as clients must declare it.
+    pub const TYPE_NAME: &'static str = "l3gd20d::HeadingV1";
+
+    /// Converts a pipeline output (degrees) into the wire form (radians).
+    pub fn from_output(out: &HeadingOutput, timestamp_ns: u64, sequence: u64) -> Self {
+        HeadingV1 {
+            timestamp_ns,
+            sequence,
+            heading_rad: wrap_rad(wrap_deg(out.heading_deg).to_radians()),
+            heading_unwrapped_rad: out.heading_deg.to_radians(),
+            yaw_rate_rad_s: out.yaw_rate_dps.to_radians(),
+            heading_std_rad: out.heading_std_deg.to_radians(),
+            bias_rad_s: out.bias_dps.to_radians() as f32,
+            temperature_c: out.temperature_c as f32,
+            motion_state: out.motion_state as u32,
+            flags: out.flags,
+        }
+    }
+
+    /// The motion state, or `None` for a value this build does not know.
+    pub fn motion(&self) -> Option<MotionState> {
+        match self.motion_state {
+            0 => Some(MotionState::Calibrating),
+            1 => Some(MotionState::Still),
+            2 => Some(MotionState::Straight),
+            3 => Some(MotionState::Turning),
+            _ => None,
+        }
+    }
+}
+
+/// Wraps an angle in radians to [-pi, pi).
+pub fn wrap_rad(a: f64) -> f64 {
+    // rem_euclid is >= 0, so the result is >= -pi; rounding can give +pi.
+    let w = (a + PI).rem_euclid(TAU) - PI;
+    if w >= PI { w - TAU } else { w }
+}
+
+/// What the daemon is doing, `StatusV1::state`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[repr(u32)]
+pub enum DaemonState {
+    #[default]
+    Starting = 0,
+    Calibrating = 1,
+    Running = 2,
+    /// Running, but the output is worse than normal (fallback bias, ...).
+    Degraded = 3,
+    SensorFault = 4,
+    Stopping = 5,
+}
+
+impl DaemonState {
+    pub fn from_u32(v: u32) -> Option<Self> {
+        Some(match v {
+            0 => DaemonState::Starting,
+            1 => DaemonState::Calibrating,
+            2 => DaemonState::Running,
+            3 => DaemonState::Degraded,
+            4 => DaemonState::SensorFault,
+            5 => DaemonState::Stopping,
+            _ => return None,
+        })
+    }
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            DaemonState::Starting => "starting",
+            DaemonState::Calibrating => "calibrating",
+            DaemonState::Running => "running",
+            DaemonState::Degraded => "degraded",
+            DaemonState::SensorFault => "sensor-fault",
+            DaemonState::Stopping => "stopping",
+        }
+    }
+}
+
+/// Where the start-up calibration is, `StatusV1::calibration`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[repr(u32)]
+pub enum CalibrationState {
+    /// Not started yet (no samples).
+    #[default]
+    Pending = 0,
+    /// The still window is being collected.
+    Running = 1,
+    /// Calibrated from a still window.
+    Done = 2,
+    /// Timed out without a still window; the persisted bias table is used.
+    Fallback = 3,
+}
+
+impl CalibrationState {
+    pub fn from_u32(v: u32) -> Option<Self> {
+        Some(match v {
+            0 => CalibrationState::Pending,
+            1 => CalibrationState::Running,
+            2 => CalibrationState::Done,
+            3 => CalibrationState::Fallback,
+            _ => return None,
+        })
+    }
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            CalibrationState::Pending => "pending",
+            CalibrationState::Running => "running",
+            CalibrationState::Done => "done",
+            CalibrationState::Fallback => "fallback",
+        }
+    }
+}
+
+/// Bytes of `StatusV1::last_error`, NUL-padded (at most 127 bytes of text).
+pub const LAST_ERROR_LEN: usize = 128;
+
+/// `l3gd20d::StatusV1`: the daemon's health, published at 1 Hz on
+/// `{prefix}/status` and returned by every control response.
+///
+/// | offset | field | type |
+/// |---|---|---|
+/// | 0 | state | u32 ([`DaemonState`]) |
+/// | 4 | calibration | u32 ([`CalibrationState`]) |
+/// | 8 | timestamp_ns | u64 |
+/// | 16 | uptime_ns | u64 |
+/// | 24 | sample_rate_hz | f64 |
+/// | 32 | nominal_rate_hz | f64 |
+/// | 40 | samples | u64 |
+/// | 48 | heading_sequence | u64 |
+/// | 56 | overruns | u64 |
+/// | 64 | bus_errors | u64 |
+/// | 72 | dropped | u64 |
+/// | 80 | sequence_gaps | u64 |
+/// | 88 | calibration_restarts | u32 |
+/// | 92 | flags | u32 |
+/// | 96 | last_error | [u8; 128] |
+///
+/// Size 224, alignment 8.
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[type_name("l3gd20d::StatusV1")]
+#[repr(C)]
+pub struct StatusV1 {
+    /// [`DaemonState`] as u32.
+    pub state: u32,
+    /// [`CalibrationState`] as u32.
+    pub calibration: u32,
+    /// CLOCK_MONOTONIC time this status was taken, ns.
+    pub timestamp_ns: u64,
+    /// Time since the daemon started, ns.
+    pub uptime_ns: u64,
+    /// Output data rate measured from the sample timestamps, Hz (0 until known).
+    pub sample_rate_hz: f64,
+    /// The configured ODR's nominal rate, Hz.
+    pub nominal_rate_hz: f64,
+    /// Samples acquired since start.
+    pub samples: u64,
+    /// Sequence number of the last published heading.
+    pub heading_sequence: u64,
+    /// FIFO overruns seen by acquisition.
+    pub overruns: u64,
+    /// Failed bus transfers.
+    pub bus_errors: u64,
+    /// Samples dropped between acquisition and correction (ring full).
+    pub dropped: u64,
+    /// Gaps in the input (time steps of several sample periods, overruns).
+    pub sequence_gaps: u64,
+    /// How often the start-up window restarted because the robot moved.
+    pub calibration_restarts: u32,
+    /// The flags of the last published heading.
+    pub flags: u32,
+    /// The last error, UTF-8, NUL-padded; all zero when there was none.
+    pub last_error: [u8; LAST_ERROR_LEN],
+}
+
+impl Default for StatusV1 {
+    fn default() -> Self {
+        StatusV1 {
+            state: DaemonState::Starting as u32,
+            calibration: CalibrationState::Pending as u32,
+            timestamp_ns: 0,
+            uptime_ns: 0,
+            sample_rate_hz: 0.0,
+            nominal_rate_hz: 0.0,
+            samples: 0,
+            heading_sequence: 0,
+            overruns: 0,
+            bus_errors: 0,
+            dropped: 0,
+            sequence_gaps: 0,
+            calibration_restarts: 0,
+            flags: 0,
+            last_error: [0; LAST_ERROR_LEN],
+        }
+    }
+}
+
+impl StatusV1 {
+    /// The iceoryx2 type name, as clients must declare it.
+    pub const TYPE_NAME: &'static str = "l3gd20d::StatusV1";
+
+    pub fn daemon_state(&self) -> Option<DaemonState> {
+        DaemonState::from_u32(self.state)
+    }
+
+    pub fn calibration_state(&self) -> Option<CalibrationState> {
+        CalibrationState::from_u32(self.calibration)
+    }
+
+    /// Stores `text`, cut at a character boundary to fit with a NUL after it.
+    pub fn set_last_error(&mut self, text: &str) {
+        let mut end = text.len().min(LAST_ERROR_LEN - 1);
+        while !text.is_char_boundary(end) {
+            end -= 1;
+        }
+        self.last_error = [0; LAST_ERROR_LEN];
+        self.last_error[..end].copy_from_slice(&text.as_bytes()[..end]);
+    }
+
+    /// The last error text up to the first NUL ("" when none). Bytes that are
+    /// not UTF-8 (from a foreign writer) end the text there.
+    pub fn last_error(&self) -> &str {
+        let len = self
+            .last_error
+            .iter()
+            .position(|&b| b == 0)
+            .unwrap_or(LAST_ERROR_LEN);
+        let bytes = &self.last_error[..len];
+        match std::str::from_utf8(bytes) {
+            Ok(s) => s,
+            Err(e) => std::str::from_utf8(&bytes[..e.valid_up_to()]).unwrap_or(""),
+        }
+    }
+}
+
+/// `ControlRequestV1::kind` values.
+pub mod request_kind {
+    /// Set the heading to `arg` radians (the unwrapped heading jumps with it).
+    pub const SET_HEADING: u32 = 1;
+    /// Restart the start-up calibration (the robot must stand still).
+    pub const RECALIBRATE: u32 = 2;
+    /// Return the current status.
+    pub const GET_STATUS: u32 = 3;
+}
+
+/// `l3gd20d::ControlRequestV1`: a request on `{prefix}/control`.
+///
+/// | offset | field | type |
+/// |---|---|---|
+/// | 0 | kind | u32 ([`request_kind`]) |
+/// | 4 | reserved | u32 (0) |
+/// | 8 | arg | f64 (SET_HEADING: heading in rad; otherwise 0) |
+///
+/// Size 16, alignment 8.
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("l3gd20d::ControlRequestV1")]
+#[repr(C)]
+pub struct ControlRequestV1 {
+    pub kind: u32,
+    pub reserved: u32,
+    pub arg: f64,
+}
+
+impl ControlRequestV1 {
+    pub const TYPE_NAME: &'static str = "l3gd20d::ControlRequestV1";
+}
+
+/// `ControlResponseV1::code` values.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u32)]
+pub enum ControlCode {
+    Ok = 0,
+    /// `kind` is not one this daemon knows.
+    UnknownRequest = 1,
+    /// `arg` is out of range (e.g. not finite).
+    InvalidArgument = 2,
+    /// The daemon cannot do it now (e.g. stopping).
+    Rejected = 3,
+    /// The daemon failed while doing it.
+    Internal = 4,
+}
+
+impl ControlCode {
+    pub fn from_u32(v: u32) -> Option<Self> {
+        Some(match v {
+            0 => ControlCode::Ok,
+            1 => ControlCode::UnknownRequest,
+            2 => ControlCode::InvalidArgument,
+            3 => ControlCode::Rejected,
+            4 => ControlCode::Internal,
+            _ => return None,
+        })
+    }
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ControlCode::Ok => "ok",
+            ControlCode::UnknownRequest => "unknown request",
+            ControlCode::InvalidArgument => "invalid argument",
+            ControlCode::Rejected => "rejected",
+            ControlCode::Internal => "internal error",
+        }
+    }
+}
+
+/// `l3gd20d::ControlResponseV1`: the answer to one request.
+///
+/// | offset | field | type |
+/// |---|---|---|
+/// | 0 | code | u32 ([`ControlCode`]) |
+/// | 4 | reserved | u32 (0) |
+/// | 8 | status | StatusV1 (224 bytes) |
+///
+/// Size 232, alignment 8.
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("l3gd20d::ControlResponseV1")]
+#[repr(C)]
+pub struct ControlResponseV1 {
+    pub code: u32,
+    pub reserved: u32,
+    pub status: StatusV1,
+}
+
+impl ControlResponseV1 {
+    pub const TYPE_NAME: &'static str = "l3gd20d::ControlResponseV1";
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sample::flags;
+    use std::mem::{align_of, offset_of, size_of};
+
+    #[test]
+    fn heading_v1_layout_matches_design() {
+        assert_eq!(size_of::<HeadingV1>(), 64);
+        assert_eq!(align_of::<HeadingV1>(), 8);
+        assert_eq!(offset_of!(HeadingV1, timestamp_ns), 0);
+        assert_eq!(offset_of!(HeadingV1, sequence), 8);
+        assert_eq!(offset_of!(HeadingV1, heading_rad), 16);
+        assert_eq!(offset_of!(HeadingV1, heading_unwrapped_rad), 24);
+        assert_eq!(offset_of!(HeadingV1, yaw_rate_rad_s), 32);
+        assert_eq!(offset_of!(HeadingV1, heading_std_rad), 40);
+        assert_eq!(offset_of!(HeadingV1, bias_rad_s), 48);
+        assert_eq!(offset_of!(HeadingV1, temperature_c), 52);
+        assert_eq!(offset_of!(HeadingV1, motion_state), 56);
+        assert_eq!(offset_of!(HeadingV1, flags), 60);
+    }
+
+    #[test]
+    fn status_v1_layout_is_as_documented() {
+        assert_eq!(size_of::<StatusV1>(), 224);
+        assert_eq!(align_of::<StatusV1>(), 8);
+        assert_eq!(offset_of!(StatusV1, state), 0);
+        assert_eq!(offset_of!(StatusV1, calibration), 4);
+        assert_eq!(offset_of!(StatusV1, timestamp_ns), 8);
+        assert_eq!(offset_of!(StatusV1, uptime_ns), 16);
+        assert_eq!(offset_of!(StatusV1, sample_rate_hz), 24);
+        assert_eq!(offset_of!(StatusV1, nominal_rate_hz), 32);
+        assert_eq!(offset_of!(StatusV1, samples), 40);
+        assert_eq!(offset_of!(StatusV1, heading_sequence), 48);
+        assert_eq!(offset_of!(StatusV1, overruns), 56);
+        assert_eq!(offset_of!(StatusV1, bus_errors), 64);
+        assert_eq!(offset_of!(StatusV1, dropped), 72);
+        assert_eq!(offset_of!(StatusV1, sequence_gaps), 80);
+        assert_eq!(offset_of!(StatusV1, calibration_restarts), 88);
+        assert_eq!(offset_of!(StatusV1, flags), 92);
+        assert_eq!(offset_of!(StatusV1, last_error), 96);
+    }
+
+    #[test]
+    fn control_layouts_are_as_documented() {
+        assert_eq!(size_of::<ControlRequestV1>(), 16);
+        assert_eq!(offset_of!(ControlRequestV1, kind), 0);
+        assert_eq!(offset_of!(ControlRequestV1, reserved), 4);
+        assert_eq!(offset_of!(ControlRequestV1, arg), 8);
+        assert_eq!(size_of::<ControlResponseV1>(), 232);
+        assert_eq!(offset_of!(ControlResponseV1, code), 0);
+        assert_eq!(offset_of!(ControlResponseV1, reserved), 4);
+        assert_eq!(offset_of!(ControlResponseV1, status), 8);
+    }
+
+    #[test]
+    fn type_names_are_the_documented_ones() {
+        use iceoryx2::prelude::ZeroCopySend as _;
+        // SAFETY: type_name is unsafe only because implementers must keep it stable.
+        unsafe {
+            assert_eq!(HeadingV1::type_name(), "l3gd20d::HeadingV1");
+            assert_eq!(StatusV1::type_name(), "l3gd20d::StatusV1");
+            assert_eq!(ControlRequestV1::type_name(), "l3gd20d::ControlRequestV1");
+            assert_eq!(ControlResponseV1::type_name(), "l3gd20d::ControlResponseV1");
+        }
+        assert_eq!(HeadingV1::TYPE_NAME, "l3gd20d::HeadingV1");
+        assert_eq!(StatusV1::TYPE_NAME, "l3gd20d::StatusV1");
+    }
+
+    #[test]
+    fn heading_from_output_converts_degrees_to_radians() {
+        let out = HeadingOutput {
+            t_s: 1.5,
+            heading_deg: 450.0,
+            yaw_rate_dps: -90.0,
+            bias_dps: 0.5,
+            heading_std_deg: 2.0,
+            temperature_c: 3.25,
+            vibration: 0.1,
+            motion_state: MotionState::Turning,
+            flags: flags::GAP | flags::HDE_APPLIED,
+        };
+        let h = HeadingV1::from_output(&out, 123, 7);
+        assert_eq!(h.timestamp_ns, 123);
+        assert_eq!(h.sequence, 7);
+        assert!((h.heading_rad - PI / 2.0).abs() < 1e-12);
+        assert!((h.heading_unwrapped_rad - 2.5 * PI).abs() < 1e-12);
+        assert!((h.yaw_rate_rad_s + PI / 2.0).abs() < 1e-12);
+        assert!((h.heading_std_rad - 2.0f64.to_radians()).abs() < 1e-15);
+        assert!((h.bias_rad_s - 0.5f64.to_radians() as f32).abs() < 1e-9);
+        assert_eq!(h.temperature_c, 3.25);
+        assert_eq!(h.motion_state, 3);
+        assert_eq!(h.motion(), Some(MotionState::Turning));
+        assert_eq!(h.flags, flags::GAP | flags::HDE_APPLIED);
+    }
+
+    #[test]
+    fn wrapped_heading_stays_in_half_open_interval() {
+        for deg in [
+            -180.0,
+            180.0,
+            179.999_999_999_999_97,
+            -179.999_999_999_999_97,
+            -540.0,
+            1e9 + 0.5,
+            -1e-300,
+        ] {
+            let out = HeadingOutput {
+                heading_deg: deg,
+                ..Default::default()
+            };
+            let h = HeadingV1::from_output(&out, 0, 0);
+            assert!(
+                (-PI..PI).contains(&h.heading_rad),
+                "{deg} -> {}",
+                h.heading_rad
+            );
+        }
+        assert_eq!(wrap_rad(PI), -PI);
+        assert_eq!(wrap_rad(-PI), -PI);
+        assert!((wrap_rad(3.0 * PI / 2.0) + PI / 2.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn last_error_round_trips_and_is_cut_at_a_char_boundary() {
+        let mut s = StatusV1::default();
+        assert_eq!(s.last_error(), "");
+        s.set_last_error("spi: bus error reading FIFO_SRC");
+        assert_eq!(s.last_error(), "spi: bus error reading FIFO_SRC");
+        // 126 ASCII bytes then a 2-byte char: it does not fit with the NUL.
+        let long = format!("{}é", "x".repeat(126));
+        s.set_last_error(&long);
+        assert_eq!(s.last_error(), "x".repeat(126));
+        assert_eq!(s.last_error[127], 0);
+        s.set_last_error("short");
+        assert_eq!(s.last_error(), "short");
+        assert!(s.last_error[5..].iter().all(|&b| b == 0));
+    }
+
+    #[test]
+    fn enums_decode_their_wire_values() {
+        for st in [
+            DaemonState::Starting,
+            DaemonState::Calibrating,
+            DaemonState::Running,
+            DaemonState::Degraded,
+            DaemonState::SensorFault,
+            DaemonState::Stopping,
+        ] {
+            assert_eq!(DaemonState::from_u32(st as u32), Some(st));
+        }
+        assert_eq!(DaemonState::from_u32(6), None);
+        assert_eq!(
+            CalibrationState::from_u32(3),
+            Some(CalibrationState::Fallback)
+        );
+        assert_eq!(CalibrationState::from_u32(4), None);
+        assert_eq!(ControlCode::from_u32(2), Some(ControlCode::InvalidArgument));
+        assert_eq!(ControlCode::from_u32(99), None);
+    }
+}
