@@ -128,9 +128,19 @@ impl ControlClient {
         request: ControlRequest,
         timeout: Duration,
     ) -> anyhow::Result<ControlResponse> {
+        let response = self.request_wire(request.to_wire(), timeout)?;
+        Ok(ControlResponse::from_wire(&response))
+    }
+
+    /// Like [`ControlClient::request`] with the raw wire structs (any `kind`).
+    pub fn request_wire(
+        &self,
+        request: ControlRequestV1,
+        timeout: Duration,
+    ) -> anyhow::Result<ControlResponseV1> {
         let pending = self
             .client
-            .send_copy(request.to_wire())
+            .send_copy(request)
             .context("cannot send the control request")?;
         let deadline = Instant::now() + timeout;
         loop {
@@ -138,7 +148,7 @@ impl ControlClient {
                 .receive()
                 .context("cannot receive the control response")?
             {
-                return Ok(ControlResponse::from_wire(response.payload()));
+                return Ok(*response.payload());
             }
             if Instant::now() >= deadline {
                 bail!("no control response within {timeout:?} (is the daemon running?)");

@@ -1,0 +1,355 @@
+//! The iceoryx2 services end to end in one process: a publisher thread and a
+//! subscriber (or control client) in the test thread, each owning its own
+//! node and ports, on a service prefix of its own so tests run in parallel.
+
+use std::f64::consts::PI;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc;
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use l3gd20d::publish::message::{ControlRequestV1, request_kind};
+use l3gd20d::publish::services::HEADING_SUBSCRIBER_BUFFER;
+use l3gd20d::publish::{
+    CalibrationState, ControlClient, ControlCode, ControlRequest, ControlResponse, DaemonState,
+    PublishSettings, Publisher, SequenceEvent, StatusV1, Subscriber,
+};
+use l3gd20d::sample::flags;
+use l3gd20d::{HeadingOutput, MotionState};
+
+/// Generous: only reached when something is broken.
+const TIMEOUT: Duration = Duration::from_secs(10);
+
+fn unique_settings() -> PublishSettings {
+    static N: AtomicU64 = AtomicU64::new(0);
+    PublishSettings::with_prefix(format!(
+        "l3gd20d-test-{}-{}",
+        std::process::id(),
+        N.fetch_add(1, Ordering::Relaxed)
+    ))
+}
+
+fn output(i: u64) -> HeadingOutput {
+    HeadingOutput {
+        t_s: i as f64 * 0.01,
+        heading_deg: 10.0 * i as f64,
+        yaw_rate_dps: 1.0 + i as f64,
+        bias_dps: -0.5,
+        heading_std_deg: 0.25,
+        temperature_c: 1.5,
+        vibration: 0.0,
+        motion_state: MotionState::Turning,
+        flags: flags::HDE_APPLIED,
+    }
+}
+
+enum Cmd {
+    /// Publish outputs `range` (timestamp = 1000 * i), then notify once.
+    Publish(std::ops::Range<u64>),
+    Status(Box<StatusV1>),
+    /// Reply when every command before this one is done.
+    Sync(mpsc::Sender<()>),
+}
+
+/// A daemon stand-in: owns a [`Publisher`] in its own thread, runs commands
+/// and answers control requests like the correction loop would.
+struct Daemon {
+    tx: Option<mpsc::Sender<Cmd>>,
+    thread: Option<JoinHandle<Vec<ControlRequest>>>,
+}
+
+impl Daemon {
+    fn start(settings: &PublishSettings) -> Daemon {
+        let settings = settings.clone();
+        let (tx, rx) = mpsc::channel::<Cmd>();
+        let (ready_tx, ready_rx) = mpsc::channel();
+        let thread = std::thread::spawn(move || {
+            let mut publisher = Publisher::new(&settings).expect("publisher starts");
+            ready_tx.send(()).unwrap();
+            let mut status = StatusV1::default();
+            let mut seen = Vec::new();
+            loop {
+                match rx.recv_timeout(Duration::from_millis(1)) {
+                    Ok(Cmd::Publish(range)) => {
+                        for i in range {
+                            publisher.publish(&output(i), 1000 * i).unwrap();
+                        }
+                        publisher.notify().unwrap();
+                    }
+                    Ok(Cmd::Status(s)) => {
+                        status = *s;
+                        publisher.publish_status(&status).unwrap();
+                    }
+                    Ok(Cmd::Sync(done)) => done.send(()).unwrap(),
+                    Err(mpsc::RecvTimeoutError::Timeout) => {}
+                    Err(mpsc::RecvTimeoutError::Disconnected) => return seen,
+                }
+                publisher
+                    .poll_control(|req| {
+                        seen.push(req);
+                        match req {
+                            ControlRequest::SetHeading { heading_rad } if heading_rad > PI => {
+                                ControlResponse::error(ControlCode::InvalidArgument, status)
+                            }
+                            ControlRequest::SetHeading { .. } => ControlResponse::ok(status),
+                            ControlRequest::Recalibrate => {
+                                status.calibration = CalibrationState::Running as u32;
+                                ControlResponse::ok(status)
+                            }
+                            ControlRequest::GetStatus => ControlResponse::ok(status),
+                        }
+                    })
+                    .unwrap();
+            }
+        });
+        ready_rx.recv_timeout(TIMEOUT).expect("publisher ready");
+        Daemon {
+            tx: Some(tx),
+            thread: Some(thread),
+        }
+    }
+
+    fn send(&self, cmd: Cmd) {
+        self.tx.as_ref().unwrap().send(cmd).unwrap();
+    }
+
+    fn publish(&self, range: std::ops::Range<u64>) {
+        self.send(Cmd::Publish(range));
+        self.sync();
+    }
+
+    fn sync(&self) {
+        let (tx, rx) = mpsc::channel();
+        self.send(Cmd::Sync(tx));
+        rx.recv_timeout(TIMEOUT).expect("daemon thread answers");
+    }
+
+    /// Stops the thread and returns the control requests it served.
+    fn stop(mut self) -> Vec<ControlRequest> {
+        self.tx.take();
+        self.thread.take().unwrap().join().expect("daemon thread")
+    }
+}
+
+impl Drop for Daemon {
+    fn drop(&mut self) {
+        self.tx.take();
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+fn receive(sub: &mut Subscriber) -> l3gd20d::publish::Received {
+    sub.receive_timeout(TIMEOUT)
+        .unwrap()
+        .expect("a heading within the timeout")
+}
+
+#[test]
+fn late_joiner_gets_the_last_sample_with_its_values() {
+    let settings = unique_settings();
+    let daemon = Daemon::start(&settings);
+    daemon.publish(0..5);
+
+    let mut sub = Subscriber::open(&settings).unwrap();
+    let first = receive(&mut sub);
+    assert_eq!(first.event, SequenceEvent::First);
+    let h = first.heading;
+    assert_eq!(h.sequence, 4);
+    assert_eq!(h.timestamp_ns, 4000);
+    assert!((h.heading_rad - 40f64.to_radians()).abs() < 1e-12);
+    assert!((h.heading_unwrapped_rad - 40f64.to_radians()).abs() < 1e-12);
+    assert!((h.yaw_rate_rad_s - 5f64.to_radians()).abs() < 1e-12);
+    assert!((h.heading_std_rad - 0.25f64.to_radians()).abs() < 1e-12);
+    assert!((h.bias_rad_s - (-0.5f64).to_radians() as f32).abs() < 1e-9);
+    assert_eq!(h.temperature_c, 1.5);
+    assert_eq!(h.motion_state, MotionState::Turning as u32);
+    assert_eq!(h.flags, flags::HDE_APPLIED);
+    // History is one sample: nothing older follows.
+    assert!(sub.try_receive().unwrap().is_none());
+
+    daemon.publish(5..8);
+    for seq in 5..8 {
+        let r = receive(&mut sub);
+        assert_eq!((r.heading.sequence, r.event), (seq, SequenceEvent::Next));
+    }
+    assert_eq!(sub.tracker().gaps(), 0);
+    assert_eq!(sub.publisher_count(), 1);
+}
+
+#[test]
+fn overflow_of_a_stalled_subscriber_is_counted_as_a_gap() {
+    let settings = unique_settings();
+    let daemon = Daemon::start(&settings);
+    let mut sub = Subscriber::open(&settings).unwrap();
+    daemon.publish(0..1);
+    assert_eq!(receive(&mut sub).heading.sequence, 0);
+
+    // The subscriber reads nothing while 200 samples go out: its buffer keeps
+    // the newest ones and the publisher is never held up.
+    daemon.publish(1..201);
+    let r = receive(&mut sub);
+    let missed = 200 - HEADING_SUBSCRIBER_BUFFER as u64;
+    assert_eq!(r.event, SequenceEvent::Gap { missed });
+    assert_eq!(r.heading.sequence, 1 + missed);
+    let mut last = r.heading.sequence;
+    while let Some(r) = sub.try_receive().unwrap() {
+        assert_eq!(r.event, SequenceEvent::Next);
+        last = r.heading.sequence;
+    }
+    assert_eq!(last, 200);
+    assert_eq!((sub.tracker().gaps(), sub.tracker().missed()), (1, missed));
+}
+
+#[test]
+fn restarted_publisher_is_seen_as_a_restart() {
+    let settings = unique_settings();
+    let daemon = Daemon::start(&settings);
+    let mut sub = Subscriber::open(&settings).unwrap();
+    daemon.publish(0..3);
+    for _ in 0..3 {
+        receive(&mut sub);
+    }
+    daemon.stop();
+
+    // The subscriber keeps the service alive; the new daemon opens it again.
+    let daemon = Daemon::start(&settings);
+    daemon.publish(0..2);
+    let r = receive(&mut sub);
+    assert_eq!((r.heading.sequence, r.event), (0, SequenceEvent::Restart));
+    assert_eq!(receive(&mut sub).event, SequenceEvent::Next);
+    assert_eq!(sub.tracker().restarts(), 1);
+    assert_eq!(sub.tracker().gaps(), 0);
+}
+
+#[test]
+fn status_is_published_with_history_for_late_subscribers() {
+    let settings = unique_settings();
+    let daemon = Daemon::start(&settings);
+    let mut status = StatusV1 {
+        state: DaemonState::Degraded as u32,
+        calibration: CalibrationState::Fallback as u32,
+        sample_rate_hz: 94.7,
+        samples: 12345,
+        overruns: 2,
+        bus_errors: 3,
+        dropped: 4,
+        sequence_gaps: 5,
+        uptime_ns: 99_000_000_000,
+        ..Default::default()
+    };
+    status.set_last_error("fifo overrun at sample 12000");
+    daemon.send(Cmd::Status(Box::new(status)));
+    daemon.sync();
+
+    let mut sub = Subscriber::open(&settings).unwrap();
+    let got = sub.latest_status(TIMEOUT).unwrap().expect("a status");
+    assert_eq!(got, status);
+    assert_eq!(got.daemon_state(), Some(DaemonState::Degraded));
+    assert_eq!(got.last_error(), "fifo overrun at sample 12000");
+}
+
+#[test]
+fn control_requests_round_trip() {
+    let settings = unique_settings();
+    let daemon = Daemon::start(&settings);
+    let status = StatusV1 {
+        state: DaemonState::Running as u32,
+        samples: 777,
+        ..Default::default()
+    };
+    daemon.send(Cmd::Status(Box::new(status)));
+    daemon.sync();
+
+    let client = ControlClient::open(&settings).unwrap();
+    let r = client.request(ControlRequest::GetStatus, TIMEOUT).unwrap();
+    assert_eq!(r.code, ControlCode::Ok);
+    assert_eq!(r.status.samples, 777);
+
+    let r = client
+        .request(ControlRequest::SetHeading { heading_rad: 1.25 }, TIMEOUT)
+        .unwrap();
+    assert_eq!(r.code, ControlCode::Ok);
+    let r = client
+        .request(ControlRequest::SetHeading { heading_rad: 4.0 }, TIMEOUT)
+        .unwrap();
+    assert_eq!(r.code, ControlCode::InvalidArgument);
+
+    let r = client
+        .request(ControlRequest::Recalibrate, TIMEOUT)
+        .unwrap();
+    assert_eq!(r.code, ControlCode::Ok);
+    assert_eq!(
+        r.status.calibration_state(),
+        Some(CalibrationState::Running)
+    );
+
+    // Requests that do not decode never reach the handler.
+    let unknown = ControlRequestV1 {
+        kind: 99,
+        reserved: 0,
+        arg: 0.0,
+    };
+    let r = client.request_wire(unknown, TIMEOUT).unwrap();
+    assert_eq!(r.code, ControlCode::UnknownRequest as u32);
+    assert_eq!(r.status.samples, 777);
+    let nan = ControlRequestV1 {
+        kind: request_kind::SET_HEADING,
+        reserved: 0,
+        arg: f64::NAN,
+    };
+    let r = client.request_wire(nan, TIMEOUT).unwrap();
+    assert_eq!(r.code, ControlCode::InvalidArgument as u32);
+
+    drop(client);
+    assert_eq!(
+        daemon.stop(),
+        vec![
+            ControlRequest::GetStatus,
+            ControlRequest::SetHeading { heading_rad: 1.25 },
+            ControlRequest::SetHeading { heading_rad: 4.0 },
+            ControlRequest::Recalibrate,
+        ]
+    );
+}
+
+#[test]
+fn clients_find_nothing_and_create_nothing_without_a_daemon() {
+    let settings = unique_settings();
+    assert!(Subscriber::try_open(&settings).unwrap().is_none());
+    let e = Subscriber::open(&settings).err().expect("no daemon");
+    assert!(format!("{e:#}").contains("daemon"), "{e:#}");
+    assert!(ControlClient::open(&settings).is_err());
+    // Still nothing: opening did not create the services.
+    assert!(Subscriber::try_open(&settings).unwrap().is_none());
+}
+
+#[test]
+fn a_second_publisher_on_the_same_prefix_is_refused() {
+    let settings = unique_settings();
+    let _daemon = Daemon::start(&settings);
+    let e = std::thread::spawn(move || Publisher::new(&settings).err())
+        .join()
+        .unwrap()
+        .expect("second publisher refused");
+    assert!(format!("{e:#}").contains("another daemon"), "{e:#}");
+}
+
+#[test]
+fn custom_root_path_and_prefix_are_used_by_both_sides() {
+    let dir = tempfile::tempdir().unwrap();
+    let settings = PublishSettings {
+        root_path: Some(dir.path().to_path_buf()),
+        iceoryx2_prefix: Some(format!("l3t{}_", std::process::id())),
+        ..unique_settings()
+    };
+    let daemon = Daemon::start(&settings);
+    daemon.publish(0..1);
+    let mut sub = Subscriber::open(&settings).unwrap();
+    assert_eq!(receive(&mut sub).heading.sequence, 0);
+    // iceoryx2's defaults do not see these services.
+    let default_side = PublishSettings::with_prefix(settings.service_prefix.clone());
+    assert!(Subscriber::try_open(&default_side).unwrap().is_none());
+    assert!(std::fs::read_dir(dir.path()).unwrap().next().is_some());
+}
