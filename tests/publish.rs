@@ -353,3 +353,164 @@ fn custom_root_path_and_prefix_are_used_by_both_sides() {
     assert!(Subscriber::try_open(&default_side).unwrap().is_none());
     assert!(std::fs::read_dir(dir.path()).unwrap().next().is_some());
 }
+
+/// `l3gd20d echo` as a child process, its output lines arriving on channels.
+struct Echo {
+    child: std::process::Child,
+    stdout: mpsc::Receiver<String>,
+    stderr: mpsc::Receiver<String>,
+}
+
+impl Echo {
+    fn spawn(settings: &PublishSettings, extra: &[&str]) -> Echo {
+        use std::io::BufRead;
+        use std::process::{Command, Stdio};
+        let mut child = Command::new(env!("CARGO_BIN_EXE_l3gd20d"))
+            .arg("echo")
+            .args(["--service-prefix", &settings.service_prefix])
+            .args(extra)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("l3gd20d echo starts");
+        fn pump(r: impl std::io::Read + Send + 'static) -> mpsc::Receiver<String> {
+            let (tx, rx) = mpsc::channel();
+            std::thread::spawn(move || {
+                for line in std::io::BufReader::new(r).lines() {
+                    let Ok(line) = line else { break };
+                    if tx.send(line).is_err() {
+                        break;
+                    }
+                }
+            });
+            rx
+        }
+        let stdout = pump(child.stdout.take().unwrap());
+        let stderr = pump(child.stderr.take().unwrap());
+        Echo {
+            child,
+            stdout,
+            stderr,
+        }
+    }
+
+    /// Waits for a stderr line containing `text`.
+    fn expect_note(&self, text: &str) -> String {
+        loop {
+            let line = self
+                .stderr
+                .recv_timeout(TIMEOUT)
+                .unwrap_or_else(|_| panic!("echo said nothing containing {text:?}"));
+            if line.contains(text) {
+                return line;
+            }
+        }
+    }
+
+    /// Publishes on `daemon` (sequence from `*next`) until echo printed `n`
+    /// more lines; returns them.
+    fn lines_while_publishing(&self, daemon: &Daemon, next: &mut u64, n: usize) -> Vec<String> {
+        let mut lines = Vec::new();
+        let deadline = std::time::Instant::now() + TIMEOUT;
+        while lines.len() < n {
+            assert!(
+                std::time::Instant::now() < deadline,
+                "echo printed {lines:?}"
+            );
+            daemon.publish(*next..*next + 1);
+            *next += 1;
+            while let Ok(line) = self.stdout.recv_timeout(Duration::from_millis(10)) {
+                lines.push(line);
+            }
+        }
+        lines
+    }
+
+    fn wait_exit(mut self) -> std::process::ExitStatus {
+        let deadline = std::time::Instant::now() + TIMEOUT;
+        loop {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                return status;
+            }
+            if std::time::Instant::now() > deadline {
+                let _ = self.child.kill();
+                panic!("echo did not exit");
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+}
+
+fn json_field<'a>(line: &'a str, key: &str) -> &'a str {
+    let start = line
+        .find(&format!("\"{key}\":"))
+        .unwrap_or_else(|| panic!("{key} in {line}"))
+        + key.len()
+        + 3;
+    let rest = &line[start..];
+    &rest[..rest.find([',', '}']).unwrap()]
+}
+
+#[test]
+fn echo_waits_for_the_daemon_then_prints_count_json_lines() {
+    let settings = unique_settings();
+    let echo = Echo::spawn(&settings, &["--count", "3", "--json"]);
+    echo.expect_note("waiting");
+
+    let daemon = Daemon::start(&settings);
+    let mut next = 0;
+    let lines = echo.lines_while_publishing(&daemon, &mut next, 3);
+    assert_eq!(lines.len(), 3, "{lines:?}");
+    let first: u64 = json_field(&lines[0], "sequence").parse().unwrap();
+    for (k, line) in lines.iter().enumerate() {
+        let seq: u64 = json_field(line, "sequence").parse().unwrap();
+        assert_eq!(seq, first + k as u64, "{line}");
+        assert_eq!(json_field(line, "timestamp_ns"), (1000 * seq).to_string());
+        let unwrapped: f64 = json_field(line, "heading_unwrapped_rad").parse().unwrap();
+        assert_eq!(unwrapped, (10.0 * seq as f64).to_radians());
+        assert_eq!(json_field(line, "motion"), "\"turning\"");
+        assert_eq!(json_field(line, "flags"), flags::HDE_APPLIED.to_string());
+    }
+    assert!(echo.wait_exit().success());
+}
+
+#[test]
+fn echo_reports_a_daemon_restart_and_goes_on() {
+    let settings = unique_settings();
+    let daemon = Daemon::start(&settings);
+    let echo = Echo::spawn(&settings, &["--count", "6"]);
+    let mut next = 0;
+    let before = echo.lines_while_publishing(&daemon, &mut next, 3);
+    daemon.stop();
+
+    let daemon = Daemon::start(&settings);
+    let mut next = 0;
+    let after = echo.lines_while_publishing(&daemon, &mut next, 6 - before.len());
+    echo.expect_note("daemon restarted");
+    assert!(after[0].contains(" seq=0 "), "{after:?}");
+    assert!(before[0].starts_with("t=") && before[0].contains("state=turning"));
+    assert!(echo.wait_exit().success());
+}
+
+#[test]
+fn echo_exits_0_on_sigint() {
+    let settings = unique_settings();
+    let echo = Echo::spawn(&settings, &[]);
+    echo.expect_note("waiting");
+    // SAFETY: kill with a pid we own and a standard signal number.
+    assert_eq!(
+        unsafe { libc::kill(echo.child.id() as i32, libc::SIGINT) },
+        0
+    );
+    assert_eq!(echo.wait_exit().code(), Some(0));
+}
+
+#[test]
+fn echo_refuses_a_bad_prefix_with_status_2() {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_l3gd20d"))
+        .args(["echo", "--service-prefix", "a//b"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("service prefix"));
+}
