@@ -4,4 +4,6 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo fmt --check
 cargo clippy --all-targets --locked -- -D warnings
+# The Python client's end-to-end test needs the venv (tests/python_client.rs).
+./scripts/python-venv.sh
 cargo test --locked

@@ -1,0 +1,250 @@
+//! The Python client (clients/python) against a Rust publisher: the layout
+//! tests, then samples and status across the process and language boundary.
+//! Needs the project's venv (scripts/python-venv.sh); without it the tests
+//! are skipped with a note, except under CI, where they fail.
+
+use std::path::PathBuf;
+use std::process::{Command, Output, Stdio};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+use l3gd20d::publish::{DaemonState, PublishSettings, Publisher, StatusV1};
+use l3gd20d::sample::flags;
+use l3gd20d::{HeadingOutput, MotionState};
+
+/// Generous: only reached when something is broken.
+const TIMEOUT: Duration = Duration::from_secs(20);
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// The venv's python, or `None` (skip) outside CI.
+fn python() -> Option<PathBuf> {
+    let py = repo().join(".venv/bin/python");
+    if py.exists() {
+        return Some(py);
+    }
+    let msg = format!(
+        "{} is missing: run scripts/python-venv.sh to create the venv with iceoryx2==0.10.0",
+        py.display()
+    );
+    if std::env::var_os("CI").is_some() {
+        panic!("{msg}");
+    }
+    eprintln!("skipping the Python client test: {msg}");
+    None
+}
+
+fn unique_settings() -> PublishSettings {
+    static N: AtomicU64 = AtomicU64::new(0);
+    PublishSettings::with_prefix(format!(
+        "l3gd20d-pytest-{}-{}",
+        std::process::id(),
+        N.fetch_add(1, Ordering::Relaxed)
+    ))
+}
+
+fn output(i: u64) -> HeadingOutput {
+    HeadingOutput {
+        t_s: i as f64 * 0.01,
+        heading_deg: 7.5 * i as f64 - 100.0,
+        yaw_rate_dps: 750.0,
+        bias_dps: 0.25 * i as f64,
+        heading_std_deg: 0.5,
+        temperature_c: -2.5,
+        vibration: 0.0,
+        motion_state: MotionState::Straight,
+        flags: flags::DEGRADED,
+    }
+}
+
+fn status() -> StatusV1 {
+    let mut s = StatusV1 {
+        state: DaemonState::Running as u32,
+        sample_rate_hz: 759.5,
+        samples: 4242,
+        bus_errors: 1,
+        ..Default::default()
+    };
+    s.set_last_error("i2c: nack at 0x6b");
+    s
+}
+
+/// Publishes sample after sample (and the status once) in its own thread
+/// until dropped.
+struct Daemon {
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Daemon {
+    fn start(settings: &PublishSettings) -> Daemon {
+        let settings = settings.clone();
+        let stop = Arc::new(AtomicBool::new(false));
+        let flag = stop.clone();
+        let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+        let thread = std::thread::spawn(move || {
+            let mut p = Publisher::new(&settings).expect("publisher starts");
+            p.publish_status(&status()).unwrap();
+            ready_tx.send(()).unwrap();
+            let mut i = 0;
+            while !flag.load(Ordering::Relaxed) {
+                p.publish(&output(i), 1_000_000 * i).unwrap();
+                p.notify().unwrap();
+                p.poll_control(|_| panic!("no control in this test"))
+                    .unwrap();
+                i += 1;
+                std::thread::sleep(Duration::from_millis(5));
+            }
+        });
+        ready_rx.recv_timeout(TIMEOUT).expect("publisher ready");
+        Daemon {
+            stop,
+            thread: Some(thread),
+        }
+    }
+}
+
+impl Drop for Daemon {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+/// Runs the client to completion, killing it after [`TIMEOUT`].
+fn run_client(py: &PathBuf, args: &[&str]) -> Output {
+    let child = Command::new(py)
+        .arg(repo().join("clients/python/l3gd20d_client.py"))
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("python starts");
+    let pid = child.id();
+    let done = Arc::new(AtomicBool::new(false));
+    let done2 = done.clone();
+    let watchdog = std::thread::spawn(move || {
+        let deadline = Instant::now() + TIMEOUT;
+        while !done2.load(Ordering::Relaxed) {
+            if Instant::now() > deadline {
+                // SAFETY: kill with the pid of our own child.
+                unsafe { libc::kill(pid as i32, libc::SIGKILL) };
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    });
+    let out = child.wait_with_output().unwrap();
+    done.store(true, Ordering::Relaxed);
+    watchdog.join().unwrap();
+    out
+}
+
+fn json_field<'a>(line: &'a str, key: &str) -> &'a str {
+    let start = line
+        .find(&format!("\"{key}\": "))
+        .unwrap_or_else(|| panic!("{key} in {line}"))
+        + key.len()
+        + 4;
+    let rest = &line[start..];
+    &rest[..rest.find([',', '}']).unwrap()]
+}
+
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-12 * b.abs().max(1.0)
+}
+
+#[test]
+fn python_layout_tests_pass() {
+    let Some(py) = python() else { return };
+    let out = Command::new(&py)
+        .args(["-m", "unittest", "discover", "-s"])
+        .arg(repo().join("clients/python"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn python_client_prints_the_published_samples() {
+    let Some(py) = python() else { return };
+    let settings = unique_settings();
+    let _daemon = Daemon::start(&settings);
+    let out = run_client(
+        &py,
+        &[
+            "--service-prefix",
+            &settings.service_prefix,
+            "--count",
+            "5",
+            "--json",
+        ],
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "status {:?}\nstdout {stdout}\nstderr {}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let lines: Vec<&str> = stdout.lines().collect();
+    assert_eq!(lines.len(), 5, "{stdout}");
+    let first: u64 = json_field(lines[0], "sequence").parse().unwrap();
+    for (k, line) in lines.iter().enumerate() {
+        let seq: u64 = json_field(line, "sequence").parse().unwrap();
+        // The client keeps up with 200 Hz: consecutive samples.
+        assert_eq!(seq, first + k as u64, "{line}");
+        let o = output(seq);
+        let f = |key: &str| json_field(line, key).parse::<f64>().unwrap();
+        assert_eq!(
+            json_field(line, "timestamp_ns"),
+            (1_000_000 * seq).to_string()
+        );
+        assert!(
+            close(f("heading_unwrapped_rad"), o.heading_deg.to_radians()),
+            "{line}"
+        );
+        let wrapped = l3gd20d::publish::message::wrap_rad(o.heading_deg.to_radians());
+        assert!(close(f("heading_rad"), wrapped), "{line}");
+        assert!(close(f("yaw_rate_rad_s"), 750f64.to_radians()), "{line}");
+        assert!(close(f("heading_std_rad"), 0.5f64.to_radians()), "{line}");
+        let bias = o.bias_dps.to_radians() as f32;
+        assert!((f("bias_rad_s") - bias as f64).abs() < 1e-9, "{line}");
+        assert_eq!(f("temperature_c"), -2.5);
+        assert_eq!(json_field(line, "motion_state"), "2");
+        assert_eq!(json_field(line, "motion"), "\"straight\"");
+        assert_eq!(json_field(line, "flags"), flags::DEGRADED.to_string());
+    }
+}
+
+#[test]
+fn python_client_reads_the_status() {
+    let Some(py) = python() else { return };
+    let settings = unique_settings();
+    let _daemon = Daemon::start(&settings);
+    let out = run_client(
+        &py,
+        &["--service-prefix", &settings.service_prefix, "--status"],
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "stdout {stdout}\nstderr {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let line = stdout.trim();
+    assert_eq!(json_field(line, "state_name"), "\"running\"");
+    assert_eq!(json_field(line, "samples"), "4242");
+    assert_eq!(json_field(line, "bus_errors"), "1");
+    assert_eq!(json_field(line, "sample_rate_hz"), "759.5");
+    assert_eq!(json_field(line, "last_error"), "\"i2c: nack at 0x6b\"");
+}
