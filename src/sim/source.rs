@@ -1,0 +1,185 @@
+//! [`SimSource`]: a simulated L3GD20 on a robot, as a [`SignalSource`].
+//!
+//! Per sample, in this order:
+//! 1. the true body rates from the profile, plus the platform's rocking
+//!    about x and y while the motors run (tones and broadband noise; the
+//!    level follows the motors with a 0.1 s spin-up);
+//! 2. into the sensor frame through the tilt rotation, then per-axis scale
+//!    error (with its temperature coefficient) and cross-axis sensitivity;
+//! 3. plus the zero-rate level (offset at 25 degC, the power-up change, the
+//!    temperature coefficient times the die temperature), the Gauss-Markov
+//!    bias, vibration rectification (x, y, z; scales with vibration power),
+//!    white rate noise and vibration-induced z noise;
+//! 4. through the chip's low-pass filter.
+//!
+//! Quantisation and saturation are the chip's (the mock device, or
+//! [`super::simulate_records`]), not the source's. Not modelled: rate
+//! nonlinearity (0.2 % FS, cancels on alternating turns), g-sensitivity
+//! (a floor robot's accelerations are small), temperature of the oscillator.
+
+use rand_pcg::Pcg64;
+
+use super::SimSpec;
+use super::noise::{BROADBAND_POWER_SHARE, GaussMarkov, LowPass, Stream, gauss, rng, white_sigma};
+use super::profile::{Profile, ProfilePoint};
+use crate::signal::{SignalSource, SourceSample};
+
+/// Time constant of the vibration level following the motors, s.
+pub const MOTOR_SPINUP_S: f64 = 0.1;
+
+/// A simulated unit running one profile. Deterministic for a spec.
+pub struct SimSource {
+    profile: Profile,
+    spec: SimSpec,
+    rot: [[f64; 3]; 3],
+    ambient_c: f64,
+    turn_on_dps: [f64; 3],
+    tone_phase: [[f64; 3]; 2],
+    gm: [GaussMarkov; 3],
+    lpf: [LowPass; 3],
+    white: Pcg64,
+    walk: Pcg64,
+    vib: Pcg64,
+    motors: f64,
+    last_t: Option<f64>,
+    /// The most recent true motion, for callers that want more truth.
+    pub last_point: ProfilePoint,
+}
+
+impl SimSource {
+    pub fn new(spec: &SimSpec) -> Self {
+        let u = &spec.unit;
+        let mut run = rng(spec.seed, Stream::Run);
+        let ambient_c = spec
+            .ambient_c
+            .unwrap_or_else(|| 19.0 + 8.0 * rand::Rng::random::<f64>(&mut run));
+        let mut turn_on_dps = [0.0; 3];
+        let mut tone_phase = [[0.0; 3]; 2];
+        if spec.noise {
+            for t in &mut turn_on_dps {
+                *t = u.turn_on_repeat_dps * gauss(&mut run);
+            }
+        }
+        let mut vib = rng(spec.seed, Stream::Vibration);
+        for axis in &mut tone_phase {
+            for p in axis.iter_mut() {
+                *p = std::f64::consts::TAU * rand::Rng::random::<f64>(&mut vib);
+            }
+        }
+        let mut walk = rng(spec.seed, Stream::BiasWalk);
+        let gm_sigma = |i: usize| {
+            if spec.noise {
+                u.bias_instability_dps[i]
+            } else {
+                0.0
+            }
+        };
+        let gm = [0, 1, 2].map(|i| GaussMarkov::new(gm_sigma(i), u.bias_tau_s[i], &mut walk));
+        SimSource {
+            profile: spec.build_profile(),
+            rot: u.body_to_sensor(),
+            ambient_c,
+            turn_on_dps,
+            tone_phase,
+            gm,
+            lpf: [0, 1, 2].map(|_| LowPass::new(spec.bandwidth_hz)),
+            white: rng(spec.seed, Stream::White),
+            walk,
+            vib,
+            motors: 0.0,
+            last_t: None,
+            last_point: ProfilePoint::default(),
+            spec: spec.clone(),
+        }
+    }
+
+    pub fn profile(&self) -> &Profile {
+        &self.profile
+    }
+
+    /// The ambient temperature of this run, degC.
+    pub fn ambient_c(&self) -> f64 {
+        self.ambient_c
+    }
+
+    /// The zero-rate change at this power-up (drawn from the run seed), dps.
+    pub fn turn_on_dps(&self) -> [f64; 3] {
+        self.turn_on_dps
+    }
+
+    fn rocking(&mut self, t: f64, level: f64) -> [f64; 2] {
+        let u = &self.spec.unit;
+        let mut out = [0.0; 2];
+        if level <= 0.0 {
+            return out;
+        }
+        let tone_amp = |share: f64| ((1.0 - BROADBAND_POWER_SHARE) * share * 2.0).sqrt();
+        let bb = BROADBAND_POWER_SHARE.sqrt();
+        for (a, o) in out.iter_mut().enumerate() {
+            let mut s = 0.0;
+            for k in 0..3 {
+                let w = std::f64::consts::TAU * u.vibration_tones_hz[k];
+                s += tone_amp(u.vibration_tone_share[k]) * (w * t + self.tone_phase[a][k]).sin();
+            }
+            s += bb * gauss(&mut self.vib);
+            *o = level * u.vibration_axis_gain[a] * s;
+        }
+        out
+    }
+}
+
+impl SignalSource for SimSource {
+    fn sample(&mut self, t_s: f64) -> SourceSample {
+        let dt = match self.last_t {
+            Some(p) if t_s > p => t_s - p,
+            _ => 1.0 / self.spec.real_odr_hz(),
+        };
+        self.last_t = Some(t_s);
+        let p = self.profile.at(t_s);
+        self.last_point = p;
+        let target = if p.motors { 1.0 } else { 0.0 };
+        self.motors += (target - self.motors) * (1.0 - (-dt / MOTOR_SPINUP_S).exp());
+        let level = self.spec.vibration_dps * self.motors;
+
+        let mut body = p.body_rate_dps;
+        let rock = self.rocking(t_s, level);
+        body[0] += rock[0];
+        body[1] += rock[1];
+
+        let u = &self.spec.unit;
+        let temp_c = u.temperature_c(self.ambient_c, t_s);
+        let mut sensor = [0.0; 3];
+        for (i, s) in sensor.iter_mut().enumerate() {
+            *s = (0..3).map(|j| self.rot[i][j] * body[j]).sum();
+        }
+        let zero = u.zero_rate_dps(temp_c);
+        let rect = u.rectification_dps(level, self.motors);
+        let mut rate = [0.0; 3];
+        for i in 0..3 {
+            let gain = 1.0 + u.scale_error[i] + u.scale_temp_coeff_per_c[i] * (temp_c - 25.0);
+            let cross: f64 = (0..3)
+                .filter(|&j| j != i)
+                .map(|j| u.cross_axis[i][j] * sensor[j])
+                .sum();
+            let gm = if self.spec.noise {
+                self.gm[i].step(dt, &mut self.walk)
+            } else {
+                0.0
+            };
+            let mut noise = 0.0;
+            if self.spec.noise {
+                noise = white_sigma(u.noise_density[i], dt) * gauss(&mut self.white);
+                if i == 2 {
+                    noise += u.vibration_z_noise_ratio * level * gauss(&mut self.white);
+                }
+            }
+            let x = gain * sensor[i] + cross + zero[i] + self.turn_on_dps[i] + gm + rect[i] + noise;
+            rate[i] = self.lpf[i].step(x, dt);
+        }
+        SourceSample {
+            rate_dps: rate,
+            temp_c,
+            truth_heading_deg: p.heading_deg,
+        }
+    }
+}
