@@ -7,7 +7,12 @@
 //! 0.000000,79,-11,69,16
 //! ```
 
+pub mod heading_csv;
+pub mod reader;
 pub mod replay;
+
+pub use heading_csv::{HEADING_CSV_HEADER, HeadingCsvWriter, write_heading_row};
+pub use reader::{ErrorKind, RecordingError, RecordingReader};
 
 use std::io::{self, Write};
 

@@ -1,0 +1,700 @@
+//! The streaming reader of recording format v1 (DESIGN.md section 4).
+//!
+//! The reader holds one line in memory at a time, so a file of any size is
+//! read in constant memory. What it accepts, beyond the letter of the format:
+//!
+//! - Line endings `\n` or `\r\n`. A UTF-8 byte-order mark before the magic
+//!   line is skipped (Windows editors write one).
+//! - Before the header, a `#` line is metadata when it holds `key=value`
+//!   pairs (a key is non-empty and has no whitespace); a `#` line without
+//!   such a pair is a comment. After the header every `#` line is a comment:
+//!   metadata must precede the data so that [`RecordingReader::metadata`] is
+//!   complete before the first row.
+//! - Empty lines are skipped anywhere.
+//! - Equal consecutive `t_s` are allowed (hosts that stamp on receipt give
+//!   bursts of equal stamps); only a decrease is an error.
+//! - The header and every row must end with a newline: a last line without
+//!   one is a truncated write (a cut number can still look like a number,
+//!   `-1001` cut to `-10`), so it is an error naming that line, after all
+//!   the rows before it have been read. A comment without a newline is fine.
+//! - An empty or `NaN` `truth_heading_deg` is "no truth for this row"
+//!   (`None`), which is what [`super::RecordingWriter`] writes for it.
+
+use std::fmt;
+use std::fs::File;
+use std::io::{self, BufRead, BufReader, Read};
+use std::path::Path;
+
+use super::{MAGIC, Metadata, Record};
+
+/// The longest line accepted (a guard against reading a whole binary file
+/// without newlines into memory).
+pub const MAX_LINE_BYTES: usize = 1 << 20;
+
+/// Buffer size of [`RecordingReader::open`]: large reads keep replay fast.
+const OPEN_BUFFER_BYTES: usize = 1 << 18;
+
+/// The columns the reader knows; all others are ignored.
+pub const REQUIRED_COLUMNS: [&str; 5] = ["t_s", "gx_raw", "gy_raw", "gz_raw", "temp_raw"];
+/// The optional truth column.
+pub const TRUTH_COLUMN: &str = "truth_heading_deg";
+
+/// What went wrong, without the place (that is in [`RecordingError`]).
+#[derive(Debug)]
+pub enum ErrorKind {
+    /// The file could not be opened.
+    Open(io::Error),
+    /// Reading failed part-way (not the file's fault).
+    Read(io::Error),
+    Empty,
+    BadMagic {
+        found: String,
+    },
+    MissingMetadata {
+        key: &'static str,
+    },
+    BadMetadata {
+        key: &'static str,
+        expected: &'static str,
+        found: String,
+    },
+    NoHeader,
+    MissingColumn {
+        name: &'static str,
+    },
+    DuplicateColumn {
+        name: String,
+    },
+    FieldCount {
+        expected: usize,
+        found: usize,
+    },
+    BadValue {
+        expected: &'static str,
+        found: String,
+    },
+    Decreasing {
+        previous: f64,
+        found: f64,
+    },
+    /// The last line has no newline.
+    Truncated,
+    InvalidUtf8 {
+        byte: usize,
+    },
+    LineTooLong,
+}
+
+/// An error in a recording, naming the file, line and column at fault.
+#[derive(Debug)]
+pub struct RecordingError {
+    /// The file as the user named it.
+    pub file: String,
+    /// 1-based line number, when the error is at a line.
+    pub line: Option<u64>,
+    /// The column's name, when the error is in one field.
+    pub column: Option<String>,
+    pub kind: ErrorKind,
+}
+
+impl RecordingError {
+    /// True when the input is at fault (exit 2), false for a read failure.
+    pub fn is_bad_input(&self) -> bool {
+        !matches!(self.kind, ErrorKind::Read(_))
+    }
+}
+
+impl fmt::Display for RecordingError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}", self.file)?;
+        if let Some(l) = self.line {
+            write!(f, ":{l}")?;
+        }
+        write!(f, ": ")?;
+        if let Some(c) = &self.column {
+            write!(f, "column {c}: ")?;
+        }
+        match &self.kind {
+            ErrorKind::Open(e) => write!(f, "cannot open: {e}"),
+            ErrorKind::Read(e) => write!(f, "read failed: {e}"),
+            ErrorKind::Empty => write!(f, "empty file, expected the first line {MAGIC:?}"),
+            ErrorKind::BadMagic { found } => {
+                write!(f, "expected the first line {MAGIC:?}, found {found:?}")
+            }
+            ErrorKind::MissingMetadata { key } => write!(
+                f,
+                "missing metadata {key}: expected a line \"# {key}=...\" before the header"
+            ),
+            ErrorKind::BadMetadata {
+                key,
+                expected,
+                found,
+            } => write!(f, "metadata {key}: expected {expected}, found {found:?}"),
+            ErrorKind::NoHeader => write!(
+                f,
+                "expected the header line (t_s,gx_raw,...), found the end of the file"
+            ),
+            ErrorKind::MissingColumn { name } => {
+                write!(f, "header: missing required column {name}")
+            }
+            ErrorKind::DuplicateColumn { name } => write!(f, "header: duplicate column {name}"),
+            ErrorKind::FieldCount { expected, found } => {
+                write!(f, "expected {expected} fields, found {found}")
+            }
+            ErrorKind::BadValue { expected, found } => {
+                write!(f, "expected {expected}, found {found:?}")
+            }
+            ErrorKind::Decreasing { previous, found } => write!(
+                f,
+                "t_s goes backwards: expected at least {previous} (the previous row), found {found}"
+            ),
+            ErrorKind::Truncated => write!(
+                f,
+                "truncated last line: no newline at the end of the file (an interrupted write?)"
+            ),
+            ErrorKind::InvalidUtf8 { byte } => {
+                write!(f, "invalid UTF-8 at byte {byte} of the line")
+            }
+            ErrorKind::LineTooLong => write!(f, "line longer than {MAX_LINE_BYTES} bytes"),
+        }
+    }
+}
+
+impl std::error::Error for RecordingError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match &self.kind {
+            ErrorKind::Open(e) | ErrorKind::Read(e) => Some(e),
+            _ => None,
+        }
+    }
+}
+
+/// The typed metadata every recording must carry.
+impl Metadata {
+    /// `odr_hz`: the nominal output data rate, a positive finite number.
+    pub fn odr_hz(&self) -> Result<f64, ErrorKind> {
+        let v = self
+            .get("odr_hz")
+            .ok_or(ErrorKind::MissingMetadata { key: "odr_hz" })?;
+        match v.trim().parse::<f64>() {
+            Ok(x) if x.is_finite() && x > 0.0 => Ok(x),
+            _ => Err(ErrorKind::BadMetadata {
+                key: "odr_hz",
+                expected: "a positive number of Hz",
+                found: v.to_string(),
+            }),
+        }
+    }
+
+    /// `fs_dps`: the full scale, 250, 500 or 2000.
+    pub fn fs_dps(&self) -> Result<u32, ErrorKind> {
+        let v = self
+            .get("fs_dps")
+            .ok_or(ErrorKind::MissingMetadata { key: "fs_dps" })?;
+        match v.trim().parse::<u32>() {
+            Ok(x @ (250 | 500 | 2000)) => Ok(x),
+            _ => Err(ErrorKind::BadMetadata {
+                key: "fs_dps",
+                expected: "250, 500 or 2000",
+                found: v.to_string(),
+            }),
+        }
+    }
+}
+
+/// The L3GD20 sensitivity of a full scale, deg/s per count (DESIGN.md 2).
+pub fn sensitivity_dps(fs_dps: u32) -> Option<f64> {
+    match fs_dps {
+        250 => Some(8.75e-3),
+        500 => Some(17.5e-3),
+        2000 => Some(70e-3),
+        _ => None,
+    }
+}
+
+/// Parses the text of a `#` line (after the `#`) into metadata pairs, or
+/// `None` when it is a comment.
+pub fn parse_metadata_line(text: &str) -> Option<Vec<(String, String)>> {
+    let valid_key = |k: &str| !k.is_empty() && !k.contains(char::is_whitespace);
+    let words: Vec<&str> = text.split_whitespace().collect();
+    if words.is_empty() {
+        return None;
+    }
+    if words.iter().all(|w| w.contains('=')) {
+        let pairs: Option<Vec<_>> = words
+            .iter()
+            .map(|w| {
+                let (k, v) = w.split_once('=')?;
+                valid_key(k).then(|| (k.to_string(), v.to_string()))
+            })
+            .collect();
+        if pairs.is_some() {
+            return pairs;
+        }
+    }
+    let (k, v) = text.split_once('=')?;
+    let k = k.trim();
+    valid_key(k).then(|| vec![(k.to_string(), v.trim().to_string())])
+}
+
+/// What a column of the file is to the reader.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Role {
+    T,
+    Gyro(usize),
+    Temp,
+    Truth,
+    Ignored,
+}
+
+/// A streaming reader of recording format v1. [`RecordingReader::new`]
+/// reads and checks everything up to the header; rows then come one at a
+/// time from [`RecordingReader::next_record`] or the iterator.
+pub struct RecordingReader<R: BufRead> {
+    input: R,
+    file: String,
+    meta: Metadata,
+    odr_hz: f64,
+    fs_dps: u32,
+    roles: Vec<Role>,
+    names: Vec<String>,
+    has_truth: bool,
+    line: Vec<u8>,
+    line_no: u64,
+    bytes_read: u64,
+    prev_t: f64,
+    done: bool,
+}
+
+impl RecordingReader<BufReader<File>> {
+    /// Opens a file with a large read buffer.
+    pub fn open(path: &Path) -> Result<Self, RecordingError> {
+        let name = path.display().to_string();
+        let f = File::open(path).map_err(|e| RecordingError {
+            file: name.clone(),
+            line: None,
+            column: None,
+            kind: ErrorKind::Open(e),
+        })?;
+        Self::new(BufReader::with_capacity(OPEN_BUFFER_BYTES, f), name)
+    }
+}
+
+impl<R: BufRead> RecordingReader<R> {
+    /// Reads the magic line, the metadata and the header; `file` names the
+    /// input in errors.
+    pub fn new(input: R, file: impl Into<String>) -> Result<Self, RecordingError> {
+        let mut r = RecordingReader {
+            input,
+            file: file.into(),
+            meta: Metadata::default(),
+            odr_hz: 0.0,
+            fs_dps: 0,
+            roles: Vec::new(),
+            names: Vec::new(),
+            has_truth: false,
+            line: Vec::with_capacity(256),
+            line_no: 0,
+            bytes_read: 0,
+            prev_t: f64::NEG_INFINITY,
+            done: false,
+        };
+        r.read_preamble()?;
+        Ok(r)
+    }
+
+    fn err(&self, column: Option<&str>, kind: ErrorKind) -> RecordingError {
+        RecordingError {
+            file: self.file.clone(),
+            line: (self.line_no > 0).then_some(self.line_no),
+            column: column.map(str::to_string),
+            kind,
+        }
+    }
+
+    /// Reads the next line into `self.line` without its line ending.
+    /// Returns `Ok(None)` at the end of the file, `Ok(Some(true))` for a line
+    /// that ended with a newline, `Ok(Some(false))` for a last line without.
+    fn read_line(&mut self) -> Result<Option<bool>, RecordingError> {
+        self.line.clear();
+        let limit = MAX_LINE_BYTES as u64 + 1;
+        let n = match (&mut self.input)
+            .take(limit)
+            .read_until(b'\n', &mut self.line)
+        {
+            Ok(n) => n,
+            Err(e) => {
+                self.line_no += 1;
+                return Err(self.err(None, ErrorKind::Read(e)));
+            }
+        };
+        if n == 0 {
+            return Ok(None);
+        }
+        self.line_no += 1;
+        self.bytes_read += n as u64;
+        let newline = self.line.last() == Some(&b'\n');
+        if newline {
+            self.line.pop();
+            if self.line.last() == Some(&b'\r') {
+                self.line.pop();
+            }
+        } else if n as u64 == limit {
+            return Err(self.err(None, ErrorKind::LineTooLong));
+        }
+        Ok(Some(newline))
+    }
+
+    fn line_str(&self) -> Result<&str, RecordingError> {
+        std::str::from_utf8(&self.line).map_err(|e| {
+            self.err(
+                None,
+                ErrorKind::InvalidUtf8 {
+                    byte: e.valid_up_to() + 1,
+                },
+            )
+        })
+    }
+
+    fn read_preamble(&mut self) -> Result<(), RecordingError> {
+        if self.read_line()?.is_none() {
+            return Err(self.err(None, ErrorKind::Empty));
+        }
+        let first = self.line_str()?;
+        let first = first.strip_prefix('\u{feff}').unwrap_or(first);
+        if first != MAGIC {
+            let found = first.chars().take(80).collect();
+            return Err(self.err(None, ErrorKind::BadMagic { found }));
+        }
+        let mut meta_lines: Vec<u64> = Vec::new();
+        loop {
+            let Some(newline) = self.read_line()? else {
+                self.line_no += 1;
+                return Err(self.err(None, ErrorKind::NoHeader));
+            };
+            let text = self.line_str()?;
+            if let Some(comment) = text.strip_prefix('#') {
+                if let Some(pairs) = parse_metadata_line(comment) {
+                    meta_lines.extend(std::iter::repeat_n(self.line_no, pairs.len()));
+                    self.meta.pairs.extend(pairs);
+                }
+                continue;
+            }
+            if text.trim().is_empty() {
+                continue;
+            }
+            if !newline {
+                return Err(self.err(None, ErrorKind::Truncated));
+            }
+            self.parse_header()?;
+            break;
+        }
+        let header_line = self.line_no;
+        // A metadata error names the line of the bad pair, or the header
+        // when the key is missing.
+        let at = |r: &mut Self, key: &str, kind: ErrorKind| {
+            let idx = r.meta.pairs.iter().position(|(k, _)| k == key);
+            r.line_no = idx.map_or(header_line, |i| meta_lines[i]);
+            let e = r.err(None, kind);
+            r.line_no = header_line;
+            e
+        };
+        self.odr_hz = match self.meta.odr_hz() {
+            Ok(v) => v,
+            Err(k) => return Err(at(self, "odr_hz", k)),
+        };
+        self.fs_dps = match self.meta.fs_dps() {
+            Ok(v) => v,
+            Err(k) => return Err(at(self, "fs_dps", k)),
+        };
+        Ok(())
+    }
+
+    fn parse_header(&mut self) -> Result<(), RecordingError> {
+        let text = std::str::from_utf8(&self.line).expect("checked by line_str");
+        let mut roles = Vec::new();
+        let mut names = Vec::new();
+        for name in text.split(',') {
+            let name = name.trim();
+            let role = match name {
+                "t_s" => Role::T,
+                "gx_raw" => Role::Gyro(0),
+                "gy_raw" => Role::Gyro(1),
+                "gz_raw" => Role::Gyro(2),
+                "temp_raw" => Role::Temp,
+                TRUTH_COLUMN => Role::Truth,
+                _ => Role::Ignored,
+            };
+            if role != Role::Ignored && roles.contains(&role) {
+                let e = ErrorKind::DuplicateColumn {
+                    name: name.to_string(),
+                };
+                return Err(self.err(None, e));
+            }
+            roles.push(role);
+            names.push(name.to_string());
+        }
+        for name in REQUIRED_COLUMNS {
+            if !names.iter().any(|n| n == name) {
+                return Err(self.err(None, ErrorKind::MissingColumn { name }));
+            }
+        }
+        self.has_truth = roles.contains(&Role::Truth);
+        self.roles = roles;
+        self.names = names;
+        Ok(())
+    }
+
+    /// The metadata pairs, in file order.
+    pub fn metadata(&self) -> &Metadata {
+        &self.meta
+    }
+
+    /// The nominal output data rate (`odr_hz`), checked at open.
+    pub fn odr_hz(&self) -> f64 {
+        self.odr_hz
+    }
+
+    /// The full scale (`fs_dps`), checked at open: 250, 500 or 2000.
+    pub fn fs_dps(&self) -> u32 {
+        self.fs_dps
+    }
+
+    /// The L3GD20 sensitivity of the file's full scale, deg/s per count.
+    pub fn sensitivity_dps(&self) -> f64 {
+        sensitivity_dps(self.fs_dps).expect("fs_dps checked at open")
+    }
+
+    /// True when the file has a `truth_heading_deg` column.
+    pub fn has_truth(&self) -> bool {
+        self.has_truth
+    }
+
+    /// The column names of the header, in file order.
+    pub fn columns(&self) -> &[String] {
+        &self.names
+    }
+
+    /// The file's name as given.
+    pub fn file(&self) -> &str {
+        &self.file
+    }
+
+    /// The 1-based number of the last line read.
+    pub fn line_number(&self) -> u64 {
+        self.line_no
+    }
+
+    /// Bytes consumed so far (for progress against the file's length).
+    pub fn bytes_read(&self) -> u64 {
+        self.bytes_read
+    }
+
+    /// The next row, `Ok(None)` at the end of the file. After an error the
+    /// reader is finished and returns `Ok(None)`.
+    pub fn next_record(&mut self) -> Result<Option<Record>, RecordingError> {
+        if self.done {
+            return Ok(None);
+        }
+        let r = self.next_record_inner();
+        if !matches!(r, Ok(Some(_))) {
+            self.done = true;
+        }
+        r
+    }
+
+    fn next_record_inner(&mut self) -> Result<Option<Record>, RecordingError> {
+        loop {
+            let Some(newline) = self.read_line()? else {
+                return Ok(None);
+            };
+            match self.line.first() {
+                Some(b'#') => {
+                    self.line_str()?;
+                    continue;
+                }
+                None => continue,
+                Some(_) => {}
+            }
+            if self.line.iter().all(u8::is_ascii_whitespace) {
+                continue;
+            }
+            if !newline {
+                return Err(self.err(None, ErrorKind::Truncated));
+            }
+            return self.parse_row().map(Some);
+        }
+    }
+
+    fn parse_row(&mut self) -> Result<Record, RecordingError> {
+        let text = self.line_str()?;
+        let mut rec = Record::default();
+        let mut t_s = f64::NAN;
+        let mut n = 0;
+        for field in text.split(',') {
+            let Some(&role) = self.roles.get(n) else {
+                n += 1;
+                continue;
+            };
+            let col = n;
+            n += 1;
+            let bad = |expected: &'static str| {
+                let found = field.chars().take(40).collect();
+                self.err(
+                    Some(&self.names[col]),
+                    ErrorKind::BadValue { expected, found },
+                )
+            };
+            match role {
+                Role::T => {
+                    t_s = match field.trim().parse::<f64>() {
+                        Ok(x) if x.is_finite() => x,
+                        _ => return Err(bad("a finite number of seconds")),
+                    }
+                }
+                Role::Gyro(i) => {
+                    rec.raw[i] = parse_int(field, i16::MIN as i32, i16::MAX as i32)
+                        .ok_or_else(|| bad("an integer in -32768..=32767"))?
+                        as i16
+                }
+                Role::Temp => {
+                    rec.temp_raw = parse_int(field, i8::MIN as i32, i8::MAX as i32)
+                        .ok_or_else(|| bad("an integer in -128..=127"))?
+                        as i8
+                }
+                Role::Truth => {
+                    let f = field.trim();
+                    rec.truth_heading_deg = if f.is_empty() {
+                        None
+                    } else {
+                        match f.parse::<f64>() {
+                            Ok(x) if x.is_nan() => None,
+                            Ok(x) if x.is_finite() => Some(x),
+                            _ => return Err(bad("a finite number of degrees, empty or NaN")),
+                        }
+                    }
+                }
+                Role::Ignored => {}
+            }
+        }
+        if n != self.roles.len() {
+            let e = ErrorKind::FieldCount {
+                expected: self.roles.len(),
+                found: n,
+            };
+            return Err(self.err(None, e));
+        }
+        if t_s < self.prev_t {
+            let e = ErrorKind::Decreasing {
+                previous: self.prev_t,
+                found: t_s,
+            };
+            return Err(self.err(Some("t_s"), e));
+        }
+        self.prev_t = t_s;
+        rec.t_s = t_s;
+        Ok(rec)
+    }
+}
+
+impl<R: BufRead> Iterator for RecordingReader<R> {
+    type Item = Result<Record, RecordingError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        self.next_record().transpose()
+    }
+}
+
+/// Parses a decimal integer (optional sign, surrounding spaces allowed) in
+/// `min..=max`, by hand: this is the hot loop of replay.
+fn parse_int(field: &str, min: i32, max: i32) -> Option<i32> {
+    let b = field.trim_ascii().as_bytes();
+    let (neg, digits) = match b.first()? {
+        b'-' => (true, &b[1..]),
+        b'+' => (false, &b[1..]),
+        _ => (false, b),
+    };
+    // Six digits already exceed any i16 unless they are leading zeros;
+    // the cap keeps the accumulator from overflowing.
+    if digits.is_empty() || digits.len() > 9 {
+        return None;
+    }
+    let mut v: i32 = 0;
+    for &d in digits {
+        let d = d.wrapping_sub(b'0');
+        if d > 9 {
+            return None;
+        }
+        v = v * 10 + i32::from(d);
+    }
+    let v = if neg { -v } else { v };
+    (min..=max).contains(&v).then_some(v)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parse_int_accepts_the_full_range_and_nothing_else() {
+        assert_eq!(parse_int("-32768", -32768, 32767), Some(-32768));
+        assert_eq!(parse_int("32767", -32768, 32767), Some(32767));
+        assert_eq!(parse_int(" +7 ", -32768, 32767), Some(7));
+        assert_eq!(parse_int("000000012", -128, 127), Some(12));
+        assert_eq!(parse_int("32768", -32768, 32767), None);
+        assert_eq!(parse_int("-129", -128, 127), None);
+        assert_eq!(parse_int("1.0", -128, 127), None);
+        assert_eq!(parse_int("", -128, 127), None);
+        assert_eq!(parse_int("-", -128, 127), None);
+        assert_eq!(parse_int("9999999999", -128, 127), None);
+        assert_eq!(parse_int("1e3", -32768, 32767), None);
+    }
+
+    #[test]
+    fn metadata_line_with_all_words_paired_holds_several_pairs() {
+        let p = parse_metadata_line(" odr_hz=95 fs_dps=250").unwrap();
+        assert_eq!(
+            p,
+            vec![
+                ("odr_hz".to_string(), "95".to_string()),
+                ("fs_dps".to_string(), "250".to_string())
+            ]
+        );
+    }
+
+    #[test]
+    fn metadata_line_with_a_plain_word_holds_one_pair_to_the_end() {
+        let p = parse_metadata_line(" note=two hand turns, a=b").unwrap();
+        assert_eq!(
+            p,
+            vec![("note".to_string(), "two hand turns, a=b".to_string())]
+        );
+        let p = parse_metadata_line(" temp_source=none; temp_raw is 0").unwrap();
+        assert_eq!(p[0].1, "none; temp_raw is 0");
+    }
+
+    #[test]
+    fn hash_line_without_a_key_is_a_comment() {
+        assert_eq!(parse_metadata_line(" just words"), None);
+        assert_eq!(parse_metadata_line(""), None);
+        assert_eq!(parse_metadata_line(" a comment, x=1"), None);
+        assert_eq!(parse_metadata_line(" =5"), None);
+    }
+
+    #[test]
+    fn typed_metadata_checks_values() {
+        let mut m = Metadata::default();
+        assert!(matches!(
+            m.odr_hz(),
+            Err(ErrorKind::MissingMetadata { key: "odr_hz" })
+        ));
+        m.set("odr_hz", "0");
+        assert!(matches!(m.odr_hz(), Err(ErrorKind::BadMetadata { .. })));
+        m.set("odr_hz", "94.7");
+        assert_eq!(m.odr_hz().unwrap(), 94.7);
+        m.set("fs_dps", "245");
+        assert!(matches!(m.fs_dps(), Err(ErrorKind::BadMetadata { .. })));
+        m.set("fs_dps", "2000");
+        assert_eq!(m.fs_dps().unwrap(), 2000);
+    }
+}
