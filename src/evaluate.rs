@@ -158,7 +158,7 @@ impl<T> Decimator<T> {
     }
 
     pub fn push(&mut self, p: T) {
-        if self.seen % self.stride == 0 {
+        if self.seen.is_multiple_of(self.stride) {
             if self.points.len() == self.cap {
                 let mut i = 0;
                 self.points.retain(|_| {
@@ -166,7 +166,7 @@ impl<T> Decimator<T> {
                     i % 2 == 1
                 });
                 self.stride *= 2;
-                if self.seen % self.stride != 0 {
+                if !self.seen.is_multiple_of(self.stride) {
                     self.seen += 1;
                     return;
                 }
@@ -329,7 +329,7 @@ pub fn cmd_evaluate(args: EvaluateArgs) -> anyhow::Result<ExitCode> {
     let result = evaluate_records(&mut reader, &mut pipeline, truth, |h, point, bytes| {
         rows += 1;
         if let Some(p) = progress.as_mut()
-            && rows % 4096 == 0
+            && rows.is_multiple_of(4096)
         {
             p.update(bytes, h.t_s);
         }
@@ -522,9 +522,13 @@ mod tests {
         s.push(0.0, 170.0);
         // 170 -> -175 is +15 degrees, not -345.
         assert!((s.push(15.0, -175.0)).abs() < 1e-12);
-        assert!((s.push(-15.0, 140.0)).abs() < 1e-12);
-        // and back down through -180 twice
-        assert!((s.push(-360.0 - 15.0, 140.0)).abs() > 359.0);
+        // -175 -> 140 is -45 degrees back through the wrap: 140 unwrapped.
+        assert!((s.push(-30.0, 140.0)).abs() < 1e-12);
+        // Four steps of +100 wrap once more: 540 unwrapped, 370 relative.
+        for t in [-120.0, -20.0, 80.0] {
+            s.push(0.0, t);
+        }
+        assert!((s.push(370.0, 180.0)).abs() < 1e-12);
     }
 
     #[test]
@@ -563,16 +567,13 @@ mod tests {
     #[test]
     fn truth_comes_from_the_column_then_the_net_rotation() {
         let head = "# l3gd20 recording v1\n# odr_hz=100 fs_dps=250\n";
-        let r = reader(&format!(
-            "{head}t_s,gx_raw,gy_raw,gz_raw,temp_raw,truth_heading_deg\n"
-        ));
-        assert_eq!(truth_of(&r).unwrap(), Truth::Column);
-        let r = reader(&format!(
-            "{head}# expected_net_rotation_deg=720\nt_s,gx_raw,gy_raw,gz_raw,temp_raw\n"
-        ));
-        assert_eq!(truth_of(&r).unwrap(), Truth::NetRotation(720.0));
-        let r = reader(&format!("{head}t_s,gx_raw,gy_raw,gz_raw,temp_raw\n"));
-        let e = truth_of(&r).unwrap_err();
+        let column = format!("{head}t_s,gx_raw,gy_raw,gz_raw,temp_raw,truth_heading_deg\n");
+        assert_eq!(truth_of(&reader(&column)).unwrap(), Truth::Column);
+        let net =
+            format!("{head}# expected_net_rotation_deg=720\nt_s,gx_raw,gy_raw,gz_raw,temp_raw\n");
+        assert_eq!(truth_of(&reader(&net)).unwrap(), Truth::NetRotation(720.0));
+        let none = format!("{head}t_s,gx_raw,gy_raw,gz_raw,temp_raw\n");
+        let e = truth_of(&reader(&none)).unwrap_err();
         assert!(crate::cli::is_usage_error(&e));
         assert!(format!("{e:#}").starts_with("mem.csv: no truth"), "{e:#}");
     }
