@@ -671,9 +671,11 @@ where
             let b = self.driver.read_fifo(&mut self.buf)?;
             (b.count, b.overrun)
         };
-        if self
-            .last_temp_ns
-            .is_none_or(|l| t.saturating_sub(l) >= self.cfg.temp_period_ns)
+        // Only with data: before the first sample, OUT_TEMP holds no reading.
+        if count > 0
+            && self
+                .last_temp_ns
+                .is_none_or(|l| t.saturating_sub(l) >= self.cfg.temp_period_ns)
         {
             self.temp = self.driver.read_temperature()?;
             self.last_temp_ns = Some(t);

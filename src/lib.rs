@@ -29,6 +29,7 @@ pub mod publish;
 pub mod recording;
 pub mod sample;
 pub mod signal;
+pub mod signals;
 pub mod sim;
 pub mod state;
 

@@ -1,10 +1,34 @@
 //! `l3gd20d run` and `l3gd20d record`: the acquisition thread, the correction
-//! thread and the control plane, wired together.
+//! thread and the control plane, wired together (DESIGN.md section 1).
+//!
+//! ```text
+//! acquire thread ──SPSC ring──> correction thread ──> iceoryx2 (heading, status, control)
+//!  (driver, FIFO)               (pipeline, publisher)
+//! control plane (tokio, main thread): signals, sd_notify, watchdog, reload, state
+//! ```
+//!
+//! The acquisition thread never blocks on the correction thread (the ring
+//! drops the oldest sample and counts it). iceoryx2 ports are not `Send`, so
+//! the publisher is created inside the correction thread.
 
+pub mod control;
+pub mod correction;
+pub mod device;
+pub mod record;
 pub mod rt;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, mpsc};
+use std::time::Duration;
+
+use anyhow::Context;
+
+use crate::acquire::{self, Counters};
+use crate::config::{Bus, Config};
+use crate::pipeline::{Calibration, Pipeline};
+use crate::publish::{PublishSettings, StatusV1};
 
 /// `l3gd20d run [--config FILE] [--mock[=PROFILE]] [--service-prefix P]`
 #[derive(Debug, clap::Args)]
@@ -19,9 +43,15 @@ pub struct RunArgs {
     /// Prefix of the iceoryx2 service names (default from the config: l3gd20d).
     #[arg(long, value_name = "P")]
     pub service_prefix: Option<String>,
-    /// Print the decoded samples / headings to stdout as well.
+    /// Also print the heading to stdout, one line per second.
     #[arg(long)]
-    pub print: bool,
+    pub watch: bool,
+    /// Seed of the mock device's simulated robot.
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    pub mock_seed: u64,
+    /// Stop after this many seconds (default: until SIGTERM/SIGINT).
+    #[arg(long, value_name = "S")]
+    pub duration: Option<f64>,
 }
 
 /// `l3gd20d record --output FILE [--config FILE] [--mock[=PROFILE]] [--duration S]`
@@ -35,15 +65,218 @@ pub struct RecordArgs {
     /// Record from the mock device with a simulated robot (default profile: room).
     #[arg(long, value_name = "PROFILE", num_args = 0..=1, default_missing_value = "room", require_equals = true)]
     pub mock: Option<String>,
+    /// Seed of the mock device's simulated robot.
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    pub mock_seed: u64,
     /// Stop after this many seconds (default: until SIGINT/SIGTERM).
     #[arg(long, value_name = "S")]
     pub duration: Option<f64>,
 }
 
-pub fn cmd_run(_args: RunArgs) -> anyhow::Result<ExitCode> {
-    crate::cli::not_implemented("run")
+/// Loads the config and applies the command-line overrides.
+pub fn settings(
+    config: Option<&std::path::Path>,
+    mock: Option<&str>,
+    prefix: Option<&str>,
+) -> anyhow::Result<Config> {
+    let mut cfg = Config::load_or_default(config)?;
+    if let Some(profile) = mock {
+        cfg.device.bus = Bus::Mock;
+        cfg.device.mock_profile = profile.to_string();
+    }
+    if let Some(p) = prefix {
+        crate::config::validate_service_prefix(p)
+            .map_err(|e| crate::cli::usage(anyhow::anyhow!("--service-prefix: {e}")))?;
+        cfg.publish.service_prefix = p.to_string();
+    }
+    Ok(cfg)
 }
 
-pub fn cmd_record(_args: RecordArgs) -> anyhow::Result<ExitCode> {
-    crate::cli::not_implemented("record")
+/// The publish settings of a config.
+pub fn publish_settings(cfg: &Config) -> PublishSettings {
+    PublishSettings {
+        service_prefix: cfg.publish.service_prefix.clone(),
+        root_path: cfg.publish.iceoryx2_root_path.clone(),
+        iceoryx2_prefix: cfg.publish.iceoryx2_prefix.clone(),
+    }
+}
+
+/// Loads the calibration named by the config, if any.
+pub fn load_calibration(cfg: &Config) -> anyhow::Result<Option<Calibration>> {
+    cfg.calibration
+        .file
+        .as_deref()
+        .map(Calibration::load)
+        .transpose()
+}
+
+/// Duration flag to a deadline check.
+fn duration_ns(d: Option<f64>, flag: &str) -> anyhow::Result<Option<u64>> {
+    match d {
+        None => Ok(None),
+        Some(s) if s.is_finite() && s > 0.0 => Ok(Some((s * 1e9) as u64)),
+        Some(s) => Err(crate::cli::usage(anyhow::anyhow!(
+            "{flag}: {s} is not a positive number of seconds"
+        ))),
+    }
+}
+
+/// State shared between the threads and the control plane.
+pub struct Shared {
+    pub stop: AtomicBool,
+    /// Loop iterations of the correction thread (its heartbeat).
+    pub heartbeat: AtomicU64,
+    /// Headings published.
+    pub published: AtomicU64,
+    /// The last status the correction thread built.
+    pub status: Mutex<StatusV1>,
+    /// The acquisition thread's counters.
+    pub counters: Arc<Counters>,
+}
+
+impl Shared {
+    pub fn new(counters: Arc<Counters>) -> Self {
+        Shared {
+            stop: AtomicBool::new(false),
+            heartbeat: AtomicU64::new(0),
+            published: AtomicU64::new(0),
+            status: Mutex::new(StatusV1::default()),
+            counters,
+        }
+    }
+
+    pub fn status(&self) -> StatusV1 {
+        *self.status.lock().unwrap_or_else(|p| p.into_inner())
+    }
+}
+
+/// Sets up the acquisition thread's scheduling from the config; each part is
+/// best effort and warns when not permitted.
+fn apply_realtime(cfg: &Config) {
+    let a = &cfg.acquire;
+    if a.rt_priority > 0
+        && let Err(e) = rt::set_fifo_priority(a.rt_priority as i32)
+    {
+        tracing::warn!(
+            "acquire.rt_priority = {}: cannot set SCHED_FIFO ({e}); running without real-time priority",
+            a.rt_priority
+        );
+    }
+    if !a.cpu_affinity.is_empty()
+        && let Err(e) = rt::set_affinity(&a.cpu_affinity)
+    {
+        tracing::warn!(
+            "acquire.cpu_affinity = {:?}: cannot pin the acquisition thread ({e})",
+            a.cpu_affinity
+        );
+    }
+}
+
+pub fn cmd_run(args: RunArgs) -> anyhow::Result<ExitCode> {
+    let cfg = settings(
+        args.config.as_deref(),
+        args.mock.as_deref(),
+        args.service_prefix.as_deref(),
+    )?;
+    let log = crate::logging::init(&cfg.log)?;
+    let deadline = duration_ns(args.duration, "--duration")?;
+    let calibration = load_calibration(&cfg)?;
+    let publish = publish_settings(&cfg);
+    publish.validate().map_err(crate::cli::usage)?;
+
+    if cfg.acquire.mlockall
+        && let Err(e) = rt::lock_memory()
+    {
+        tracing::warn!("acquire.mlockall: cannot lock memory ({e}); going on without");
+    }
+
+    let mut dev = device::open(&cfg, args.mock_seed)?;
+    let chip = dev.acquire.init().with_context(|| dev.name.clone())?;
+    tracing::info!(device = %dev.name, chip = %chip, odr_hz = dev.device_info.odr_hz, "gyro found");
+
+    let shared = Arc::new(Shared::new(dev.acquire.counters()));
+    let (producer, consumer) = acquire::ring(cfg.acquire.ring_capacity);
+
+    let mut pipeline = Pipeline::new(cfg.pipeline.clone(), dev.device_info.clone());
+    if let Some(cal) = calibration {
+        pipeline = pipeline.with_calibration(cal);
+    }
+
+    let (ready_tx, ready_rx) = mpsc::sync_channel(1);
+    let (cmd_tx, cmd_rx) = mpsc::channel();
+    let correction = {
+        let shared = shared.clone();
+        let ctx = correction::Context {
+            shared,
+            publish,
+            status_interval: Duration::from_secs_f64(cfg.publish.status_interval_s),
+            nominal_rate_hz: dev.device_info.odr_hz,
+            watch: args.watch,
+        };
+        std::thread::Builder::new()
+            .name("l3gd20d-correct".into())
+            .spawn(move || correction::run(ctx, consumer, pipeline, cmd_rx, ready_tx))
+            .context("cannot start the correction thread")?
+    };
+    // The publisher is created in the correction thread; fail early if it cannot be.
+    match ready_rx.recv() {
+        Ok(Ok(())) => {}
+        Ok(Err(e)) => {
+            let _ = correction.join();
+            return Err(e);
+        }
+        Err(_) => anyhow::bail!("the correction thread ended before it could publish"),
+    }
+
+    let acquisition = {
+        let shared = shared.clone();
+        let wakeup = dev.wakeup.clone();
+        let cfg = cfg.clone();
+        let mut acq = dev.acquire;
+        let mut producer = producer;
+        std::thread::Builder::new()
+            .name("l3gd20d-acquire".into())
+            .spawn(move || {
+                apply_realtime(&cfg);
+                let r = acq.run(&shared.stop, &mut producer, wakeup);
+                if r.is_err() {
+                    shared.stop.store(true, Ordering::Relaxed);
+                }
+                r
+            })
+            .context("cannot start the acquisition thread")?
+    };
+
+    let control = control::ControlPlane {
+        shared: shared.clone(),
+        config_path: args.config.clone(),
+        config: cfg,
+        commands: cmd_tx,
+        log,
+        deadline_ns: deadline,
+    };
+    let outcome = control.run();
+
+    shared.stop.store(true, Ordering::Relaxed);
+    let acq_result = acquisition
+        .join()
+        .map_err(|_| anyhow::anyhow!("the acquisition thread panicked"))?;
+    let corr_result = correction
+        .join()
+        .map_err(|_| anyhow::anyhow!("the correction thread panicked"))?;
+    outcome?;
+    acq_result?;
+    corr_result?;
+    let st = shared.status();
+    tracing::info!(
+        published = shared.published.load(Ordering::Relaxed),
+        overruns = st.overruns,
+        dropped = st.dropped,
+        "stopped"
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+pub fn cmd_record(args: RecordArgs) -> anyhow::Result<ExitCode> {
+    record::cmd_record(args)
 }

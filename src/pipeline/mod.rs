@@ -54,6 +54,7 @@ pub struct Pipeline {
     // integration
     t_prev: Option<f64>,
     heading_deg: f64,
+    calibration: Option<Calibration>,
 }
 
 impl Pipeline {
@@ -69,6 +70,7 @@ impl Pipeline {
             temp0: None,
             t_prev: None,
             heading_deg: 0.0,
+            calibration: None,
         }
     }
 
@@ -129,6 +131,26 @@ impl Pipeline {
             }
         }
         self.calibrated = true;
+    }
+
+    /// Applies a unit's calibration.
+    pub fn with_calibration(mut self, calibration: Calibration) -> Self {
+        self.calibration = Some(calibration);
+        self
+    }
+
+    /// The device this pipeline decodes.
+    pub fn device(&self) -> &DeviceInfo {
+        &self.device
+    }
+
+    /// Restarts the start-up calibration (control request "re-calibrate");
+    /// the heading is kept.
+    pub fn recalibrate(&mut self) {
+        self.n_cal = 0;
+        self.sum_cal = [0.0; 3];
+        self.t_first = None;
+        self.calibrated = false;
     }
 
     /// Sets the current heading (control request "set heading").

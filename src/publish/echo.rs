@@ -5,7 +5,6 @@
 use std::fmt::Write as _;
 use std::io::Write as _;
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use anyhow::Context;
@@ -32,33 +31,8 @@ pub struct EchoArgs {
 /// How long one wait lasts before the loop looks at signals and the daemon.
 const POLL: Duration = Duration::from_millis(100);
 
-static STOP: AtomicBool = AtomicBool::new(false);
-
-extern "C" fn on_signal(_: libc::c_int) {
-    STOP.store(true, Ordering::Relaxed);
-}
-
-/// SIGINT and SIGTERM end echo with status 0. No SA_RESTART, so a wait in
-/// progress returns at once.
-fn install_signal_handlers() -> anyhow::Result<()> {
-    for sig in [libc::SIGINT, libc::SIGTERM] {
-        // SAFETY: the handler only stores to an atomic (async-signal-safe);
-        // the sigaction struct is fully initialised before use.
-        let rc = unsafe {
-            let mut sa: libc::sigaction = std::mem::zeroed();
-            sa.sa_sigaction = on_signal as *const () as libc::sighandler_t;
-            libc::sigemptyset(&mut sa.sa_mask);
-            libc::sigaction(sig, &sa, std::ptr::null_mut())
-        };
-        if rc != 0 {
-            return Err(std::io::Error::last_os_error()).context("cannot install a signal handler");
-        }
-    }
-    Ok(())
-}
-
 fn stopped() -> bool {
-    STOP.load(Ordering::Relaxed)
+    crate::signals::stop_requested()
 }
 
 pub fn cmd_echo(args: EchoArgs) -> anyhow::Result<ExitCode> {
@@ -70,7 +44,7 @@ pub fn cmd_echo(args: EchoArgs) -> anyhow::Result<ExitCode> {
         .validate()
         .map_err(|e| crate::cli::usage(e.context("--service-prefix")))?;
     iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Warn);
-    install_signal_handlers()?;
+    crate::signals::install_stop_handlers()?;
     match echo(&settings, args.count, args.json) {
         Err(e) if is_broken_pipe(&e) => Ok(ExitCode::SUCCESS),
         other => other.map(|()| ExitCode::SUCCESS),

@@ -1,0 +1,201 @@
+//! The control plane: a small tokio runtime on the main thread for signals
+//! (SIGTERM/SIGINT stop, SIGHUP reloads), sd_notify (READY, STATUS,
+//! WATCHDOG) and the end of a `--duration` run.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use std::sync::mpsc::Sender;
+use std::time::Duration;
+
+use sd_notify::NotifyState;
+use tokio::signal::unix::{SignalKind, signal};
+
+use super::Shared;
+use super::correction::Command;
+use crate::clock::MonotonicClock;
+use crate::config::Config;
+use crate::logging::LogHandle;
+use crate::publish::DaemonState;
+
+pub struct ControlPlane {
+    pub shared: Arc<Shared>,
+    pub config_path: Option<PathBuf>,
+    pub config: Config,
+    pub commands: Sender<Command>,
+    pub log: LogHandle,
+    pub deadline_ns: Option<u64>,
+}
+
+/// How often the control plane looks at the threads.
+const TICK: Duration = Duration::from_millis(250);
+
+/// Progress seen since the last watchdog feed: the correction thread loops,
+/// and the acquisition thread either delivers samples or keeps retrying.
+struct Progress {
+    heartbeat: u64,
+    acquire: u64,
+}
+
+impl Progress {
+    fn now(shared: &Shared) -> Self {
+        let c = &shared.counters;
+        Progress {
+            heartbeat: shared.heartbeat.load(Ordering::Relaxed),
+            acquire: c.samples.load(Ordering::Relaxed)
+                + c.bus_errors.load(Ordering::Relaxed)
+                + c.wrong_id.load(Ordering::Relaxed),
+        }
+    }
+}
+
+fn notify(states: &[NotifyState]) {
+    // Outside systemd NOTIFY_SOCKET is unset and this does nothing.
+    if let Err(e) = sd_notify::notify(states) {
+        tracing::debug!("sd_notify: {e}");
+    }
+}
+
+fn status_line(shared: &Shared) -> String {
+    let st = shared.status();
+    let state = st.daemon_state().map_or("unknown", DaemonState::as_str);
+    format!(
+        "{state}: {:.1} Hz, {} samples, {} overruns, {} dropped, {} bus errors",
+        st.sample_rate_hz, st.samples, st.overruns, st.dropped, st.bus_errors
+    )
+}
+
+impl ControlPlane {
+    /// Runs until a stop signal, the deadline, or a thread failure.
+    pub fn run(mut self) -> anyhow::Result<()> {
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .map_err(|e| anyhow::anyhow!("cannot start the control plane: {e}"))?;
+        rt.block_on(self.serve())
+    }
+
+    async fn serve(&mut self) -> anyhow::Result<()> {
+        let mut sigterm = signal(SignalKind::terminate())?;
+        let mut sigint = signal(SignalKind::interrupt())?;
+        let mut sighup = signal(SignalKind::hangup())?;
+        let mut tick = tokio::time::interval(TICK);
+        let started = MonotonicClock::now();
+        let watchdog = sd_notify::watchdog_enabled();
+        let mut last_feed = Progress::now(&self.shared);
+        let mut fed_at = started;
+        let mut ready = false;
+        let mut last_status = String::new();
+
+        loop {
+            tokio::select! {
+                _ = sigterm.recv() => { tracing::info!("SIGTERM: stopping"); break; }
+                _ = sigint.recv() => { tracing::info!("SIGINT: stopping"); break; }
+                _ = sighup.recv() => self.reload(),
+                _ = tick.tick() => {
+                    if self.shared.stop.load(Ordering::Relaxed) {
+                        anyhow::bail!("a worker thread stopped; see the log above");
+                    }
+                    let now = MonotonicClock::now();
+                    if !ready && self.shared.published.load(Ordering::Relaxed) > 0 {
+                        ready = true;
+                        tracing::info!(prefix = %self.config.publish.service_prefix, "publishing");
+                        notify(&[NotifyState::Ready]);
+                    }
+                    let line = status_line(&self.shared);
+                    if ready && line != last_status {
+                        notify(&[NotifyState::Status(&line)]);
+                        last_status = line;
+                    }
+                    if let Some(period) = watchdog {
+                        // Feed at half the period, and only on real progress:
+                        // a hung thread must let systemd restart us.
+                        let p = Progress::now(&self.shared);
+                        let half = period.as_nanos() as u64 / 2;
+                        if now.saturating_sub(fed_at) >= half
+                            && p.heartbeat != last_feed.heartbeat
+                            && p.acquire != last_feed.acquire
+                        {
+                            notify(&[NotifyState::Watchdog]);
+                            last_feed = p;
+                            fed_at = now;
+                        }
+                    }
+                    if self.deadline_ns.is_some_and(|d| now.saturating_sub(started) >= d) {
+                        break;
+                    }
+                }
+            }
+        }
+        notify(&[NotifyState::Stopping]);
+        self.shared.stop.store(true, Ordering::Relaxed);
+        Ok(())
+    }
+
+    /// SIGHUP: re-reads the config, applies what can change live and says
+    /// what needs a restart. A bad file changes nothing.
+    fn reload(&mut self) {
+        let Some(path) = self.config_path.clone() else {
+            tracing::info!("SIGHUP: no --config file to reload");
+            return;
+        };
+        let new = match Config::load(&path) {
+            Ok(mut c) => {
+                // The command line's overrides stay in force.
+                c.device = self.config.device.clone();
+                c.publish.service_prefix = self.config.publish.service_prefix.clone();
+                c
+            }
+            Err(e) => {
+                tracing::error!("SIGHUP: {e:#}; keeping the running configuration");
+                return;
+            }
+        };
+        let (live, restart) = Config::live_changes(&self.config, &new);
+        if !restart.is_empty() {
+            tracing::warn!(
+                "SIGHUP: these changes need a restart and were not applied: {}",
+                restart.join(", ")
+            );
+        }
+        if live.is_empty() {
+            tracing::info!("SIGHUP: nothing to change");
+            return;
+        }
+        if new.log != self.config.log
+            && let Err(e) = self.log.set_filter(&new.log)
+        {
+            tracing::error!("SIGHUP: log: {e:#}");
+        }
+        if new.publish.status_interval_s != self.config.publish.status_interval_s {
+            let _ = self
+                .commands
+                .send(Command::StatusInterval(Duration::from_secs_f64(
+                    new.publish.status_interval_s,
+                )));
+        }
+        if new.pipeline != self.config.pipeline || new.calibration != self.config.calibration {
+            match super::load_calibration(&new) {
+                Ok(calibration) => {
+                    let _ = self.commands.send(Command::Reconfigure {
+                        pipeline: new.pipeline.clone(),
+                        calibration,
+                    });
+                }
+                Err(e) => {
+                    tracing::error!("SIGHUP: {e:#}; keeping the running pipeline");
+                    return;
+                }
+            }
+        }
+        tracing::info!("SIGHUP: applied {}", live.join(", "));
+        // Keep what was not applied as it runs, so the next diff is honest.
+        let mut applied = new;
+        applied.device = self.config.device.clone();
+        applied.acquire = self.config.acquire.clone();
+        applied.publish.iceoryx2_root_path = self.config.publish.iceoryx2_root_path.clone();
+        applied.publish.iceoryx2_prefix = self.config.publish.iceoryx2_prefix.clone();
+        applied.state = self.config.state.clone();
+        self.config = applied;
+    }
+}

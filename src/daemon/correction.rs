@@ -1,0 +1,271 @@
+//! The correction thread: pops samples from the ring, runs the pipeline,
+//! publishes every heading, answers control requests and publishes the
+//! status. It owns the iceoryx2 node and ports (they are not `Send`).
+
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use std::sync::mpsc::{Receiver, SyncSender};
+use std::time::{Duration, Instant};
+
+use crate::acquire::Consumer;
+use crate::clock::MonotonicClock;
+use crate::pipeline::{Calibration, Pipeline, PipelineConfig};
+use crate::publish::{
+    CalibrationState, ControlRequest, ControlResponse, DaemonState, HeadingV1, Publisher, StatusV1,
+};
+use crate::sample::{HeadingOutput, flags};
+
+use super::Shared;
+
+/// Changes the control plane sends on SIGHUP.
+pub enum Command {
+    /// New pipeline parameters and calibration (restarts the pipeline's
+    /// filters but keeps the heading).
+    Reconfigure {
+        pipeline: PipelineConfig,
+        calibration: Option<Calibration>,
+    },
+    /// New status period.
+    StatusInterval(Duration),
+}
+
+pub struct Context {
+    pub shared: Arc<Shared>,
+    pub publish: crate::publish::PublishSettings,
+    pub status_interval: Duration,
+    pub nominal_rate_hz: f64,
+    /// Print one heading line per second to stdout.
+    pub watch: bool,
+}
+
+/// How long the thread waits for a sample before it looks at control
+/// requests, commands and the stop flag.
+const WAIT: Duration = Duration::from_millis(20);
+
+/// The status the daemon reports, from the acquisition counters and the last
+/// heading.
+pub fn build_status(
+    shared: &Shared,
+    last: Option<&HeadingOutput>,
+    started: Instant,
+    nominal_rate_hz: f64,
+    next_sequence: u64,
+    gaps: u64,
+    calibration_restarts: u32,
+) -> StatusV1 {
+    let c = shared.counters.snapshot();
+    let mut st = StatusV1 {
+        timestamp_ns: MonotonicClock::now(),
+        uptime_ns: started.elapsed().as_nanos() as u64,
+        sample_rate_hz: c.rate_hz,
+        nominal_rate_hz,
+        samples: c.samples,
+        heading_sequence: next_sequence.saturating_sub(1),
+        overruns: c.overruns,
+        bus_errors: c.bus_errors,
+        dropped: c.dropped,
+        sequence_gaps: gaps,
+        calibration_restarts,
+        flags: last.map_or(0, |h| h.flags),
+        ..StatusV1::default()
+    };
+    let (state, cal) = match last {
+        None => (DaemonState::Starting, CalibrationState::Pending),
+        Some(h) if h.flags & flags::CALIBRATING != 0 => {
+            (DaemonState::Calibrating, CalibrationState::Running)
+        }
+        Some(h) if h.flags & flags::DEGRADED != 0 => {
+            (DaemonState::Degraded, CalibrationState::Fallback)
+        }
+        Some(_) => (DaemonState::Running, CalibrationState::Done),
+    };
+    st.state = if c.sensor_fault || last.is_some_and(|h| h.flags & flags::SENSOR_FAULT != 0) {
+        DaemonState::SensorFault as u32
+    } else {
+        state as u32
+    };
+    st.calibration = cal as u32;
+    if let Some(e) = &c.last_error {
+        st.set_last_error(e);
+    }
+    st
+}
+
+/// The thread's body. Reports on `ready` whether the services could be
+/// created, then runs until the shared stop flag is set.
+pub fn run(
+    ctx: Context,
+    mut consumer: Consumer,
+    mut pipeline: Pipeline,
+    commands: Receiver<Command>,
+    ready: SyncSender<anyhow::Result<()>>,
+) -> anyhow::Result<()> {
+    let mut publisher = match Publisher::new(&ctx.publish) {
+        Ok(p) => p,
+        Err(e) => {
+            let _ = ready.send(Err(e));
+            return Ok(());
+        }
+    };
+    if publisher.stale_nodes_removed() > 0 {
+        tracing::info!(
+            nodes = publisher.stale_nodes_removed(),
+            "removed the iceoryx2 resources of dead nodes"
+        );
+    }
+    let _ = ready.send(Ok(()));
+
+    let shared = ctx.shared;
+    let started = Instant::now();
+    let mut status_interval = ctx.status_interval;
+    let mut next_status = started;
+    let mut next_watch = started;
+    let mut t0_ns: Option<u64> = None;
+    let mut last: Option<HeadingOutput> = None;
+    let mut gaps = 0u64;
+    let mut restarts = 0u32;
+    let mut publish_failures = 0u64;
+    let mut line = String::new();
+
+    while !shared.stop.load(Ordering::Relaxed) {
+        shared.heartbeat.fetch_add(1, Ordering::Relaxed);
+        if let Some(first) = consumer.pop_timeout(WAIT) {
+            let mut next = Some(first);
+            while let Some(st) = next {
+                let t0 = *t0_ns.get_or_insert(st.t_ns);
+                let mut sample = st.to_sample(t0);
+                if shared.counters.sensor_fault.load(Ordering::Relaxed) {
+                    sample.flags |= flags::SENSOR_FAULT;
+                }
+                let out = pipeline.push(&sample);
+                if out.flags & flags::GAP != 0 {
+                    gaps += 1;
+                }
+                match publisher.publish(&out, st.t_ns) {
+                    Ok(_) => {
+                        shared.published.fetch_add(1, Ordering::Relaxed);
+                    }
+                    Err(e) => {
+                        publish_failures += 1;
+                        if publish_failures.is_power_of_two() {
+                            tracing::warn!(
+                                failures = publish_failures,
+                                "publishing the heading failed: {e:#}"
+                            );
+                        }
+                    }
+                }
+                if ctx.watch && Instant::now() >= next_watch {
+                    line.clear();
+                    crate::publish::echo::format_line(
+                        &HeadingV1::from_output(
+                            &out,
+                            st.t_ns,
+                            publisher.next_sequence().saturating_sub(1),
+                        ),
+                        &mut line,
+                    );
+                    println!("{line}");
+                    next_watch += Duration::from_secs(1);
+                }
+                last = Some(out);
+                next = consumer.pop();
+            }
+            if let Err(e) = publisher.notify() {
+                tracing::debug!("notify failed: {e:#}");
+            }
+        }
+
+        while let Ok(cmd) = commands.try_recv() {
+            match cmd {
+                Command::Reconfigure {
+                    pipeline: pcfg,
+                    calibration,
+                } => {
+                    let heading = last.map_or(0.0, |h| h.heading_deg);
+                    let mut p = Pipeline::new(pcfg, pipeline.device().clone());
+                    if let Some(cal) = calibration {
+                        p = p.with_calibration(cal);
+                    }
+                    p.set_heading_deg(heading);
+                    pipeline = p;
+                    restarts += 1;
+                    tracing::info!(
+                        "pipeline reconfigured; start-up calibration restarts (keep the robot still)"
+                    );
+                }
+                Command::StatusInterval(d) => status_interval = d,
+            }
+        }
+
+        let (seq, last_copy, restarts_now) = (publisher.next_sequence(), last, restarts);
+        let status = || {
+            build_status(
+                &shared,
+                last_copy.as_ref(),
+                started,
+                ctx.nominal_rate_hz,
+                seq,
+                gaps,
+                restarts_now,
+            )
+        };
+        let mut recalibrate = false;
+        let mut set_heading = None;
+        let answered = publisher.poll_control(|req| {
+            match req {
+                ControlRequest::SetHeading { heading_rad } => {
+                    set_heading = Some(heading_rad.to_degrees())
+                }
+                ControlRequest::Recalibrate => recalibrate = true,
+                ControlRequest::GetStatus => {}
+            }
+            ControlResponse::ok(status())
+        });
+        if let Err(e) = answered {
+            tracing::debug!("control: {e:#}");
+        }
+        if let Some(deg) = set_heading {
+            tracing::info!(heading_deg = deg, "heading set by a control request");
+            pipeline.set_heading_deg(deg);
+        }
+        if recalibrate {
+            let heading = last.map_or(0.0, |h| h.heading_deg);
+            pipeline.recalibrate();
+            pipeline.set_heading_deg(heading);
+            restarts += 1;
+            tracing::info!("re-calibration requested: keep the robot still");
+        }
+
+        let now = Instant::now();
+        if now >= next_status {
+            let st = build_status(
+                &shared,
+                last.as_ref(),
+                started,
+                ctx.nominal_rate_hz,
+                publisher.next_sequence(),
+                gaps,
+                restarts,
+            );
+            if let Err(e) = publisher.publish_status(&st) {
+                tracing::debug!("status: {e:#}");
+            }
+            *shared.status.lock().unwrap_or_else(|p| p.into_inner()) = st;
+            next_status = now + status_interval;
+        }
+    }
+    let mut st = build_status(
+        &shared,
+        last.as_ref(),
+        started,
+        ctx.nominal_rate_hz,
+        publisher.next_sequence(),
+        gaps,
+        restarts,
+    );
+    st.state = DaemonState::Stopping as u32;
+    let _ = publisher.publish_status(&st);
+    *shared.status.lock().unwrap_or_else(|p| p.into_inner()) = st;
+    Ok(())
+}

@@ -1,0 +1,238 @@
+//! Opening the configured device (spidev, i2c-dev or the mock robot) and
+//! turning it into a running acquisition loop, behind one object-safe trait so
+//! the daemon does not care which bus it drives.
+
+use std::fmt::Debug;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+use anyhow::Context;
+
+use crate::acquire::{AcquireConfig, Acquirer, Counters, Producer, WakeupSource};
+use crate::backend::linux;
+use crate::backend::mock::{MockConfig, MockHandle, MockL3gd20};
+use crate::clock::MonotonicClock;
+use crate::config::{Bus, Config};
+use crate::driver::{self, Chip, FullScale, Interface, L3gd20, OdrCode, SlaveAddr};
+use crate::pipeline::DeviceInfo;
+use crate::sim::{ProfileKind, SimSource, SimSpec};
+
+/// An acquisition loop over some bus, ready to move into its thread.
+pub trait AcquireLoop: Send {
+    /// Probes and configures the chip.
+    fn init(&mut self) -> anyhow::Result<Chip>;
+    /// Runs until `stop` is set (retrying bus errors itself).
+    fn run(
+        &mut self,
+        stop: &AtomicBool,
+        sink: &mut Producer,
+        wakeup: WakeupSource,
+    ) -> anyhow::Result<()>;
+    fn counters(&self) -> Arc<Counters>;
+}
+
+impl<IFACE> AcquireLoop for Acquirer<IFACE, MonotonicClock>
+where
+    IFACE: Interface + Send,
+    IFACE::Error: Debug,
+{
+    fn init(&mut self) -> anyhow::Result<Chip> {
+        Acquirer::init(self).map_err(probe_error)
+    }
+
+    fn run(
+        &mut self,
+        stop: &AtomicBool,
+        sink: &mut Producer,
+        wakeup: WakeupSource,
+    ) -> anyhow::Result<()> {
+        let mut wakeup = wakeup.open().map_err(|e| anyhow::anyhow!("{e}"))?;
+        Acquirer::run(self, stop, sink, &mut wakeup)
+            .map_err(|e| anyhow::anyhow!("acquisition stopped: {e}"))
+    }
+
+    fn counters(&self) -> Arc<Counters> {
+        Acquirer::counters(self).clone()
+    }
+}
+
+/// A wrong WHO_AM_I at start is bad input (exit 2, naming the value); a bus
+/// that does not answer is a failure (exit 1, systemd restarts us).
+fn probe_error<E: Debug>(e: driver::Error<E>) -> anyhow::Error {
+    match e {
+        driver::Error::WrongDeviceId(v) => crate::cli::usage(anyhow::anyhow!(
+            "WHO_AM_I read {v:#04x}: not an L3GD20 (0xd4), L3GD20H (0xd7) or L3G4200D (0xd3)"
+        )),
+        other => anyhow::anyhow!("cannot probe the gyro: {other}"),
+    }
+}
+
+/// What the daemon opened.
+pub struct OpenedDevice {
+    pub acquire: Box<dyn AcquireLoop>,
+    /// Where it is, for messages ("/dev/spidev0.0", "mock:room").
+    pub name: String,
+    pub device_info: DeviceInfo,
+    pub wakeup: WakeupSource,
+    /// Fault injection into the mock device, when it is one.
+    pub mock: Option<MockHandle>,
+}
+
+/// The chip settings the config asks for. The ODR table is the L3GD20's for
+/// 95/190/380/760 and the L3GD20H's for 100/200/400/800.
+pub fn chip_settings(cfg: &Config) -> anyhow::Result<driver::Settings> {
+    let d = &cfg.device;
+    let odr = Chip::L3gd20
+        .odr_code_for_hz(f64::from(d.odr_hz))
+        .or_else(|| Chip::L3gd20h.odr_code_for_hz(f64::from(d.odr_hz)))
+        .with_context(|| {
+            format!(
+                "device.odr_hz: {} is not an ODR of the L3GD20 or L3GD20H",
+                d.odr_hz
+            )
+        })
+        .map_err(crate::cli::usage)?;
+    let full_scale = FullScale::from_dps(d.full_scale_dps)
+        .with_context(|| {
+            format!(
+                "device.full_scale_dps: {} is not 250, 500 or 2000",
+                d.full_scale_dps
+            )
+        })
+        .map_err(crate::cli::usage)?;
+    Ok(driver::Settings {
+        odr,
+        bandwidth: d.bandwidth,
+        full_scale,
+        fifo_watermark: d.fifo_watermark,
+        int2_data_ready: false,
+        int2_watermark: d.drdy_gpio.is_some(),
+        ..driver::Settings::default()
+    })
+}
+
+fn nominal_odr(settings: &driver::Settings, cfg: &Config) -> f64 {
+    // The table the configured rate came from decides the nominal rate.
+    let l3gd20 = Chip::L3gd20.odr_hz(settings.odr);
+    if (l3gd20 - f64::from(cfg.device.odr_hz)).abs() < 0.5 {
+        l3gd20
+    } else {
+        Chip::L3gd20h.odr_hz(settings.odr)
+    }
+}
+
+/// Opens the configured device. `mock_seed` seeds the simulated robot.
+pub fn open(cfg: &Config, mock_seed: u64) -> anyhow::Result<OpenedDevice> {
+    let settings = chip_settings(cfg)?;
+    let acfg = AcquireConfig {
+        settings,
+        ..AcquireConfig::default()
+    };
+    let device_info = DeviceInfo {
+        sensitivity_dps: settings.full_scale.sensitivity_dps(),
+        odr_hz: nominal_odr(&settings, cfg),
+    };
+    let wakeup = match &cfg.device.drdy_gpio {
+        Some(g) => WakeupSource::Gpio {
+            chip: g.chip.clone(),
+            line: g.line,
+        },
+        None => WakeupSource::Poll,
+    };
+    let path = || -> PathBuf { cfg.device.effective_path().unwrap_or_default() };
+    let (acquire, name, mock): (Box<dyn AcquireLoop>, String, Option<MockHandle>) =
+        match cfg.device.bus {
+            Bus::Spi => {
+                let p = path();
+                let spi =
+                    linux::open_spi(&p, cfg.device.spi_speed_hz).map_err(crate::cli::usage)?;
+                let drv = L3gd20::new_with_spi(spi);
+                (
+                    Box::new(Acquirer::new(drv, MonotonicClock, acfg)),
+                    p.display().to_string(),
+                    None,
+                )
+            }
+            Bus::I2c => {
+                let p = path();
+                let i2c = linux::open_i2c(&p, cfg.device.i2c_address).map_err(crate::cli::usage)?;
+                let drv = L3gd20::new_with_i2c(i2c, SlaveAddr::from(cfg.device.i2c_address));
+                (
+                    Box::new(Acquirer::new(drv, MonotonicClock, acfg)),
+                    p.display().to_string(),
+                    None,
+                )
+            }
+            Bus::Mock => {
+                let kind: ProfileKind = cfg.device.mock_profile.parse().map_err(|e: String| {
+                    crate::cli::usage(anyhow::anyhow!("device.mock_profile: {e}"))
+                })?;
+                let mut spec = SimSpec::new(kind, mock_seed);
+                spec.odr_hz = device_info.odr_hz;
+                spec.fs_dps = settings.full_scale.dps();
+                let source = SimSource::new(&spec);
+                let dev = MockL3gd20::new(MockConfig::default(), MonotonicClock, source);
+                let handle = dev.handle();
+                let drv = L3gd20::new_with_spi(dev);
+                let name = format!("mock:{}", cfg.device.mock_profile);
+                (
+                    Box::new(Acquirer::new(drv, MonotonicClock, acfg)),
+                    name,
+                    Some(handle),
+                )
+            }
+        };
+    Ok(OpenedDevice {
+        acquire,
+        name,
+        device_info,
+        wakeup,
+        mock,
+    })
+}
+
+/// The ODR code a nominal rate maps to (for messages and tests).
+pub fn odr_code(hz: u32) -> Option<OdrCode> {
+    Chip::L3gd20
+        .odr_code_for_hz(f64::from(hz))
+        .or_else(|| Chip::L3gd20h.odr_code_for_hz(f64::from(hz)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_missing_spidev_is_a_usage_error_naming_the_path() {
+        let mut cfg = Config::default();
+        cfg.device.bus = Bus::Spi;
+        cfg.device.path = Some("/dev/spidev9.9".into());
+        let err = open(&cfg, 1).err().expect("no such device here");
+        assert!(crate::cli::is_usage_error(&err));
+        assert_eq!(
+            format!("{err:#}"),
+            "/dev/spidev9.9: No such file or directory (os error 2)"
+        );
+    }
+
+    #[test]
+    fn the_mock_device_probes_as_an_l3gd20() {
+        let mut cfg = Config::default();
+        cfg.device.bus = Bus::Mock;
+        let mut dev = open(&cfg, 1).unwrap();
+        assert_eq!(dev.acquire.init().unwrap(), Chip::L3gd20);
+        assert_eq!(dev.device_info.odr_hz, 95.0);
+    }
+
+    #[test]
+    fn a_wrong_who_am_i_at_start_is_a_usage_error_with_the_value() {
+        let mut cfg = Config::default();
+        cfg.device.bus = Bus::Mock;
+        let mut dev = open(&cfg, 1).unwrap();
+        dev.mock.as_ref().unwrap().set_who_am_i(0x33);
+        let err = dev.acquire.init().unwrap_err();
+        assert!(crate::cli::is_usage_error(&err));
+        assert!(format!("{err:#}").contains("0x33"), "{err:#}");
+    }
+}

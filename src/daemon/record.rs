@@ -1,0 +1,142 @@
+//! `l3gd20d record`: raw samples from any device (real or mock) into a
+//! recording in format v1. SIGINT/SIGTERM (or `--duration`) end it cleanly:
+//! the last line whole and the file flushed.
+
+use std::fs::File;
+use std::io::{BufWriter, IsTerminal, Write};
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use std::time::Duration;
+
+use anyhow::Context;
+
+use super::{RecordArgs, Shared, device, duration_ns};
+use crate::acquire;
+use crate::clock::MonotonicClock;
+use crate::recording::{Metadata, RecordingWriter};
+
+pub fn cmd_record(args: RecordArgs) -> anyhow::Result<ExitCode> {
+    let cfg = super::settings(args.config.as_deref(), args.mock.as_deref(), None)?;
+    let _log = crate::logging::init(&cfg.log)?;
+    let deadline = duration_ns(args.duration, "--duration")?;
+    crate::signals::install_stop_handlers()?;
+
+    let mut dev = device::open(&cfg, args.mock_seed)?;
+    let chip = dev.acquire.init().with_context(|| dev.name.clone())?;
+
+    let mut meta = Metadata::default();
+    meta.set("odr_hz", dev.device_info.odr_hz);
+    meta.set("fs_dps", cfg.device.full_scale_dps);
+    meta.set(
+        "device",
+        format!(
+            "{}@{}",
+            chip.name(),
+            dev.name.replace(char::is_whitespace, "_")
+        ),
+    );
+    meta.set("source", "l3gd20d-record");
+    if let Ok(now) = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH) {
+        meta.set("started_unix_s", now.as_secs());
+    }
+    if dev.mock.is_some() {
+        meta.set("mock_seed", args.mock_seed);
+    }
+
+    let file = File::create(&args.output)
+        .with_context(|| format!("{}: cannot create", args.output.display()))
+        .map_err(crate::cli::usage)?;
+    let mut writer = RecordingWriter::new(BufWriter::with_capacity(1 << 16, file), &meta, false)
+        .with_context(|| format!("{}: cannot write", args.output.display()))?;
+
+    let shared = Arc::new(Shared::new(dev.acquire.counters()));
+    let (mut producer, mut consumer) = acquire::ring(cfg.acquire.ring_capacity);
+    let acquisition = {
+        let shared = shared.clone();
+        let wakeup = dev.wakeup.clone();
+        let mut acq = dev.acquire;
+        std::thread::Builder::new()
+            .name("l3gd20d-acquire".into())
+            .spawn(move || {
+                let r = acq.run(&shared.stop, &mut producer, wakeup);
+                shared.stop.store(true, Ordering::Relaxed);
+                r
+            })
+            .context("cannot start the acquisition thread")?
+    };
+
+    let started = MonotonicClock::now();
+    let tty = std::io::stderr().is_terminal();
+    let mut next_progress = started;
+    let mut next_flush = started;
+    let mut t0: Option<u64> = None;
+    let mut rows = 0u64;
+    let write_err = |e: std::io::Error| anyhow::anyhow!("{}: {e}", args.output.display());
+    let result: anyhow::Result<()> = (|| {
+        loop {
+            let now = MonotonicClock::now();
+            let done = crate::signals::stop_requested()
+                || shared.stop.load(Ordering::Relaxed)
+                || deadline.is_some_and(|d| now.saturating_sub(started) >= d);
+            if done {
+                break;
+            }
+            if let Some(s) = consumer.pop_timeout(Duration::from_millis(50)) {
+                let mut next = Some(s);
+                while let Some(s) = next {
+                    let base = *t0.get_or_insert(s.t_ns);
+                    writer
+                        .write_ns(s.t_ns - base, s.raw, s.temp_raw, None)
+                        .map_err(write_err)?;
+                    rows += 1;
+                    next = consumer.pop();
+                }
+            }
+            if now >= next_flush {
+                // A crash loses at most a second of samples.
+                writer.flush().map_err(write_err)?;
+                next_flush = now + 1_000_000_000;
+            }
+            if tty && now >= next_progress {
+                let c = shared.counters.snapshot();
+                eprint!(
+                    "\r{rows} samples, {:.1} Hz, {} overruns, {} dropped, {} bus errors   ",
+                    c.rate_hz, c.overruns, c.dropped, c.bus_errors
+                );
+                next_progress = now + 500_000_000;
+            }
+        }
+        // What the acquisition thread delivered before the stop is kept.
+        while let Some(s) = consumer.pop() {
+            let base = *t0.get_or_insert(s.t_ns);
+            writer
+                .write_ns(s.t_ns - base, s.raw, s.temp_raw, None)
+                .map_err(write_err)?;
+            rows += 1;
+        }
+        Ok(())
+    })();
+    shared.stop.store(true, Ordering::Relaxed);
+    let acq = acquisition
+        .join()
+        .map_err(|_| anyhow::anyhow!("the acquisition thread panicked"))?;
+    let mut out = writer.finish().map_err(write_err)?;
+    out.flush().map_err(write_err)?;
+    out.get_ref().sync_all().map_err(write_err)?;
+    if tty {
+        eprintln!();
+    }
+    result?;
+    acq?;
+    let c = shared.counters.snapshot();
+    eprintln!(
+        "{}: {rows} samples, {:.1} Hz measured, {} overruns, {} dropped, {} bus errors",
+        args.output.display(),
+        c.rate_hz,
+        c.overruns,
+        c.dropped,
+        c.bus_errors
+    );
+    Ok(ExitCode::SUCCESS)
+}
