@@ -21,6 +21,7 @@ use crate::publish::DaemonState;
 pub struct ControlPlane {
     pub shared: Arc<Shared>,
     pub config_path: Option<PathBuf>,
+    pub overrides: super::Overrides,
     pub config: Config,
     pub commands: Sender<Command>,
     pub log: LogHandle,
@@ -139,13 +140,12 @@ impl ControlPlane {
             tracing::info!("SIGHUP: no --config file to reload");
             return;
         };
-        let new = match Config::load(&path) {
-            Ok(mut c) => {
-                // The command line's overrides stay in force.
-                c.device = self.config.device.clone();
-                c.publish.service_prefix = self.config.publish.service_prefix.clone();
-                c
-            }
+        let new = match Config::load(&path).and_then(|mut c| {
+            // The command line's overrides stay in force.
+            self.overrides.apply(&mut c)?;
+            Ok(c)
+        }) {
+            Ok(c) => c,
             Err(e) => {
                 tracing::error!("SIGHUP: {e:#}; keeping the running configuration");
                 return;

@@ -73,22 +73,32 @@ pub struct RecordArgs {
     pub duration: Option<f64>,
 }
 
+/// The command line's overrides of the config (`--mock`, `--service-prefix`).
+#[derive(Clone, Debug, Default)]
+pub struct Overrides {
+    pub mock: Option<String>,
+    pub service_prefix: Option<String>,
+}
+
+impl Overrides {
+    pub fn apply(&self, cfg: &mut Config) -> anyhow::Result<()> {
+        if let Some(profile) = &self.mock {
+            cfg.device.bus = Bus::Mock;
+            cfg.device.mock_profile = profile.clone();
+        }
+        if let Some(p) = &self.service_prefix {
+            crate::config::validate_service_prefix(p)
+                .map_err(|e| crate::cli::usage(anyhow::anyhow!("--service-prefix: {e}")))?;
+            cfg.publish.service_prefix = p.clone();
+        }
+        Ok(())
+    }
+}
+
 /// Loads the config and applies the command-line overrides.
-pub fn settings(
-    config: Option<&std::path::Path>,
-    mock: Option<&str>,
-    prefix: Option<&str>,
-) -> anyhow::Result<Config> {
+pub fn settings(config: Option<&std::path::Path>, overrides: &Overrides) -> anyhow::Result<Config> {
     let mut cfg = Config::load_or_default(config)?;
-    if let Some(profile) = mock {
-        cfg.device.bus = Bus::Mock;
-        cfg.device.mock_profile = profile.to_string();
-    }
-    if let Some(p) = prefix {
-        crate::config::validate_service_prefix(p)
-            .map_err(|e| crate::cli::usage(anyhow::anyhow!("--service-prefix: {e}")))?;
-        cfg.publish.service_prefix = p.to_string();
-    }
+    overrides.apply(&mut cfg)?;
     Ok(cfg)
 }
 
@@ -173,11 +183,11 @@ fn apply_realtime(cfg: &Config) {
 }
 
 pub fn cmd_run(args: RunArgs) -> anyhow::Result<ExitCode> {
-    let cfg = settings(
-        args.config.as_deref(),
-        args.mock.as_deref(),
-        args.service_prefix.as_deref(),
-    )?;
+    let overrides = Overrides {
+        mock: args.mock.clone(),
+        service_prefix: args.service_prefix.clone(),
+    };
+    let cfg = settings(args.config.as_deref(), &overrides)?;
     let log = crate::logging::init(&cfg.log)?;
     let deadline = duration_ns(args.duration, "--duration")?;
     let calibration = load_calibration(&cfg)?;
@@ -250,6 +260,7 @@ pub fn cmd_run(args: RunArgs) -> anyhow::Result<ExitCode> {
     let control = control::ControlPlane {
         shared: shared.clone(),
         config_path: args.config.clone(),
+        overrides,
         config: cfg,
         commands: cmd_tx,
         log,

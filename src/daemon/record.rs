@@ -17,7 +17,11 @@ use crate::clock::MonotonicClock;
 use crate::recording::{Metadata, RecordingWriter};
 
 pub fn cmd_record(args: RecordArgs) -> anyhow::Result<ExitCode> {
-    let cfg = super::settings(args.config.as_deref(), args.mock.as_deref(), None)?;
+    let overrides = super::Overrides {
+        mock: args.mock.clone(),
+        service_prefix: None,
+    };
+    let cfg = super::settings(args.config.as_deref(), &overrides)?;
     let _log = crate::logging::init(&cfg.log)?;
     let deadline = duration_ns(args.duration, "--duration")?;
     crate::signals::install_stop_handlers()?;
