@@ -51,6 +51,30 @@ fn replay<W: Write>(path: &Path, out: W) -> u64 {
     n
 }
 
+/// CPU time of this thread: on a shared machine wall time measures the
+/// neighbours as much as the replay.
+fn thread_cpu() -> Duration {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes into the timespec we own.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32)
+}
+
+/// Runs `f` `runs` times, returns the best wall and the best CPU time.
+fn best_of(runs: u32, mut f: impl FnMut()) -> (Duration, Duration) {
+    let mut best = (Duration::MAX, Duration::MAX);
+    for _ in 0..runs {
+        let (w, c) = (Instant::now(), thread_cpu());
+        f();
+        best.0 = best.0.min(w.elapsed());
+        best.1 = best.1.min(thread_cpu() - c);
+    }
+    best
+}
+
 fn bench(c: &mut Criterion) {
     let dir = tempfile::tempdir().unwrap();
     let input = dir.path().join("760hz_10min.csv");
@@ -58,23 +82,25 @@ fn bench(c: &mut Criterion) {
     let output = dir.path().join("heading.csv");
     let size = std::fs::metadata(&input).unwrap().len();
 
-    // One timed run of each for the headline figure.
-    let t = Instant::now();
-    let n = replay(
-        &input,
-        BufWriter::with_capacity(1 << 18, File::create(&output).unwrap()),
-    );
-    let to_file = t.elapsed();
-    let t = Instant::now();
-    replay(&input, io::sink());
-    let to_sink = t.elapsed();
-    println!(
-        "replay of {n} rows ({:.1} MB): {:.3} s to a file, {:.3} s to io::sink (target < 0.3 s)",
-        size as f64 / 1e6,
-        to_file.as_secs_f64(),
-        to_sink.as_secs_f64()
-    );
+    // The headline figures: best of 5 runs, wall clock and thread CPU.
+    let n = replay(&input, io::sink());
     assert_eq!(n, ROWS);
+    let to_file = best_of(5, || {
+        let f = File::create(&output).unwrap();
+        replay(&input, BufWriter::with_capacity(1 << 18, f));
+    });
+    let to_sink = best_of(5, || {
+        replay(&input, io::sink());
+    });
+    println!(
+        "replay of {n} rows ({:.1} MB in): to a file {:.3} s wall / {:.3} s cpu; \
+         to io::sink {:.3} s wall / {:.3} s cpu (target < 0.3 s)",
+        size as f64 / 1e6,
+        to_file.0.as_secs_f64(),
+        to_file.1.as_secs_f64(),
+        to_sink.0.as_secs_f64(),
+        to_sink.1.as_secs_f64(),
+    );
 
     let mut g = c.benchmark_group("replay_10min_760hz");
     g.sample_size(10).measurement_time(Duration::from_secs(8));

@@ -19,7 +19,7 @@ pub const HEADING_CSV_HEADER: &str = "t_s,heading_deg,yaw_rate_dps,bias_dps,head
 /// Appends one row (with its newline) for `h` to `line`.
 pub fn write_heading_row(line: &mut Vec<u8>, h: &HeadingOutput) {
     // Writing into a Vec cannot fail.
-    let _ = write!(line, "{}", h.t_s);
+    push_shortest(line, h.t_s);
     for v in [
         h.heading_deg,
         h.yaw_rate_dps,
@@ -44,28 +44,60 @@ pub fn push_fixed6(line: &mut Vec<u8>, x: f64) {
     // unless it lies within 1e-3 of a half-integer it rounds to the same
     // integer as the exact decimal expansion that std rounds.
     const LIMIT: f64 = (1u64 << 42) as f64;
-    let a = x.abs();
-    let scaled = a * 1e6;
+    let scaled = x.abs() * 1e6;
     if scaled < LIMIT {
-        let frac = scaled - scaled.floor();
+        let whole = scaled as u64;
+        let frac = scaled - whole as f64;
         if (frac - 0.5).abs() > 1e-3 {
-            let n = scaled.round() as u64;
+            let n = whole + u64::from(frac > 0.5);
             if x.is_sign_negative() {
                 line.push(b'-');
             }
             push_u64(line, n / 1_000_000);
             line.push(b'.');
-            let mut dec = n % 1_000_000;
-            let mut digits = [b'0'; 6];
-            for d in digits.iter_mut().rev() {
-                *d = b'0' + (dec % 10) as u8;
-                dec /= 10;
-            }
-            line.extend_from_slice(&digits);
+            push_digits(line, n % 1_000_000, 6);
             return;
         }
     }
     let _ = write!(line, "{x:.6}");
+}
+
+/// Appends `x` formatted exactly as `format!("{x}")` (the shortest text
+/// that parses back to `x`).
+pub fn push_shortest(line: &mut Vec<u8>, x: f64) {
+    // Timestamps have at most 9 decimals. When n / 1e9 gives back x, the
+    // text of n * 10^-9 parses to x (both the division and the parse round
+    // the same exact quotient), and below 4e6 s the f64 spacing is under
+    // 1e-9, so no shorter decimal reaches x: stripping the trailing zeros
+    // gives std's shortest form.
+    if (0.0..4e6).contains(&x) && x.is_sign_positive() {
+        let n = (x * 1e9).round() as u64;
+        if n as f64 / 1e9 == x {
+            push_u64(line, n / 1_000_000_000);
+            let mut frac = n % 1_000_000_000;
+            if frac != 0 {
+                let mut width = 9;
+                while frac % 10 == 0 {
+                    frac /= 10;
+                    width -= 1;
+                }
+                line.push(b'.');
+                push_digits(line, frac, width);
+            }
+            return;
+        }
+    }
+    let _ = write!(line, "{x}");
+}
+
+/// Appends the `width` lowest decimal digits of `n`, zero-padded.
+fn push_digits(line: &mut Vec<u8>, mut n: u64, width: usize) {
+    let mut digits = [b'0'; 20];
+    for d in digits[..width].iter_mut().rev() {
+        *d = b'0' + (n % 10) as u8;
+        n /= 10;
+    }
+    line.extend_from_slice(&digits[..width]);
 }
 
 fn push_u64(line: &mut Vec<u8>, mut n: u64) {
@@ -158,7 +190,50 @@ mod tests {
         }
     }
 
+    fn shortest(x: f64) -> String {
+        let mut v = Vec::new();
+        push_shortest(&mut v, x);
+        String::from_utf8(v).unwrap()
+    }
+
+    #[test]
+    fn shortest_matches_std_on_edge_values() {
+        for x in [
+            0.0,
+            -0.0,
+            1.0,
+            5e-10,
+            1e-9,
+            0.1,
+            0.1 + 0.2,
+            0.010526315,
+            1.5,
+            123.456789012,
+            3_999_999.999_999_999,
+            4e6,
+            1e300,
+            -1.5,
+            f64::NAN,
+            f64::INFINITY,
+            f64::MIN_POSITIVE,
+        ] {
+            assert_eq!(shortest(x), format!("{x}"), "{x:e}");
+        }
+    }
+
     proptest! {
+        #[test]
+        fn shortest_matches_std(x in proptest::num::f64::ANY) {
+            prop_assert_eq!(shortest(x), format!("{x}"));
+        }
+
+        #[test]
+        fn shortest_matches_std_on_recorded_stamps(ns in 0u64..4_000_000_000_000_000, k in 0u32..10) {
+            // Stamps as `record` writes them (9 decimals) and shorter ones.
+            let t = (ns / 10u64.pow(k) * 10u64.pow(k)) as f64 / 1e9;
+            prop_assert_eq!(shortest(t), format!("{t}"));
+        }
+
         #[test]
         fn fixed6_matches_std(x in proptest::num::f64::ANY) {
             prop_assert_eq!(fixed6(x), format!("{x:.6}"));

@@ -547,7 +547,7 @@ impl<R: BufRead> RecordingReader<R> {
             };
             match role {
                 Role::T => {
-                    t_s = match field.trim().parse::<f64>() {
+                    t_s = match parse_f64(field.trim()) {
                         Ok(x) if x.is_finite() => x,
                         _ => return Err(bad("a finite number of seconds")),
                     }
@@ -567,7 +567,7 @@ impl<R: BufRead> RecordingReader<R> {
                     rec.truth_heading_deg = if f.is_empty() {
                         None
                     } else {
-                        match f.parse::<f64>() {
+                        match parse_f64(f) {
                             Ok(x) if x.is_nan() => None,
                             Ok(x) if x.is_finite() => Some(x),
                             _ => return Err(bad("a finite number of degrees, empty or NaN")),
@@ -631,9 +631,110 @@ fn parse_int(field: &str, min: i32, max: i32) -> Option<i32> {
     (min..=max).contains(&v).then_some(v)
 }
 
+/// Parses a number exactly as `str::parse::<f64>` does, with a fast path
+/// for plain decimals of at most 15 digits (the rows of a recording): the
+/// digits as an exact integer divided by an exact power of ten is one
+/// correctly rounded operation, the same value the full parser finds.
+fn parse_f64(s: &str) -> Result<f64, std::num::ParseFloatError> {
+    const POW10: [f64; 16] = [
+        1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15,
+    ];
+    let b = s.as_bytes();
+    let (neg, body) = match b.first() {
+        Some(b'-') => (true, &b[1..]),
+        Some(b'+') => (false, &b[1..]),
+        _ => (false, b),
+    };
+    let mut n: u64 = 0;
+    let mut digits = 0usize;
+    let mut frac_digits = 0usize;
+    let mut dot = false;
+    let mut plain = !body.is_empty() && body.len() <= 16;
+    if plain {
+        for &c in body {
+            match c {
+                b'0'..=b'9' => {
+                    n = n * 10 + u64::from(c - b'0');
+                    digits += 1;
+                    frac_digits += usize::from(dot);
+                }
+                b'.' if !dot => dot = true,
+                _ => {
+                    plain = false;
+                    break;
+                }
+            }
+        }
+    }
+    if plain && digits > 0 && digits <= 15 {
+        let v = n as f64 / POW10[frac_digits];
+        return Ok(if neg { -v } else { v });
+    }
+    s.parse::<f64>()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+
+    fn same_as_std(s: &str) -> bool {
+        match (parse_f64(s), s.parse::<f64>()) {
+            (Ok(a), Ok(b)) => a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()),
+            (Err(_), Err(_)) => true,
+            _ => false,
+        }
+    }
+
+    #[test]
+    fn parse_f64_agrees_with_std_on_edge_cases() {
+        for s in [
+            "0",
+            "-0",
+            "+0",
+            "0.",
+            ".5",
+            "-.5",
+            ".",
+            "-",
+            "",
+            "1.2.3",
+            "0.010526315",
+            "123456789012345",
+            "1234567890123456",
+            "0.000000000000001",
+            "1e5",
+            "NaN",
+            "inf",
+            "-infinity",
+            "0x10",
+            "1_0",
+            "99999.9999999999",
+            "0.30000000000000004",
+            "12.5 ",
+            " 1",
+        ] {
+            assert!(same_as_std(s), "{s:?}");
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn parse_f64_agrees_with_std_on_decimals(s in "[-+]?[0-9]{0,9}(\\.[0-9]{0,9})?") {
+            prop_assert!(same_as_std(&s), "{:?}", s);
+        }
+
+        #[test]
+        fn parse_f64_agrees_with_std_on_any_text(s in "[-+.0-9eE]{0,20}") {
+            prop_assert!(same_as_std(&s), "{:?}", s);
+        }
+
+        #[test]
+        fn parse_f64_agrees_with_std_on_printed_floats(x in proptest::num::f64::ANY) {
+            let s = format!("{x}");
+            prop_assert!(same_as_std(&s), "{:?}", s);
+        }
+    }
 
     #[test]
     fn parse_int_accepts_the_full_range_and_nothing_else() {
