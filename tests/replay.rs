@@ -314,6 +314,41 @@ fn evaluate_writes_a_two_panel_svg_and_the_heading_csv() {
 }
 
 #[test]
+fn bad_config_or_calibration_file_exits_2_naming_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = data("static_15s.csv");
+    let missing = dir.path().join("missing.toml");
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(&bad, "this is = not toml [").unwrap();
+    let via_config = dir.path().join("l3gd20d.toml");
+    std::fs::write(&via_config, "[calibration]\nfile = \"missing.toml\"\n").unwrap();
+    for (flag, file) in [
+        ("--config", &missing),
+        ("--calibration", &missing),
+        ("--calibration", &bad),
+        ("--config", &via_config),
+    ] {
+        for cmd in ["replay", "evaluate"] {
+            let o = run(&[
+                cmd.as_ref(),
+                input.as_os_str(),
+                flag.as_ref(),
+                file.as_os_str(),
+            ]);
+            let err = stderr(&o);
+            assert_eq!(
+                o.status.code(),
+                Some(2),
+                "{cmd} {flag} {}: {err}",
+                file.display()
+            );
+            assert!(err.contains(".toml"), "{err}");
+            assert!(!err.contains("panicked"), "{err}");
+        }
+    }
+}
+
+#[test]
 fn evaluate_without_truth_exits_2() {
     let dir = tempfile::tempdir().unwrap();
     let f = dir.path().join("no_truth.csv");

@@ -6,6 +6,11 @@
 //! t_s,gx_raw,gy_raw,gz_raw,temp_raw
 //! 0.000000,79,-11,69,16
 //! ```
+//!
+//! [`RecordingReader`] streams a file row by row (its module documents what
+//! it accepts beyond the letter of the format); [`RecordingWriter`] writes
+//! one; [`heading_csv`] is the heading output CSV that `replay` writes, and
+//! [`replay`] the core that feeds a recording through the pipeline.
 
 pub mod heading_csv;
 pub mod reader;

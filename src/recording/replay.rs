@@ -135,13 +135,17 @@ pub fn input_error(e: RecordingError) -> anyhow::Error {
     }
 }
 
-/// Loads `--config` and `--calibration` (errors exit 2 and name the file).
+/// Loads `--config` and the calibration: `--calibration`, else the config's
+/// `[calibration] file` (errors exit 2 and name the file).
 pub fn load_settings(
     config: Option<&Path>,
     calibration: Option<&Path>,
 ) -> anyhow::Result<(Config, Option<Calibration>)> {
     let config = Config::load_or_default(config)?;
-    let calibration = calibration.map(Calibration::load).transpose()?;
+    let calibration = calibration
+        .or(config.calibration.file.as_deref())
+        .map(Calibration::load)
+        .transpose()?;
     Ok((config, calibration))
 }
 
