@@ -37,6 +37,7 @@ use crate::signal::{SignalSource, rate_to_counts, temp_to_raw};
 ///
 /// Unit parameters not given as flags are drawn from `--unit-seed`.
 #[derive(Debug, Clone, clap::Args)]
+#[command(allow_negative_numbers = true)]
 pub struct SimulateArgs {
     /// seed-test | room | static | spin
     pub profile: String,
@@ -70,14 +71,34 @@ pub struct SimulateArgs {
     /// Rocking while the motors run: turntable | robot | a level in dps rms per axis.
     #[arg(long, value_name = "turntable|robot|DPS", default_value = "robot")]
     pub vibration: String,
+    #[command(flatten)]
+    pub model: Box<ModelFlags>,
+    /// Host time-stamping error per FIFO batch (1 sigma), microseconds.
+    #[arg(long, value_name = "US", default_value_t = 30.0)]
+    pub stamp_jitter_us: f64,
+    /// Samples per FIFO batch (watermark), 1-32.
+    #[arg(long, value_name = "N", default_value_t = 10)]
+    pub fifo_batch: u32,
+    #[command(flatten)]
+    pub motion: Box<MotionFlags>,
+    /// No random noise: white noise, bias walk, power-up change, vibration z
+    /// noise and stamping jitter off (vibration itself is motion: see --vibration).
+    #[arg(long)]
+    pub no_noise: bool,
+}
+
+/// Overrides of the drawn unit's parameters (`simulate` flags).
+#[derive(Debug, Clone, Default, clap::Args)]
+#[command(allow_negative_numbers = true)]
+pub struct ModelFlags {
     /// Tilt of the sensor's z axis from vertical, degrees.
     #[arg(long, value_name = "DEG")]
     pub tilt_deg: Option<f64>,
     /// Direction of the tilt in the body frame, degrees.
-    #[arg(long, value_name = "DEG", allow_hyphen_values = true)]
+    #[arg(long, value_name = "DEG")]
     pub tilt_azimuth_deg: Option<f64>,
     /// Scale error of every axis, percent.
-    #[arg(long, value_name = "PCT", allow_hyphen_values = true)]
+    #[arg(long, value_name = "PCT")]
     pub scale_error_pct: Option<f64>,
     /// Rate noise density of every axis, dps/sqrt(Hz).
     #[arg(long, value_name = "DPS_RTHZ")]
@@ -89,7 +110,7 @@ pub struct SimulateArgs {
     #[arg(long, value_name = "S")]
     pub bias_tau_s: Option<f64>,
     /// Zero-rate level of z at 25 degC, dps.
-    #[arg(long, value_name = "DPS", allow_hyphen_values = true)]
+    #[arg(long, value_name = "DPS")]
     pub zero_rate_dps: Option<f64>,
     /// Magnitude of the zero-rate change with temperature on every axis
     /// (each axis keeps its drawn sign), dps/degC.
@@ -102,28 +123,28 @@ pub struct SimulateArgs {
     #[arg(long, value_name = "S")]
     pub warmup_tau_s: Option<f64>,
     /// Ambient temperature, degC [default: drawn from --seed, 19-27].
-    #[arg(long, value_name = "DEGC", allow_hyphen_values = true)]
+    #[arg(long, value_name = "DEGC")]
     pub ambient_c: Option<f64>,
     /// Vibration rectification: z shift at the robot's vibration level, dps.
-    #[arg(long, value_name = "DPS", allow_hyphen_values = true)]
+    #[arg(long, value_name = "DPS")]
     pub rectification_dps: Option<f64>,
     /// z shift while the motors run, whatever the vibration, dps.
-    #[arg(long, value_name = "DPS", allow_hyphen_values = true)]
+    #[arg(long, value_name = "DPS")]
     pub rectification_offset_dps: Option<f64>,
     /// Real ODR error against nominal, percent.
-    #[arg(long, value_name = "PCT", allow_hyphen_values = true)]
+    #[arg(long, value_name = "PCT")]
     pub odr_error_pct: Option<f64>,
-    /// Host time-stamping error per FIFO batch (1 sigma), microseconds.
-    #[arg(long, value_name = "US", default_value_t = 30.0)]
-    pub stamp_jitter_us: f64,
-    /// Samples per FIFO batch (watermark), 1-32.
-    #[arg(long, value_name = "N", default_value_t = 10)]
-    pub fifo_batch: u32,
+}
+
+/// Profile options (`simulate` flags).
+#[derive(Debug, Clone, clap::Args)]
+#[command(allow_negative_numbers = true)]
+pub struct MotionFlags {
     /// Peak turn rate (seed-test, spin; the fastest turn of room), dps.
     #[arg(long, value_name = "DPS", default_value_t = 90.0)]
     pub turn_rate_dps: f64,
     /// Full turns of `spin`, negative for clockwise [default: 10].
-    #[arg(long, value_name = "N", allow_hyphen_values = true)]
+    #[arg(long, value_name = "N")]
     pub turns: Option<i32>,
     /// Left/right cycles of `seed-test` [default: 30].
     #[arg(long, value_name = "N")]
@@ -148,10 +169,6 @@ pub struct SimulateArgs {
         allow_hyphen_values = true
     )]
     pub bump_deg: f64,
-    /// No random noise: white noise, bias walk, power-up change, vibration z
-    /// noise and stamping jitter off (vibration itself is motion: see --vibration).
-    #[arg(long)]
-    pub no_noise: bool,
 }
 
 /// Everything one simulated run depends on.
@@ -287,54 +304,64 @@ impl SimSpec {
             ));
         }
         s.fifo_batch = a.fifo_batch;
-        s.ambient_c = opt_range("--ambient-c", a.ambient_c, -40.0, 85.0)?;
+        s.ambient_c = opt_range("--ambient-c", a.model.ambient_c, -40.0, 85.0)?;
 
         // Unit overrides.
         let u = &mut s.unit;
-        if let Some(t) = opt_range("--tilt-deg", a.tilt_deg, 0.0, 30.0)? {
+        if let Some(t) = opt_range("--tilt-deg", a.model.tilt_deg, 0.0, 30.0)? {
             u.tilt_deg = t;
         }
-        if let Some(t) = opt_range("--tilt-azimuth-deg", a.tilt_azimuth_deg, -360.0, 360.0)? {
+        if let Some(t) = opt_range(
+            "--tilt-azimuth-deg",
+            a.model.tilt_azimuth_deg,
+            -360.0,
+            360.0,
+        )? {
             u.tilt_azimuth_deg = t;
         }
-        if let Some(p) = opt_range("--scale-error-pct", a.scale_error_pct, -20.0, 20.0)? {
+        if let Some(p) = opt_range("--scale-error-pct", a.model.scale_error_pct, -20.0, 20.0)? {
             u.scale_error = [p / 100.0; 3];
         }
-        if let Some(d) = opt_range("--noise-density", a.noise_density, 0.0, 10.0)? {
+        if let Some(d) = opt_range("--noise-density", a.model.noise_density, 0.0, 10.0)? {
             u.noise_density = [d; 3];
         }
-        if let Some(b) = opt_range("--bias-instability", a.bias_instability, 0.0, 10.0)? {
+        if let Some(b) = opt_range("--bias-instability", a.model.bias_instability, 0.0, 10.0)? {
             u.bias_instability_dps = [b; 3];
         }
-        if let Some(t) = opt_range("--bias-tau-s", a.bias_tau_s, 0.01, 1e6)? {
+        if let Some(t) = opt_range("--bias-tau-s", a.model.bias_tau_s, 0.01, 1e6)? {
             u.bias_tau_s = [t; 3];
         }
-        if let Some(z) = opt_range("--zero-rate-dps", a.zero_rate_dps, -100.0, 100.0)? {
+        if let Some(z) = opt_range("--zero-rate-dps", a.model.zero_rate_dps, -100.0, 100.0)? {
             u.offset_dps[2] = z;
         }
-        if let Some(c) = opt_range("--temp-coeff", a.temp_coeff, 0.0, 1.0)? {
+        if let Some(c) = opt_range("--temp-coeff", a.model.temp_coeff, 0.0, 1.0)? {
             for k in &mut u.temp_coeff_dps_per_c {
                 *k = if *k < 0.0 { -c } else { c };
             }
         }
-        if let Some(w) = opt_range("--warmup-degc", a.warmup_degc, 0.0, 50.0)? {
+        if let Some(w) = opt_range("--warmup-degc", a.model.warmup_degc, 0.0, 50.0)? {
             u.warmup_degc = w;
         }
-        if let Some(t) = opt_range("--warmup-tau-s", a.warmup_tau_s, 0.1, 1e6)? {
+        if let Some(t) = opt_range("--warmup-tau-s", a.model.warmup_tau_s, 0.1, 1e6)? {
             u.warmup_tau_s = t;
         }
-        if let Some(r) = opt_range("--rectification-dps", a.rectification_dps, -20.0, 20.0)? {
+        if let Some(r) = opt_range(
+            "--rectification-dps",
+            a.model.rectification_dps,
+            -20.0,
+            20.0,
+        )? {
             u.rectification_z_dps = r;
         }
         if let Some(r) = opt_range(
             "--rectification-offset-dps",
-            a.rectification_offset_dps,
+            a.model.rectification_offset_dps,
             -20.0,
             20.0,
         )? {
             u.rectification_offset_dps = r;
         }
-        if let Some(e) = opt_range("--odr-error-pct", a.odr_error_pct, -10.0, 10.0)? {
+        if let Some(e) = opt_range("--odr-error-pct", a.model.odr_error_pct, -10.0, 10.0)? {
             u.odr_error_pct = e;
         }
 
@@ -357,40 +384,45 @@ impl SimSpec {
             matches!(kind, Room | Static),
             "room and static",
         )?;
-        only("--turns", a.turns.is_some(), kind == Spin, "spin")?;
+        only("--turns", a.motion.turns.is_some(), kind == Spin, "spin")?;
         only(
             "--cycles",
-            a.cycles.is_some(),
+            a.motion.cycles.is_some(),
             kind == SeedTest,
             "seed-test",
         )?;
-        only("--speed-mps", a.speed_mps.is_some(), kind == Room, "room")?;
+        only(
+            "--speed-mps",
+            a.motion.speed_mps.is_some(),
+            kind == Room,
+            "room",
+        )?;
         if let Some(m) = opt_range("--minutes", a.minutes, 1e-3, 24.0 * 60.0)? {
             o.minutes = m;
         }
-        if let Some(t) = a.turns {
+        if let Some(t) = a.motion.turns {
             if t.unsigned_abs() > 10_000 {
                 return Err(bad("--turns", format!("{t} (expected -10000..10000)")));
             }
             o.turns = t;
         }
-        if let Some(c) = a.cycles {
+        if let Some(c) = a.motion.cycles {
             if c > 10_000 {
                 return Err(bad("--cycles", format!("{c} (expected 0-10000)")));
             }
             o.cycles = c;
         }
-        if let Some(v) = opt_range("--speed-mps", a.speed_mps, 0.01, 5.0)? {
+        if let Some(v) = opt_range("--speed-mps", a.motion.speed_mps, 0.01, 5.0)? {
             o.speed_mps = v;
         }
         let fs = f64::from(a.fs);
-        o.turn_rate_dps = range("--turn-rate-dps", a.turn_rate_dps, 0.1, 2.0 * fs)?;
-        o.ramp_s = range("--ramp-s", a.ramp_s, 0.0, 10.0)?;
-        o.still_s = range("--still-s", a.still_s, 0.0, 3600.0)?;
-        o.bump_deg = range("--bump-deg", a.bump_deg, -90.0, 90.0)?;
-        o.bumps_s = a.bump_at.clone();
+        o.turn_rate_dps = range("--turn-rate-dps", a.motion.turn_rate_dps, 0.1, 2.0 * fs)?;
+        o.ramp_s = range("--ramp-s", a.motion.ramp_s, 0.0, 10.0)?;
+        o.still_s = range("--still-s", a.motion.still_s, 0.0, 3600.0)?;
+        o.bump_deg = range("--bump-deg", a.motion.bump_deg, -90.0, 90.0)?;
+        o.bumps_s = a.motion.bump_at.clone();
         let duration = s.build_profile().duration_s;
-        for &b in &a.bump_at {
+        for &b in &a.motion.bump_at {
             if !b.is_finite() || b < 0.0 || b + profile::BUMP_S > duration {
                 return Err(bad(
                     "--bump-at",
@@ -488,7 +520,7 @@ impl SimRecords {
         }
         let k = self.k;
         self.k += 1;
-        if k % u64::from(self.spec.fifo_batch) == 0 && self.spec.noise {
+        if k.is_multiple_of(u64::from(self.spec.fifo_batch)) && self.spec.noise {
             let sd = self.spec.stamp_jitter_us * 1e-6;
             self.batch_offset_s = (sd * noise::gauss(&mut self.stamp)).clamp(-3.0 * sd, 3.0 * sd);
             if k == 0 {
@@ -621,7 +653,7 @@ pub fn write_recording<W: Write>(
     while let Some((t_ns, raw, temp, truth)) = rows.next_ns() {
         w.write_ns(t_ns, raw, temp, Some(truth))?;
         done += 1;
-        if done % 8192 == 0 {
+        if done.is_multiple_of(8192) {
             progress(done, total);
         }
     }

@@ -98,7 +98,7 @@ impl UnitParams {
             ],
             rectification_z_dps: -0.6,
             rectification_xy_dps: [-0.3, 0.2],
-            rectification_offset_dps: 0.02,
+            rectification_offset_dps: 0.005,
             vibration_z_noise_ratio: 0.03,
             vibration_tones_hz: [6.0, 15.0, 32.0],
             vibration_tone_share: [0.5, 0.3, 0.2],
@@ -168,7 +168,9 @@ impl UnitParams {
             sign(&mut r) * r.random_range(0.0..0.4),
             sign(&mut r) * r.random_range(0.0..0.4),
         ];
-        u.rectification_offset_dps = n(&mut r, 0.02, 0.06);
+        // Small: the paper's turntable moved with the still bias (k = -1 with a
+        // still mean "close to 1"); 0.005 dps is already 1.3 deg over the test.
+        u.rectification_offset_dps = n(&mut r, 0.005, 0.015);
         u.vibration_z_noise_ratio = r.random_range(0.01..0.05);
         u.vibration_tones_hz = [
             r.random_range(3.0..8.0),
@@ -534,9 +536,9 @@ mod tests {
         let u = UnitParams::typical();
         assert_eq!(u.rectification_dps(0.0, 0.0), [0.0; 3]);
         let r = u.rectification_dps(ROBOT_VIBRATION_DPS, 1.0);
-        assert!((r[2] - (-0.6 + 0.02)).abs() < 1e-12);
+        assert!((r[2] - (-0.6 + 0.005)).abs() < 1e-12);
         let half = u.rectification_dps(ROBOT_VIBRATION_DPS / 2.0, 1.0);
-        assert!((half[2] - (-0.15 + 0.02)).abs() < 1e-12);
+        assert!((half[2] - (-0.15 + 0.005)).abs() < 1e-12);
     }
 
     #[test]
