@@ -725,3 +725,118 @@ fn write_atomically<T>(
         .with_context(|| format!("simulate: renaming {} to {}", tmp.display(), path.display()))?;
     Ok(v)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Wrap {
+        #[command(flatten)]
+        a: SimulateArgs,
+    }
+
+    fn spec(args: &[&str]) -> anyhow::Result<SimSpec> {
+        let w = Wrap::try_parse_from(std::iter::once("simulate").chain(args.iter().copied()))
+            .expect("clap accepts the flags");
+        SimSpec::from_args(&w.a)
+    }
+
+    #[test]
+    fn flag_defaults_are_the_library_defaults() {
+        assert_eq!(
+            spec(&["static", "-o", "x"]).unwrap(),
+            SimSpec::new(ProfileKind::Static, 1)
+        );
+        assert_eq!(
+            spec(&["seed-test", "-o", "x", "--seed", "9"]).unwrap(),
+            SimSpec::new(ProfileKind::SeedTest, 9)
+        );
+    }
+
+    #[test]
+    fn flags_override_the_drawn_unit_and_keep_the_rest() {
+        let s = spec(&[
+            "spin",
+            "-o",
+            "x",
+            "--unit-seed",
+            "5",
+            "--tilt-deg",
+            "2",
+            "--temp-coeff",
+            "0.03",
+            "--scale-error-pct",
+            "-1",
+            "--odr",
+            "380",
+            "--fs",
+            "2000",
+            "--vibration",
+            "turntable",
+            "--turns",
+            "-3",
+        ])
+        .unwrap();
+        let drawn = UnitParams::draw(5);
+        assert_eq!(s.unit.tilt_deg, 2.0);
+        assert_eq!(s.unit.tilt_azimuth_deg, drawn.tilt_azimuth_deg);
+        for i in 0..3 {
+            assert_eq!(s.unit.temp_coeff_dps_per_c[i].abs(), 0.03);
+            assert_eq!(
+                s.unit.temp_coeff_dps_per_c[i].signum(),
+                drawn.temp_coeff_dps_per_c[i].signum()
+            );
+        }
+        assert_eq!(s.unit.scale_error, [-0.01; 3]);
+        assert_eq!(s.unit.offset_dps, drawn.offset_dps);
+        assert_eq!((s.odr_hz, s.bandwidth_hz, s.fs_dps), (380.0, 100.0, 2000));
+        assert_eq!(s.vibration_dps, noise::TURNTABLE_VIBRATION_DPS);
+        assert_eq!(s.options.turns, -3);
+        assert_eq!(s.build_profile().net_rotation_deg(), -1080.0);
+    }
+
+    #[test]
+    fn bad_values_are_usage_errors_naming_the_flag() {
+        for (args, flag) in [
+            (vec!["static", "-o", "x", "--odr", "800"], "--odr"),
+            (
+                vec!["static", "-o", "x", "--warmup-tau-s", "0"],
+                "--warmup-tau-s",
+            ),
+            (
+                vec!["spin", "-o", "x", "--turn-rate-dps", "inf"],
+                "--turn-rate-dps",
+            ),
+            (vec!["room", "-o", "x", "--speed-mps", "0"], "--speed-mps"),
+            (
+                vec!["static", "-o", "x", "--stamp-jitter-us", "500"],
+                "--stamp-jitter-us",
+            ),
+        ] {
+            let e = spec(&args).unwrap_err();
+            assert!(crate::cli::is_usage_error(&e), "{args:?}");
+            assert!(format!("{e:#}").contains(flag), "{args:?}: {e:#}");
+        }
+    }
+
+    #[test]
+    fn records_carry_truth_and_times_that_parse_back_bit_identically() {
+        let mut s = SimSpec::new(ProfileKind::Spin, 2);
+        s.options.turns = 1;
+        let mut rows = simulate_records(&s);
+        let mut n = 0;
+        while let Some((t_ns, ..)) = rows.next_ns() {
+            let text = format!("{}.{:09}", t_ns / 1_000_000_000, t_ns % 1_000_000_000);
+            assert_eq!(
+                text.parse::<f64>().unwrap().to_bits(),
+                (t_ns as f64 / 1e9).to_bits()
+            );
+            n += 1;
+        }
+        assert_eq!(n, s.row_count(s.build_profile().duration_s));
+        let last = simulate_records(&s).last().unwrap();
+        assert!((last.truth_heading_deg.unwrap() - 360.0).abs() < 1e-9);
+    }
+}
