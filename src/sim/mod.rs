@@ -112,7 +112,7 @@ pub struct ModelFlags {
     /// Zero-rate level of z at 25 degC, dps.
     #[arg(long, value_name = "DPS")]
     pub zero_rate_dps: Option<f64>,
-    /// Magnitude of the zero-rate change with temperature on every axis
+    /// Magnitude of the linear zero-rate change with temperature on every axis
     /// (each axis keeps its drawn sign), dps/degC.
     #[arg(long, value_name = "DPS_PER_C")]
     pub temp_coeff: Option<f64>,
@@ -237,6 +237,13 @@ impl SimSpec {
             stamp_jitter_us: 30.0,
             fifo_batch: 10,
         }
+    }
+
+    /// The same run with a drawn unit.
+    pub fn with_unit_seed(mut self, unit_seed: u64) -> Self {
+        self.unit = UnitParams::draw(unit_seed);
+        self.unit_label = unit_seed.to_string();
+        self
     }
 
     /// Validates the flags into a spec; a bad value is a usage error naming

@@ -39,6 +39,9 @@ pub struct UnitParams {
     pub bias_tau_s: [f64; 3],
     /// Zero-rate change with temperature, dps/degC.
     pub temp_coeff_dps_per_c: [f64; 3],
+    /// Curvature of the zero-rate level against temperature, dps/degC^2
+    /// (real parts are not linear; a linear fit leaves this behind).
+    pub temp_coeff2_dps_per_c2: [f64; 3],
     /// Sensitivity (scale) error at 25 degC, as a fraction (0.01 = +1 %).
     pub scale_error: [f64; 3],
     /// Sensitivity change with temperature, fraction per degC.
@@ -87,6 +90,7 @@ impl UnitParams {
             bias_instability_dps: [0.015; 3],
             bias_tau_s: [200.0; 3],
             temp_coeff_dps_per_c: [0.03, -0.03, 0.03],
+            temp_coeff2_dps_per_c2: [0.0005, -0.0005, 0.0005],
             scale_error: [0.01, -0.01, 0.01],
             scale_temp_coeff_per_c: [0.00016, -0.00016, 0.00016],
             tilt_deg: 1.5,
@@ -119,6 +123,7 @@ impl UnitParams {
             bias_instability_dps: [0.0; 3],
             bias_tau_s: [200.0; 3],
             temp_coeff_dps_per_c: [0.0; 3],
+            temp_coeff2_dps_per_c2: [0.0; 3],
             scale_error: [0.0; 3],
             scale_temp_coeff_per_c: [0.0; 3],
             tilt_deg: 0.0,
@@ -149,6 +154,7 @@ impl UnitParams {
             u.bias_instability_dps[i] = r.random_range(0.01..0.02);
             u.bias_tau_s[i] = r.random_range(100.0..300.0);
             u.temp_coeff_dps_per_c[i] = sign(&mut r) * r.random_range(0.015..0.045);
+            u.temp_coeff2_dps_per_c2[i] = n(&mut r, 0.0007, 0.002);
             u.scale_error[i] = n(&mut r, 0.01, 0.03);
             // Datasheet: about 2 % over -40..85 degC.
             u.scale_temp_coeff_per_c[i] = sign(&mut r) * r.random_range(0.00004..0.0002);
@@ -206,11 +212,14 @@ impl UnitParams {
     }
 
     /// The deterministic zero-rate level of each axis at a temperature
-    /// (offset at 25 degC plus the temperature coefficient), dps.
+    /// (offset at 25 degC plus the temperature terms), dps.
     pub fn zero_rate_dps(&self, temp_c: f64) -> [f64; 3] {
+        let d = temp_c - 25.0;
         let mut z = [0.0; 3];
         for (i, zi) in z.iter_mut().enumerate() {
-            *zi = self.offset_dps[i] + self.temp_coeff_dps_per_c[i] * (temp_c - 25.0);
+            *zi = self.offset_dps[i]
+                + self.temp_coeff_dps_per_c[i] * d
+                + self.temp_coeff2_dps_per_c2[i] * d * d;
         }
         z
     }
@@ -253,6 +262,10 @@ impl UnitParams {
             ("sim_bias_instability_dps", v3(&self.bias_instability_dps)),
             ("sim_bias_tau_s", v3(&self.bias_tau_s)),
             ("sim_temp_coeff_dps_per_c", v3(&self.temp_coeff_dps_per_c)),
+            (
+                "sim_temp_coeff2_dps_per_c2",
+                v3(&self.temp_coeff2_dps_per_c2),
+            ),
             ("sim_scale_error", v3(&self.scale_error)),
             (
                 "sim_scale_temp_coeff_per_c",
@@ -469,6 +482,7 @@ mod tests {
                 assert!((0.01..0.02).contains(&u.bias_instability_dps[i]));
                 assert!((0.015..0.045).contains(&u.temp_coeff_dps_per_c[i].abs()));
                 assert!(u.scale_error[i].abs() <= 0.03);
+                assert!(u.temp_coeff2_dps_per_c2[i].abs() <= 0.002);
             }
             assert!((0.8..2.2).contains(&u.tilt_deg));
             assert!((0.15..0.8).contains(&u.rectification_z_dps.abs()));
