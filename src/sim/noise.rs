@@ -90,7 +90,7 @@ impl UnitParams {
             bias_instability_dps: [0.015; 3],
             bias_tau_s: [200.0; 3],
             temp_coeff_dps_per_c: [0.03, -0.03, 0.03],
-            temp_coeff2_dps_per_c2: [0.0005, -0.0005, 0.0005],
+            temp_coeff2_dps_per_c2: [0.0003, -0.0003, 0.0003],
             scale_error: [0.01, -0.01, 0.01],
             scale_temp_coeff_per_c: [0.00016, -0.00016, 0.00016],
             tilt_deg: 1.5,
@@ -154,7 +154,7 @@ impl UnitParams {
             u.bias_instability_dps[i] = r.random_range(0.01..0.02);
             u.bias_tau_s[i] = r.random_range(100.0..300.0);
             u.temp_coeff_dps_per_c[i] = sign(&mut r) * r.random_range(0.015..0.045);
-            u.temp_coeff2_dps_per_c2[i] = n(&mut r, 0.0007, 0.002);
+            u.temp_coeff2_dps_per_c2[i] = n(&mut r, 0.0003, 0.001);
             u.scale_error[i] = n(&mut r, 0.01, 0.03);
             // Datasheet: about 2 % over -40..85 degC.
             u.scale_temp_coeff_per_c[i] = sign(&mut r) * r.random_range(0.00004..0.0002);
@@ -482,7 +482,7 @@ mod tests {
                 assert!((0.01..0.02).contains(&u.bias_instability_dps[i]));
                 assert!((0.015..0.045).contains(&u.temp_coeff_dps_per_c[i].abs()));
                 assert!(u.scale_error[i].abs() <= 0.03);
-                assert!(u.temp_coeff2_dps_per_c2[i].abs() <= 0.002);
+                assert!(u.temp_coeff2_dps_per_c2[i].abs() <= 0.001);
             }
             assert!((0.8..2.2).contains(&u.tilt_deg));
             assert!((0.15..0.8).contains(&u.rectification_z_dps.abs()));
