@@ -54,38 +54,68 @@ pub struct SimulateArgs {
     pub output: PathBuf,
     /// Seed of the noise realisation (and of the room's path, the ambient
     /// temperature and the power-up offset change).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 1)]
     pub seed: u64,
     /// Seed of the simulated unit (its offsets, coefficients, tilt, ...) [default: 1].
-    #[arg(long, value_name = "N", conflicts_with = "unit")]
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "N",
+        conflicts_with = "unit"
+    )]
     pub unit_seed: Option<u64>,
     /// A fixed unit instead of a drawn one: typical | ideal.
-    #[arg(long, value_name = "typical|ideal")]
+    #[arg(long, allow_negative_numbers = true, value_name = "typical|ideal")]
     pub unit: Option<String>,
     /// Length of `room` and `static` [default: 30].
-    #[arg(long, value_name = "M")]
+    #[arg(long, allow_negative_numbers = true, value_name = "M")]
     pub minutes: Option<f64>,
     /// Nominal output data rate: 95 | 190 | 380 | 760.
-    #[arg(long, value_name = "HZ", default_value_t = 95)]
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "HZ",
+        default_value_t = 95
+    )]
     pub odr: u32,
     /// The chip's low-pass cut-off, one of the datasheet's for the ODR
     /// (95: 12.5 25; 190: 12.5 25 50 70; 380: 20 25 50 100; 760: 30 35 50 100)
     /// [default: 25 / 50 / 100 / 100].
-    #[arg(long, value_name = "HZ")]
+    #[arg(long, allow_negative_numbers = true, value_name = "HZ")]
     pub bandwidth_hz: Option<f64>,
     /// Full scale: 250 | 500 | 2000.
-    #[arg(long, value_name = "DPS", default_value_t = 250)]
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "DPS",
+        default_value_t = 250
+    )]
     pub fs: u32,
     /// Rocking while the motors run: turntable | robot | a level in dps rms per axis.
-    #[arg(long, value_name = "turntable|robot|DPS", default_value = "robot")]
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "turntable|robot|DPS",
+        default_value = "robot"
+    )]
     pub vibration: String,
     #[command(flatten)]
     pub model: Box<ModelFlags>,
     /// Host time-stamping error per FIFO batch (1 sigma), microseconds.
-    #[arg(long, value_name = "US", default_value_t = 30.0)]
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "US",
+        default_value_t = 30.0
+    )]
     pub stamp_jitter_us: f64,
     /// Samples per FIFO batch (watermark), 1-32.
-    #[arg(long, value_name = "N", default_value_t = 10)]
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "N",
+        default_value_t = 10
+    )]
     pub fifo_batch: u32,
     #[command(flatten)]
     pub motion: Box<MotionFlags>,
