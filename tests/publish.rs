@@ -514,3 +514,67 @@ fn echo_refuses_a_bad_prefix_with_status_2() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("service prefix"));
 }
+
+const HELPER_ENV: &str = "L3GD20D_TEST_HELPER_PREFIX";
+
+/// Not a test: the body of the process that `sigkilled_daemon_leaves_nothing_in_the_way`
+/// kills. It publishes three samples, says "ready" and waits to die.
+#[test]
+#[ignore = "helper process, started by sigkilled_daemon_leaves_nothing_in_the_way"]
+fn helper_publisher_process() {
+    let Ok(prefix) = std::env::var(HELPER_ENV) else {
+        return;
+    };
+    let mut p = Publisher::new(&PublishSettings::with_prefix(prefix)).unwrap();
+    for i in 0..3 {
+        p.publish(&output(i), 1000 * i).unwrap();
+    }
+    p.notify().unwrap();
+    println!("ready");
+    loop {
+        p.poll_control(|_| ControlResponse::ok(StatusV1::default()))
+            .ok();
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+#[test]
+fn sigkilled_daemon_leaves_nothing_in_the_way() {
+    use std::io::BufRead;
+    let settings = unique_settings();
+    let mut child = std::process::Command::new(std::env::current_exe().unwrap())
+        .args([
+            "--ignored",
+            "--exact",
+            "helper_publisher_process",
+            "--nocapture",
+        ])
+        .env(HELPER_ENV, &settings.service_prefix)
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let stdout = child.stdout.take().unwrap();
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in std::io::BufReader::new(stdout)
+            .lines()
+            .map_while(Result::ok)
+        {
+            if line.contains("ready") {
+                let _ = tx.send(());
+            }
+        }
+    });
+    rx.recv_timeout(TIMEOUT).expect("helper publisher ready");
+    let mut sub = Subscriber::open(&settings).unwrap();
+    assert_eq!(receive(&mut sub).heading.sequence, 2);
+    child.kill().unwrap(); // SIGKILL: no cleanup in the child
+    child.wait().unwrap();
+
+    // The dead publisher would hold the only publisher slot; the new daemon
+    // removes it at start and takes over the existing services.
+    let daemon = Daemon::start(&settings);
+    daemon.publish(0..1);
+    let r = receive(&mut sub);
+    assert_eq!((r.heading.sequence, r.event), (0, SequenceEvent::Restart));
+}
