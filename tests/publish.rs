@@ -578,3 +578,46 @@ fn sigkilled_daemon_leaves_nothing_in_the_way() {
     let r = receive(&mut sub);
     assert_eq!((r.heading.sequence, r.event), (0, SequenceEvent::Restart));
 }
+
+#[test]
+fn echo_notices_a_sigkilled_daemon_and_takes_the_next_one() {
+    use std::io::BufRead;
+    let settings = unique_settings();
+    let mut child = std::process::Command::new(std::env::current_exe().unwrap())
+        .args([
+            "--ignored",
+            "--exact",
+            "helper_publisher_process",
+            "--nocapture",
+        ])
+        .env(HELPER_ENV, &settings.service_prefix)
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let stdout = child.stdout.take().unwrap();
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in std::io::BufReader::new(stdout)
+            .lines()
+            .map_while(Result::ok)
+        {
+            if line.contains("ready") {
+                let _ = tx.send(());
+            }
+        }
+    });
+    rx.recv_timeout(TIMEOUT).expect("helper publisher ready");
+    let echo = Echo::spawn(&settings, &["--count", "2"]);
+    let first = echo.stdout.recv_timeout(TIMEOUT).expect("history sample");
+    assert!(first.contains(" seq=2 "), "{first}");
+    child.kill().unwrap();
+    child.wait().unwrap();
+    echo.expect_note("waiting for it to come back");
+
+    let daemon = Daemon::start(&settings);
+    let mut next = 0;
+    let lines = echo.lines_while_publishing(&daemon, &mut next, 1);
+    assert!(lines[0].contains(" seq=0 "), "{lines:?}");
+    echo.expect_note("daemon restarted");
+    assert!(echo.wait_exit().success());
+}

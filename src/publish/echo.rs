@@ -6,7 +6,7 @@ use std::fmt::Write as _;
 use std::io::Write as _;
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use anyhow::Context;
 
@@ -31,6 +31,8 @@ pub struct EchoArgs {
 
 /// How long one wait lasts before the loop looks at signals and the daemon.
 const POLL: Duration = Duration::from_millis(100);
+/// Silence after which echo looks for a dead daemon.
+const QUIET: Duration = Duration::from_secs(1);
 
 static STOP: AtomicBool = AtomicBool::new(false);
 
@@ -114,6 +116,7 @@ fn echo(settings: &PublishSettings, count: Option<u64>, json: bool) -> anyhow::R
     let stdout = std::io::stdout();
     let mut out = std::io::BufWriter::new(stdout.lock());
     let mut said_gone = false;
+    let mut last_activity = Instant::now();
     let mut last_sequence = None;
     let mut line = String::new();
     loop {
@@ -121,6 +124,7 @@ fn echo(settings: &PublishSettings, count: Option<u64>, json: bool) -> anyhow::R
             return Ok(());
         }
         while let Some(r) = sub.try_receive()? {
+            last_activity = Instant::now();
             let seq = r.heading.sequence;
             match r.event {
                 SequenceEvent::Gap { missed } => note(format_args!(
@@ -147,6 +151,12 @@ fn echo(settings: &PublishSettings, count: Option<u64>, json: bool) -> anyhow::R
             }
         }
         out.flush().context("cannot write to stdout")?;
+        // A daemon killed with SIGKILL still counts as a publisher until
+        // someone removes its resources: do so when it has been quiet a while.
+        if last_activity.elapsed() >= QUIET {
+            sub.cleanup_dead_nodes();
+            last_activity = Instant::now();
+        }
         // The subscriber keeps the services alive, so a restarted daemon
         // reconnects to it: only say that we wait.
         if sub.publisher_count() == 0 {

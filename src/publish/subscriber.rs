@@ -217,6 +217,13 @@ impl Subscriber {
         self.heading_service.dynamic_config().number_of_publishers()
     }
 
+    /// Removes what dead nodes (a daemon killed with SIGKILL) left behind, so
+    /// that [`Subscriber::publisher_count`] no longer counts them. Returns the
+    /// number of dead nodes removed.
+    pub fn cleanup_dead_nodes(&self) -> u64 {
+        self._node.try_cleanup_dead_nodes().cleanups
+    }
+
     /// The sequence bookkeeping so far.
     pub fn tracker(&self) -> &SequenceTracker {
         &self.tracker
