@@ -11,16 +11,20 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 
 use super::message::HeadingV1;
-use super::services::{DEFAULT_SERVICE_PREFIX, PublishSettings};
+use super::services::PublishSettings;
 use super::subscriber::{SequenceEvent, Subscriber};
 use crate::sample::flags;
 
-/// `l3gd20d echo [--service-prefix P] [--count N] [--json]`
+/// `l3gd20d echo [--service-prefix P] [--count N] [--json] [--config FILE]`
 #[derive(Debug, clap::Args)]
 pub struct EchoArgs {
-    /// Prefix of the iceoryx2 service names (default: l3gd20d).
+    /// Prefix of the iceoryx2 service names (default: the config's, l3gd20d).
     #[arg(long, value_name = "P")]
     pub service_prefix: Option<String>,
+    /// The daemon's configuration, for its `[publish]` iceoryx2 root path and
+    /// prefix (needed only when it changes them).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<std::path::PathBuf>,
     /// Stop after N samples.
     #[arg(long, value_name = "N")]
     pub count: Option<u64>,
@@ -64,13 +68,16 @@ fn stopped() -> bool {
 }
 
 pub fn cmd_echo(args: EchoArgs) -> anyhow::Result<ExitCode> {
-    let settings = PublishSettings::with_prefix(
-        args.service_prefix
-            .unwrap_or_else(|| DEFAULT_SERVICE_PREFIX.to_string()),
-    );
+    let config = crate::config::Config::load_or_default(args.config.as_deref())?;
+    let settings = PublishSettings::from_config(&config.publish, args.service_prefix.as_deref());
+    let origin = match (&args.service_prefix, &args.config) {
+        (Some(_), _) => "--service-prefix".to_string(),
+        (None, Some(file)) => format!("{}: [publish]", file.display()),
+        (None, None) => "default settings".to_string(),
+    };
     settings
         .validate()
-        .map_err(|e| crate::cli::usage(e.context("--service-prefix")))?;
+        .map_err(|e| crate::cli::usage(e.context(origin)))?;
     iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Warn);
     install_signal_handlers()?;
     match echo(&settings, args.count, args.json) {
