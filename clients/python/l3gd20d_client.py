@@ -8,14 +8,15 @@ DESIGN.md section 4; README.md in this directory lists every offset.
     python l3gd20d_client.py [--service-prefix P] [--count N] [--json]
     python l3gd20d_client.py --status
 
-Samples go to stdout, notes (waiting, gaps, restarts) to stderr. Ctrl-C ends
-it with status 0.
+Samples go to stdout, notes (waiting, gaps, restarts) to stderr. Ctrl-C or SIGTERM
+ends it with status 0.
 """
 
 import argparse
 import ctypes
 import json
 import math
+import signal
 import sys
 import time
 
@@ -170,6 +171,8 @@ def open_heading(node, prefix: str):
 
 
 def run_heading(args: argparse.Namespace) -> int:
+    if args.count == 0:
+        return 0
     node = make_node(args)
     _service, subscriber, listener = open_heading(node, args.service_prefix)
     printed = 0
@@ -238,6 +241,8 @@ def parse_args(argv):
 
 def main(argv=None) -> int:
     args = parse_args(argv)
+    # SIGTERM ends the client as cleanly as Ctrl-C (status 0).
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
     try:
         return run_status(args) if args.status else run_heading(args)
     except KeyboardInterrupt:
