@@ -11,6 +11,32 @@
 //! the last sample at once), 128 samples per subscriber (a 100 ms stall at
 //! 760 Hz is 76), safe overflow (a slow subscriber loses its oldest samples,
 //! the daemon never waits), 16 subscribers.
+//!
+//! The daemon's correction thread, in outline (ports are not `Send`: build
+//! the publisher in the thread that uses it):
+//!
+//! ```no_run
+//! use l3gd20d::publish::{ControlRequest, ControlResponse, PublishSettings, Publisher, StatusV1};
+//! # fn batches() -> Vec<Vec<(l3gd20d::HeadingOutput, u64)>> { vec![] }
+//! # fn main() -> anyhow::Result<()> {
+//! let settings = PublishSettings::from_config(&Default::default(), Some("l3gd20d"));
+//! let mut publisher = Publisher::new(&settings)?;
+//! let mut status = StatusV1::default();
+//! for batch in batches() {
+//!     for (out, timestamp_ns) in &batch {
+//!         publisher.publish(out, *timestamp_ns)?;
+//!     }
+//!     publisher.notify()?; // one wake-up per batch
+//!     publisher.poll_control(|request| match request {
+//!         ControlRequest::SetHeading { heading_rad: _ } => ControlResponse::ok(status),
+//!         ControlRequest::Recalibrate => ControlResponse::ok(status),
+//!         ControlRequest::GetStatus => ControlResponse::ok(status),
+//!     })?;
+//!     status.heading_sequence = publisher.next_sequence().saturating_sub(1);
+//!     publisher.publish_status(&status)?; // at 1 Hz in the daemon
+//! }
+//! # Ok(()) }
+//! ```
 
 pub mod control;
 pub mod echo;
