@@ -232,5 +232,9 @@ impl Publisher {
 }
 
 fn service_error(pattern: &str, name: &ServiceName) -> String {
-    format!("cannot create the {pattern} service {}", name.as_str())
+    format!(
+        "cannot create or open the {pattern} service {} (one left with other settings, \
+         e.g. created by a client, must be removed first)",
+        name.as_str()
+    )
 }
