@@ -621,3 +621,27 @@ fn echo_notices_a_sigkilled_daemon_and_takes_the_next_one() {
     echo.expect_note("daemon restarted");
     assert!(echo.wait_exit().success());
 }
+
+#[test]
+fn a_service_squatted_with_other_settings_is_a_clear_error() {
+    use iceoryx2::prelude::*;
+    let settings = unique_settings();
+    let node = settings.node("squatter").unwrap();
+    let name = settings.names().unwrap().heading;
+    let _squat = node
+        .service_builder(&name)
+        .publish_subscribe::<l3gd20d::publish::HeadingV1>()
+        .history_size(0)
+        .subscriber_max_buffer_size(2)
+        .create()
+        .unwrap();
+    let e = std::thread::spawn(move || Publisher::new(&settings).err())
+        .join()
+        .unwrap()
+        .expect("refused");
+    let msg = format!("{e:#}");
+    assert!(
+        msg.contains("other settings") && msg.contains("/heading"),
+        "{msg}"
+    );
+}
