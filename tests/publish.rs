@@ -624,7 +624,6 @@ fn echo_notices_a_sigkilled_daemon_and_takes_the_next_one() {
 
 #[test]
 fn a_service_squatted_with_other_settings_is_a_clear_error() {
-    use iceoryx2::prelude::*;
     let settings = unique_settings();
     let node = settings.node("squatter").unwrap();
     let name = settings.names().unwrap().heading;
