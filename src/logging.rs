@@ -6,6 +6,10 @@
 //! becomes `DEVICE=/dev/spidev0.0`, queryable with `journalctl DEVICE=...`),
 //! so avoid the field names journald gives meaning to (`priority`,
 //! `message` other than the event's own, `syslog_identifier`, `code_*`).
+//!
+//! iceoryx2's own log is routed into tracing too (target `iceoryx2`, its
+//! origin as a field), so `iceoryx2=warn` in the filter applies and its
+//! messages reach the journal like ours.
 
 use std::io::IsTerminal;
 use std::os::fd::AsFd;
@@ -54,6 +58,7 @@ impl LogHandle {
         self.filter
             .reload(filter)
             .map_err(|e| anyhow::anyhow!("cannot change the log filter: {e}"))?;
+        sync_iceoryx2_level();
         if let Some(w) = warning {
             tracing::warn!("{w}");
         }
@@ -69,6 +74,47 @@ impl LogHandle {
 }
 
 static INSTALLED: Mutex<Option<LogHandle>> = Mutex::new(None);
+
+/// iceoryx2's logger, forwarding to tracing.
+struct Iceoryx2ToTracing;
+
+impl iceoryx2_log::Log for Iceoryx2ToTracing {
+    fn log(
+        &self,
+        level: iceoryx2_log::LogLevel,
+        origin: std::fmt::Arguments,
+        message: std::fmt::Arguments,
+    ) {
+        use iceoryx2_log::LogLevel as L;
+        match level {
+            L::Trace => tracing::trace!(target: "iceoryx2", origin = %origin, "{message}"),
+            L::Debug => tracing::debug!(target: "iceoryx2", origin = %origin, "{message}"),
+            L::Info => tracing::info!(target: "iceoryx2", origin = %origin, "{message}"),
+            L::Warn => tracing::warn!(target: "iceoryx2", origin = %origin, "{message}"),
+            L::Error | L::Fatal => {
+                tracing::error!(target: "iceoryx2", origin = %origin, "{message}")
+            }
+        }
+    }
+}
+
+static ICEORYX2_TO_TRACING: Iceoryx2ToTracing = Iceoryx2ToTracing;
+
+/// iceoryx2 formats only messages at or above its own level: keep it at the
+/// most verbose level our filter can let through, so nothing is formatted in vain.
+fn sync_iceoryx2_level() {
+    use iceoryx2_log::LogLevel as L;
+    use tracing::level_filters::LevelFilter;
+    let level = match LevelFilter::current() {
+        LevelFilter::TRACE => L::Trace,
+        LevelFilter::DEBUG => L::Debug,
+        LevelFilter::INFO => L::Info,
+        LevelFilter::WARN => L::Warn,
+        LevelFilter::ERROR => L::Error,
+        _ => L::Fatal,
+    };
+    iceoryx2_log::set_log_level(level);
+}
 
 /// Installs the global subscriber. A second call does not install another:
 /// it applies the new filter to the installed one and returns its handle.
@@ -130,6 +176,12 @@ pub fn init(config: &LogConfig) -> anyhow::Result<LogHandle> {
         .with(text);
     tracing::subscriber::set_global_default(subscriber)
         .map_err(|e| anyhow::anyhow!("cannot install the logger: {e}"))?;
+    if !iceoryx2_log::set_logger(&ICEORYX2_TO_TRACING) {
+        warnings.push(
+            "iceoryx2 had logged before logging was set up; its log stays on the console".into(),
+        );
+    }
+    sync_iceoryx2_level();
     for w in warnings {
         tracing::warn!("{w}");
     }
@@ -291,6 +343,62 @@ mod tests {
                 ..quiet
             })
             .is_err()
+        );
+    }
+
+    #[derive(Clone, Default)]
+    struct Captured(std::sync::Arc<Mutex<Vec<(String, tracing::Level, String)>>>);
+
+    impl<S: tracing::Subscriber> Layer<S> for Captured {
+        fn on_event(
+            &self,
+            event: &tracing::Event<'_>,
+            _: tracing_subscriber::layer::Context<'_, S>,
+        ) {
+            struct Fields(String);
+            impl tracing::field::Visit for Fields {
+                fn record_debug(&mut self, f: &tracing::field::Field, v: &dyn std::fmt::Debug) {
+                    self.0.push_str(&format!("{}={v:?};", f.name()));
+                }
+            }
+            let mut fields = Fields(String::new());
+            event.record(&mut fields);
+            let m = event.metadata();
+            self.0
+                .lock()
+                .unwrap()
+                .push((m.target().to_string(), *m.level(), fields.0));
+        }
+    }
+
+    #[test]
+    fn iceoryx2_messages_become_tracing_events_with_their_origin() {
+        use iceoryx2_log::{Log, LogLevel};
+        let captured = Captured::default();
+        let subscriber = Registry::default().with(captured.clone());
+        tracing::subscriber::with_default(subscriber, || {
+            ICEORYX2_TO_TRACING.log(
+                LogLevel::Warn,
+                format_args!("Node::new"),
+                format_args!("stale node {} removed", 7),
+            );
+            ICEORYX2_TO_TRACING.log(LogLevel::Fatal, format_args!(""), format_args!("boom"));
+        });
+        let got = captured.0.lock().unwrap().clone();
+        assert_eq!(
+            got,
+            [
+                (
+                    "iceoryx2".to_string(),
+                    tracing::Level::WARN,
+                    "message=stale node 7 removed;origin=Node::new;".to_string()
+                ),
+                (
+                    "iceoryx2".to_string(),
+                    tracing::Level::ERROR,
+                    "message=boom;origin=;".to_string()
+                ),
+            ]
         );
     }
 }
