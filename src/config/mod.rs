@@ -182,6 +182,35 @@ impl Default for PublishConfig {
     }
 }
 
+impl PublishConfig {
+    /// The iceoryx2 configuration for nodes of the daemon and its clients:
+    /// iceoryx2's built-in defaults (never an `iceoryx2.toml` looked up in the
+    /// working directory or the user's config dir, as `Config::global_config()`
+    /// does) with this table's root path and prefix applied.
+    pub fn iceoryx2_config(&self) -> anyhow::Result<iceoryx2::config::Config> {
+        use iceoryx2::prelude::{FileName, SemanticString};
+        let mut c = iceoryx2::config::Config::default();
+        if let Some(root) = &self.iceoryx2_root_path {
+            let path =
+                iceoryx2::prelude::Path::new(root.as_os_str().as_encoded_bytes()).map_err(|e| {
+                    crate::cli::usage(anyhow::anyhow!(
+                        "publish.iceoryx2_root_path: {}: {e:?}",
+                        root.display()
+                    ))
+                })?;
+            c.global.set_root_path(&path);
+        }
+        if let Some(prefix) = &self.iceoryx2_prefix {
+            c.global.prefix = FileName::new(prefix.as_bytes()).map_err(|e| {
+                crate::cli::usage(anyhow::anyhow!(
+                    "publish.iceoryx2_prefix: {prefix:?}: {e:?}"
+                ))
+            })?;
+        }
+        Ok(c)
+    }
+}
+
 /// `[state]`: the persisted bias/temperature table and learned calibration.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -264,6 +293,21 @@ impl Config {
         Ok(config)
     }
 
+    /// Checks ranges and combinations again, e.g. after command-line
+    /// overrides (`--mock`, `--service-prefix`); the errors name the keys
+    /// (no lines: the values may not come from a file).
+    pub fn validate(&self) -> anyhow::Result<()> {
+        let problems = validate::validate(self);
+        if problems.is_empty() {
+            return Ok(());
+        }
+        let lines: Vec<String> = problems
+            .iter()
+            .map(|p| format!("{}: {}", p.key, p.message))
+            .collect();
+        Err(crate::cli::usage(anyhow::anyhow!("{}", lines.join("\n"))))
+    }
+
     /// Reads, parses and validates a config file (errors exit 2 and name the
     /// file). Relative paths in it (`[state] directory`, `[calibration] file`,
     /// `[device] path`, `drdy_gpio.chip`) are taken relative to the file's directory.
@@ -308,9 +352,59 @@ impl Config {
         c
     }
 
-    /// The effective settings as TOML text.
+    /// The effective settings as TOML text, with a comment for each optional
+    /// key left unset (what applies instead) and the I2C address in hex.
     pub fn to_toml(&self) -> anyhow::Result<String> {
-        Ok(toml::to_string_pretty(&self.effective())?)
+        let eff = self.effective();
+        let iox = iceoryx2::config::Config::default();
+        let mut notes: Vec<(&str, String)> = Vec::new();
+        if eff.device.path.is_none() {
+            notes.push(("[device]", "# path: not used with bus = \"mock\"".into()));
+        }
+        if eff.device.drdy_gpio.is_none() {
+            notes.push((
+                "[device]",
+                "# drdy_gpio: not set (the FIFO is polled)".into(),
+            ));
+        }
+        if eff.publish.iceoryx2_root_path.is_none() {
+            notes.push((
+                "[publish]",
+                format!(
+                    "# iceoryx2_root_path: not set (iceoryx2's default, {})",
+                    iox.global.root_path()
+                ),
+            ));
+        }
+        if eff.publish.iceoryx2_prefix.is_none() {
+            notes.push((
+                "[publish]",
+                format!(
+                    "# iceoryx2_prefix: not set (iceoryx2's default, {})",
+                    iox.global.prefix
+                ),
+            ));
+        }
+        if eff.calibration.file.is_none() {
+            notes.push((
+                "[calibration]",
+                "# file: not set (no calibration file)".into(),
+            ));
+        }
+        let mut out = String::new();
+        for line in toml::to_string_pretty(&eff)?.lines() {
+            if line.starts_with("i2c_address = ") {
+                out.push_str(&format!("i2c_address = 0x{:02X}\n", eff.device.i2c_address));
+                continue;
+            }
+            out.push_str(line);
+            out.push('\n');
+            for (_, note) in notes.iter().filter(|(header, _)| *header == line) {
+                out.push_str(note);
+                out.push('\n');
+            }
+        }
+        Ok(out)
     }
 
     /// What a SIGHUP reload from `old` to `new` changes: the dotted keys that
@@ -380,6 +474,33 @@ mod tests {
         c.rebase_paths(Path::new("/etc/l3gd20d"));
         assert_eq!(c.state.directory, PathBuf::from("/etc/l3gd20d/st"));
         assert_eq!(c.calibration.file, Some(PathBuf::from("/abs/cal.toml")));
+    }
+
+    #[test]
+    fn iceoryx2_settings_default_to_iceoryx2_s_own() {
+        let own = iceoryx2::config::Config::default();
+        let ours = PublishConfig::default().iceoryx2_config().unwrap();
+        assert_eq!(ours, own);
+        assert_eq!(ours.global.root_path().to_string(), "/tmp/iceoryx2/");
+        let set = PublishConfig {
+            iceoryx2_root_path: Some("/run/robot/iox/".into()),
+            iceoryx2_prefix: Some("robot_".into()),
+            ..PublishConfig::default()
+        }
+        .iceoryx2_config()
+        .unwrap();
+        assert_eq!(set.global.root_path().to_string(), "/run/robot/iox/");
+        assert_eq!(set.global.prefix.to_string(), "robot_");
+    }
+
+    #[test]
+    fn validate_names_the_key_of_an_override() {
+        let mut c = Config::default();
+        c.publish.service_prefix = "bad prefix".into();
+        let e = format!("{:#}", c.validate().unwrap_err());
+        assert!(e.starts_with("publish.service_prefix: "), "{e}");
+        c.publish.service_prefix = "test-1".into();
+        c.validate().unwrap();
     }
 
     #[test]
