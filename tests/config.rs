@@ -26,8 +26,69 @@ fn the_shipped_config_is_the_defaults() {
     assert_eq!(parse(SHIPPED).unwrap(), Config::default());
 }
 
+/// The shipped file cut into tables: header (`device`, `pipeline.startup`;
+/// commented-out headers count) -> its lines.
+fn shipped_sections() -> std::collections::BTreeMap<String, Vec<&'static str>> {
+    let mut sections = std::collections::BTreeMap::new();
+    let mut current = String::new();
+    for line in SHIPPED.lines() {
+        let bare = line.trim_start_matches('#').trim();
+        if let Some(name) = bare.strip_prefix('[').and_then(|b| b.strip_suffix(']'))
+            && name
+                .chars()
+                .all(|c| c.is_ascii_lowercase() || c == '_' || c == '.')
+        {
+            current = name.to_string();
+            sections.entry(current.clone()).or_insert_with(Vec::new);
+            continue;
+        }
+        sections
+            .entry(current.clone())
+            .or_insert_with(Vec::new)
+            .push(line);
+    }
+    sections
+}
+
+fn has_key_line(lines: &[&str], key: &str) -> bool {
+    lines.iter().any(|l| {
+        let l = l.trim_start_matches('#').trim_start();
+        l.strip_prefix(key)
+            .is_some_and(|rest| rest.trim_start().starts_with('='))
+    })
+}
+
+fn undocumented(
+    sections: &std::collections::BTreeMap<String, Vec<&'static str>>,
+    path: &str,
+    table: &toml::Table,
+    missing: &mut Vec<String>,
+) {
+    let here = sections.get(path).map(Vec::as_slice).unwrap_or(&[]);
+    for (key, value) in table {
+        let full = if path.is_empty() {
+            key.clone()
+        } else {
+            format!("{path}.{key}")
+        };
+        match value {
+            // A table is documented inline (`drdy_gpio = { ... }`) or as its own section.
+            toml::Value::Table(sub) if !has_key_line(here, key) => {
+                if sections.contains_key(&full) {
+                    undocumented(sections, &full, sub, missing);
+                } else {
+                    missing.push(format!("[{full}]"));
+                }
+            }
+            toml::Value::Table(_) => {}
+            _ if has_key_line(here, key) => {}
+            _ => missing.push(full),
+        }
+    }
+}
+
 /// Every key the config can hold appears in the shipped file (set, or
-/// commented out when it has no default) under its table.
+/// commented out with its default) under its table.
 #[test]
 fn the_shipped_config_documents_every_key() {
     let mut full = Config::default();
@@ -39,28 +100,9 @@ fn the_shipped_config_documents_every_key() {
     full.publish.iceoryx2_root_path = Some("/tmp/iceoryx2/".into());
     full.publish.iceoryx2_prefix = Some("iox2_".into());
     full.calibration.file = Some("c.toml".into());
-    let tree = toml::Value::try_from(&full).unwrap();
+    let tree = toml::Table::try_from(&full).unwrap();
     let mut missing = Vec::new();
-    for (table, keys) in tree.as_table().unwrap() {
-        let section: String = SHIPPED
-            .split(&format!("\n[{table}]\n"))
-            .nth(1)
-            .unwrap_or_else(|| panic!("no [{table}] in the shipped config"))
-            .split("\n[")
-            .next()
-            .unwrap()
-            .to_string();
-        for key in keys.as_table().unwrap().keys() {
-            let documented = section.lines().any(|l| {
-                let l = l.trim_start_matches('#').trim_start();
-                l.strip_prefix(key.as_str())
-                    .is_some_and(|rest| rest.trim_start().starts_with('='))
-            });
-            if !documented {
-                missing.push(format!("{table}.{key}"));
-            }
-        }
-    }
+    undocumented(&shipped_sections(), "", &tree, &mut missing);
     assert!(missing.is_empty(), "undocumented keys: {missing:?}");
 }
 
@@ -202,8 +244,8 @@ fn each_range_error_names_the_key_and_its_line() {
             "l3gd20d.toml:3: device.path: /dev/i2c-1 is an i2c-dev node",
         ),
         (
-            "[device]\nmock_profile = \"\"\n",
-            "l3gd20d.toml:2: device.mock_profile:",
+            "[device]\nmock_profile = \"corridor\"\n",
+            "l3gd20d.toml:2: device.mock_profile: unknown profile \"corridor\"",
         ),
         (
             "[acquire]\nring_capacity = 8\n",

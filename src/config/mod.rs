@@ -183,31 +183,15 @@ impl Default for PublishConfig {
 }
 
 impl PublishConfig {
-    /// The iceoryx2 configuration for nodes of the daemon and its clients:
-    /// iceoryx2's built-in defaults (never an `iceoryx2.toml` looked up in the
-    /// working directory or the user's config dir, as `Config::global_config()`
-    /// does) with this table's root path and prefix applied.
-    pub fn iceoryx2_config(&self) -> anyhow::Result<iceoryx2::config::Config> {
-        use iceoryx2::prelude::{FileName, SemanticString};
-        let mut c = iceoryx2::config::Config::default();
-        if let Some(root) = &self.iceoryx2_root_path {
-            let path =
-                iceoryx2::prelude::Path::new(root.as_os_str().as_encoded_bytes()).map_err(|e| {
-                    crate::cli::usage(anyhow::anyhow!(
-                        "publish.iceoryx2_root_path: {}: {e:?}",
-                        root.display()
-                    ))
-                })?;
-            c.global.set_root_path(&path);
+    /// The settings `crate::publish` builds its iceoryx2 nodes and service
+    /// names from (iceoryx2's built-in defaults plus this table's root path
+    /// and prefix, never an `iceoryx2.toml` found on disk).
+    pub fn settings(&self) -> crate::publish::PublishSettings {
+        crate::publish::PublishSettings {
+            service_prefix: self.service_prefix.clone(),
+            root_path: self.iceoryx2_root_path.clone(),
+            iceoryx2_prefix: self.iceoryx2_prefix.clone(),
         }
-        if let Some(prefix) = &self.iceoryx2_prefix {
-            c.global.prefix = FileName::new(prefix.as_bytes()).map_err(|e| {
-                crate::cli::usage(anyhow::anyhow!(
-                    "publish.iceoryx2_prefix: {prefix:?}: {e:?}"
-                ))
-            })?;
-        }
-        Ok(c)
     }
 }
 
@@ -479,7 +463,10 @@ mod tests {
     #[test]
     fn iceoryx2_settings_default_to_iceoryx2_s_own() {
         let own = iceoryx2::config::Config::default();
-        let ours = PublishConfig::default().iceoryx2_config().unwrap();
+        let ours = PublishConfig::default()
+            .settings()
+            .iceoryx2_config()
+            .unwrap();
         assert_eq!(ours, own);
         assert_eq!(ours.global.root_path().to_string(), "/tmp/iceoryx2/");
         let set = PublishConfig {
@@ -487,6 +474,7 @@ mod tests {
             iceoryx2_prefix: Some("robot_".into()),
             ..PublishConfig::default()
         }
+        .settings()
         .iceoryx2_config()
         .unwrap();
         assert_eq!(set.global.root_path().to_string(), "/run/robot/iox/");

@@ -136,19 +136,8 @@ pub fn validate(c: &Config) -> Vec<Problem> {
             );
         }
     }
-    if d.mock_profile.is_empty()
-        || !d
-            .mock_profile
-            .chars()
-            .all(|ch| ch.is_ascii_alphanumeric() || ch == '-' || ch == '_')
-    {
-        k.fail(
-            "device.mock_profile",
-            format!(
-                "{:?} is not a profile name (letters, digits, '-', '_')",
-                d.mock_profile
-            ),
-        );
+    if let Err(e) = d.mock_profile.parse::<crate::sim::ProfileKind>() {
+        k.fail("device.mock_profile", e);
     }
 
     let a = &c.acquire;
