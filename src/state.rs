@@ -15,6 +15,7 @@ use std::io::{self, Write};
 use std::os::unix::fs::OpenOptionsExt;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use serde::de::DeserializeOwned;
@@ -138,10 +139,14 @@ struct EnvelopeIn<T> {
     data: T,
 }
 
-/// Named state files in one directory.
+/// Named state files in one directory. Clones share a lock, so saves from
+/// several threads through one store (or its clones) take turns: a save
+/// clears the temp files a crashed save left, which must not be another
+/// thread's file in progress. Separate processes must not share a directory.
 #[derive(Clone, Debug)]
 pub struct StateStore {
     dir: PathBuf,
+    saving: Arc<Mutex<()>>,
 }
 
 static TEMP_COUNTER: AtomicU64 = AtomicU64::new(0);
@@ -158,6 +163,7 @@ impl StateStore {
     pub fn new(directory: impl Into<PathBuf>) -> Self {
         StateStore {
             dir: directory.into(),
+            saving: Arc::new(Mutex::new(())),
         }
     }
 
@@ -193,6 +199,7 @@ impl StateStore {
         if !valid_name(name) {
             return Err(StateError::InvalidName(name.to_string()));
         }
+        let _turn = self.saving.lock().unwrap_or_else(|p| p.into_inner());
         let target = self.path_of(name);
         let io_err = |path: &Path, step, source| StateError::Io {
             path: path.to_path_buf(),

@@ -248,3 +248,30 @@ fn an_unwritable_directory_fails_the_save_but_not_the_load() {
     }
     assert_eq!(loaded(store.load("bias")), table(1, 8));
 }
+
+#[test]
+fn saves_from_several_threads_take_turns() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = StateStore::new(dir.path());
+    let handles: Vec<_> = (1..=4u64)
+        .map(|t| {
+            let store = store.clone();
+            std::thread::spawn(move || {
+                for i in 0..10 {
+                    store.save("bias", &table(t * 100 + i, 200)).unwrap();
+                }
+            })
+        })
+        .collect();
+    for h in handles {
+        h.join().unwrap();
+    }
+    let t = loaded(store.load("bias"));
+    assert_eq!(t, table(t.generation, 200));
+    assert_eq!(
+        t.generation % 100,
+        9,
+        "a thread's last save is the survivor"
+    );
+    assert_eq!(leftovers(dir.path()), Vec::<String>::new());
+}
