@@ -1,0 +1,224 @@
+//! Stage 10: heading drift elimination (paper III.E.2, after Borenstein's
+//! HDE). Rooms have orthogonal walls and a cleaning robot drives along them
+//! most of the time. While it drives straight (vibration up, yaw rate near
+//! zero) for long enough, and its heading lies within a capture band of a
+//! dominant direction (every `spacing_deg` from a reference: configured, or
+//! learned from the first long straight run), the heading is pulled gently
+//! towards that direction.
+//!
+//! Guards: a minimum straight duration (short runs at other angles do
+//! nothing); a curve guard (a heading change over the run beyond
+//! `max_curve_deg` restarts the run); the capture band (well under 45 deg,
+//! so 45-degree corridors are outside it and a false match does nothing).
+
+use serde::{Deserialize, Serialize};
+
+use crate::sample::wrap_deg;
+
+/// `[pipeline.hde]`
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HdeConfig {
+    /// Apply drift elimination. Default true.
+    pub enabled: bool,
+    /// Dominant directions are this far apart, degrees. Default 90.
+    pub spacing_deg: f64,
+    /// Reference direction, degrees (heading frame); unset: learned from the
+    /// first straight run of `min_straight_s`. Default unset.
+    pub reference_deg: Option<f64>,
+    /// Pull only within this distance of a dominant direction, degrees. Default 8.
+    pub capture_deg: f64,
+    /// A straight run must last this long before it pulls, seconds. Default 4.
+    pub min_straight_s: f64,
+    /// A run whose heading wanders more than this from its start is a curve
+    /// (the run restarts), degrees. Default 2.
+    pub max_curve_deg: f64,
+    /// Pull time constant, seconds: the error decays as exp(-t/tau). Default 8.
+    pub tau_s: f64,
+    /// Straight driving needs vibration above this multiple of the still
+    /// noise variance of the silent axes (motors running). Default 2.
+    pub min_vibration_k: f64,
+}
+
+impl Default for HdeConfig {
+    fn default() -> Self {
+        HdeConfig {
+            enabled: true,
+            spacing_deg: 90.0,
+            reference_deg: None,
+            capture_deg: 8.0,
+            min_straight_s: 4.0,
+            max_curve_deg: 2.0,
+            tau_s: 8.0,
+            min_vibration_k: 2.0,
+        }
+    }
+}
+
+/// What drift elimination did on one sample.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct HdeStep {
+    /// Heading correction to apply, degrees (0 when not applied).
+    pub correction_deg: f64,
+    pub applied: bool,
+    /// A run that had pulled just ended: total correction of that run, degrees.
+    pub run_total_deg: Option<f64>,
+}
+
+/// The drift eliminator.
+#[derive(Clone, Debug)]
+pub struct Hde {
+    cfg: HdeConfig,
+    reference: Option<f64>,
+    in_run: bool,
+    run_start_h: f64,
+    run_s: f64,
+    run_hsum: f64,
+    run_total: f64,
+}
+
+impl Hde {
+    pub fn new(cfg: HdeConfig) -> Self {
+        Hde {
+            reference: cfg.reference_deg,
+            cfg,
+            in_run: false,
+            run_start_h: 0.0,
+            run_s: 0.0,
+            run_hsum: 0.0,
+            run_total: 0.0,
+        }
+    }
+
+    pub fn reference(&self) -> Option<f64> {
+        self.reference
+    }
+
+    fn end_run(&mut self) -> Option<f64> {
+        let had = self.in_run && self.run_total != 0.0;
+        let total = self.run_total;
+        self.in_run = false;
+        self.run_s = 0.0;
+        self.run_hsum = 0.0;
+        self.run_total = 0.0;
+        had.then_some(total)
+    }
+
+    /// One sample: `straight` = moving with near-zero yaw rate and motors
+    /// running; `heading` the current heading, degrees; `dt` seconds.
+    pub fn step(&mut self, straight: bool, heading: f64, dt: f64) -> HdeStep {
+        if !self.cfg.enabled {
+            return HdeStep::default();
+        }
+        if !straight {
+            return HdeStep {
+                run_total_deg: self.end_run(),
+                ..HdeStep::default()
+            };
+        }
+        if !self.in_run || (heading - self.run_start_h).abs() > self.cfg.max_curve_deg {
+            let total = self.end_run();
+            self.in_run = true;
+            self.run_start_h = heading;
+            return HdeStep {
+                run_total_deg: total,
+                ..HdeStep::default()
+            };
+        }
+        self.run_s += dt;
+        self.run_hsum += heading * dt;
+        if self.run_s < self.cfg.min_straight_s {
+            return HdeStep::default();
+        }
+        let Some(reference) = self.reference else {
+            self.reference = Some(self.run_hsum / self.run_s);
+            return HdeStep::default();
+        };
+        let sp = self.cfg.spacing_deg;
+        let off = heading - reference;
+        let nearest = reference + (off / sp).round() * sp;
+        let err = wrap_deg(heading - nearest);
+        if err.abs() > self.cfg.capture_deg {
+            return HdeStep::default();
+        }
+        let c = -err * (dt / self.cfg.tau_s.max(1e-3)).min(1.0);
+        // The run's start moves with the pull, so the curve guard sees only
+        // the robot's own turning.
+        self.run_start_h += c;
+        self.run_total += c;
+        HdeStep {
+            correction_deg: c,
+            applied: true,
+            run_total_deg: None,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn drive(h: &mut Hde, heading: &mut f64, secs: f64, drift_dps: f64) -> usize {
+        let mut applied = 0;
+        for _ in 0..(secs * 100.0) as usize {
+            *heading += drift_dps * 0.01;
+            let s = h.step(true, *heading, 0.01);
+            *heading += s.correction_deg;
+            applied += s.applied as usize;
+        }
+        applied
+    }
+
+    #[test]
+    fn the_first_long_run_sets_the_reference_and_later_runs_are_pulled_to_it() {
+        let mut h = Hde::new(HdeConfig::default());
+        let mut hd = 10.0;
+        drive(&mut h, &mut hd, 6.0, 0.0);
+        assert!((h.reference().unwrap() - 10.0).abs() < 1e-9);
+        h.step(false, hd, 0.01);
+        // Turn to about 100 + 3 deg of drift, drive 30 s.
+        hd = 103.0;
+        let n = drive(&mut h, &mut hd, 30.0, 0.0);
+        assert!(n > 0);
+        assert!((hd - 100.0).abs() < 0.3, "{hd}");
+    }
+
+    #[test]
+    fn short_runs_and_runs_outside_the_band_are_left_alone() {
+        let cfg = HdeConfig {
+            reference_deg: Some(0.0),
+            ..HdeConfig::default()
+        };
+        let mut h = Hde::new(cfg);
+        let mut hd = 3.0;
+        assert_eq!(drive(&mut h, &mut hd, 3.0, 0.0), 0);
+        h.step(false, hd, 0.01);
+        let mut hd = 45.0;
+        assert_eq!(drive(&mut h, &mut hd, 60.0, 0.0), 0);
+        assert_eq!(hd, 45.0);
+    }
+
+    #[test]
+    fn a_curved_path_never_pulls() {
+        let cfg = HdeConfig {
+            reference_deg: Some(0.0),
+            ..HdeConfig::default()
+        };
+        let mut h = Hde::new(cfg);
+        let mut hd = 2.0;
+        // 1 deg/s arc: 2 deg is passed every 2 s, shorter than min_straight_s.
+        assert_eq!(drive(&mut h, &mut hd, 30.0, 1.0), 0);
+    }
+
+    #[test]
+    fn switched_off_nothing_happens() {
+        let cfg = HdeConfig {
+            enabled: false,
+            reference_deg: Some(0.0),
+            ..HdeConfig::default()
+        };
+        let mut h = Hde::new(cfg);
+        let mut hd = 3.0;
+        assert_eq!(drive(&mut h, &mut hd, 30.0, 0.0), 0);
+    }
+}

@@ -1,0 +1,282 @@
+//! Stage 4: no-motion detection (paper III.E.1, tightened). The paper tests
+//! |w| < 0.15/sqrt(Ts) per sample on all axes (1.5 deg/s at 100 Hz: a slow
+//! turn passes). Here a short sliding window on all three bias-corrected
+//! axes must show a mean within what the start-up noise allows and a
+//! variance close to the still noise (motors running raise the silent axes'
+//! variance even when the yaw rate is small), with hysteresis: entering
+//! needs a full quiet window, leaving needs a clear excursion.
+
+use serde::{Deserialize, Serialize};
+
+use super::window::Window;
+
+/// `[pipeline.stillness]`
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct StillnessConfig {
+    /// Detect stillness (zero rate, bias tracking); false: never still. Default true.
+    pub enabled: bool,
+    /// Test window, seconds. Default 0.15.
+    pub window_s: f64,
+    /// Entry: |window mean| below this many standard errors (noise/sqrt(n)) ... Default 4.
+    pub mean_k: f64,
+    /// ... plus this allowance for residual bias, deg/s. Default 0.05.
+    pub mean_abs_dps: f64,
+    /// Entry: window variance below this multiple of the start-up noise
+    /// variance on every axis (vibration test). Default 2.5.
+    pub var_k: f64,
+    /// Entry: every sample within this many noise standard deviations. Default 4.
+    pub inst_k: f64,
+    /// Exit: any sample beyond this many noise standard deviations. Default 7.
+    pub exit_inst_k: f64,
+    /// Exit: window mean beyond this many standard errors (+ `mean_abs_dps`). Default 7.
+    pub exit_mean_k: f64,
+    /// Exit: window variance beyond this multiple of the noise variance. Default 5.
+    pub exit_var_k: f64,
+    /// Floor of the per-axis noise used by the tests, deg/s (quantised or
+    /// unusually quiet sensors). Default 0.02.
+    pub noise_floor_dps: f64,
+}
+
+impl Default for StillnessConfig {
+    fn default() -> Self {
+        StillnessConfig {
+            enabled: true,
+            window_s: 0.15,
+            mean_k: 4.0,
+            mean_abs_dps: 0.05,
+            var_k: 2.5,
+            inst_k: 4.0,
+            exit_inst_k: 7.0,
+            exit_mean_k: 7.0,
+            exit_var_k: 5.0,
+            noise_floor_dps: 0.02,
+        }
+    }
+}
+
+/// The detector's verdict on one sample.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Still {
+    Moving,
+    /// Just became still: the whole window was quiet.
+    Entered,
+    Still,
+    /// Just left stillness.
+    Exited,
+}
+
+impl Still {
+    pub fn is_still(self) -> bool {
+        matches!(self, Still::Entered | Still::Still)
+    }
+}
+
+/// The windowed, noise-adaptive, hysteretic detector.
+#[derive(Clone, Debug)]
+pub struct Stillness {
+    cfg: StillnessConfig,
+    win: Window<3>,
+    noise: [f64; 3],
+    quiet_run: usize,
+    still: bool,
+}
+
+impl Stillness {
+    /// `period_s`: the sample period; `noise`: per-axis still noise, deg/s.
+    pub fn new(cfg: StillnessConfig, period_s: f64, noise: [f64; 3]) -> Self {
+        let n = ((cfg.window_s / period_s.max(1e-6)).round() as usize).clamp(3, 4096);
+        let floor = cfg.noise_floor_dps;
+        Stillness {
+            win: Window::new(n),
+            noise: noise.map(|s| s.max(floor)),
+            cfg,
+            quiet_run: 0,
+            still: false,
+        }
+    }
+
+    pub fn window_len(&self) -> usize {
+        self.win.capacity()
+    }
+
+    /// The window's mean of axis `i` (bias-corrected rates), deg/s.
+    pub fn window_mean(&self, i: usize) -> f64 {
+        self.win.mean(i)
+    }
+
+    pub fn window_count(&self) -> usize {
+        self.win.count()
+    }
+
+    /// Updates the noise the thresholds are made of (online tracking).
+    pub fn set_noise(&mut self, noise: [f64; 3]) {
+        let floor = self.cfg.noise_floor_dps;
+        self.noise = noise.map(|s| s.max(floor));
+    }
+
+    pub fn is_still(&self) -> bool {
+        self.still
+    }
+
+    /// One sample of bias-corrected rates (x, y and the yaw rate), deg/s.
+    pub fn step(&mut self, c: &[f64; 3]) -> Still {
+        if !self.cfg.enabled {
+            return Still::Moving;
+        }
+        self.win.push(*c);
+        let n = self.win.count() as f64;
+        let cfg = &self.cfg;
+        let mut inst_quiet = true;
+        let mut inst_loud = false;
+        let mut win_quiet = self.win.is_full();
+        let mut win_loud = false;
+        for i in 0..3 {
+            let s = self.noise[i];
+            let a = c[i].abs();
+            inst_quiet &= a < cfg.inst_k * s;
+            inst_loud |= a > cfg.exit_inst_k * s;
+            let m = self.win.mean(i).abs();
+            let v = self.win.var(i);
+            let se = s / n.sqrt();
+            win_quiet &= m < cfg.mean_k * se + cfg.mean_abs_dps && v < cfg.var_k * s * s;
+            if self.win.is_full() {
+                win_loud |=
+                    m > cfg.exit_mean_k * se + cfg.mean_abs_dps || v > cfg.exit_var_k * s * s;
+            }
+        }
+        if inst_quiet {
+            self.quiet_run += 1;
+        } else {
+            self.quiet_run = 0;
+        }
+        if self.still {
+            if inst_loud || win_loud {
+                self.still = false;
+                self.quiet_run = 0;
+                return Still::Exited;
+            }
+            Still::Still
+        } else if win_quiet && self.quiet_run >= self.win.capacity() {
+            self.still = true;
+            Still::Entered
+        } else {
+            Still::Moving
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    struct Noise(u64);
+    impl Noise {
+        fn next(&mut self) -> f64 {
+            let mut s = 0.0;
+            for _ in 0..4 {
+                self.0 = self
+                    .0
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                s += (self.0 >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+            }
+            s * 3.0f64.sqrt()
+        }
+    }
+
+    fn detector() -> Stillness {
+        Stillness::new(StillnessConfig::default(), 0.01, [0.2; 3])
+    }
+
+    fn count_still(
+        d: &mut Stillness,
+        n: &mut Noise,
+        secs: f64,
+        f: impl Fn(f64) -> [f64; 3],
+    ) -> usize {
+        let mut still = 0;
+        for k in 0..(secs * 100.0) as usize {
+            let t = k as f64 * 0.01;
+            let r = f(t);
+            let c = [
+                r[0] + 0.2 * n.next(),
+                r[1] + 0.2 * n.next(),
+                r[2] + 0.2 * n.next(),
+            ];
+            if d.step(&c).is_still() {
+                still += 1;
+            }
+        }
+        still
+    }
+
+    #[test]
+    fn a_still_gyro_is_still_after_one_window_and_stays_still() {
+        let mut d = detector();
+        let mut n = Noise(7);
+        let still = count_still(&mut d, &mut n, 60.0, |_| [0.0; 3]);
+        assert!(still >= 6000 - 20, "{still}");
+    }
+
+    #[test]
+    fn a_turn_is_not_still() {
+        let mut d = detector();
+        let mut n = Noise(8);
+        assert_eq!(count_still(&mut d, &mut n, 5.0, |_| [0.0, 0.0, 5.0]), 0);
+    }
+
+    #[test]
+    fn a_slow_turn_with_motors_running_is_not_still() {
+        // 0.1 deg/s yaw (inside the mean allowance) but the silent axes
+        // vibrate at 1 deg/s amplitude.
+        let mut d = detector();
+        let mut n = Noise(9);
+        let still = count_still(&mut d, &mut n, 10.0, |t| {
+            let v = 1.0 * (2.0 * std::f64::consts::PI * 13.0 * t).sin();
+            [v, -v, 0.1]
+        });
+        assert_eq!(still, 0);
+    }
+
+    #[test]
+    fn a_very_slow_quiet_turn_at_one_deg_per_s_is_not_still() {
+        let mut d = detector();
+        let mut n = Noise(10);
+        assert_eq!(count_still(&mut d, &mut n, 10.0, |_| [0.0, 0.0, 1.0]), 0);
+    }
+
+    #[test]
+    fn motion_onset_ends_stillness_at_once() {
+        let mut d = detector();
+        let mut n = Noise(11);
+        count_still(&mut d, &mut n, 2.0, |_| [0.0; 3]);
+        assert!(d.is_still());
+        assert_eq!(d.step(&[0.0, 0.0, 30.0]), Still::Exited);
+    }
+
+    #[test]
+    fn a_short_pause_between_turns_is_found() {
+        let mut d = detector();
+        let mut n = Noise(12);
+        // 4 s turning, 0.35 s pause: stillness for at least half the pause.
+        let still = count_still(&mut d, &mut n, 4.35, |t| {
+            [0.0, 0.0, if t < 4.0 { 90.0 } else { 0.0 }]
+        });
+        assert!(still >= 17, "{still}");
+    }
+
+    #[test]
+    fn switched_off_is_never_still() {
+        let mut d = Stillness::new(
+            StillnessConfig {
+                enabled: false,
+                ..StillnessConfig::default()
+            },
+            0.01,
+            [0.2; 3],
+        );
+        let mut n = Noise(13);
+        assert_eq!(count_still(&mut d, &mut n, 3.0, |_| [0.0; 3]), 0);
+    }
+}
