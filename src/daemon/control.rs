@@ -178,7 +178,7 @@ impl ControlPlane {
             match super::load_calibration(&new) {
                 Ok(calibration) => {
                     let _ = self.commands.send(Command::Reconfigure {
-                        pipeline: new.pipeline.clone(),
+                        pipeline: Box::new(new.pipeline.clone()),
                         calibration,
                     });
                 }

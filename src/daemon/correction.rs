@@ -22,7 +22,7 @@ pub enum Command {
     /// New pipeline parameters and calibration (restarts the pipeline's
     /// filters but keeps the heading).
     Reconfigure {
-        pipeline: PipelineConfig,
+        pipeline: Box<PipelineConfig>,
         calibration: Option<Calibration>,
     },
     /// New status period.
@@ -183,7 +183,7 @@ pub fn run(
                     calibration,
                 } => {
                     let heading = last.map_or(0.0, |h| h.heading_deg);
-                    let mut p = Pipeline::new(pcfg, pipeline.device().clone());
+                    let mut p = Pipeline::new(*pcfg, pipeline.device().clone());
                     if let Some(cal) = calibration {
                         p = p.with_calibration(cal);
                     }

@@ -102,15 +102,6 @@ pub fn settings(config: Option<&std::path::Path>, overrides: &Overrides) -> anyh
     Ok(cfg)
 }
 
-/// The publish settings of a config.
-pub fn publish_settings(cfg: &Config) -> PublishSettings {
-    PublishSettings {
-        service_prefix: cfg.publish.service_prefix.clone(),
-        root_path: cfg.publish.iceoryx2_root_path.clone(),
-        iceoryx2_prefix: cfg.publish.iceoryx2_prefix.clone(),
-    }
-}
-
 /// Loads the calibration named by the config, if any.
 pub fn load_calibration(cfg: &Config) -> anyhow::Result<Option<Calibration>> {
     cfg.calibration
@@ -191,7 +182,7 @@ pub fn cmd_run(args: RunArgs) -> anyhow::Result<ExitCode> {
     let log = crate::logging::init(&cfg.log)?;
     let deadline = duration_ns(args.duration, "--duration")?;
     let calibration = load_calibration(&cfg)?;
-    let publish = publish_settings(&cfg);
+    let publish = PublishSettings::from_config(&cfg.publish, None);
     publish.validate().map_err(crate::cli::usage)?;
 
     if cfg.acquire.mlockall
