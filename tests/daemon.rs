@@ -355,3 +355,63 @@ fn a_recording_of_a_mock_run_replays_bit_identically_to_the_live_pipeline() {
         "the seed test should have moved"
     );
 }
+
+#[test]
+fn daemon_persists_its_bias_table_and_survives_a_corrupt_state_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let state = dir.path().join("state");
+    let body = format!(
+        "[pipeline]\nstartup_s = 1.0\n[state]\ndirectory = \"{}\"\nsave_interval_s = 1.0\n",
+        state.display()
+    );
+    let cfg = write_config(dir.path(), &body);
+    let run = |test: &str| {
+        Command::new(BIN)
+            .args([
+                "run",
+                "--mock=static",
+                "--duration",
+                "3",
+                "--service-prefix",
+            ])
+            .arg(unique_prefix(test))
+            .arg("--config")
+            .arg(&cfg)
+            .output()
+            .unwrap()
+    };
+    let out = run("state1");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let file = state.join("bias-table.toml");
+    let text = std::fs::read_to_string(&file).expect("the bias table was not saved");
+    assert!(text.contains("l3gd20d-state"), "{text}");
+    assert!(text.contains("bins"), "{text}");
+
+    // A second start loads it.
+    let out = run("state2");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stderr.contains("bias table loaded"), "{stderr}");
+
+    // A corrupt file is moved aside and ignored; the daemon still runs.
+    std::fs::write(&file, "this is not toml = = =\n").unwrap();
+    let out = run("state3");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stderr.contains("ignoring the bias table"), "{stderr}");
+    let moved = std::fs::read_dir(&state)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .any(|e| e.file_name().to_string_lossy().contains("corrupt"));
+    assert!(moved, "the corrupt file was not moved aside");
+    assert!(
+        std::fs::read_to_string(&file)
+            .unwrap()
+            .contains("l3gd20d-state"),
+        "a new table was saved"
+    );
+}

@@ -26,6 +26,7 @@ pub struct ControlPlane {
     pub commands: Sender<Command>,
     pub log: LogHandle,
     pub deadline_ns: Option<u64>,
+    pub store: crate::state::StateStore,
 }
 
 /// How often the control plane looks at the threads.
@@ -66,6 +67,10 @@ fn status_line(shared: &Shared) -> String {
     )
 }
 
+fn save_interval_ns(cfg: &Config) -> u64 {
+    (cfg.state.save_interval_s * 1e9) as u64
+}
+
 impl ControlPlane {
     /// Runs until a stop signal, the deadline, or a thread failure.
     pub fn run(mut self) -> anyhow::Result<()> {
@@ -87,6 +92,7 @@ impl ControlPlane {
         let mut fed_at = started;
         let mut ready = false;
         let mut last_status = String::new();
+        let mut next_save = started + save_interval_ns(&self.config);
 
         loop {
             tokio::select! {
@@ -121,6 +127,10 @@ impl ControlPlane {
                             last_feed = p;
                             fed_at = now;
                         }
+                    }
+                    if now >= next_save {
+                        self.shared.save_state(&self.store);
+                        next_save = now + save_interval_ns(&self.config);
                     }
                     if self.deadline_ns.is_some_and(|d| now.saturating_sub(started) >= d) {
                         break;

@@ -252,6 +252,8 @@ pub fn run(
                 tracing::debug!("status: {e:#}");
             }
             *shared.status.lock().unwrap_or_else(|p| p.into_inner()) = st;
+            *shared.bias_table.lock().unwrap_or_else(|p| p.into_inner()) =
+                Some(pipeline.bias_table().clone());
             next_status = now + status_interval;
         }
     }
@@ -265,6 +267,8 @@ pub fn run(
         restarts,
     );
     st.state = DaemonState::Stopping as u32;
+    *shared.bias_table.lock().unwrap_or_else(|p| p.into_inner()) =
+        Some(pipeline.bias_table().clone());
     let _ = publisher.publish_status(&st);
     *shared.status.lock().unwrap_or_else(|p| p.into_inner()) = st;
     Ok(())

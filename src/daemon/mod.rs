@@ -27,8 +27,9 @@ use anyhow::Context;
 
 use crate::acquire::{self, Counters};
 use crate::config::{Bus, Config};
-use crate::pipeline::{Calibration, Pipeline};
+use crate::pipeline::{BiasTable, Calibration, Pipeline};
 use crate::publish::{PublishSettings, StatusV1};
+use crate::state::{LoadOutcome, StateStore};
 
 /// `l3gd20d run [--config FILE] [--mock[=PROFILE]] [--service-prefix P]`
 #[derive(Debug, clap::Args)]
@@ -133,6 +134,9 @@ pub struct Shared {
     pub status: Mutex<StatusV1>,
     /// The acquisition thread's counters.
     pub counters: Arc<Counters>,
+    /// The pipeline's bias table as last copied by the correction thread,
+    /// for the control plane to persist.
+    pub bias_table: Mutex<Option<BiasTable>>,
 }
 
 impl Shared {
@@ -143,11 +147,73 @@ impl Shared {
             published: AtomicU64::new(0),
             status: Mutex::new(StatusV1::default()),
             counters,
+            bias_table: Mutex::new(None),
         }
     }
 
     pub fn status(&self) -> StatusV1 {
         *self.status.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Writes the last copied bias table to the state directory. A failure
+    /// (unwritable directory, disk full) is logged; the daemon goes on.
+    pub fn save_state(&self, store: &StateStore) {
+        let table = self
+            .bias_table
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .clone();
+        if let Some(table) = table {
+            match store.save(BIAS_TABLE_STATE, &table) {
+                Ok(()) => tracing::debug!(bins = table.bins.len(), "bias table saved"),
+                Err(e) => tracing::warn!(
+                    "cannot save the bias table in {}: {e}",
+                    store.directory().display()
+                ),
+            }
+        }
+    }
+}
+
+/// The state file of the temperature-binned bias table.
+pub const BIAS_TABLE_STATE: &str = "bias-table";
+
+/// The state directory: the config's; but the mock device's simulated unit
+/// must not overwrite the real unit's table, so with the mock and the default
+/// directory it is a scratch directory instead.
+pub fn state_store(cfg: &Config) -> StateStore {
+    let default = crate::config::StateConfig::default().directory;
+    if cfg.device.bus == Bus::Mock && cfg.state.directory == default {
+        StateStore::new(std::env::temp_dir().join("l3gd20d-mock-state"))
+    } else {
+        StateStore::new(cfg.state.directory.clone())
+    }
+}
+
+/// The persisted bias table, if a valid one is there; anything else is
+/// logged and ignored (never fatal).
+pub fn load_bias_table(store: &StateStore) -> Option<BiasTable> {
+    match store.load::<BiasTable>(BIAS_TABLE_STATE) {
+        LoadOutcome::Loaded(t) => {
+            tracing::info!(bins = t.bins.len(), dir = %store.directory().display(), "bias table loaded");
+            Some(t)
+        }
+        LoadOutcome::Missing => None,
+        LoadOutcome::Corrupt { moved_to, reason } => {
+            tracing::warn!(
+                "ignoring the bias table in {} ({reason}); moved to {}",
+                store.directory().display(),
+                moved_to.map_or("nowhere".into(), |p| p.display().to_string())
+            );
+            None
+        }
+        LoadOutcome::Unreadable(e) => {
+            tracing::warn!(
+                "cannot read the bias table in {}: {e}",
+                store.directory().display()
+            );
+            None
+        }
     }
 }
 
@@ -201,6 +267,10 @@ pub fn cmd_run(args: RunArgs) -> anyhow::Result<ExitCode> {
     let mut pipeline = Pipeline::new(cfg.pipeline.clone(), dev.device_info.clone());
     if let Some(cal) = calibration {
         pipeline = pipeline.with_calibration(cal);
+    }
+    let store = state_store(&cfg);
+    if let Some(table) = load_bias_table(&store) {
+        pipeline = pipeline.with_bias_table(table);
     }
 
     let (ready_tx, ready_rx) = mpsc::sync_channel(1);
@@ -256,6 +326,7 @@ pub fn cmd_run(args: RunArgs) -> anyhow::Result<ExitCode> {
         commands: cmd_tx,
         log,
         deadline_ns: deadline,
+        store: store.clone(),
     };
     let outcome = control.run();
 
@@ -266,6 +337,8 @@ pub fn cmd_run(args: RunArgs) -> anyhow::Result<ExitCode> {
     let corr_result = correction
         .join()
         .map_err(|_| anyhow::anyhow!("the correction thread panicked"))?;
+    // The correction thread's last copy is final now.
+    shared.save_state(&store);
     outcome?;
     acq_result?;
     corr_result?;
