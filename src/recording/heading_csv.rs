@@ -77,7 +77,7 @@ pub fn push_shortest(line: &mut Vec<u8>, x: f64) {
             let mut frac = n % 1_000_000_000;
             if frac != 0 {
                 let mut width = 9;
-                while frac % 10 == 0 {
+                while frac.is_multiple_of(10) {
                     frac /= 10;
                     width -= 1;
                 }
