@@ -9,7 +9,15 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 
-const BIN: &str = env!("CARGO_BIN_EXE_l3gd20d");
+/// The binary under test: cargo's, or `L3GD20D_TEST_BIN` (a copy, for
+/// machines where several checkouts share one target directory and may
+/// rebuild cargo's between the build and the run).
+fn bin() -> PathBuf {
+    std::env::var_os("L3GD20D_TEST_BIN").map_or_else(
+        || PathBuf::from(env!("CARGO_BIN_EXE_l3gd20d")),
+        PathBuf::from,
+    )
+}
 const HEADER: &str = "t_s,heading_deg,yaw_rate_dps,bias_dps,heading_std_deg,temperature_c,vibration,motion_state,flags";
 /// Every n-th output row (and the last) is kept in the expectations.
 const EVERY: usize = 10;
@@ -27,7 +35,7 @@ fn blessing() -> bool {
 }
 
 fn run(args: &[&std::ffi::OsStr]) -> Output {
-    Command::new(BIN)
+    Command::new(bin())
         .args(args)
         .output()
         .expect("running l3gd20d")
@@ -256,7 +264,7 @@ fn realtime_replay_gives_the_same_rows() {
 #[test]
 fn closed_stdout_pipe_is_not_an_error() {
     let input = data("seed_test_2cycles.csv");
-    let mut child = Command::new(BIN)
+    let mut child = Command::new(bin())
         .args(["replay".as_ref(), input.as_os_str()])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
