@@ -287,15 +287,54 @@ fn closed_stdout_pipe_is_not_an_error() {
 }
 
 #[test]
-fn publish_is_refused_until_the_publisher_exists() {
-    let input = data("static_15s.csv");
-    let o = run(&["replay".as_ref(), input.as_os_str(), "--publish".as_ref()]);
-    assert_eq!(o.status.code(), Some(1));
-    assert!(
-        stderr(&o).contains("--publish: not implemented yet"),
-        "{}",
-        stderr(&o)
-    );
+fn replay_with_publish_reaches_an_independent_subscriber() {
+    use l3gd20d::publish::{PublishSettings, Subscriber};
+    // Three seconds of a simulated recording, replayed at recorded pace.
+    let text = std::fs::read_to_string(data("static_15s.csv")).unwrap();
+    let short: String = text.lines().take(300).map(|l| format!("{l}\n")).collect();
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("short.csv");
+    std::fs::write(&input, short).unwrap();
+    let prefix = format!("l3gd20d-test-{}-replay-publish", std::process::id());
+    let mut child = std::process::Command::new(bin())
+        .args([
+            "replay",
+            "--realtime",
+            "--publish",
+            "--service-prefix",
+            &prefix,
+            "--output",
+        ])
+        .arg(dir.path().join("out.csv"))
+        .arg(&input)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let settings = PublishSettings::with_prefix(prefix.as_str());
+    let until = std::time::Instant::now() + std::time::Duration::from_secs(30);
+    let mut sub = loop {
+        if let Ok(Some(s)) = Subscriber::try_open(&settings) {
+            break s;
+        }
+        assert!(
+            std::time::Instant::now() < until,
+            "replay's services never appeared"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
+    let mut got = 0;
+    while got < 20 && std::time::Instant::now() < until {
+        if let Some(r) = sub
+            .receive_timeout(std::time::Duration::from_millis(200))
+            .unwrap()
+        {
+            assert!(r.heading.sequence < 300);
+            got += 1;
+        }
+    }
+    let status = child.wait().unwrap();
+    assert!(status.success());
+    assert!(got >= 20, "the subscriber received {got} samples");
 }
 
 #[test]

@@ -74,10 +74,11 @@ pub fn pipeline_for<R: BufRead>(
     config: &Config,
     calibration: Option<&Calibration>,
 ) -> Pipeline {
-    // The baseline pipeline has no use for a calibration yet; the parameter
-    // is here so that callers already load and check the file.
-    let _ = calibration;
-    Pipeline::new(config.pipeline.clone(), device_info(reader))
+    let p = Pipeline::new(config.pipeline.clone(), device_info(reader));
+    match calibration {
+        Some(c) => p.with_calibration(c.clone()),
+        None => p,
+    }
 }
 
 /// Feeds every row of `reader` through `pipeline` and hands each row with
@@ -150,10 +151,19 @@ pub fn load_settings(
 }
 
 pub fn cmd_replay(args: ReplayArgs) -> anyhow::Result<ExitCode> {
-    if args.publish {
-        return crate::cli::not_implemented("--publish");
-    }
     let (config, calibration) = load_settings(args.config.as_deref(), args.calibration.as_deref())?;
+    // Created here, in the thread that uses it (iceoryx2 ports are not Send).
+    let mut publisher = if args.publish {
+        let settings = crate::publish::PublishSettings::from_config(
+            &config.publish,
+            args.service_prefix.as_deref(),
+        );
+        settings.validate().map_err(crate::cli::usage)?;
+        Some(crate::publish::Publisher::new(&settings)?)
+    } else {
+        None
+    };
+    let start_ns = MonotonicClock::now();
     let mut reader = open_recording(&args.file)?;
     let mut pipeline = pipeline_for(&reader, &config, calibration.as_ref());
 
@@ -176,6 +186,14 @@ pub fn cmd_replay(args: ReplayArgs) -> anyhow::Result<ExitCode> {
         let replayed = replay_records(&mut reader, &mut pipeline, |rec, h| {
             if let Some(p) = pacer.as_mut() {
                 p.wait(rec.t_s);
+            }
+            if let Some(publ) = publisher.as_mut() {
+                // The sample's time on this host's monotonic clock.
+                let ts = start_ns + (rec.t_s.max(0.0) * 1e9) as u64;
+                publ.publish(h, ts).map_err(io::Error::other)?;
+                publ.notify().map_err(io::Error::other)?;
+            }
+            if pacer.is_some() {
                 csv.write(h)?;
                 // At recorded pace a consumer wants each row as it comes.
                 csv.flush()
