@@ -431,3 +431,23 @@ fn check_config_exits_2_with_the_error() {
     );
     assert!(out.stdout.is_empty());
 }
+
+#[test]
+fn check_config_loads_the_calibration_file_it_names() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("robot.toml");
+    std::fs::write(&file, "[calibration]\nfile = \"missing-unit.toml\"\n").unwrap();
+    let out = check_config(&file);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("robot.toml: calibration.file: "), "{err}");
+    assert!(err.contains("missing-unit.toml"), "{err}");
+    std::fs::write(dir.path().join("missing-unit.toml"), "").unwrap();
+    let out = check_config(&file);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}

@@ -403,8 +403,26 @@ impl Config {
 
 /// `l3gd20d check-config FILE`: prints the effective settings and exits 0,
 /// or exits 2 with the errors (each naming the file, line and key).
+/// The calibration file it names must load too; a device node missing on
+/// this machine is only a note (configs are often checked off the robot).
 pub fn cmd_check_config(args: CheckConfigArgs) -> anyhow::Result<ExitCode> {
     let config = Config::load(&args.file)?;
+    if let Some(file) = &config.calibration.file {
+        crate::pipeline::Calibration::load(file).map_err(|e| {
+            crate::cli::usage(anyhow::anyhow!(
+                "{}: calibration.file: {e:#}",
+                args.file.display()
+            ))
+        })?;
+    }
+    if let Some(dev) = config.device.effective_path()
+        && !dev.exists()
+    {
+        eprintln!(
+            "l3gd20d: note: device.path {} does not exist on this machine",
+            dev.display()
+        );
+    }
     print!(
         "# {}: ok; effective settings (defaults filled in)\n{}",
         args.file.display(),
