@@ -9,15 +9,14 @@ use toml::Value;
 use super::Config;
 
 /// Keys (or whole tables, ending in `.`) that the daemon applies live: the
-/// pipeline's parameters, the log filter, the status period, the save period
-/// and the calibration file (re-read on reload). Everything else — the device
-/// and its bus, acquisition threads, iceoryx2 services, the state directory,
-/// the log sink — is opened once at start and needs a restart.
-pub const LIVE_KEYS: [&str; 5] = [
+/// pipeline's parameters, the log filter, the status period and the
+/// calibration file (re-read on reload). Everything else — the device and its
+/// bus, acquisition threads, iceoryx2 services, the state directory and save
+/// period, the log sink — is set up once at start and needs a restart.
+pub const LIVE_KEYS: [&str; 4] = [
     "pipeline.",
     "log.level",
     "publish.status_interval_s",
-    "state.save_interval_s",
     "calibration.file",
 ];
 
@@ -77,6 +76,7 @@ mod tests {
         new.device.bus = Bus::I2c;
         new.publish.service_prefix = "robot2".into();
         new.acquire.cpu_affinity = vec![3];
+        new.state.save_interval_s = 60.0;
         let (live, restart) = live_changes(&old, &new);
         assert_eq!(
             live,
@@ -88,7 +88,8 @@ mod tests {
                 "acquire.cpu_affinity",
                 "device.bus",
                 "log.format",
-                "publish.service_prefix"
+                "publish.service_prefix",
+                "state.save_interval_s"
             ]
         );
     }

@@ -182,19 +182,6 @@ impl Default for PublishConfig {
     }
 }
 
-impl PublishConfig {
-    /// The settings `crate::publish` builds its iceoryx2 nodes and service
-    /// names from (iceoryx2's built-in defaults plus this table's root path
-    /// and prefix, never an `iceoryx2.toml` found on disk).
-    pub fn settings(&self) -> crate::publish::PublishSettings {
-        crate::publish::PublishSettings {
-            service_prefix: self.service_prefix.clone(),
-            root_path: self.iceoryx2_root_path.clone(),
-            iceoryx2_prefix: self.iceoryx2_prefix.clone(),
-        }
-    }
-}
-
 /// `[state]`: the persisted bias/temperature table and learned calibration.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -393,9 +380,9 @@ impl Config {
 
     /// What a SIGHUP reload from `old` to `new` changes: the dotted keys that
     /// apply live (pipeline parameters, `log.level`, `publish.status_interval_s`,
-    /// `state.save_interval_s`, `calibration.file`) and those that need a restart
-    /// (everything about the device, acquisition, the iceoryx2 services, the
-    /// state directory and the log format). Each list is sorted.
+    /// `calibration.file`) and those that need a restart (everything about the
+    /// device, acquisition, the iceoryx2 services, the state table and the log
+    /// format). Each list is sorted.
     pub fn live_changes(old: &Config, new: &Config) -> (Vec<String>, Vec<String>) {
         live::live_changes(old, new)
     }
@@ -481,18 +468,19 @@ mod tests {
     #[test]
     fn iceoryx2_settings_default_to_iceoryx2_s_own() {
         let own = iceoryx2::config::Config::default();
-        let ours = PublishConfig::default()
-            .settings()
+        let ours = crate::publish::PublishSettings::from_config(&PublishConfig::default(), None)
             .iceoryx2_config()
             .unwrap();
         assert_eq!(ours, own);
         assert_eq!(ours.global.root_path().to_string(), "/tmp/iceoryx2/");
-        let set = PublishConfig {
-            iceoryx2_root_path: Some("/run/robot/iox/".into()),
-            iceoryx2_prefix: Some("robot_".into()),
-            ..PublishConfig::default()
-        }
-        .settings()
+        let set = crate::publish::PublishSettings::from_config(
+            &PublishConfig {
+                iceoryx2_root_path: Some("/run/robot/iox/".into()),
+                iceoryx2_prefix: Some("robot_".into()),
+                ..PublishConfig::default()
+            },
+            None,
+        )
         .iceoryx2_config()
         .unwrap();
         assert_eq!(set.global.root_path().to_string(), "/run/robot/iox/");
