@@ -540,6 +540,8 @@ fn helper_publisher_process() {
 
 #[test]
 fn sigkilled_daemon_leaves_nothing_in_the_way() {
+    // iceoryx2 warns at length when it removes the dead node; expected here.
+    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
     use std::io::BufRead;
     let settings = unique_settings();
     let mut child = std::process::Command::new(std::env::current_exe().unwrap())
@@ -581,6 +583,8 @@ fn sigkilled_daemon_leaves_nothing_in_the_way() {
 
 #[test]
 fn echo_notices_a_sigkilled_daemon_and_takes_the_next_one() {
+    // iceoryx2 warns at length when it removes the dead node; expected here.
+    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
     use std::io::BufRead;
     let settings = unique_settings();
     let mut child = std::process::Command::new(std::env::current_exe().unwrap())

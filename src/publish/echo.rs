@@ -78,7 +78,9 @@ pub fn cmd_echo(args: EchoArgs) -> anyhow::Result<ExitCode> {
     settings
         .validate()
         .map_err(|e| crate::cli::usage(e.context(origin)))?;
-    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Warn);
+    // iceoryx2 warns at length when it removes a dead daemon's resources; echo
+    // says so in one line itself (IOX2_LOG_LEVEL overrides).
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
     install_signal_handlers()?;
     match echo(&settings, args.count, args.json) {
         Err(e) if is_broken_pipe(&e) => Ok(ExitCode::SUCCESS),
