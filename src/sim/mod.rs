@@ -8,6 +8,14 @@
 //!   (the rows a recording would hold, with truth, without touching disk) and
 //!   `l3gd20d simulate`.
 //!
+//! Rate noise: the datasheet's density (0.03 dps/sqrt(Hz)) is read as
+//! one-sided, flat up to Nyquist, then through the chip's low-pass at the
+//! selected bandwidth (first order; DC gain 1). So the per-sample spread is
+//! about density * sqrt(noise bandwidth) (0.17 dps at 95 Hz / 25 Hz) and
+//! the angle random walk is density / sqrt(2) deg/sqrt(s) (0.021; 0.35 deg
+//! over the 280 s seed test). The 10 s start-up mean then carries about
+//! 0.007 dps of noise, which alone is ~1.8 deg over the seed test.
+//!
 //! Time stamps are what a host reading the FIFO would write: the chip samples
 //! at its real rate (nominal ODR times 1 + the unit's oscillator error), and
 //! each FIFO batch of `fifo_batch` samples gets one stamping error (Gaussian,
@@ -37,6 +45,7 @@ use crate::signal::{SignalSource, rate_to_counts, temp_to_raw};
 ///
 /// Unit parameters not given as flags are drawn from `--unit-seed`.
 #[derive(Debug, Clone, clap::Args)]
+#[command(allow_negative_numbers = true)]
 pub struct SimulateArgs {
     /// seed-test | room | static | spin
     pub profile: String,
@@ -45,39 +54,89 @@ pub struct SimulateArgs {
     pub output: PathBuf,
     /// Seed of the noise realisation (and of the room's path, the ambient
     /// temperature and the power-up offset change).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 1)]
     pub seed: u64,
     /// Seed of the simulated unit (its offsets, coefficients, tilt, ...) [default: 1].
-    #[arg(long, value_name = "N", conflicts_with = "unit")]
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "N",
+        conflicts_with = "unit"
+    )]
     pub unit_seed: Option<u64>,
     /// A fixed unit instead of a drawn one: typical | ideal.
-    #[arg(long, value_name = "typical|ideal")]
+    #[arg(long, allow_negative_numbers = true, value_name = "typical|ideal")]
     pub unit: Option<String>,
     /// Length of `room` and `static` [default: 30].
-    #[arg(long, value_name = "M")]
+    #[arg(long, allow_negative_numbers = true, value_name = "M")]
     pub minutes: Option<f64>,
     /// Nominal output data rate: 95 | 190 | 380 | 760.
-    #[arg(long, value_name = "HZ", default_value_t = 95)]
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "HZ",
+        default_value_t = 95
+    )]
     pub odr: u32,
     /// The chip's low-pass cut-off, one of the datasheet's for the ODR
     /// (95: 12.5 25; 190: 12.5 25 50 70; 380: 20 25 50 100; 760: 30 35 50 100)
     /// [default: 25 / 50 / 100 / 100].
-    #[arg(long, value_name = "HZ")]
+    #[arg(long, allow_negative_numbers = true, value_name = "HZ")]
     pub bandwidth_hz: Option<f64>,
     /// Full scale: 250 | 500 | 2000.
-    #[arg(long, value_name = "DPS", default_value_t = 250)]
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "DPS",
+        default_value_t = 250
+    )]
     pub fs: u32,
     /// Rocking while the motors run: turntable | robot | a level in dps rms per axis.
-    #[arg(long, value_name = "turntable|robot|DPS", default_value = "robot")]
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "turntable|robot|DPS",
+        default_value = "robot"
+    )]
     pub vibration: String,
+    #[command(flatten)]
+    pub model: Box<ModelFlags>,
+    /// Host time-stamping error per FIFO batch (1 sigma), microseconds.
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "US",
+        default_value_t = 30.0
+    )]
+    pub stamp_jitter_us: f64,
+    /// Samples per FIFO batch (watermark), 1-32.
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "N",
+        default_value_t = 10
+    )]
+    pub fifo_batch: u32,
+    #[command(flatten)]
+    pub motion: Box<MotionFlags>,
+    /// No random noise: white noise, bias walk, power-up change, vibration z
+    /// noise and stamping jitter off (vibration itself is motion: see --vibration).
+    #[arg(long)]
+    pub no_noise: bool,
+}
+
+/// Overrides of the drawn unit's parameters (`simulate` flags).
+#[derive(Debug, Clone, Default, clap::Args)]
+#[command(allow_negative_numbers = true)]
+pub struct ModelFlags {
     /// Tilt of the sensor's z axis from vertical, degrees.
     #[arg(long, value_name = "DEG")]
     pub tilt_deg: Option<f64>,
     /// Direction of the tilt in the body frame, degrees.
-    #[arg(long, value_name = "DEG", allow_hyphen_values = true)]
+    #[arg(long, value_name = "DEG")]
     pub tilt_azimuth_deg: Option<f64>,
     /// Scale error of every axis, percent.
-    #[arg(long, value_name = "PCT", allow_hyphen_values = true)]
+    #[arg(long, value_name = "PCT")]
     pub scale_error_pct: Option<f64>,
     /// Rate noise density of every axis, dps/sqrt(Hz).
     #[arg(long, value_name = "DPS_RTHZ")]
@@ -89,9 +148,9 @@ pub struct SimulateArgs {
     #[arg(long, value_name = "S")]
     pub bias_tau_s: Option<f64>,
     /// Zero-rate level of z at 25 degC, dps.
-    #[arg(long, value_name = "DPS", allow_hyphen_values = true)]
+    #[arg(long, value_name = "DPS")]
     pub zero_rate_dps: Option<f64>,
-    /// Magnitude of the zero-rate change with temperature on every axis
+    /// Magnitude of the linear zero-rate change with temperature on every axis
     /// (each axis keeps its drawn sign), dps/degC.
     #[arg(long, value_name = "DPS_PER_C")]
     pub temp_coeff: Option<f64>,
@@ -102,28 +161,28 @@ pub struct SimulateArgs {
     #[arg(long, value_name = "S")]
     pub warmup_tau_s: Option<f64>,
     /// Ambient temperature, degC [default: drawn from --seed, 19-27].
-    #[arg(long, value_name = "DEGC", allow_hyphen_values = true)]
+    #[arg(long, value_name = "DEGC")]
     pub ambient_c: Option<f64>,
     /// Vibration rectification: z shift at the robot's vibration level, dps.
-    #[arg(long, value_name = "DPS", allow_hyphen_values = true)]
+    #[arg(long, value_name = "DPS")]
     pub rectification_dps: Option<f64>,
     /// z shift while the motors run, whatever the vibration, dps.
-    #[arg(long, value_name = "DPS", allow_hyphen_values = true)]
+    #[arg(long, value_name = "DPS")]
     pub rectification_offset_dps: Option<f64>,
     /// Real ODR error against nominal, percent.
-    #[arg(long, value_name = "PCT", allow_hyphen_values = true)]
+    #[arg(long, value_name = "PCT")]
     pub odr_error_pct: Option<f64>,
-    /// Host time-stamping error per FIFO batch (1 sigma), microseconds.
-    #[arg(long, value_name = "US", default_value_t = 30.0)]
-    pub stamp_jitter_us: f64,
-    /// Samples per FIFO batch (watermark), 1-32.
-    #[arg(long, value_name = "N", default_value_t = 10)]
-    pub fifo_batch: u32,
+}
+
+/// Profile options (`simulate` flags).
+#[derive(Debug, Clone, clap::Args)]
+#[command(allow_negative_numbers = true)]
+pub struct MotionFlags {
     /// Peak turn rate (seed-test, spin; the fastest turn of room), dps.
     #[arg(long, value_name = "DPS", default_value_t = 90.0)]
     pub turn_rate_dps: f64,
     /// Full turns of `spin`, negative for clockwise [default: 10].
-    #[arg(long, value_name = "N", allow_hyphen_values = true)]
+    #[arg(long, value_name = "N")]
     pub turns: Option<i32>,
     /// Left/right cycles of `seed-test` [default: 30].
     #[arg(long, value_name = "N")]
@@ -148,10 +207,6 @@ pub struct SimulateArgs {
         allow_hyphen_values = true
     )]
     pub bump_deg: f64,
-    /// No random noise: white noise, bias walk, power-up change, vibration z
-    /// noise and stamping jitter off (vibration itself is motion: see --vibration).
-    #[arg(long)]
-    pub no_noise: bool,
 }
 
 /// Everything one simulated run depends on.
@@ -222,6 +277,13 @@ impl SimSpec {
         }
     }
 
+    /// The same run with a drawn unit.
+    pub fn with_unit_seed(mut self, unit_seed: u64) -> Self {
+        self.unit = UnitParams::draw(unit_seed);
+        self.unit_label = unit_seed.to_string();
+        self
+    }
+
     /// Validates the flags into a spec; a bad value is a usage error naming
     /// the flag.
     pub fn from_args(a: &SimulateArgs) -> anyhow::Result<Self> {
@@ -287,54 +349,64 @@ impl SimSpec {
             ));
         }
         s.fifo_batch = a.fifo_batch;
-        s.ambient_c = opt_range("--ambient-c", a.ambient_c, -40.0, 85.0)?;
+        s.ambient_c = opt_range("--ambient-c", a.model.ambient_c, -40.0, 85.0)?;
 
         // Unit overrides.
         let u = &mut s.unit;
-        if let Some(t) = opt_range("--tilt-deg", a.tilt_deg, 0.0, 30.0)? {
+        if let Some(t) = opt_range("--tilt-deg", a.model.tilt_deg, 0.0, 30.0)? {
             u.tilt_deg = t;
         }
-        if let Some(t) = opt_range("--tilt-azimuth-deg", a.tilt_azimuth_deg, -360.0, 360.0)? {
+        if let Some(t) = opt_range(
+            "--tilt-azimuth-deg",
+            a.model.tilt_azimuth_deg,
+            -360.0,
+            360.0,
+        )? {
             u.tilt_azimuth_deg = t;
         }
-        if let Some(p) = opt_range("--scale-error-pct", a.scale_error_pct, -20.0, 20.0)? {
+        if let Some(p) = opt_range("--scale-error-pct", a.model.scale_error_pct, -20.0, 20.0)? {
             u.scale_error = [p / 100.0; 3];
         }
-        if let Some(d) = opt_range("--noise-density", a.noise_density, 0.0, 10.0)? {
+        if let Some(d) = opt_range("--noise-density", a.model.noise_density, 0.0, 10.0)? {
             u.noise_density = [d; 3];
         }
-        if let Some(b) = opt_range("--bias-instability", a.bias_instability, 0.0, 10.0)? {
+        if let Some(b) = opt_range("--bias-instability", a.model.bias_instability, 0.0, 10.0)? {
             u.bias_instability_dps = [b; 3];
         }
-        if let Some(t) = opt_range("--bias-tau-s", a.bias_tau_s, 0.01, 1e6)? {
+        if let Some(t) = opt_range("--bias-tau-s", a.model.bias_tau_s, 0.01, 1e6)? {
             u.bias_tau_s = [t; 3];
         }
-        if let Some(z) = opt_range("--zero-rate-dps", a.zero_rate_dps, -100.0, 100.0)? {
+        if let Some(z) = opt_range("--zero-rate-dps", a.model.zero_rate_dps, -100.0, 100.0)? {
             u.offset_dps[2] = z;
         }
-        if let Some(c) = opt_range("--temp-coeff", a.temp_coeff, 0.0, 1.0)? {
+        if let Some(c) = opt_range("--temp-coeff", a.model.temp_coeff, 0.0, 1.0)? {
             for k in &mut u.temp_coeff_dps_per_c {
                 *k = if *k < 0.0 { -c } else { c };
             }
         }
-        if let Some(w) = opt_range("--warmup-degc", a.warmup_degc, 0.0, 50.0)? {
+        if let Some(w) = opt_range("--warmup-degc", a.model.warmup_degc, 0.0, 50.0)? {
             u.warmup_degc = w;
         }
-        if let Some(t) = opt_range("--warmup-tau-s", a.warmup_tau_s, 0.1, 1e6)? {
+        if let Some(t) = opt_range("--warmup-tau-s", a.model.warmup_tau_s, 0.1, 1e6)? {
             u.warmup_tau_s = t;
         }
-        if let Some(r) = opt_range("--rectification-dps", a.rectification_dps, -20.0, 20.0)? {
+        if let Some(r) = opt_range(
+            "--rectification-dps",
+            a.model.rectification_dps,
+            -20.0,
+            20.0,
+        )? {
             u.rectification_z_dps = r;
         }
         if let Some(r) = opt_range(
             "--rectification-offset-dps",
-            a.rectification_offset_dps,
+            a.model.rectification_offset_dps,
             -20.0,
             20.0,
         )? {
             u.rectification_offset_dps = r;
         }
-        if let Some(e) = opt_range("--odr-error-pct", a.odr_error_pct, -10.0, 10.0)? {
+        if let Some(e) = opt_range("--odr-error-pct", a.model.odr_error_pct, -10.0, 10.0)? {
             u.odr_error_pct = e;
         }
 
@@ -357,40 +429,45 @@ impl SimSpec {
             matches!(kind, Room | Static),
             "room and static",
         )?;
-        only("--turns", a.turns.is_some(), kind == Spin, "spin")?;
+        only("--turns", a.motion.turns.is_some(), kind == Spin, "spin")?;
         only(
             "--cycles",
-            a.cycles.is_some(),
+            a.motion.cycles.is_some(),
             kind == SeedTest,
             "seed-test",
         )?;
-        only("--speed-mps", a.speed_mps.is_some(), kind == Room, "room")?;
+        only(
+            "--speed-mps",
+            a.motion.speed_mps.is_some(),
+            kind == Room,
+            "room",
+        )?;
         if let Some(m) = opt_range("--minutes", a.minutes, 1e-3, 24.0 * 60.0)? {
             o.minutes = m;
         }
-        if let Some(t) = a.turns {
+        if let Some(t) = a.motion.turns {
             if t.unsigned_abs() > 10_000 {
                 return Err(bad("--turns", format!("{t} (expected -10000..10000)")));
             }
             o.turns = t;
         }
-        if let Some(c) = a.cycles {
+        if let Some(c) = a.motion.cycles {
             if c > 10_000 {
                 return Err(bad("--cycles", format!("{c} (expected 0-10000)")));
             }
             o.cycles = c;
         }
-        if let Some(v) = opt_range("--speed-mps", a.speed_mps, 0.01, 5.0)? {
+        if let Some(v) = opt_range("--speed-mps", a.motion.speed_mps, 0.01, 5.0)? {
             o.speed_mps = v;
         }
         let fs = f64::from(a.fs);
-        o.turn_rate_dps = range("--turn-rate-dps", a.turn_rate_dps, 0.1, 2.0 * fs)?;
-        o.ramp_s = range("--ramp-s", a.ramp_s, 0.0, 10.0)?;
-        o.still_s = range("--still-s", a.still_s, 0.0, 3600.0)?;
-        o.bump_deg = range("--bump-deg", a.bump_deg, -90.0, 90.0)?;
-        o.bumps_s = a.bump_at.clone();
+        o.turn_rate_dps = range("--turn-rate-dps", a.motion.turn_rate_dps, 0.1, 2.0 * fs)?;
+        o.ramp_s = range("--ramp-s", a.motion.ramp_s, 0.0, 10.0)?;
+        o.still_s = range("--still-s", a.motion.still_s, 0.0, 3600.0)?;
+        o.bump_deg = range("--bump-deg", a.motion.bump_deg, -90.0, 90.0)?;
+        o.bumps_s = a.motion.bump_at.clone();
         let duration = s.build_profile().duration_s;
-        for &b in &a.bump_at {
+        for &b in &a.motion.bump_at {
             if !b.is_finite() || b < 0.0 || b + profile::BUMP_S > duration {
                 return Err(bad(
                     "--bump-at",
@@ -488,7 +565,7 @@ impl SimRecords {
         }
         let k = self.k;
         self.k += 1;
-        if k % u64::from(self.spec.fifo_batch) == 0 && self.spec.noise {
+        if k.is_multiple_of(u64::from(self.spec.fifo_batch)) && self.spec.noise {
             let sd = self.spec.stamp_jitter_us * 1e-6;
             self.batch_offset_s = (sd * noise::gauss(&mut self.stamp)).clamp(-3.0 * sd, 3.0 * sd);
             if k == 0 {
@@ -621,7 +698,7 @@ pub fn write_recording<W: Write>(
     while let Some((t_ns, raw, temp, truth)) = rows.next_ns() {
         w.write_ns(t_ns, raw, temp, Some(truth))?;
         done += 1;
-        if done % 8192 == 0 {
+        if done.is_multiple_of(8192) {
             progress(done, total);
         }
     }
@@ -692,4 +769,119 @@ fn write_atomically<T>(
     std::fs::rename(&tmp, path)
         .with_context(|| format!("simulate: renaming {} to {}", tmp.display(), path.display()))?;
     Ok(v)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Wrap {
+        #[command(flatten)]
+        a: SimulateArgs,
+    }
+
+    fn spec(args: &[&str]) -> anyhow::Result<SimSpec> {
+        let w = Wrap::try_parse_from(std::iter::once("simulate").chain(args.iter().copied()))
+            .expect("clap accepts the flags");
+        SimSpec::from_args(&w.a)
+    }
+
+    #[test]
+    fn flag_defaults_are_the_library_defaults() {
+        assert_eq!(
+            spec(&["static", "-o", "x"]).unwrap(),
+            SimSpec::new(ProfileKind::Static, 1)
+        );
+        assert_eq!(
+            spec(&["seed-test", "-o", "x", "--seed", "9"]).unwrap(),
+            SimSpec::new(ProfileKind::SeedTest, 9)
+        );
+    }
+
+    #[test]
+    fn flags_override_the_drawn_unit_and_keep_the_rest() {
+        let s = spec(&[
+            "spin",
+            "-o",
+            "x",
+            "--unit-seed",
+            "5",
+            "--tilt-deg",
+            "2",
+            "--temp-coeff",
+            "0.03",
+            "--scale-error-pct",
+            "-1",
+            "--odr",
+            "380",
+            "--fs",
+            "2000",
+            "--vibration",
+            "turntable",
+            "--turns",
+            "-3",
+        ])
+        .unwrap();
+        let drawn = UnitParams::draw(5);
+        assert_eq!(s.unit.tilt_deg, 2.0);
+        assert_eq!(s.unit.tilt_azimuth_deg, drawn.tilt_azimuth_deg);
+        for i in 0..3 {
+            assert_eq!(s.unit.temp_coeff_dps_per_c[i].abs(), 0.03);
+            assert_eq!(
+                s.unit.temp_coeff_dps_per_c[i].signum(),
+                drawn.temp_coeff_dps_per_c[i].signum()
+            );
+        }
+        assert_eq!(s.unit.scale_error, [-0.01; 3]);
+        assert_eq!(s.unit.offset_dps, drawn.offset_dps);
+        assert_eq!((s.odr_hz, s.bandwidth_hz, s.fs_dps), (380.0, 100.0, 2000));
+        assert_eq!(s.vibration_dps, noise::TURNTABLE_VIBRATION_DPS);
+        assert_eq!(s.options.turns, -3);
+        assert_eq!(s.build_profile().net_rotation_deg(), -1080.0);
+    }
+
+    #[test]
+    fn bad_values_are_usage_errors_naming_the_flag() {
+        for (args, flag) in [
+            (vec!["static", "-o", "x", "--odr", "800"], "--odr"),
+            (
+                vec!["static", "-o", "x", "--warmup-tau-s", "0"],
+                "--warmup-tau-s",
+            ),
+            (
+                vec!["spin", "-o", "x", "--turn-rate-dps", "inf"],
+                "--turn-rate-dps",
+            ),
+            (vec!["room", "-o", "x", "--speed-mps", "0"], "--speed-mps"),
+            (
+                vec!["static", "-o", "x", "--stamp-jitter-us", "500"],
+                "--stamp-jitter-us",
+            ),
+        ] {
+            let e = spec(&args).unwrap_err();
+            assert!(crate::cli::is_usage_error(&e), "{args:?}");
+            assert!(format!("{e:#}").contains(flag), "{args:?}: {e:#}");
+        }
+    }
+
+    #[test]
+    fn records_carry_truth_and_times_that_parse_back_bit_identically() {
+        let mut s = SimSpec::new(ProfileKind::Spin, 2);
+        s.options.turns = 1;
+        let mut rows = simulate_records(&s);
+        let mut n = 0;
+        while let Some((t_ns, ..)) = rows.next_ns() {
+            let text = format!("{}.{:09}", t_ns / 1_000_000_000, t_ns % 1_000_000_000);
+            assert_eq!(
+                text.parse::<f64>().unwrap().to_bits(),
+                (t_ns as f64 / 1e9).to_bits()
+            );
+            n += 1;
+        }
+        assert_eq!(n, s.row_count(s.build_profile().duration_s));
+        let last = simulate_records(&s).last().unwrap();
+        assert!((last.truth_heading_deg.unwrap() - 360.0).abs() < 1e-9);
+    }
 }
