@@ -248,3 +248,150 @@ fn python_client_reads_the_status() {
     assert_eq!(json_field(line, "sample_rate_hz"), "759.5");
     assert_eq!(json_field(line, "last_error"), "\"i2c: nack at 0x6b\"");
 }
+
+/// Field-by-field equality of a Python JSON line and the Rust sample with
+/// the same sequence number. Python prints floats in their shortest
+/// round-trip form, so parsing them back gives the very same bits.
+fn assert_same(line: &str, h: &l3gd20d::publish::HeadingV1) {
+    let f64_of = |key: &str| json_field(line, key).parse::<f64>().unwrap();
+    assert_eq!(
+        json_field(line, "timestamp_ns"),
+        h.timestamp_ns.to_string(),
+        "{line}"
+    );
+    assert_eq!(
+        f64_of("heading_rad").to_bits(),
+        h.heading_rad.to_bits(),
+        "{line}"
+    );
+    assert_eq!(
+        f64_of("heading_unwrapped_rad").to_bits(),
+        h.heading_unwrapped_rad.to_bits(),
+        "{line}"
+    );
+    assert_eq!(
+        f64_of("yaw_rate_rad_s").to_bits(),
+        h.yaw_rate_rad_s.to_bits(),
+        "{line}"
+    );
+    assert_eq!(
+        f64_of("heading_std_rad").to_bits(),
+        h.heading_std_rad.to_bits(),
+        "{line}"
+    );
+    // ctypes widens f32 to a Python float exactly; narrowing back is exact.
+    assert_eq!(
+        (f64_of("bias_rad_s") as f32).to_bits(),
+        h.bias_rad_s.to_bits(),
+        "{line}"
+    );
+    assert_eq!(
+        (f64_of("temperature_c") as f32).to_bits(),
+        h.temperature_c.to_bits(),
+        "{line}"
+    );
+    assert_eq!(
+        json_field(line, "motion_state"),
+        h.motion_state.to_string(),
+        "{line}"
+    );
+    assert_eq!(json_field(line, "flags"), h.flags.to_string(), "{line}");
+}
+
+/// `l3gd20d run --mock` with the Python client and a Rust subscriber side by
+/// side: every sample the Python client prints is, field for field, the one
+/// the Rust subscriber received with that sequence number (the Rust side is
+/// checked against the simulated truth in tests/daemon.rs).
+#[test]
+fn python_client_sees_what_a_rust_subscriber_sees_from_the_daemon() {
+    let Some(py) = python() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("l3gd20d.toml");
+    std::fs::write(&cfg, "[pipeline]\nstartup_s = 0.5\n").unwrap();
+    let settings = unique_settings();
+    let daemon = Command::new(env!("CARGO_BIN_EXE_l3gd20d"))
+        .args([
+            "run",
+            "--mock=static",
+            "--service-prefix",
+            &settings.service_prefix,
+        ])
+        .arg("--config")
+        .arg(&cfg)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("l3gd20d run starts");
+    struct Kill(std::process::Child);
+    impl Drop for Kill {
+        fn drop(&mut self) {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+    let mut guard = Kill(daemon);
+
+    let deadline = Instant::now() + TIMEOUT;
+    let mut sub = loop {
+        if let Some(s) = l3gd20d::publish::Subscriber::try_open(&settings).unwrap() {
+            break s;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the daemon's services never appeared"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let prefix = settings.service_prefix.clone();
+    let py2 = py.clone();
+    let client = std::thread::spawn(move || {
+        run_client(
+            &py2,
+            &["--service-prefix", &prefix, "--count", "120", "--json"],
+        )
+    });
+    let mut seen = std::collections::HashMap::new();
+    while !client.is_finished() {
+        assert!(
+            Instant::now() < deadline + TIMEOUT,
+            "python client never finished"
+        );
+        if let Some(r) = sub.receive_timeout(Duration::from_millis(50)).unwrap() {
+            seen.insert(r.heading.sequence, r.heading);
+        }
+    }
+    while let Some(r) = sub.try_receive().unwrap() {
+        seen.insert(r.heading.sequence, r.heading);
+    }
+    let out = client.join().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "stdout {stdout}\nstderr {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let lines: Vec<&str> = stdout.lines().collect();
+    assert_eq!(lines.len(), 120, "{stdout}");
+    let mut compared = 0;
+    let mut calibrated = 0;
+    for line in &lines {
+        let seq: u64 = json_field(line, "sequence").parse().unwrap();
+        if let Some(h) = seen.get(&seq) {
+            assert_same(line, h);
+            compared += 1;
+            calibrated += usize::from(h.flags & flags::CALIBRATING == 0);
+        }
+    }
+    // The Rust subscriber joined first and keeps up: it has them all.
+    assert_eq!(compared, 120, "compared {compared} of 120");
+    // 120 samples at 95 Hz outlast the 0.5 s start-up window: real values
+    // (bias, rate) were compared, not only the zeros of calibration.
+    assert!(calibrated > 0, "every sample was still calibrating");
+
+    // SAFETY: kill(2) on our own child's pid.
+    assert_eq!(unsafe { libc::kill(guard.0.id() as i32, libc::SIGTERM) }, 0);
+    assert!(
+        guard.0.wait().unwrap().success(),
+        "SIGTERM stops the daemon cleanly"
+    );
+}
