@@ -101,7 +101,8 @@ pub struct Subscriber {
     )>,
     origin: Option<UniquePublisherId>,
     tracker: SequenceTracker,
-    _node: Node<ipc::Service>,
+    // Declared last: the ports and services above are dropped before it.
+    node: Node<ipc::Service>,
 }
 
 impl Subscriber {
@@ -152,7 +153,7 @@ impl Subscriber {
             status: None,
             origin: None,
             tracker: SequenceTracker::default(),
-            _node: node,
+            node,
         }))
     }
 
@@ -221,7 +222,7 @@ impl Subscriber {
     /// that [`Subscriber::publisher_count`] no longer counts them. Returns the
     /// number of dead nodes removed.
     pub fn cleanup_dead_nodes(&self) -> u64 {
-        self._node.try_cleanup_dead_nodes().cleanups
+        self.node.try_cleanup_dead_nodes().cleanups
     }
 
     /// The sequence bookkeeping so far.
@@ -234,7 +235,7 @@ impl Subscriber {
     pub fn latest_status(&mut self, timeout: Duration) -> anyhow::Result<Option<StatusV1>> {
         if self.status.is_none() {
             let service = self
-                ._node
+                .node
                 .service_builder(&self.names.status)
                 .publish_subscribe::<StatusV1>()
                 .open()
