@@ -116,8 +116,10 @@ pub struct ProfilePoint {
 pub enum SegmentKind {
     /// Standing; `motors` true for an idle robot with its motors running.
     Still { motors: bool },
-    /// Driving straight at a speed.
-    Straight { speed_mps: f64 },
+    /// Driving straight at a speed. The heading weaves by up to
+    /// `weave_deg` about the lane direction (the robot's own steering
+    /// corrections), a whole number of sine periods, so the run ends on it.
+    Straight { speed_mps: f64, weave_deg: f64 },
     /// Turning in place by `angle_deg` (signed) at a peak rate.
     Turn {
         angle_deg: f64,
@@ -264,17 +266,21 @@ fn eval_segment(s: &Segment, tau: f64) -> ProfilePoint {
             motors,
             ..Default::default()
         },
-        SegmentKind::Straight { speed_mps } => {
+        SegmentKind::Straight {
+            speed_mps,
+            weave_deg,
+        } => {
             // Speed ramps of 0.3 s at both ends (informational only).
             let ramp = 0.3f64.min(s.duration_s / 2.0);
             let f = (tau / ramp)
                 .min((s.duration_s - tau) / ramp)
                 .clamp(0.0, 1.0);
+            let (rate, weave) = weave_at(tau, s.duration_s, weave_deg);
             ProfilePoint {
-                heading_deg: s.heading0_deg,
+                body_rate_dps: [0.0, 0.0, rate],
+                heading_deg: s.heading0_deg + weave,
                 motors: true,
                 speed_mps: speed_mps * f,
-                ..Default::default()
             }
         }
         SegmentKind::Turn {
@@ -292,6 +298,19 @@ fn eval_segment(s: &Segment, tau: f64) -> ProfilePoint {
             }
         }
     }
+}
+
+/// Period of the heading weave on straight runs, about, s.
+pub const WEAVE_PERIOD_S: f64 = 8.0;
+
+/// Rate and heading offset of the weave `tau` into a straight run.
+fn weave_at(tau: f64, duration: f64, amp_deg: f64) -> (f64, f64) {
+    if amp_deg == 0.0 {
+        return (0.0, 0.0);
+    }
+    let periods = (duration / WEAVE_PERIOD_S).round().max(1.0);
+    let w = std::f64::consts::TAU * periods / duration;
+    (amp_deg * w * (w * tau).cos(), amp_deg * (w * tau).sin())
 }
 
 /// Rate and angle turned `tau` into a turn of `angle` (> 0) with
@@ -364,14 +383,20 @@ impl Builder {
         self.push(d, SegmentKind::Still { motors })
     }
 
-    fn straight(&mut self, d: f64, speed_mps: f64) -> bool {
+    fn straight(&mut self, d: f64, speed_mps: f64, weave_deg: f64) -> bool {
         // A straight run is cut short rather than dropped when time runs out.
         let d = if self.full {
             0.0
         } else {
             d.min(self.limit_s - self.t)
         };
-        self.push(d, SegmentKind::Straight { speed_mps })
+        self.push(
+            d,
+            SegmentKind::Straight {
+                speed_mps,
+                weave_deg,
+            },
+        )
     }
 
     fn turn(&mut self, angle_deg: f64, rate_dps: f64, ramp_s: f64) -> bool {
@@ -399,6 +424,8 @@ impl Builder {
 /// the perimeter once and mows across the other way. Along the way it
 /// bounces off obstacles (30-70 deg turn, a short run of 1-4 s, turn back),
 /// stops (motors off, 3-10 s) and idles with the motors running (2-6 s).
+/// Lane and wall runs weave by up to 0.8 deg (period ~8 s) and end on the
+/// lane direction; the turns take 0.5-1 x `turn_rate_dps`.
 /// The last 5 s are still.
 fn room(o: &ProfileOptions, seed: u64) -> Builder {
     let total = o.minutes * 60.0;
@@ -411,6 +438,7 @@ fn room(o: &ProfileOptions, seed: u64) -> Builder {
     let lane_gap = 0.3;
     let v = o.speed_mps;
     let turn_rate = |r: &mut rand_pcg::Pcg64| o.turn_rate_dps * r.random_range(0.5..1.0);
+    let weave = |r: &mut rand_pcg::Pcg64| r.random_range(0.0..0.8);
     let mut along_long = true;
     while !b.full {
         let (lane_len, across) = if along_long {
@@ -427,15 +455,15 @@ fn room(o: &ProfileOptions, seed: u64) -> Builder {
             let len = lane_len - 0.4;
             if r.random::<f64>() < 0.35 {
                 let f = r.random_range(0.2..0.8);
-                b.straight(len * f / v, v);
+                b.straight(len * f / v, v, weave(&mut r));
                 let a = if r.random::<bool>() { 1.0 } else { -1.0 } * r.random_range(30.0..70.0);
                 let w = turn_rate(&mut r);
                 b.turn(a, w, o.ramp_s);
-                b.straight(r.random_range(1.0..4.0), v);
+                b.straight(r.random_range(1.0..4.0), v, 0.0);
                 b.turn(-a, w, o.ramp_s);
-                b.straight(len * (1.0 - f) / v, v);
+                b.straight(len * (1.0 - f) / v, v, weave(&mut r));
             } else {
-                b.straight(len / v, v);
+                b.straight(len / v, v, weave(&mut r));
             }
             let x: f64 = r.random();
             if x < 0.15 {
@@ -448,7 +476,7 @@ fn room(o: &ProfileOptions, seed: u64) -> Builder {
                 b.turn(dir * 180.0, w, o.ramp_s);
             } else {
                 b.turn(dir * 90.0, w, o.ramp_s);
-                b.straight(lane_gap / v, v);
+                b.straight(lane_gap / v, v, 0.0);
                 b.turn(dir * 90.0, w, o.ramp_s);
             }
             dir = -dir;
@@ -457,7 +485,7 @@ fn room(o: &ProfileOptions, seed: u64) -> Builder {
         for side in [lane_len, across, lane_len, across] {
             let w = turn_rate(&mut r);
             b.turn(-90.0, w, o.ramp_s);
-            b.straight((side - 0.4) / v, v);
+            b.straight((side - 0.4) / v, v, weave(&mut r));
         }
         let w = turn_rate(&mut r);
         b.turn(-90.0, w, o.ramp_s);
@@ -553,6 +581,9 @@ mod tests {
                 let aligned = off.min(90.0 - off) < 1e-9;
                 if aligned {
                     wall_runs += 1;
+                    // The weave ends where it started: on the wall direction.
+                    let end = p.at(s.start_s + s.duration_s - 1e-9).heading_deg;
+                    assert!((end - s.heading0_deg).abs() < 1e-6, "{end}");
                 } else {
                     bounce_runs += 1;
                     assert!(s.duration_s <= 4.0, "long run at {}", s.heading0_deg);
