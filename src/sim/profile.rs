@@ -109,6 +109,9 @@ pub struct ProfilePoint {
     pub motors: bool,
     /// Translational speed, m/s.
     pub speed_mps: f64,
+    /// Vibration while the motors run, relative to the platform's level
+    /// (the floor: 1 nominal, lower on carpet, higher on tiles).
+    pub vibration: f64,
 }
 
 /// What a segment does.
@@ -134,6 +137,8 @@ pub struct Segment {
     pub duration_s: f64,
     /// Heading at the segment's start, degrees.
     pub heading0_deg: f64,
+    /// Relative vibration level while the motors run.
+    pub vibration: f64,
     pub kind: SegmentKind,
 }
 
@@ -249,6 +254,7 @@ fn bump_at(tau: f64, deg: f64) -> ProfilePoint {
         heading_deg: deg * (1.0 - (PI * tau / BUMP_S).cos()) / 2.0,
         motors: false,
         speed_mps: 0.0,
+        vibration: 0.0,
     }
 }
 
@@ -264,6 +270,7 @@ fn eval_segment(s: &Segment, tau: f64) -> ProfilePoint {
         SegmentKind::Still { motors } => ProfilePoint {
             heading_deg: s.heading0_deg,
             motors,
+            vibration: s.vibration,
             ..Default::default()
         },
         SegmentKind::Straight {
@@ -281,6 +288,7 @@ fn eval_segment(s: &Segment, tau: f64) -> ProfilePoint {
                 heading_deg: s.heading0_deg + weave,
                 motors: true,
                 speed_mps: speed_mps * f,
+                vibration: s.vibration,
             }
         }
         SegmentKind::Turn {
@@ -295,6 +303,7 @@ fn eval_segment(s: &Segment, tau: f64) -> ProfilePoint {
                 heading_deg: s.heading0_deg + sg * angle,
                 motors: true,
                 speed_mps: 0.0,
+                vibration: s.vibration,
             }
         }
     }
@@ -347,6 +356,7 @@ struct Builder {
     limit_s: f64,
     segs: Vec<Segment>,
     full: bool,
+    floor: f64,
 }
 
 impl Builder {
@@ -357,6 +367,7 @@ impl Builder {
             limit_s,
             segs: Vec::new(),
             full: false,
+            floor: 1.0,
         }
     }
 
@@ -372,6 +383,7 @@ impl Builder {
             start_s: self.t,
             duration_s,
             heading0_deg: self.heading,
+            vibration: self.floor,
             kind,
         });
         self.t += duration_s;
@@ -424,6 +436,7 @@ impl Builder {
 /// the perimeter once and mows across the other way. Along the way it
 /// bounces off obstacles (30-70 deg turn, a short run of 1-4 s, turn back),
 /// stops (motors off, 3-10 s) and idles with the motors running (2-6 s).
+/// The vibration level changes from lane to lane (0.6-1.3 x nominal).
 /// Lane and wall runs weave by up to 0.8 deg (period ~8 s) and end on the
 /// lane direction; the turns take 0.5-1 x `turn_rate_dps`.
 /// The last 5 s are still.
@@ -452,6 +465,8 @@ fn room(o: &ProfileOptions, seed: u64) -> Builder {
             if b.full {
                 break;
             }
+            // Floors differ across the room (rugs, tiles, thresholds).
+            b.floor = r.random_range(0.6..1.3);
             let len = lane_len - 0.4;
             if r.random::<f64>() < 0.35 {
                 let f = r.random_range(0.2..0.8);

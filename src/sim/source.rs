@@ -3,7 +3,7 @@
 //! Per sample, in this order:
 //! 1. the true body rates from the profile, plus the platform's rocking
 //!    about x and y while the motors run (tones and broadband noise; the
-//!    level follows the motors with a 0.1 s spin-up);
+//!    level follows the motors and the floor with a 0.1 s time constant);
 //! 2. into the sensor frame through the tilt rotation, then per-axis scale
 //!    error (with its temperature coefficient) and cross-axis sensitivity;
 //! 3. plus the zero-rate level (offset at 25 degC, the power-up change, the
@@ -41,6 +41,7 @@ pub struct SimSource {
     walk: Pcg64,
     vib: Pcg64,
     motors: f64,
+    floor: f64,
     last_t: Option<f64>,
     /// The most recent true motion, for callers that want more truth.
     pub last_point: ProfilePoint,
@@ -87,6 +88,7 @@ impl SimSource {
             walk,
             vib,
             motors: 0.0,
+            floor: 1.0,
             last_t: None,
             last_point: ProfilePoint::default(),
             spec: spec.clone(),
@@ -138,8 +140,10 @@ impl SignalSource for SimSource {
         let p = self.profile.at(t_s);
         self.last_point = p;
         let target = if p.motors { 1.0 } else { 0.0 };
-        self.motors += (target - self.motors) * (1.0 - (-dt / MOTOR_SPINUP_S).exp());
-        let level = self.spec.vibration_dps * self.motors;
+        let k = 1.0 - (-dt / MOTOR_SPINUP_S).exp();
+        self.motors += (target - self.motors) * k;
+        self.floor += (p.vibration - self.floor) * k;
+        let level = self.spec.vibration_dps * self.motors * self.floor;
 
         let mut body = p.body_rate_dps;
         let rock = self.rocking(t_s, level);
