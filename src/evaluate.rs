@@ -592,7 +592,10 @@ mod tests {
         let mut r = reader(&text);
         let truth = truth_of(&r).unwrap();
         let mut p = crate::pipeline::Pipeline::new(
-            crate::pipeline::PipelineConfig { startup_s: 0.095 },
+            crate::pipeline::PipelineConfig {
+                startup_s: 0.095,
+                ..Default::default()
+            },
             crate::recording::replay::device_info(&r),
         );
         let e = evaluate_records(&mut r, &mut p, truth, |_, _, _| Ok(())).unwrap();

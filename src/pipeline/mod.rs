@@ -56,7 +56,7 @@ pub struct PipelineConfig {
     /// offset, seconds. Default 10.
     pub startup_s: f64,
     /// Give up waiting for a still start-up window after this long and fall
-    /// back (flagged degraded), seconds. Default 30.
+    /// back (flagged degraded), seconds. Default 20.
     pub startup_timeout_s: f64,
     /// Seconds of stillness after a degraded start that clear the degraded
     /// flag (the bias has been measured by then). Default 10.
@@ -79,7 +79,7 @@ impl Default for PipelineConfig {
     fn default() -> Self {
         PipelineConfig {
             startup_s: 10.0,
-            startup_timeout_s: 30.0,
+            startup_timeout_s: 20.0,
             degraded_clear_still_s: 10.0,
             xy_bias_tau_s: 20.0,
             startup: StartupConfig::default(),
@@ -140,6 +140,8 @@ impl std::fmt::Display for PipelineStatus {
     }
 }
 
+const MAX_LOOKBACK: usize = 64;
+
 /// The stages that exist once start-up calibration is done.
 #[derive(Clone, Debug)]
 struct Running {
@@ -154,6 +156,11 @@ struct Running {
     kalman: Kalman,
     hde: Hde,
     frozen_heading: Option<f64>,
+    /// Still samples (yaw measurement, dt) waiting for confirmation.
+    pending: [(f64, f64); MAX_LOOKBACK],
+    pending_len: usize,
+    pending_head: usize,
+    lookback: usize,
     still_n: f64,
     still_s: f64,
     still_sum: [f64; 3],
@@ -276,16 +283,26 @@ impl Pipeline {
         let cfg = &self.config;
         let noise = res.noise;
         let kalman = Kalman::new(cfg.kalman.clone(), res.heading_deg, 0.0, res.bias_std_z);
+        let mut stillness = Stillness::new(cfg.stillness.clone(), period, noise);
+        let still_now = res.source == BiasSource::StillWindow && cfg.stillness.enabled;
+        if still_now {
+            stillness.start_still();
+        }
         self.running = Some(Box::new(Running {
             result: res,
             bias: res.bias,
             noise,
-            stillness: Stillness::new(cfg.stillness.clone(), period, noise),
+            stillness,
             inclination: Inclination::new(cfg.inclination.clone(), self.calibration.tilt),
             vibration: Vibration::new(&cfg.vibration, period),
             kalman,
             hde: Hde::new(cfg.hde.clone()),
-            frozen_heading: None,
+            frozen_heading: still_now.then_some(res.heading_deg),
+            pending: [(0.0, 0.0); MAX_LOOKBACK],
+            pending_len: 0,
+            pending_head: 0,
+            lookback: ((cfg.stillness.lookback_s / period.max(1e-6)).round() as usize)
+                .min(MAX_LOOKBACK),
             still_n: 0.0,
             still_s: 0.0,
             still_sum: [0.0; 3],
@@ -339,7 +356,11 @@ impl Pipeline {
                     out.heading_deg = r.kalman.heading() + self.heading_offset;
                     out.bias_dps = res.bias[2];
                     out.heading_std_deg = r.kalman.heading_std();
-                    out.motion_state = MotionState::Straight;
+                    out.motion_state = if r.frozen_heading.is_some() {
+                        MotionState::Still
+                    } else {
+                        MotionState::Straight
+                    };
                     out.flags = out_flags;
                     return out;
                 }
@@ -374,7 +395,20 @@ impl Pipeline {
                 r.still_sum = [0.0; 3];
                 r.still_temp = 0.0;
             }
-            r.kalman.still(y, noise_z2, dt);
+            // Delay the bias measurement until the sample is confirmed still.
+            if r.lookback == 0 {
+                r.kalman.still(y, noise_z2, dt);
+            } else {
+                if r.pending_len == r.lookback {
+                    let (yo, dto) = r.pending[r.pending_head];
+                    r.kalman.still(yo, noise_z2, dto);
+                    r.pending_len -= 1;
+                    r.pending_head = (r.pending_head + 1) % MAX_LOOKBACK;
+                }
+                let idx = (r.pending_head + r.pending_len) % MAX_LOOKBACK;
+                r.pending[idx] = (y, dt);
+                r.pending_len += 1;
+            }
             let f = (dt / cfg.xy_bias_tau_s.max(1e-3)).min(1.0);
             r.bias[0] += f * (d.w[0] - r.bias[0]);
             r.bias[1] += f * (d.w[1] - r.bias[1]);
@@ -400,6 +434,13 @@ impl Pipeline {
                 }
             }
             motion_offset = self.motion_bias.offset(d.temp_rel_c, vibr);
+            // Unconfirmed still samples were the onset of this motion.
+            while r.pending_len > 0 {
+                let (yo, dto) = r.pending[r.pending_head];
+                r.kalman.moving(yo - motion_offset, noise_z2 + vibr, dto);
+                r.pending_len -= 1;
+                r.pending_head = (r.pending_head + 1) % MAX_LOOKBACK;
+            }
             rate = r.kalman.moving(y - motion_offset, noise_z2 + vibr, dt);
             r.moving_s += dt;
             r.inclination.step(&cz, dt, !d.saturated);

@@ -223,16 +223,28 @@ impl Startup {
         self.block.add(w, dt, temp_abs_c);
         self.block_wdt += w[2] * dt;
         let mut restarted = false;
-        if self.block.dur >= self.cfg.block_s.min(self.startup_s.max(1e-9)) {
+        // Lengths are met to the nearest sample (half a sample early).
+        let tol = 0.5 * dt;
+        if self.block.dur >= self.cfg.block_s.min(self.startup_s.max(1e-9)) - tol {
             let block = std::mem::take(&mut self.block);
             let wdt = std::mem::take(&mut self.block_wdt);
             if self.block_is_still(&block) {
                 self.window.add_block(&block);
-                if self.window.all.dur >= self.startup_s {
+                if self.window.all.dur >= self.startup_s - tol {
                     let win = self.window;
                     return StartupStep::Done(self.result(&win, BiasSource::StillWindow));
                 }
             } else {
+                // Motion in the window's last block (the robot set off as the
+                // window closed): the still part is complete enough.
+                if self.window.blocks > 0.0
+                    && self.window.all.dur >= self.startup_s - self.cfg.block_s - 1e-9
+                {
+                    self.moving_wdt += wdt;
+                    self.moving_dt += block.dur;
+                    let win = self.window;
+                    return StartupStep::Done(self.result(&win, BiasSource::StillWindow));
+                }
                 if self.window.all.dur > self.best.all.dur {
                     self.best = self.window;
                 }
@@ -376,6 +388,19 @@ mod tests {
         assert!((r.noise[0] - 0.2).abs() < 0.02, "{:?}", r.noise);
         assert!(r.heading_deg.abs() < 1e-9);
         assert!((r.still_s - 10.0).abs() < 0.02);
+    }
+
+    #[test]
+    fn setting_off_as_the_window_closes_still_completes_it() {
+        let mut st = Startup::new(StartupConfig::default(), 10.0, 30.0);
+        let mut n = Noise(6);
+        let rate = |t: f64| [0.0, 0.0, 1.0 + if t >= 9.98 { 90.0 } else { 0.0 }];
+        let r = run(&mut st, 20.0, rate, 0.0, &mut n).unwrap();
+        assert_eq!(r.source, BiasSource::StillWindow);
+        assert_eq!(r.restarts, 0);
+        assert!((r.bias[2] - 1.0).abs() < 0.03);
+        // The turn inside the failing block is kept.
+        assert!(r.heading_deg > 0.5, "{}", r.heading_deg);
     }
 
     #[test]

@@ -16,8 +16,13 @@ use super::window::Window;
 pub struct StillnessConfig {
     /// Detect stillness (zero rate, bias tracking); false: never still. Default true.
     pub enabled: bool,
-    /// Test window, seconds. Default 0.15.
+    /// Test window, seconds. Default 0.1.
     pub window_s: f64,
+    /// Still samples measure the bias only once this much stillness has
+    /// followed them; on leaving, the samples not yet confirmed are
+    /// integrated as motion (the onset of a turn is not lost, nor taken for
+    /// bias), seconds. Default 0.05.
+    pub lookback_s: f64,
     /// Entry: |window mean| below this many standard errors (noise/sqrt(n)) ... Default 4.
     pub mean_k: f64,
     /// ... plus this allowance for residual bias, deg/s. Default 0.05.
@@ -42,7 +47,8 @@ impl Default for StillnessConfig {
     fn default() -> Self {
         StillnessConfig {
             enabled: true,
-            window_s: 0.15,
+            window_s: 0.1,
+            lookback_s: 0.05,
             mean_k: 4.0,
             mean_abs_dps: 0.05,
             var_k: 2.5,
@@ -117,6 +123,12 @@ impl Stillness {
 
     pub fn is_still(&self) -> bool {
         self.still
+    }
+
+    /// Starts in the still state (start-up calibration just saw stillness),
+    /// so the first samples after it do not integrate noise.
+    pub fn start_still(&mut self) {
+        self.still = self.cfg.enabled;
     }
 
     /// One sample of bias-corrected rates (x, y and the yaw rate), deg/s.

@@ -74,10 +74,11 @@ pub fn pipeline_for<R: BufRead>(
     config: &Config,
     calibration: Option<&Calibration>,
 ) -> Pipeline {
-    // The baseline pipeline has no use for a calibration yet; the parameter
-    // is here so that callers already load and check the file.
-    let _ = calibration;
-    Pipeline::new(config.pipeline.clone(), device_info(reader))
+    let p = Pipeline::new(config.pipeline.clone(), device_info(reader));
+    match calibration {
+        Some(c) => p.with_calibration(c.clone()),
+        None => p,
+    }
 }
 
 /// Feeds every row of `reader` through `pipeline` and hands each row with
@@ -212,7 +213,13 @@ mod tests {
     #[test]
     fn replay_gives_one_output_per_row_through_the_pipeline() {
         let mut r = reader(FILE);
-        let mut p = Pipeline::new(PipelineConfig { startup_s: 0.015 }, device_info(&r));
+        let mut p = Pipeline::new(
+            PipelineConfig {
+                startup_s: 0.015,
+                ..PipelineConfig::default()
+            },
+            device_info(&r),
+        );
         let mut outs = Vec::new();
         let n = replay_records(&mut r, &mut p, |rec, h| {
             outs.push((rec.t_s, *h));
