@@ -8,6 +8,7 @@
 
 pub mod calibrate;
 pub mod calibration;
+pub mod paper;
 
 pub use calibration::Calibration;
 
