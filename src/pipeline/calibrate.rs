@@ -11,11 +11,11 @@
 //!   the motion samples;
 //! - z scale and motion bias: the motion time is cut into chunks (about 1 s,
 //!   ended at every still period); each chunk's heading error
-//!   `sum(w_z dt) - (truth change)` is one row of the weighted least-squares
-//!   model `(scale_z - 1) * truth_change + k0 * T + k_vibration * sum(vibr dt)
-//!   + k_temperature * sum(temp dt)` (weight 1/T: angle random walk grows
-//!   with T). A file with only a net rotation gives one row for its whole
-//!   motion.
+//!   `sum(w_z dt) - (truth change)` (trapezoid sum) is one row of the
+//!   weighted least-squares model `(scale_z - 1) * truth_change + k0 * T +
+//!   k_vibration * sum(vibr dt) + k_temperature * sum(temp dt)`, weight 1/T
+//!   (angle random walk grows with T). A file with only a net rotation gives
+//!   one row for its whole motion.
 //!
 //! The motion bias is relative to the start-up mean, the way the paper's `k`
 //! is: in motion the pipeline subtracts `k0 + k_vibration*vibr +
@@ -148,10 +148,18 @@ impl Estimate {
     }
 
     fn describe(&self, unit: &str, digits: usize) -> String {
+        let unit = if unit.is_empty() {
+            String::new()
+        } else {
+            format!(" {unit}")
+        };
         match (self.fixed, self.std_err) {
-            (true, _) => format!("{:.*} {unit} (fixed)", digits, self.value),
-            (false, Some(se)) => format!("{:.*} +- {:.*} {unit}", digits, self.value, digits, se),
-            (false, None) => format!("{:.*} {unit} (no residual to estimate its error)", digits, self.value),
+            (true, _) => format!("{:.*}{unit} (fixed)", digits, self.value),
+            (false, Some(se)) => format!("{:.*} +- {:.*}{unit}", digits, self.value, digits, se),
+            (false, None) => format!(
+                "{:.*}{unit} (no residual to estimate its error)",
+                digits, self.value
+            ),
         }
     }
 }
@@ -268,19 +276,47 @@ fn decode<'a>(input: &'a FitInput, opts: &FitOptions) -> anyhow::Result<Decoded<
     let recs = &input.records;
     let name = &input.name;
     if recs.len() < 3 {
-        return Err(usage(anyhow!("{name}: too few samples ({}) to calibrate from", recs.len())));
+        return Err(usage(anyhow!(
+            "{name}: too few samples ({}) to calibrate from",
+            recs.len()
+        )));
     }
     let t0 = recs[0].t_s;
     let truth0 = recs[0].truth_heading_deg.filter(|v| v.is_finite());
-    // The start-up window is the still start: at most startup_s, and where
-    // the truth says the heading moved it ends there.
+    let s = input.sensitivity_dps;
+    // The first few samples are the reference a still start stays near
+    // (noise is far below the paper's no-motion threshold).
+    let n_ref = recs.len().min(5);
+    let mut reference = [0.0; 3];
+    for r in &recs[..n_ref] {
+        for (m, c) in reference.iter_mut().zip(r.raw) {
+            *m += f64::from(c) * s / n_ref as f64;
+        }
+    }
+    let ts_guess = (recs[n_ref - 1].t_s - t0).max(1e-6) / (n_ref - 1) as f64;
+    let jump = 2.0 * paper_threshold_dps(ts_guess);
+    // The start-up window is the still start: at most startup_s, ended where
+    // the truth (noisy if it is a laser fit: hence a whole degree) or the
+    // gyro itself says the robot moved.
     let mut end = recs
         .iter()
         .position(|r| {
             r.t_s - t0 >= opts.startup_s
-                || matches!((truth0, r.truth_heading_deg), (Some(a), Some(b)) if (b - a).abs() > 0.05)
+                || matches!((truth0, r.truth_heading_deg), (Some(a), Some(b)) if (b - a).abs() > 1.0)
+                || r
+                    .raw
+                    .iter()
+                    .zip(reference)
+                    .any(|(&c, m)| (f64::from(c) * s - m).abs() > jump)
         })
         .unwrap_or(recs.len());
+    if end < 5 {
+        return Err(usage(anyhow!(
+            "{name}: the recording does not start still (it moves within its first {} samples): \
+             the zero-rate offset cannot be measured",
+            end.max(1)
+        )));
+    }
     // Motion may begin right at the boundary (or a sample before the truth
     // shows it): leave out the window's last quarter second.
     let t_end = recs[end.min(recs.len() - 1)].t_s - 0.25;
@@ -288,13 +324,12 @@ fn decode<'a>(input: &'a FitInput, opts: &FitOptions) -> anyhow::Result<Decoded<
         end -= 1;
     }
     let span = recs[end - 1].t_s - t0;
-    if span < 0.5 {
+    if span < 0.5 || end < 5 {
         return Err(usage(anyhow!(
             "{name}: the still start lasts only {span:.2} s: at least 0.5 s is needed to measure the \
              zero-rate offset"
         )));
     }
-    let s = input.sensitivity_dps;
     let n = end as f64;
     let mut mean = [0.0; 3];
     for r in &recs[..end] {
@@ -311,9 +346,9 @@ fn decode<'a>(input: &'a FitInput, opts: &FitOptions) -> anyhow::Result<Decoded<
     let ts = span / (n - 1.0);
     let threshold_dps = paper_threshold_dps(ts);
     for (axis, sp) in ["x", "y", "z"].iter().zip(spread) {
-        // Noise at rest is far below the no-motion threshold; a spread of a
-        // third of it means the start was not still and its mean is no offset.
-        if sp.sqrt() > threshold_dps / 3.0 {
+        // Noise at rest is well below the no-motion threshold; a spread of
+        // half of it means the start was not still and its mean is no offset.
+        if sp.sqrt() > threshold_dps / 2.0 {
             return Err(usage(anyhow!(
                 "{name}: the first {span:.1} s are not still ({axis} spread {:.2} dps against a \
                  no-motion threshold of {threshold_dps:.2} dps): the zero-rate offset cannot be \
@@ -416,13 +451,12 @@ impl Normal {
             for v in m[c].iter_mut() {
                 *v /= d;
             }
-            for r in 0..n {
-                if r != c {
-                    let f = m[r][c];
-                    if f != 0.0 {
-                        for k in 0..2 * n {
-                            m[r][k] -= f * m[c][k];
-                        }
+            let pivot = m[c].clone();
+            for (r, row) in m.iter_mut().enumerate() {
+                let f = row[c];
+                if r != c && f != 0.0 {
+                    for (v, p) in row.iter_mut().zip(&pivot) {
+                        *v -= f * p;
                     }
                 }
             }
@@ -450,7 +484,11 @@ impl Normal {
             // The last diagonal of the inverse is 1 / Schur complement.
             Some((_, inv)) => {
                 let d = inv[cols.len() - 1][cols.len() - 1];
-                if d > 0.0 { (1.0 / d / ajj).min(1.0) } else { 0.0 }
+                if d > 0.0 {
+                    (1.0 / d / ajj).min(1.0)
+                } else {
+                    0.0
+                }
             }
             None => 0.0,
         }
@@ -515,9 +553,12 @@ pub fn fit(inputs: &[FitInput], opts: &FitOptions) -> anyhow::Result<Fitted> {
         )));
     }
     let mut tilt = [Estimate::fixed(0.0); 2];
-    for (k, (name, fixed)) in [("tilt_xz", opts.fixed.tilt_xz), ("tilt_yz", opts.fixed.tilt_yz)]
-        .into_iter()
-        .enumerate()
+    for (k, (name, fixed)) in [
+        ("tilt_xz", opts.fixed.tilt_xz),
+        ("tilt_yz", opts.fixed.tilt_yz),
+    ]
+    .into_iter()
+    .enumerate()
     {
         tilt[k] = match fixed {
             Some(v) => Estimate::fixed(v),
@@ -550,7 +591,7 @@ pub fn fit(inputs: &[FitInput], opts: &FitOptions) -> anyhow::Result<Fitted> {
     let mut temp_min = f64::INFINITY;
     let mut temp_max = f64::NEG_INFINITY;
     let fx = &opts.fixed;
-    let mut push_row = |normal: &mut Normal, c: &Chunk| {
+    let push_row = |normal: &mut Normal, c: &Chunk| {
         if c.t <= 0.0 {
             return;
         }
@@ -758,8 +799,44 @@ impl Chunk {
     }
 }
 
+/// Reads a recording for the fit (bad input exits 2 and names the file,
+/// line and column).
 pub fn read_input(path: &Path) -> anyhow::Result<FitInput> {
-    anyhow::bail!("TEMP {}", path.display())
+    use crate::recording::{RecordingError, RecordingReader};
+    let wrap = |e: RecordingError| {
+        if e.is_bad_input() {
+            usage(e)
+        } else {
+            anyhow::Error::new(e)
+        }
+    };
+    let mut reader = RecordingReader::open(path).map_err(wrap)?;
+    let expected_net_rotation_deg = match reader.metadata().get("expected_net_rotation_deg") {
+        None => None,
+        Some(v) => Some(
+            v.trim()
+                .parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| {
+                    usage(anyhow!(
+                        "{}: metadata expected_net_rotation_deg={v:?} is not a number",
+                        path.display()
+                    ))
+                })?,
+        ),
+    };
+    let sensitivity_dps = reader.sensitivity_dps();
+    let mut records = Vec::new();
+    while let Some(r) = reader.next_record().map_err(wrap)? {
+        records.push(r);
+    }
+    Ok(FitInput {
+        name: path.display().to_string(),
+        sensitivity_dps,
+        records,
+        expected_net_rotation_deg,
+    })
 }
 
 pub fn cmd_calibrate(args: CalibrateArgs) -> anyhow::Result<ExitCode> {
@@ -768,7 +845,10 @@ pub fn cmd_calibrate(args: CalibrateArgs) -> anyhow::Result<ExitCode> {
         ..FitOptions::default()
     };
     if !(args.startup_s.is_finite() && args.startup_s > 0.0) {
-        return Err(usage(anyhow!("--startup-s {}: must be a positive number", args.startup_s)));
+        return Err(usage(anyhow!(
+            "--startup-s {}: must be a positive number",
+            args.startup_s
+        )));
     }
     for f in &args.fix {
         opts.fixed.set(f)?;
@@ -829,7 +909,11 @@ mod tests {
                 }
                 let moving = rate != 0.0 || vib > 0.0;
                 let vibr = vib * vib;
-                let bias = if moving { unit.k0 + unit.kv * vibr } else { 0.0 };
+                let bias = if moving {
+                    unit.k0 + unit.kv * vibr
+                } else {
+                    0.0
+                };
                 let mut w = [
                     unit.offset[0] + unit.tilt[0] * rate + vib * g.sample(&mut rng),
                     unit.offset[1] + unit.tilt[1] * rate + vib * g.sample(&mut rng),
@@ -870,7 +954,12 @@ mod tests {
     fn paper_test(cycles: usize, vib: f64) -> Vec<(f64, f64, f64)> {
         let mut s = vec![(10.0, 0.0, 0.0)];
         for _ in 0..cycles {
-            s.extend([(4.0, 90.0, vib), (0.35, 0.0, vib), (4.0, -90.0, vib), (0.35, 0.0, vib)]);
+            s.extend([
+                (4.0, 90.0, vib),
+                (0.35, 0.0, vib),
+                (4.0, -90.0, vib),
+                (0.35, 0.0, vib),
+            ]);
         }
         s
     }
@@ -882,14 +971,24 @@ mod tests {
         let f = fit(&[input], &FitOptions::default()).unwrap();
         let check = |name: &str, e: Estimate, truth: f64| {
             let se = e.std_err.unwrap();
-            assert!(se > 0.0 && se < 0.05 * truth.abs().max(0.1), "{name}: se {se}");
-            assert!((e.value - truth).abs() < 4.0 * se, "{name}: {} +- {se} vs {truth}", e.value);
+            assert!(
+                se > 0.0 && se < 0.05 * truth.abs().max(0.1),
+                "{name}: se {se}"
+            );
+            assert!(
+                (e.value - truth).abs() < 4.0 * se,
+                "{name}: {} +- {se} vs {truth}",
+                e.value
+            );
         };
         check("k0", f.k0_dps, u.k0);
         check("scale_z", f.scale_z, u.scale);
         check("tilt_xz", f.tilt_xz, u.tilt[0]);
         check("tilt_yz", f.tilt_yz, u.tilt[1]);
-        assert!(f.k_vibration.is_none(), "one vibration level cannot give k1");
+        assert!(
+            f.k_vibration.is_none(),
+            "one vibration level cannot give k1"
+        );
         assert!(f.notes.iter().any(|n| n.contains("k_vibration")));
         assert!(f.k_temperature.is_none());
     }
@@ -903,9 +1002,16 @@ mod tests {
         let f = fit(&[input], &FitOptions::default()).unwrap();
         let kv = f.k_vibration.expect("k_vibration fitted");
         let se = kv.std_err.unwrap();
-        assert!((kv.value - 0.1).abs() < 4.0 * se + 0.01, "{} +- {se}", kv.value);
+        assert!(
+            (kv.value - 0.1).abs() < 4.0 * se + 0.01,
+            "{} +- {se}",
+            kv.value
+        );
         let k0 = f.k0_dps;
-        assert!((k0.value - 0.37).abs() < 4.0 * k0.std_err.unwrap() + 0.02, "{k0:?}");
+        assert!(
+            (k0.value - 0.37).abs() < 4.0 * k0.std_err.unwrap() + 0.02,
+            "{k0:?}"
+        );
     }
 
     #[test]
@@ -948,7 +1054,10 @@ mod tests {
         let e = fit(&[input], &FitOptions::default()).unwrap_err();
         let msg = format!("{e:#}");
         assert!(crate::cli::is_usage_error(&e));
-        assert!(msg.contains("scale_z") && msg.contains("confounded"), "{msg}");
+        assert!(
+            msg.contains("scale_z") && msg.contains("confounded"),
+            "{msg}"
+        );
     }
 
     #[test]
@@ -987,7 +1096,9 @@ mod tests {
     fn fix_rejects_unknown_names_and_bad_numbers() {
         let mut f = Fixed::default();
         assert!(crate::cli::is_usage_error(&f.set("scale=1").unwrap_err()));
-        assert!(crate::cli::is_usage_error(&f.set("scale_z=abc").unwrap_err()));
+        assert!(crate::cli::is_usage_error(
+            &f.set("scale_z=abc").unwrap_err()
+        ));
         assert!(crate::cli::is_usage_error(&f.set("scale_z").unwrap_err()));
         f.set("k_vibration=0.5").unwrap();
         assert_eq!(f.k_vibration, Some(0.5));
