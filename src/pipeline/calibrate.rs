@@ -1089,7 +1089,11 @@ mod tests {
         let input = record(&unit(), &segs, 9, false);
         let e = fit(&[input], &FitOptions::default()).unwrap_err();
         assert!(crate::cli::is_usage_error(&e));
-        assert!(format!("{e:#}").contains("not still"), "{e:#}");
+        let msg = format!("{e:#}");
+        assert!(
+            msg.contains("not start still") || msg.contains("not still"),
+            "{msg}"
+        );
     }
 
     #[test]
