@@ -31,7 +31,7 @@ use std::process::ExitCode;
 
 use anyhow::anyhow;
 
-use super::calibration::{Calibration, MotionBias};
+use super::calibration::{Calibration, MotionBiasPoint};
 use super::paper::{SlidingVariance, paper_threshold_dps};
 use crate::cli::usage;
 use crate::recording::Record;
@@ -181,22 +181,38 @@ pub struct Fitted {
     pub residual_rms_deg: f64,
     /// Mean vibration over the motion samples, (deg/s)^2.
     pub mean_vibration: f64,
+    /// 5th and 95th percentile of the chunks' mean vibration, (deg/s)^2.
+    pub vibration_range: (f64, f64),
     /// Parameters left out and why.
     pub notes: Vec<String>,
 }
 
 impl Fitted {
-    /// The calibration file's contents.
+    /// The calibration file's contents. The file's conventions differ from
+    /// the fit's: its scale is true/measured (the inverse of `scale_z`), the
+    /// motion bias is a table over vibration (two points spanning the
+    /// calibration data when `k_vibration` is fitted: the pipeline clamps
+    /// outside them rather than extrapolate), and the temperature term is the
+    /// z bias slope `bias_tempco_dps_per_c` (relative to the start-up bias,
+    /// it is the zero-rate change and any rectification change together).
     pub fn calibration(&self) -> Calibration {
+        let point = |v: f64| MotionBiasPoint {
+            vibration: v,
+            temperature_c: 0.0,
+            offset_dps: self.k0_dps.value + self.k_vibration.map_or(0.0, |e| e.value) * v,
+        };
+        let (lo, hi) = self.vibration_range;
+        let motion_bias = if self.k_vibration.is_some() && hi > lo {
+            vec![point(lo), point(hi)]
+        } else {
+            vec![point(self.mean_vibration)]
+        };
         Calibration {
-            scale_z: self.scale_z.value,
-            tilt_xz: self.tilt_xz.value,
-            tilt_yz: self.tilt_yz.value,
-            motion_bias: MotionBias {
-                k0_dps: self.k0_dps.value,
-                k_vibration: self.k_vibration.map_or(0.0, |e| e.value),
-                k_temperature: self.k_temperature.map_or(0.0, |e| e.value),
-            },
+            scale: [1.0, 1.0, 1.0 / self.scale_z.value],
+            tilt: Some([self.tilt_xz.value, self.tilt_yz.value]),
+            bias_tempco_dps_per_c: self.k_temperature.map(|e| e.value),
+            motion_bias,
+            ..Calibration::default()
         }
     }
 
@@ -591,6 +607,7 @@ pub fn fit(inputs: &[FitInput], opts: &FitOptions) -> anyhow::Result<Fitted> {
     let mut temp_min = f64::INFINITY;
     let mut temp_max = f64::NEG_INFINITY;
     let fx = &opts.fixed;
+    let chunk_vib = std::cell::RefCell::new(Vec::new());
     let push_row = |normal: &mut Normal, c: &Chunk| {
         if c.t <= 0.0 {
             return;
@@ -610,6 +627,7 @@ pub fn fit(inputs: &[FitInput], opts: &FitOptions) -> anyhow::Result<Fitted> {
             }
         }
         normal.push(x, y, 1.0 / c.t);
+        chunk_vib.borrow_mut().push(c.vib / c.t);
     };
     let n_vib = |d: &Decoded| {
         let recs = &d.input.records;
@@ -770,8 +788,19 @@ pub fn fit(inputs: &[FitInput], opts: &FitOptions) -> anyhow::Result<Fitted> {
         // Weighted residual per row, scaled back to a 1 s chunk.
         residual_rms_deg: (rss / normal.rows.max(1) as f64 * opts.chunk_s).sqrt(),
         mean_vibration: if vib_t > 0.0 { vib_sum / vib_t } else { 0.0 },
+        vibration_range: percentile_range(chunk_vib.into_inner()),
         notes,
     })
+}
+
+/// The 5th and 95th percentiles (0, 0 when empty).
+fn percentile_range(mut v: Vec<f64>) -> (f64, f64) {
+    if v.is_empty() {
+        return (0.0, 0.0);
+    }
+    v.sort_by(f64::total_cmp);
+    let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
+    (at(0.05), at(0.95))
 }
 
 /// Integrals over one chunk of motion.
