@@ -26,6 +26,7 @@
 //! then left at 0 and said.
 
 use std::fmt::Write as _;
+use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -888,11 +889,12 @@ pub fn cmd_calibrate(args: CalibrateArgs) -> anyhow::Result<ExitCode> {
         .map(|p| read_input(p))
         .collect::<anyhow::Result<Vec<_>>>()?;
     let fitted = fit(&inputs, &opts)?;
-    print!("{}", fitted.report());
     let text = fitted.to_toml()?;
     std::fs::write(&args.output, text)
         .map_err(|e| anyhow!("{}: cannot write: {e}", args.output.display()))?;
-    println!("wrote {}", args.output.display());
+    // A closed stdout (`| head`) is no reason to fail: the file is written.
+    let mut out = std::io::stdout().lock();
+    let _ = writeln!(out, "{}wrote {}", fitted.report(), args.output.display());
     Ok(ExitCode::SUCCESS)
 }
 

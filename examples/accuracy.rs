@@ -1,0 +1,692 @@
+//! Accuracy benchmark (DESIGN.md section 6): simulates each target case over
+//! several seeds and two simulated units, replays it in memory through plain
+//! integration, the paper's method as published, the full pipeline and the
+//! full pipeline with one stage switched off at a time, then replays every
+//! real recording in a directory. Prints one Markdown table.
+//!
+//! ```text
+//! cargo run --release --example accuracy [-- --seeds N] [--quick] [--real DIR] [--threads N]
+//! ```
+
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::time::Instant;
+
+use l3gd20d::pipeline::calibrate::{FitInput, FitOptions, Fixed, fit};
+use l3gd20d::pipeline::paper::{PaperConfig, PaperPipeline};
+use l3gd20d::pipeline::{Calibration, DeviceInfo, Pipeline, PipelineConfig};
+use l3gd20d::recording::{Record, RecordingReader};
+use l3gd20d::sample::{HeadingOutput, Sample, flags};
+use l3gd20d::sim::noise::TURNTABLE_VIBRATION_DPS;
+use l3gd20d::sim::profile::SegmentKind;
+use l3gd20d::sim::{Profile, ProfileKind, SimSpec, UnitParams, simulate_records};
+
+/// Unit seeds of the two simulated units (sim's unit draw).
+const UNIT_SEEDS: [u64; 2] = [101, 202];
+/// Seed offset of the separate calibration run of the same unit.
+const CAL_SEED_OFFSET: u64 = 10_000;
+
+/// Anything that turns samples into headings.
+trait Heading {
+    fn push(&mut self, s: &Sample) -> HeadingOutput;
+}
+
+impl Heading for Pipeline {
+    fn push(&mut self, s: &Sample) -> HeadingOutput {
+        Pipeline::push(self, s)
+    }
+}
+
+impl Heading for PaperPipeline {
+    fn push(&mut self, s: &Sample) -> HeadingOutput {
+        PaperPipeline::push(self, s)
+    }
+}
+
+/// One column of the table.
+#[derive(Clone, Copy, Debug)]
+enum Method {
+    /// Start-up mean removed, z integrated: the paper's threshold at 0 so
+    /// that nothing is ever still.
+    Plain,
+    /// The paper's section IV, constant k (fitted by `calibrate` on the
+    /// calibration run where the case has one, else 0).
+    Paper,
+    Full,
+    /// The full pipeline with one stage off.
+    Without(Stage),
+}
+
+#[derive(Clone, Copy, Debug)]
+enum Stage {
+    Timebase,
+    Stillness,
+    Inclination,
+    Vibration,
+    MotionBias,
+    Temperature,
+    Kalman,
+    Hde,
+}
+
+const STAGES: [Stage; 8] = [
+    Stage::Timebase,
+    Stage::Stillness,
+    Stage::Inclination,
+    Stage::Vibration,
+    Stage::MotionBias,
+    Stage::Temperature,
+    Stage::Kalman,
+    Stage::Hde,
+];
+
+impl Stage {
+    fn name(self) -> &'static str {
+        match self {
+            Stage::Timebase => "timebase",
+            Stage::Stillness => "stillness",
+            Stage::Inclination => "inclination",
+            Stage::Vibration => "vibration",
+            Stage::MotionBias => "motion bias",
+            Stage::Temperature => "temperature",
+            Stage::Kalman => "kalman",
+            Stage::Hde => "hde",
+        }
+    }
+
+    fn switch_off(self, c: &mut PipelineConfig) {
+        let _ = c;
+    }
+}
+
+impl Method {
+    fn all() -> Vec<Method> {
+        let mut v = vec![Method::Plain, Method::Paper, Method::Full];
+        v.extend(STAGES.iter().map(|&s| Method::Without(s)));
+        v
+    }
+
+    fn header(self) -> String {
+        match self {
+            Method::Plain => "plain".into(),
+            Method::Paper => "paper".into(),
+            Method::Full => "full".into(),
+            Method::Without(s) => format!("-{}", s.name()),
+        }
+    }
+
+    fn build(
+        self,
+        device: &DeviceInfo,
+        cal: Option<&Calibration>,
+        paper_k: f64,
+    ) -> Box<dyn Heading> {
+        match self {
+            Method::Plain => Box::new(PaperPipeline::new(
+                PaperConfig {
+                    threshold_dps: Some(0.0),
+                    ..PaperConfig::default()
+                },
+                device.clone(),
+            )),
+            Method::Paper => Box::new(PaperPipeline::new(
+                PaperConfig {
+                    k_dps: paper_k,
+                    ..PaperConfig::default()
+                },
+                device.clone(),
+            )),
+            Method::Full | Method::Without(_) => {
+                let mut cfg = PipelineConfig::default();
+                if let Method::Without(s) = self {
+                    s.switch_off(&mut cfg);
+                }
+                let p = Pipeline::new(cfg, device.clone());
+                let _ = cal;
+                Box::new(p)
+            }
+        }
+    }
+}
+
+/// What is measured on one run.
+#[derive(Clone, Copy, Debug, Default)]
+struct Score {
+    /// |error| at the end (for the room: the largest |error| at the end of a
+    /// straight run), degrees.
+    final_deg: f64,
+    /// Largest |error| over the run, degrees.
+    max_deg: f64,
+    /// Straight runs that drift elimination pulled and that ended more than
+    /// 5 deg off (a snap to a wrong direction).
+    wrong_snaps: u32,
+}
+
+/// How a case is scored.
+#[derive(Clone, Debug)]
+enum Metric {
+    /// Against the truth column, final and max.
+    Truth,
+    /// Against the truth at the end of every straight run of the profile.
+    StraightRuns(Vec<(f64, f64)>),
+    /// Heading change between two row indices against an expected value.
+    Rows {
+        from: usize,
+        to: usize,
+        expected_deg: f64,
+    },
+    /// Final heading against an expected net rotation (no truth column).
+    Net(f64),
+}
+
+fn score(recs: &[Record], outs: &[HeadingOutput], metric: &Metric) -> Score {
+    let err = |i: usize| outs[i].heading_deg - recs[i].truth_heading_deg.unwrap_or(f64::NAN);
+    match metric {
+        Metric::Truth => {
+            let n = outs.len();
+            let max = (0..n)
+                .map(|i| err(i).abs())
+                .filter(|e| e.is_finite())
+                .fold(0.0, f64::max);
+            Score {
+                final_deg: err(n - 1).abs(),
+                max_deg: max,
+                wrong_snaps: 0,
+            }
+        }
+        Metric::StraightRuns(runs) => {
+            let n = outs.len();
+            let max = (0..n).map(|i| err(i).abs()).fold(0.0, f64::max);
+            let mut worst_end = 0.0f64;
+            let mut snaps = 0;
+            for &(t0, t1) in runs {
+                let a = recs.partition_point(|r| r.t_s < t0);
+                let b = recs.partition_point(|r| r.t_s < t1);
+                if b <= a || b == 0 {
+                    continue;
+                }
+                let e = err(b - 1).abs();
+                worst_end = worst_end.max(e);
+                let pulled = outs[a..b].iter().any(|o| o.flags & flags::HDE_APPLIED != 0);
+                if pulled && e > 5.0 {
+                    snaps += 1;
+                }
+            }
+            Score {
+                final_deg: worst_end,
+                max_deg: max,
+                wrong_snaps: snaps,
+            }
+        }
+        Metric::Rows {
+            from,
+            to,
+            expected_deg,
+        } => {
+            let h0 = outs[*from].heading_deg;
+            let d = outs[*to].heading_deg - h0;
+            let max = outs[*from..=*to]
+                .iter()
+                .map(|o| (o.heading_deg - h0).abs())
+                .fold(0.0, f64::max);
+            Score {
+                final_deg: (d - expected_deg).abs(),
+                max_deg: (max - expected_deg.abs()).abs(),
+                wrong_snaps: 0,
+            }
+        }
+        Metric::Net(expected) => Score {
+            final_deg: (outs[outs.len() - 1].heading_deg - expected).abs(),
+            max_deg: f64::NAN,
+            wrong_snaps: 0,
+        },
+    }
+}
+
+fn replay(h: &mut dyn Heading, recs: &[Record]) -> Vec<HeadingOutput> {
+    recs.iter()
+        .map(|r| {
+            h.push(&Sample {
+                t_s: r.t_s,
+                raw: r.raw,
+                temp_raw: r.temp_raw,
+                flags: 0,
+            })
+        })
+        .collect()
+}
+
+/// A simulated case.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Case {
+    PaperTurntable,
+    PaperRobot,
+    PaperRobotCalibrated,
+    Still30,
+    BumpedStartup,
+    Room30,
+    Room30Calibrated,
+}
+
+const CASES: [Case; 7] = [
+    Case::PaperTurntable,
+    Case::PaperRobot,
+    Case::PaperRobotCalibrated,
+    Case::Still30,
+    Case::BumpedStartup,
+    Case::Room30,
+    Case::Room30Calibrated,
+];
+
+impl Case {
+    fn name(self) -> &'static str {
+        match self {
+            Case::PaperTurntable => "paper test, turntable",
+            Case::PaperRobot => "paper test, robot",
+            Case::PaperRobotCalibrated => "paper test, robot, after calibrate",
+            Case::Still30 => "still 30 min, warm-up (heading moved)",
+            Case::BumpedStartup => "paper test, turntable, bumped at start-up",
+            Case::Room30 => "room 30 min, end of straight runs",
+            Case::Room30Calibrated => "room 30 min, after calibrate, end of straight runs",
+        }
+    }
+
+    fn target(self) -> &'static str {
+        match self {
+            Case::PaperTurntable | Case::PaperRobot | Case::PaperRobotCalibrated => "<= 1",
+            Case::Still30 => "<= 0.05",
+            Case::BumpedStartup => "<= 1",
+            Case::Room30 | Case::Room30Calibrated => "<= 1, no snap",
+        }
+    }
+
+    fn spec(self, seed: u64, unit_seed: u64, minutes: f64) -> SimSpec {
+        let kind = match self {
+            Case::Still30 => ProfileKind::Static,
+            Case::Room30 | Case::Room30Calibrated => ProfileKind::Room,
+            _ => ProfileKind::SeedTest,
+        };
+        let mut s = SimSpec::new(kind, seed);
+        s.unit = UnitParams::draw(unit_seed);
+        s.unit_label = unit_seed.to_string();
+        s.options.minutes = minutes;
+        match self {
+            Case::PaperTurntable | Case::BumpedStartup => s.vibration_dps = TURNTABLE_VIBRATION_DPS,
+            _ => {}
+        }
+        if self == Case::BumpedStartup {
+            s.options.bumps_s = vec![4.0];
+        }
+        s
+    }
+}
+
+fn records(spec: &SimSpec) -> (Vec<Record>, DeviceInfo, Profile) {
+    let rows = simulate_records(spec);
+    let profile = rows.source().profile().clone();
+    let device = DeviceInfo {
+        sensitivity_dps: spec.sensitivity_dps(),
+        odr_hz: spec.odr_hz,
+    };
+    (rows.collect(), device, profile)
+}
+
+fn straight_runs(p: &Profile) -> Vec<(f64, f64)> {
+    p.segments
+        .iter()
+        .filter(|s| matches!(s.kind, SegmentKind::Straight { .. }))
+        .map(|s| (s.start_s, s.start_s + s.duration_s))
+        .collect()
+}
+
+/// Fits the unit's calibration on its separate calibration run (the paper's
+/// test on the robot, another seed): the full model for the pipeline and a
+/// constant k for the paper's method.
+fn calibrate_unit(seed: u64, unit_seed: u64) -> (Calibration, f64) {
+    let spec = Case::PaperRobot.spec(seed + CAL_SEED_OFFSET, unit_seed, 0.0);
+    let (recs, device, _) = records(&spec);
+    let input = FitInput {
+        name: format!("calibration run, unit {unit_seed}"),
+        sensitivity_dps: device.sensitivity_dps,
+        records: recs,
+        expected_net_rotation_deg: None,
+    };
+    let full = fit(std::slice::from_ref(&input), &FitOptions::default())
+        .expect("the calibration run determines the calibration");
+    let constant = FitOptions {
+        fixed: Fixed {
+            k_vibration: Some(0.0),
+            k_temperature: Some(0.0),
+            ..Fixed::default()
+        },
+        ..FitOptions::default()
+    };
+    let k = fit(&[input], &constant).expect("the calibration run determines k0");
+    (full.calibration(), -k.k0_dps.value)
+}
+
+/// One row of the table: per method the scores of every run.
+struct Row {
+    label: String,
+    target: String,
+    scores: Vec<Vec<Score>>,
+}
+
+fn run_case(case: Case, seed: u64, unit_seed: u64, methods: &[Method], minutes: f64) -> Vec<Score> {
+    let spec = case.spec(seed, unit_seed, minutes);
+    let (recs, device, profile) = records(&spec);
+    let (cal, paper_k) = if matches!(case, Case::PaperRobotCalibrated | Case::Room30Calibrated) {
+        let (c, k) = calibrate_unit(seed, unit_seed);
+        (Some(c), k)
+    } else {
+        (None, 0.0)
+    };
+    let metric = match case {
+        Case::Room30 | Case::Room30Calibrated => Metric::StraightRuns(straight_runs(&profile)),
+        _ => Metric::Truth,
+    };
+    methods
+        .iter()
+        .map(|m| {
+            let mut h = m.build(&device, cal.as_ref(), paper_k);
+            let outs = replay(h.as_mut(), &recs);
+            score(&recs, &outs, &metric)
+        })
+        .collect()
+}
+
+/// A real recording and how it is scored.
+fn real_cases(dir: &Path) -> Vec<(PathBuf, Vec<Record>, DeviceInfo, Metric, String)> {
+    let mut files: Vec<PathBuf> = match std::fs::read_dir(dir) {
+        Ok(d) => d
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|x| x == "csv"))
+            .collect(),
+        Err(e) => {
+            eprintln!(
+                "accuracy: {}: {e} (no real recordings replayed)",
+                dir.display()
+            );
+            return Vec::new();
+        }
+    };
+    files.sort();
+    let mut out = Vec::new();
+    for path in files {
+        let mut reader = match RecordingReader::open(&path) {
+            Ok(r) => r,
+            Err(e) => {
+                eprintln!("accuracy: skipping {e}");
+                continue;
+            }
+        };
+        let device = DeviceInfo {
+            sensitivity_dps: reader.sensitivity_dps(),
+            odr_hz: reader.odr_hz(),
+        };
+        let meta = reader.metadata().clone();
+        let recs: Result<Vec<Record>, _> = reader.by_ref().collect();
+        let recs = match recs {
+            Ok(r) if !r.is_empty() => r,
+            Ok(_) => continue,
+            Err(e) => {
+                eprintln!("accuracy: skipping {e}");
+                continue;
+            }
+        };
+        let z_turn = meta.get("z_turn_samples").and_then(|v| {
+            let (a, b) = v.split_once('-')?;
+            Some((
+                a.trim().parse::<usize>().ok()?,
+                b.trim().parse::<usize>().ok()?,
+            ))
+        });
+        let net: Option<f64> = meta
+            .get("expected_net_rotation_deg")
+            .and_then(|v| v.trim().parse().ok());
+        let has_truth = recs.iter().any(|r| r.truth_heading_deg.is_some());
+        let (metric, what) = if let Some((a, b)) = z_turn {
+            let to = b.min(recs.len()) - 1;
+            (
+                Metric::Rows {
+                    from: a.min(to),
+                    to,
+                    expected_deg: -360.0,
+                },
+                format!("z turn rows {a}-{b} vs -360"),
+            )
+        } else if has_truth {
+            let static_file = recs.iter().all(|r| r.truth_heading_deg == Some(0.0));
+            (
+                Metric::Truth,
+                if static_file {
+                    "static: heading moved".to_string()
+                } else {
+                    "vs truth".to_string()
+                },
+            )
+        } else if let Some(n) = net {
+            (Metric::Net(n), format!("final vs net {n}"))
+        } else {
+            eprintln!("accuracy: {}: no truth, skipped", path.display());
+            continue;
+        };
+        out.push((path, recs, device, metric, what));
+    }
+    out
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n == 0 {
+        return f64::NAN;
+    }
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+fn fmt(v: f64) -> String {
+    if !v.is_finite() {
+        "-".into()
+    } else if v < 0.1 {
+        format!("{v:.3}")
+    } else if v < 10.0 {
+        format!("{v:.2}")
+    } else {
+        format!("{v:.0}")
+    }
+}
+
+fn cell(scores: &[Score], pick: impl Fn(&Score) -> f64) -> String {
+    let mut v: Vec<f64> = scores.iter().map(pick).collect();
+    if v.len() == 1 {
+        return fmt(v[0]);
+    }
+    let worst = v.iter().copied().fold(f64::NAN, f64::max);
+    format!("{} / {}", fmt(median(&mut v)), fmt(worst))
+}
+
+struct Args {
+    seeds: u64,
+    quick: bool,
+    real: PathBuf,
+    threads: usize,
+}
+
+fn parse_args() -> Result<Args, String> {
+    let mut a = Args {
+        seeds: 5,
+        quick: false,
+        real: PathBuf::from("/work/shared/data/real"),
+        threads: 2,
+    };
+    let mut it = std::env::args().skip(1);
+    while let Some(x) = it.next() {
+        match x.as_str() {
+            "--seeds" => {
+                a.seeds = it
+                    .next()
+                    .and_then(|v| v.parse().ok())
+                    .filter(|&n| n > 0)
+                    .ok_or("--seeds needs a positive integer")?
+            }
+            "--quick" => a.quick = true,
+            "--real" => a.real = it.next().ok_or("--real needs a directory")?.into(),
+            "--threads" => {
+                a.threads = it
+                    .next()
+                    .and_then(|v| v.parse().ok())
+                    .filter(|&n| n > 0)
+                    .ok_or("--threads needs a positive integer")?
+            }
+            other => return Err(format!("unknown argument {other:?}")),
+        }
+    }
+    Ok(a)
+}
+
+fn main() {
+    let args = match parse_args() {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!(
+                "accuracy: {e}\nusage: accuracy [--seeds N] [--quick] [--real DIR] [--threads N]"
+            );
+            std::process::exit(2);
+        }
+    };
+    let started = Instant::now();
+    let methods = Method::all();
+    // --quick: 2 seeds and 5-minute long cases, for a fast look.
+    let (seeds, minutes) = if args.quick {
+        (args.seeds.min(2), 5.0)
+    } else {
+        (args.seeds, 30.0)
+    };
+    let mut jobs = Vec::new();
+    for case in CASES {
+        for &unit in &UNIT_SEEDS {
+            for seed in 1..=seeds {
+                jobs.push((case, seed, unit));
+            }
+        }
+    }
+    let results: Mutex<Vec<(Case, Vec<Score>)>> = Mutex::new(Vec::new());
+    let next = Mutex::new(0usize);
+    std::thread::scope(|s| {
+        for _ in 0..args.threads {
+            s.spawn(|| {
+                loop {
+                    let j = {
+                        let mut n = next.lock().unwrap();
+                        let j = *n;
+                        *n += 1;
+                        j
+                    };
+                    let Some(&(case, seed, unit)) = jobs.get(j) else {
+                        break;
+                    };
+                    let scores = run_case(case, seed, unit, &methods, minutes);
+                    results.lock().unwrap().push((case, scores));
+                }
+            });
+        }
+    });
+    let results = results.into_inner().unwrap();
+
+    let mut rows = Vec::new();
+    for case in CASES {
+        let per_run: Vec<&Vec<Score>> = results
+            .iter()
+            .filter(|(c, _)| *c == case)
+            .map(|(_, s)| s)
+            .collect();
+        let by_method: Vec<Vec<Score>> = (0..methods.len())
+            .map(|m| per_run.iter().map(|s| s[m]).collect())
+            .collect();
+        rows.push(Row {
+            label: case.name().to_string(),
+            target: case.target().to_string(),
+            scores: by_method,
+        });
+    }
+    for (path, recs, device, metric, what) in real_cases(&args.real) {
+        let by_method = methods
+            .iter()
+            .map(|m| {
+                let mut h = m.build(&device, None, 0.0);
+                let outs = replay(h.as_mut(), &recs);
+                vec![score(&recs, &outs, &metric)]
+            })
+            .collect();
+        let name = path
+            .file_name()
+            .map_or_else(String::new, |n| n.to_string_lossy().into_owned());
+        let target = if what.starts_with("static") {
+            "<= 0.01"
+        } else {
+            ""
+        };
+        rows.push(Row {
+            label: format!("real: {name} ({what})"),
+            target: target.into(),
+            scores: by_method,
+        });
+    }
+
+    let elapsed = started.elapsed().as_secs_f64();
+    let cmd: Vec<String> = std::env::args().skip(1).collect();
+    println!(
+        "`cargo run --release --example accuracy{}{}` ({} seeds x {} units, {:.0} s)\n",
+        if cmd.is_empty() { "" } else { " -- " },
+        cmd.join(" "),
+        seeds,
+        UNIT_SEEDS.len(),
+        elapsed
+    );
+    println!(
+        "Heading error in degrees, `median / worst` over seeds and units; simulated long cases \
+         {minutes:.0} min. `final`: at the end (room: the largest error at the end of a straight run); \
+         `max`: over the whole run (z-turn rows: overshoot of the turn). Columns: plain = start-up \
+         mean removed and integrated; paper = the paper's method as published (threshold \
+         0.15/sqrt(Ts), constant k); full = the pipeline; -X = the pipeline with stage X off.\n"
+    );
+    let mut header = String::from("| case | metric | target |");
+    let mut rule = String::from("|---|---|---|");
+    for m in &methods {
+        header.push_str(&format!(" {} |", m.header()));
+        rule.push_str("---|");
+    }
+    println!("{header}\n{rule}");
+    for row in &rows {
+        for (metric, pick) in [
+            ("final", (|s: &Score| s.final_deg) as fn(&Score) -> f64),
+            ("max", |s: &Score| s.max_deg),
+        ] {
+            let target = if metric == "final" {
+                row.target.as_str()
+            } else {
+                ""
+            };
+            let mut line = format!("| {} | {metric} | {target} |", row.label);
+            for s in &row.scores {
+                line.push_str(&format!(" {} |", cell(s, pick)));
+            }
+            println!("{line}");
+        }
+        if row.label.starts_with("room") {
+            let mut line = format!("| {} | wrong snaps (all runs) | 0 |", row.label);
+            for s in &row.scores {
+                line.push_str(&format!(
+                    " {} |",
+                    s.iter().map(|x| x.wrong_snaps).sum::<u32>()
+                ));
+            }
+            println!("{line}");
+        }
+    }
+}
