@@ -93,15 +93,15 @@ impl Calibration {
         if !self.scale_tempco_per_c.is_finite() {
             return Err("scale_tempco_per_c must be finite".into());
         }
-        if let Some(t) = self.tilt {
-            if t.iter().any(|v| !v.is_finite() || v.abs() > 0.5) {
-                return Err(format!("tilt = {t:?}: each must be finite and within 0.5"));
-            }
+        if let Some(t) = self.tilt
+            && t.iter().any(|v| !v.is_finite() || v.abs() > 0.5)
+        {
+            return Err(format!("tilt = {t:?}: each must be finite and within 0.5"));
         }
-        if let Some(b) = self.bias_tempco_dps_per_c {
-            if !b.is_finite() {
-                return Err("bias_tempco_dps_per_c must be finite".into());
-            }
+        if let Some(b) = self.bias_tempco_dps_per_c
+            && !b.is_finite()
+        {
+            return Err("bias_tempco_dps_per_c must be finite".into());
         }
         for (i, p) in self.motion_bias.iter().enumerate() {
             if !(p.vibration.is_finite() && p.temperature_c.is_finite() && p.offset_dps.is_finite())
