@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::time::Instant;
 
-use l3gd20d::pipeline::calibrate::{FitInput, FitOptions, Fixed, fit};
+use l3gd20d::pipeline::calibrate::{Classifier, FitInput, FitOptions, Fixed, fit};
 use l3gd20d::pipeline::paper::{PaperConfig, PaperPipeline};
 use l3gd20d::pipeline::{Calibration, DeviceInfo, Pipeline, PipelineConfig};
 use l3gd20d::recording::{Record, RecordingReader};
@@ -23,6 +23,10 @@ use l3gd20d::sim::{Profile, ProfileKind, SimSpec, UnitParams, simulate_records};
 
 /// Unit seeds of the two simulated units (sim's unit draw).
 const UNIT_SEEDS: [u64; 2] = [101, 202];
+/// Still time at the start of every simulated run, s.
+const STILL_S: f64 = 11.0;
+/// Still start of the bumped case, s.
+const BUMPED_STILL_S: f64 = 20.0;
 /// Seed offset of the separate calibration run of the same unit.
 const CAL_SEED_OFFSET: u64 = 10_000;
 
@@ -95,7 +99,16 @@ impl Stage {
     }
 
     fn switch_off(self, c: &mut PipelineConfig) {
-        let _ = c;
+        match self {
+            Stage::Timebase => c.timebase.enabled = false,
+            Stage::Stillness => c.stillness.enabled = false,
+            Stage::Inclination => c.inclination.enabled = false,
+            Stage::Vibration => c.vibration.enabled = false,
+            Stage::MotionBias => c.motion_bias.enabled = false,
+            Stage::Temperature => c.temperature.enabled = false,
+            Stage::Kalman => c.kalman.enabled = false,
+            Stage::Hde => c.hde.enabled = false,
+        }
     }
 }
 
@@ -142,8 +155,10 @@ impl Method {
                     s.switch_off(&mut cfg);
                 }
                 let p = Pipeline::new(cfg, device.clone());
-                let _ = cal;
-                Box::new(p)
+                Box::new(match cal {
+                    Some(c) => p.with_calibration(c.clone()),
+                    None => p,
+                })
             }
         }
     }
@@ -158,7 +173,7 @@ struct Score {
     /// Largest |error| over the run, degrees.
     max_deg: f64,
     /// Straight runs that drift elimination pulled and that ended more than
-    /// 5 deg off (a snap to a wrong direction).
+    /// 3 deg further off than they began (a snap to a wrong direction).
     wrong_snaps: u32,
 }
 
@@ -207,8 +222,12 @@ fn score(recs: &[Record], outs: &[HeadingOutput], metric: &Metric) -> Score {
                 }
                 let e = err(b - 1).abs();
                 worst_end = worst_end.max(e);
+                // A wrong snap: drift elimination pulled during this run and
+                // the run ended more than 3 deg further off than it began
+                // (drift within one calibrated run is well under that).
                 let pulled = outs[a..b].iter().any(|o| o.flags & flags::HDE_APPLIED != 0);
-                if pulled && e > 5.0 {
+                let e0 = if a > 0 { err(a - 1).abs() } else { 0.0 };
+                if pulled && e > e0 + 3.0 {
                     snaps += 1;
                 }
             }
@@ -260,6 +279,7 @@ fn replay(h: &mut dyn Heading, recs: &[Record]) -> Vec<HeadingOutput> {
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Case {
     PaperTurntable,
+    PaperTurntableCalibrated,
     PaperRobot,
     PaperRobotCalibrated,
     Still30,
@@ -268,8 +288,9 @@ enum Case {
     Room30Calibrated,
 }
 
-const CASES: [Case; 7] = [
+const CASES: [Case; 8] = [
     Case::PaperTurntable,
+    Case::PaperTurntableCalibrated,
     Case::PaperRobot,
     Case::PaperRobotCalibrated,
     Case::Still30,
@@ -282,10 +303,11 @@ impl Case {
     fn name(self) -> &'static str {
         match self {
             Case::PaperTurntable => "paper test, turntable",
+            Case::PaperTurntableCalibrated => "paper test, turntable, after calibrate",
             Case::PaperRobot => "paper test, robot",
             Case::PaperRobotCalibrated => "paper test, robot, after calibrate",
             Case::Still30 => "still 30 min, warm-up (heading moved)",
-            Case::BumpedStartup => "paper test, turntable, bumped at start-up",
+            Case::BumpedStartup => "paper test, turntable, bumped 4 s into a 20 s still start",
             Case::Room30 => "room 30 min, end of straight runs",
             Case::Room30Calibrated => "room 30 min, after calibrate, end of straight runs",
         }
@@ -293,7 +315,10 @@ impl Case {
 
     fn target(self) -> &'static str {
         match self {
-            Case::PaperTurntable | Case::PaperRobot | Case::PaperRobotCalibrated => "<= 1",
+            Case::PaperTurntable
+            | Case::PaperTurntableCalibrated
+            | Case::PaperRobot
+            | Case::PaperRobotCalibrated => "<= 1",
             Case::Still30 => "<= 0.05",
             Case::BumpedStartup => "<= 1",
             Case::Room30 | Case::Room30Calibrated => "<= 1, no snap",
@@ -310,12 +335,22 @@ impl Case {
         s.unit = UnitParams::draw(unit_seed);
         s.unit_label = unit_seed.to_string();
         s.options.minutes = minutes;
+        // The paper: "in no-motion state over 10 seconds" before motion; the
+        // pipeline's start-up window is 10 s, so the robot waits a little
+        // longer than that.
+        s.options.still_s = STILL_S;
         match self {
-            Case::PaperTurntable | Case::BumpedStartup => s.vibration_dps = TURNTABLE_VIBRATION_DPS,
+            Case::PaperTurntable | Case::PaperTurntableCalibrated | Case::BumpedStartup => {
+                s.vibration_dps = TURNTABLE_VIBRATION_DPS
+            }
             _ => {}
         }
         if self == Case::BumpedStartup {
+            // Bumped 4 s into start-up; the robot waits for the calibrating
+            // flag to clear, so the still start is long enough for a
+            // restarted window.
             s.options.bumps_s = vec![4.0];
+            s.options.still_s = BUMPED_STILL_S;
         }
         s
     }
@@ -340,10 +375,10 @@ fn straight_runs(p: &Profile) -> Vec<(f64, f64)> {
 }
 
 /// Fits the unit's calibration on its separate calibration run (the paper's
-/// test on the robot, another seed): the full model for the pipeline and a
-/// constant k for the paper's method.
-fn calibrate_unit(seed: u64, unit_seed: u64) -> (Calibration, f64) {
-    let spec = Case::PaperRobot.spec(seed + CAL_SEED_OFFSET, unit_seed, 0.0);
+/// test on the same platform, another seed): the full model for the pipeline
+/// and a constant k for the paper's method.
+fn calibrate_unit(platform: Case, seed: u64, unit_seed: u64) -> (Calibration, f64) {
+    let spec = platform.spec(seed + CAL_SEED_OFFSET, unit_seed, 0.0);
     let (recs, device, _) = records(&spec);
     let input = FitInput {
         name: format!("calibration run, unit {unit_seed}"),
@@ -353,7 +388,9 @@ fn calibrate_unit(seed: u64, unit_seed: u64) -> (Calibration, f64) {
     };
     let full = fit(std::slice::from_ref(&input), &FitOptions::default())
         .expect("the calibration run determines the calibration");
+    // The paper's k is fitted under the paper's own no-motion test.
     let constant = FitOptions {
+        classifier: Classifier::Paper,
         fixed: Fixed {
             k_vibration: Some(0.0),
             k_temperature: Some(0.0),
@@ -375,11 +412,17 @@ struct Row {
 fn run_case(case: Case, seed: u64, unit_seed: u64, methods: &[Method], minutes: f64) -> Vec<Score> {
     let spec = case.spec(seed, unit_seed, minutes);
     let (recs, device, profile) = records(&spec);
-    let (cal, paper_k) = if matches!(case, Case::PaperRobotCalibrated | Case::Room30Calibrated) {
-        let (c, k) = calibrate_unit(seed, unit_seed);
-        (Some(c), k)
-    } else {
-        (None, 0.0)
+    let platform = match case {
+        Case::PaperTurntableCalibrated => Some(Case::PaperTurntable),
+        Case::PaperRobotCalibrated | Case::Room30Calibrated => Some(Case::PaperRobot),
+        _ => None,
+    };
+    let (cal, paper_k) = match platform {
+        Some(p) => {
+            let (c, k) = calibrate_unit(p, seed, unit_seed);
+            (Some(c), k)
+        }
+        None => (None, 0.0),
     };
     let metric = match case {
         Case::Room30 | Case::Room30Calibrated => Metric::StraightRuns(straight_runs(&profile)),

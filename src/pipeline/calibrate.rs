@@ -4,14 +4,17 @@
 //!
 //! Each recording is decoded, its start-up window (the still start, at most
 //! `startup_s`) gives the zero-rate offsets, and motion is told from
-//! stillness by the paper's test (|w| < 0.15/sqrt(Ts) on all axes), exactly
-//! as the pipeline sees it with calibration off. Then:
+//! stillness the way the heading will be computed: by default by the
+//! pipeline itself, replayed with calibration off (its motion state and
+//! vibration); [`Classifier::Paper`] uses the paper's test (|w| <
+//! 0.15/sqrt(Ts) on all axes) instead. Then:
 //!
 //! - tilt (a_xz, a_yz): least-squares slope of each silent axis on w_z over
 //!   the motion samples;
 //! - z scale and motion bias: the motion time is cut into chunks (about 1 s,
 //!   ended at every still period); each chunk's heading error
-//!   `sum(w_z dt) - (truth change)` (trapezoid sum) is one row of the
+//!   `sum(yaw dt) - (truth change)` (trapezoid sum; yaw the projection of the
+//!   rates onto the vertical that the tilt gives, as the pipeline takes it) is one row of the
 //!   weighted least-squares model `(scale_z - 1) * truth_change + k0 * T +
 //!   k_vibration * sum(vibr dt) + k_temperature * sum(temp dt)`, weight 1/T
 //!   (angle random walk grows with T). A file with only a net rotation gives
@@ -34,8 +37,10 @@ use anyhow::anyhow;
 
 use super::calibration::{Calibration, MotionBiasPoint};
 use super::paper::{SlidingVariance, paper_threshold_dps};
+use super::{DeviceInfo, Pipeline, PipelineConfig};
 use crate::cli::usage;
 use crate::recording::Record;
+use crate::sample::{MotionState, Sample};
 
 /// `l3gd20d calibrate FILE... --output FILE`
 #[derive(Debug, clap::Args)]
@@ -107,9 +112,24 @@ impl Fixed {
     }
 }
 
+/// How the fit tells motion from stillness (and measures vibration). The
+/// motion bias only means something under the classification that applies
+/// it: fit with the one the heading will be computed with.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Classifier {
+    /// The paper's test, |w| < 0.15/sqrt(Ts) on all axes ([`PaperPipeline`]).
+    ///
+    /// [`PaperPipeline`]: super::paper::PaperPipeline
+    Paper,
+    /// The pipeline's own motion state and vibration, replayed with this
+    /// configuration and no calibration.
+    Pipeline(Box<PipelineConfig>),
+}
+
 /// Settings of the fit.
 #[derive(Clone, Debug, PartialEq)]
 pub struct FitOptions {
+    pub classifier: Classifier,
     /// Longest start-up window, seconds.
     pub startup_s: f64,
     /// Longest chunk of motion per regression row, seconds.
@@ -122,6 +142,7 @@ pub struct FitOptions {
 impl Default for FitOptions {
     fn default() -> Self {
         FitOptions {
+            classifier: Classifier::Pipeline(Box::default()),
             startup_s: 10.0,
             chunk_s: 1.0,
             vibration_window_s: 1.0,
@@ -191,16 +212,18 @@ pub struct Fitted {
 impl Fitted {
     /// The calibration file's contents. The file's conventions differ from
     /// the fit's: its scale is true/measured (the inverse of `scale_z`), the
-    /// motion bias is a table over vibration (two points spanning the
+    /// motion bias is in scaled (true) units and a table over vibration (two points spanning the
     /// calibration data when `k_vibration` is fitted: the pipeline clamps
     /// outside them rather than extrapolate), and the temperature term is the
     /// z bias slope `bias_tempco_dps_per_c` (relative to the start-up bias,
     /// it is the zero-rate change and any rectification change together).
     pub fn calibration(&self) -> Calibration {
+        // The pipeline subtracts the offset after applying the scale.
         let point = |v: f64| MotionBiasPoint {
             vibration: v,
             temperature_c: 0.0,
-            offset_dps: self.k0_dps.value + self.k_vibration.map_or(0.0, |e| e.value) * v,
+            offset_dps: (self.k0_dps.value + self.k_vibration.map_or(0.0, |e| e.value) * v)
+                / self.scale_z.value,
         };
         let (lo, hi) = self.vibration_range;
         let motion_bias = if self.k_vibration.is_some() && hi > lo {
@@ -271,6 +294,8 @@ struct Decoded<'a> {
     mean: [f64; 3],
     threshold_dps: f64,
     temp0: f64,
+    /// Per sample (moving, vibration) from the pipeline, when it classifies.
+    pipeline: Option<Vec<(bool, f64)>>,
 }
 
 impl Decoded<'_> {
@@ -284,8 +309,11 @@ impl Decoded<'_> {
         ]
     }
 
-    fn moving(&self, w: &[f64; 3]) -> bool {
-        w.iter().any(|v| v.abs() >= self.threshold_dps)
+    fn moving(&self, i: usize, w: &[f64; 3]) -> bool {
+        match &self.pipeline {
+            Some(m) => m[i].0,
+            None => w.iter().any(|v| v.abs() >= self.threshold_dps),
+        }
     }
 }
 
@@ -374,12 +402,39 @@ fn decode<'a>(input: &'a FitInput, opts: &FitOptions) -> anyhow::Result<Decoded<
             )));
         }
     }
+    let pipeline = match &opts.classifier {
+        Classifier::Paper => None,
+        Classifier::Pipeline(cfg) => {
+            let span = recs[recs.len() - 1].t_s - t0;
+            let device = DeviceInfo {
+                sensitivity_dps: s,
+                odr_hz: ((recs.len() - 1) as f64 / span.max(1e-9)).max(1.0),
+            };
+            let mut p = Pipeline::new((**cfg).clone(), device);
+            Some(
+                recs.iter()
+                    .map(|r| {
+                        let o = p.push(&Sample {
+                            t_s: r.t_s,
+                            raw: r.raw,
+                            temp_raw: r.temp_raw,
+                            flags: 0,
+                        });
+                        let moving =
+                            matches!(o.motion_state, MotionState::Straight | MotionState::Turning);
+                        (moving, o.vibration)
+                    })
+                    .collect(),
+            )
+        }
+    };
     Ok(Decoded {
         input,
         start: end,
         mean,
         threshold_dps,
         temp0: -f64::from(recs[0].temp_raw),
+        pipeline,
     })
 }
 
@@ -554,7 +609,7 @@ pub fn fit(inputs: &[FitInput], opts: &FitOptions) -> anyhow::Result<Fitted> {
         let recs = &d.input.records;
         for i in d.start..recs.len() {
             let w = d.w(i);
-            if d.moving(&w) {
+            if d.moving(i, &w) {
                 let dt = (recs[i].t_s - recs[i - 1].t_s).max(0.0);
                 tilt_fit[0].push(w[2], w[0]);
                 tilt_fit[1].push(w[2], w[1]);
@@ -636,6 +691,10 @@ pub fn fit(inputs: &[FitInput], opts: &FitOptions) -> anyhow::Result<Fitted> {
         let rate = (recs.len() - 1) as f64 / span.max(1e-9);
         (opts.vibration_window_s * rate).round().max(2.0) as usize
     };
+    // The yaw rate as the pipeline takes it: the projection onto the
+    // vertical the tilt gives (the silent axes' motion biases leak into it).
+    let norm = (1.0 + a[0] * a[0] + a[1] * a[1]).sqrt();
+    let yaw = |w: &[f64; 3]| (a[0] * w[0] + a[1] * w[1] + w[2]) / norm;
     for d in &decoded {
         let recs = &d.input.records;
         let n = n_vib(d);
@@ -655,14 +714,17 @@ pub fn fit(inputs: &[FitInput], opts: &FitOptions) -> anyhow::Result<Fitted> {
                 (Some(b), Some(a)) if a.is_finite() && b.is_finite() => Some(b - a),
                 _ => None,
             };
-            let moving = d.moving(&w);
+            let moving = d.moving(i, &w);
             if !moving || (with_truth && truth_step.is_none()) {
                 push_row(&mut normal, &chunk);
                 chunk = Chunk::default();
                 prev_truth_step = None;
                 continue;
             }
-            let vibr = 0.5 * (vx.variance() + vy.variance());
+            let vibr = match &d.pipeline {
+                Some(m) => m[i].1,
+                None => 0.5 * (vx.variance() + vy.variance()),
+            };
             let temp = -f64::from(recs[i].temp_raw) - d.temp0;
             vib_sum += vibr * dt;
             vib_t += dt;
@@ -671,9 +733,8 @@ pub fn fit(inputs: &[FitInput], opts: &FitOptions) -> anyhow::Result<Fitted> {
             // Trapezoid: the truth is the heading at the sample times, so
             // pairing it with the rectangle sum would leave half a sample of
             // every rate change in the rows that cut a turn.
-            let w_prev = d.w(i - 1)[2];
             let step = Chunk {
-                meas: 0.5 * (w[2] + w_prev) * dt,
+                meas: 0.5 * (yaw(&w) + yaw(&d.w(i - 1))) * dt,
                 truth: truth_step.unwrap_or(0.0),
                 t: dt,
                 vib: vibr * dt,
@@ -906,6 +967,15 @@ mod tests {
 
     const SENS: f64 = 8.75e-3;
 
+    /// The fit's arithmetic is tested under the paper's classification (the
+    /// synthetic data below are not a full simulation).
+    fn paper_opts() -> FitOptions {
+        FitOptions {
+            classifier: Classifier::Paper,
+            ..FitOptions::default()
+        }
+    }
+
     /// A small synthetic unit: the true rate goes through scale, tilt,
     /// start-up offset, a motion bias k0 + kv*vibr and white noise; the robot
     /// vibrates (silent-axis noise of `vib_sd`) while moving.
@@ -945,10 +1015,13 @@ mod tests {
                 } else {
                     0.0
                 };
+                // A tilted sensor sees the rotation along (a_xz, a_yz, 1)/norm.
+                let norm = (1.0 + unit.tilt[0].powi(2) + unit.tilt[1].powi(2)).sqrt();
+                let r = rate / norm;
                 let mut w = [
-                    unit.offset[0] + unit.tilt[0] * rate + vib * g.sample(&mut rng),
-                    unit.offset[1] + unit.tilt[1] * rate + vib * g.sample(&mut rng),
-                    unit.offset[2] + unit.scale * rate + bias,
+                    unit.offset[0] + unit.tilt[0] * r + vib * g.sample(&mut rng),
+                    unit.offset[1] + unit.tilt[1] * r + vib * g.sample(&mut rng),
+                    unit.offset[2] + unit.scale * r + bias,
                 ];
                 for v in w.iter_mut() {
                     *v += unit.noise_sd * g.sample(&mut rng);
@@ -999,7 +1072,7 @@ mod tests {
     fn known_motion_bias_scale_and_tilt_are_recovered_within_their_uncertainty() {
         let u = unit();
         let input = record(&u, &paper_test(6, 2.0), 1, true);
-        let f = fit(&[input], &FitOptions::default()).unwrap();
+        let f = fit(&[input], &paper_opts()).unwrap();
         let check = |name: &str, e: Estimate, truth: f64| {
             let se = e.std_err.unwrap();
             assert!(
@@ -1030,7 +1103,7 @@ mod tests {
         let mut segs = paper_test(4, 0.5);
         segs.extend(paper_test(4, 3.0).into_iter().skip(1));
         let input = record(&u, &segs, 2, true);
-        let f = fit(&[input], &FitOptions::default()).unwrap();
+        let f = fit(&[input], &paper_opts()).unwrap();
         let kv = f.k_vibration.expect("k_vibration fitted");
         let se = kv.std_err.unwrap();
         assert!(
@@ -1049,7 +1122,7 @@ mod tests {
     fn a_recording_without_turns_is_refused_naming_the_parameter() {
         let segs = [(10.0, 0.0, 0.0), (60.0, 0.0, 2.0)];
         let input = record(&unit(), &segs, 3, true);
-        let e = fit(&[input], &FitOptions::default()).unwrap_err();
+        let e = fit(&[input], &paper_opts()).unwrap_err();
         assert!(crate::cli::is_usage_error(&e));
         let msg = format!("{e:#}");
         assert!(msg.contains("tilt_xz") && msg.contains("turn"), "{msg}");
@@ -1059,7 +1132,7 @@ mod tests {
     fn no_turns_with_scale_and_tilt_fixed_fits_the_motion_bias_alone() {
         let segs = [(10.0, 0.0, 0.0), (60.0, 0.0, 2.0)];
         let input = record(&unit(), &segs, 4, true);
-        let mut opts = FitOptions::default();
+        let mut opts = paper_opts();
         for f in ["scale_z=1", "tilt_xz=0", "tilt_yz=0"] {
             opts.fixed.set(f).unwrap();
         }
@@ -1072,7 +1145,7 @@ mod tests {
     #[test]
     fn a_still_recording_is_refused_for_lack_of_motion() {
         let input = record(&unit(), &[(30.0, 0.0, 0.0)], 5, true);
-        let e = fit(&[input], &FitOptions::default()).unwrap_err();
+        let e = fit(&[input], &paper_opts()).unwrap_err();
         assert!(crate::cli::is_usage_error(&e));
         assert!(format!("{e:#}").contains("k0"), "{e:#}");
     }
@@ -1082,7 +1155,7 @@ mod tests {
         let segs = [(10.0, 0.0, 0.0), (8.0, 90.0, 1.0), (1.0, 0.0, 0.0)];
         let input = record(&unit(), &segs, 6, false);
         assert_eq!(input.expected_net_rotation_deg.map(f64::round), Some(720.0));
-        let e = fit(&[input], &FitOptions::default()).unwrap_err();
+        let e = fit(&[input], &paper_opts()).unwrap_err();
         let msg = format!("{e:#}");
         assert!(crate::cli::is_usage_error(&e));
         assert!(
@@ -1096,7 +1169,7 @@ mod tests {
         let u = unit();
         let segs = [(10.0, 0.0, 0.0), (8.0, 90.0, 1.0), (1.0, 0.0, 0.0)];
         let input = record(&u, &segs, 7, false);
-        let mut opts = FitOptions::default();
+        let mut opts = paper_opts();
         opts.fixed.set("scale_z=1.01").unwrap();
         let f = fit(&[input], &opts).unwrap();
         // One row: no residual to estimate the error, but the value is exact
@@ -1109,7 +1182,7 @@ mod tests {
     fn a_recording_without_truth_or_net_rotation_is_refused_naming_the_file() {
         let mut input = record(&unit(), &paper_test(2, 1.0), 8, false);
         input.expected_net_rotation_deg = None;
-        let e = fit(&[input], &FitOptions::default()).unwrap_err();
+        let e = fit(&[input], &paper_opts()).unwrap_err();
         assert!(crate::cli::is_usage_error(&e));
         assert!(format!("{e:#}").contains("synthetic-8"), "{e:#}");
     }
@@ -1118,7 +1191,7 @@ mod tests {
     fn a_start_that_is_not_still_is_refused() {
         let segs = [(5.0, 30.0, 1.0), (20.0, -30.0, 1.0)];
         let input = record(&unit(), &segs, 9, false);
-        let e = fit(&[input], &FitOptions::default()).unwrap_err();
+        let e = fit(&[input], &paper_opts()).unwrap_err();
         assert!(crate::cli::is_usage_error(&e));
         let msg = format!("{e:#}");
         assert!(
@@ -1142,7 +1215,7 @@ mod tests {
     #[test]
     fn written_toml_round_trips_through_calibration_parse() {
         let input = record(&unit(), &paper_test(3, 2.0), 10, true);
-        let f = fit(&[input], &FitOptions::default()).unwrap();
+        let f = fit(&[input], &paper_opts()).unwrap();
         let text = f.to_toml().unwrap();
         let back = Calibration::parse(&text, Path::new("cal.toml")).unwrap();
         assert_eq!(back, f.calibration());
