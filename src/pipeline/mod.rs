@@ -22,6 +22,7 @@ pub mod hde;
 pub mod inclination;
 pub mod kalman;
 pub mod motion_bias;
+pub mod paper;
 pub mod startup;
 pub mod stillness;
 pub mod temperature;
