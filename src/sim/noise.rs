@@ -81,7 +81,7 @@ pub struct UnitParams {
 
 impl UnitParams {
     /// A fixed, mid-range unit (the paper's part: x and z still means near
-    /// 1 dps, y near 0; a robot-level z rectification of -0.6 dps).
+    /// 1 dps, y near 0; a robot-level z rectification of -0.02 dps).
     pub fn typical() -> Self {
         UnitParams {
             offset_dps: [1.0, 0.05, 1.0],
@@ -100,8 +100,8 @@ impl UnitParams {
                 [0.005, 0.0, 0.005],
                 [-0.005, 0.005, 0.0],
             ],
-            rectification_z_dps: -0.6,
-            rectification_xy_dps: [-0.3, 0.2],
+            rectification_z_dps: -0.02,
+            rectification_xy_dps: [-0.05, 0.03],
             rectification_offset_dps: 0.005,
             vibration_z_noise_ratio: 0.03,
             vibration_tones_hz: [6.0, 15.0, 32.0],
@@ -167,12 +167,17 @@ impl UnitParams {
                 u.cross_axis[i][j] = if i == j { 0.0 } else { n(&mut r, 0.005, 0.015) };
             }
         }
-        // The paper's robot: still mean 1, mean in motion 0.37 (a -0.63 shift);
-        // we let both the size and the sign vary.
-        u.rectification_z_dps = sign(&mut r) * r.random_range(0.15..0.8);
+        // Sized to DESIGN.md section 6's scale: on the robot, plain
+        // integration after start-up bias removal is off by a few degrees
+        // over the paper's test (about 4 deg median), so the z shift in
+        // motion is a few hundredths of a dps (0.03 dps over the test's 240 s
+        // of turning is 7 deg). The paper's own robot showed far more (still
+        // mean 1, mean in motion 0.37: -0.63 dps); `--rectification-dps`
+        // reproduces that. Size and sign vary per unit.
+        u.rectification_z_dps = sign(&mut r) * r.random_range(0.005..0.04);
         u.rectification_xy_dps = [
-            sign(&mut r) * r.random_range(0.0..0.4),
-            sign(&mut r) * r.random_range(0.0..0.4),
+            sign(&mut r) * r.random_range(0.0..0.1),
+            sign(&mut r) * r.random_range(0.0..0.1),
         ];
         // Small: the paper's turntable moved with the still bias (k = -1 with a
         // still mean "close to 1"); 0.005 dps is already 1.3 deg over the test.
@@ -485,7 +490,7 @@ mod tests {
                 assert!(u.temp_coeff2_dps_per_c2[i].abs() <= 0.001);
             }
             assert!((0.8..2.2).contains(&u.tilt_deg));
-            assert!((0.15..0.8).contains(&u.rectification_z_dps.abs()));
+            assert!((0.005..0.04).contains(&u.rectification_z_dps.abs()));
             assert!(u.odr_error_pct.abs() <= 3.0);
             assert!((u.vibration_tone_share.iter().sum::<f64>() - 1.0).abs() < 1e-12);
         }
@@ -550,9 +555,9 @@ mod tests {
         let u = UnitParams::typical();
         assert_eq!(u.rectification_dps(0.0, 0.0), [0.0; 3]);
         let r = u.rectification_dps(ROBOT_VIBRATION_DPS, 1.0);
-        assert!((r[2] - (-0.6 + 0.005)).abs() < 1e-12);
+        assert!((r[2] - (-0.02 + 0.005)).abs() < 1e-12);
         let half = u.rectification_dps(ROBOT_VIBRATION_DPS / 2.0, 1.0);
-        assert!((half[2] - (-0.15 + 0.005)).abs() < 1e-12);
+        assert!((half[2] - (-0.005 + 0.005)).abs() < 1e-12);
     }
 
     #[test]
