@@ -634,6 +634,14 @@ where
         (self.rate.period_ns() * wtm as f64) as u64
     }
 
+    /// How long the chip may deliver nothing before it is presumed reset:
+    /// eight watermark periods, and at least 250 ms.
+    pub fn silence_limit_ns(&self) -> u64 {
+        self.watermark_period_ns()
+            .saturating_mul(8)
+            .max(250_000_000)
+    }
+
     /// Probes WHO_AM_I and writes the configuration (which also empties the
     /// FIFO). The next batch is flagged GAP if this follows an error.
     pub fn init(&mut self) -> Result<Chip, Error<IFACE::Error>> {
@@ -658,7 +666,6 @@ where
         if self.chip.is_none() {
             self.init()?;
         }
-        let t = self.clock.now_ns();
         let (count, overrun) = if self.cfg.settings.fifo_mode == FifoMode::Bypass {
             let st = self.driver.read_status()?;
             if st.xyz_data_available {
@@ -671,6 +678,10 @@ where
             let b = self.driver.read_fifo(&mut self.buf)?;
             (b.count, b.overrun)
         };
+        // The clock is read after the drain: the newest sample was taken
+        // before the read ended, however long the read blocked (a host stall
+        // mid-transfer would otherwise stamp a full FIFO before the stall).
+        let t = self.clock.now_ns();
         // Only with data: before the first sample, OUT_TEMP holds no reading.
         if count > 0
             && self
@@ -756,8 +767,11 @@ where
     /// probed and configured again. The first batch after an error is
     /// flagged GAP. A wrong WHO_AM_I is retried the same way (the chip may
     /// still be powering up, or be swapped). Returns `Ok` when stopped, and
-    /// `Err` only for invalid settings, which no retry can fix. Never panics,
-    /// never blocks on the sink.
+    /// `Err` only for invalid settings, which no retry can fix. A chip that
+    /// answers but delivers no sample for [`Acquirer::silence_limit_ns`] was
+    /// reset behind our back (it powers up powered down): it is re-probed and
+    /// configured again, and the gap flagged. Never panics, never blocks on
+    /// the sink.
     pub fn run(
         &mut self,
         stop: &AtomicBool,
@@ -770,8 +784,10 @@ where
             .map_err(Error::InvalidSetting)?;
         let mut failures: u32 = 0;
         let mut due = self.clock.now_ns();
+        let mut last_data_ns = due;
         while !stop.load(Ordering::Relaxed) {
-            let result = if self.chip.is_none() {
+            let initialising = self.chip.is_none();
+            let result = if initialising {
                 self.init().map(|_| StepReport::default())
             } else {
                 let period = self.watermark_period_ns();
@@ -781,8 +797,32 @@ where
                 }
                 self.step(sink)
             };
+            let now = self.clock.now_ns();
             match result {
-                Ok(_) => {
+                Ok(r)
+                    if !initialising
+                        && r.count == 0
+                        && now.saturating_sub(last_data_ns) > self.silence_limit_ns() =>
+                {
+                    // Answers on the bus but no data: the chip was reset
+                    // (a brown-out, a glitch on its supply) and sits powered
+                    // down at its reset values. Probe and configure it again.
+                    *lock(&self.counters.last_error) = Some(format!(
+                        "no samples from the gyro for {} ms; re-probing",
+                        now.saturating_sub(last_data_ns) / 1_000_000
+                    ));
+                    self.counters.reprobes.fetch_add(1, Ordering::Relaxed);
+                    self.chip = None;
+                    self.pending_flags |= flags::GAP;
+                    self.rate.reset();
+                    last_data_ns = now;
+                    due = now;
+                }
+                Ok(r) => {
+                    if r.count > 0 || initialising || failures > 0 {
+                        // A fresh (re)configuration starts the silence clock too.
+                        last_data_ns = now;
+                    }
                     if failures > 0 {
                         self.counters.sensor_fault.store(false, Ordering::Relaxed);
                     }
@@ -1150,5 +1190,90 @@ mod tests {
             r,
             Err(Error::InvalidSetting("fifo watermark must be 0..=31"))
         );
+    }
+
+    mod on_the_mock {
+        use super::*;
+        use crate::backend::mock::{MockConfig, MockHandle, MockL3gd20, SimpleRobot, YawProfile};
+
+        type MockAcq = Acquirer<
+            crate::driver::SpiInterface<MockL3gd20<VirtualClock, SimpleRobot>>,
+            VirtualClock,
+        >;
+
+        fn mock_acquirer() -> (MockAcq, MockHandle, VirtualClock) {
+            let clock = VirtualClock::new(0);
+            let robot = SimpleRobot::new(YawProfile::still()).with_noise(0.2, 3);
+            let dev = MockL3gd20::new(MockConfig::default(), clock.clone(), robot);
+            let h = dev.handle();
+            let mut acq = Acquirer::new(
+                L3gd20::new_with_spi(dev),
+                clock.clone(),
+                AcquireConfig::default(),
+            );
+            acq.init().unwrap();
+            (acq, h, clock)
+        }
+
+        #[test]
+        fn a_stall_mid_read_overruns_the_fifo_and_the_batch_is_stamped_after_it() {
+            let (mut acq, h, clock) = mock_acquirer();
+            let period = acq.watermark_period_ns();
+            let mut out = Vec::new();
+            for _ in 0..20 {
+                clock.advance_ns(period);
+                acq.step(&mut out).unwrap();
+            }
+            let before = out.len();
+            let last_before = out[before - 1].t_ns;
+            h.stall_next(1_000_000_000);
+            clock.advance_ns(period);
+            let r = acq.step(&mut out).unwrap();
+            assert!(r.overrun, "a 1 s stall at 95 Hz must overrun a 32-level FIFO");
+            assert_eq!(r.count, 32);
+            assert_eq!(acq.counters().snapshot().overruns, 1);
+            let first_after = out[before];
+            assert_ne!(first_after.flags & flags::GAP, 0);
+            // The 32 levels are the last third of a second: the stamps jump
+            // across the samples the chip lost.
+            assert!(
+                first_after.t_ns - last_before > 500_000_000,
+                "jump {} ns",
+                first_after.t_ns - last_before
+            );
+            assert_eq!(out.last().unwrap().t_ns, clock.now_ns());
+        }
+
+        #[test]
+        fn a_chip_reset_behind_our_back_is_reprobed_and_the_gap_flagged() {
+            let (mut acq, h, _clock) = mock_acquirer();
+            // A disconnect of one transfer: the chip comes back at reset
+            // values (powered down) without three errors in a row.
+            h.disconnect_after(0, Some(1));
+            let stop = AtomicBool::new(false);
+            let mut sink: Vec<Stamped> = Vec::new();
+            // Stop after 5 s of virtual time, from the wake-up.
+            struct Until(u64);
+            impl Wakeup for Until {
+                fn wait(&mut self, c: &dyn Clock, due: u64, _p: u64, stop: &AtomicBool) {
+                    c.sleep_until_ns(due);
+                    if c.now_ns() >= self.0 {
+                        stop.store(true, Ordering::Relaxed);
+                    }
+                }
+            }
+            acq.run(&stop, &mut sink, &mut Until(5_000_000_000))
+                .unwrap();
+            let c = acq.counters().snapshot();
+            assert_eq!(h.counters().power_cycles, 1);
+            assert!(c.reprobes >= 1, "{c:?}");
+            assert!(
+                sink.len() > 300,
+                "acquisition resumed: {} samples in 5 s",
+                sink.len()
+            );
+            let gaps = sink.iter().filter(|s| s.flags & flags::GAP != 0).count();
+            assert!(gaps >= 1);
+        }
     }
 }

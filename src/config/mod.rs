@@ -90,6 +90,37 @@ pub struct DeviceConfig {
     pub drdy_gpio: Option<GpioLine>,
     /// The `simulate` profile that drives the mock device (bus = "mock").
     pub mock_profile: String,
+    /// Faults the mock device injects on a schedule (bus = "mock" only).
+    pub mock_faults: MockFaultsConfig,
+}
+
+/// `[device.mock_faults]`: faults the mock device injects, for fault tests and
+/// soaks of the built daemon (docs/faults.md). Times are seconds since the
+/// daemon opened the device; each list holds `[at_s, value]` pairs. Ignored
+/// (with a warning) on a real bus.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MockFaultsConfig {
+    /// WHO_AM_I reads this value (a wrong part at start: exit 2).
+    pub who_am_i: Option<u8>,
+    /// Probability that any one bus transfer fails, 0..1, from the start.
+    pub bus_error_rate: f64,
+    /// `[at_s, transfers]`: that many transfers in a row fail.
+    pub bursts: Vec<[f64; 2]>,
+    /// `[at_s, for_s]`: the device is gone, then comes back power-cycled.
+    pub disconnects: Vec<[f64; 2]>,
+    /// `[at_s, for_s]`: the next transfer blocks this long (FIFO overrun).
+    pub stalls: Vec<[f64; 2]>,
+    /// `[at_s, for_s]`: the output is frozen at one value.
+    pub stuck: Vec<[f64; 2]>,
+    /// `[at_s, for_s]`: the Z axis reads full scale.
+    pub saturated: Vec<[f64; 2]>,
+}
+
+impl MockFaultsConfig {
+    pub fn is_empty(&self) -> bool {
+        *self == MockFaultsConfig::default()
+    }
 }
 
 impl Default for DeviceConfig {
@@ -105,6 +136,7 @@ impl Default for DeviceConfig {
             fifo_watermark: 8,
             drdy_gpio: None,
             mock_profile: "room".to_string(),
+            mock_faults: MockFaultsConfig::default(),
         }
     }
 }

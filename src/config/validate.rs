@@ -56,6 +56,35 @@ impl Checker {
     }
 }
 
+fn mock_faults(k: &mut Checker, f: &super::MockFaultsConfig) {
+    let r = f.bus_error_rate;
+    if !(r.is_finite() && (0.0..1.0).contains(&r)) {
+        k.fail(
+            "device.mock_faults.bus_error_rate",
+            format!("{r} is outside 0..1 (a probability below 1)"),
+        );
+    }
+    let lists = [
+        ("bursts", &f.bursts, "transfers"),
+        ("disconnects", &f.disconnects, "s"),
+        ("stalls", &f.stalls, "s"),
+        ("stuck", &f.stuck, "s"),
+        ("saturated", &f.saturated, "s"),
+    ];
+    for (name, list, unit) in lists {
+        for (i, [at, v]) in list.iter().enumerate() {
+            let key = format!("device.mock_faults.{name}[{i}]");
+            if !(at.is_finite() && *at >= 0.0) {
+                k.fail(&key, format!("start {at} s is not a time >= 0"));
+            }
+            let whole = unit != "transfers" || v.fract() == 0.0;
+            if !(v.is_finite() && *v > 0.0 && whole) {
+                k.fail(&key, format!("{v} is not a positive number of {unit}"));
+            }
+        }
+    }
+}
+
 /// Every problem in `c`, in table order; empty when the config is valid.
 pub fn validate(c: &Config) -> Vec<Problem> {
     let mut k = Checker(Vec::new());
@@ -139,6 +168,7 @@ pub fn validate(c: &Config) -> Vec<Problem> {
     if let Err(e) = d.mock_profile.parse::<crate::sim::ProfileKind>() {
         k.fail("device.mock_profile", e);
     }
+    mock_faults(&mut k, &d.mock_faults);
 
     let a = &c.acquire;
     if !(RING_MIN..=RING_MAX).contains(&a.ring_capacity) {

@@ -22,6 +22,8 @@ pub struct Faults {
     /// Output frozen at these counts: every new sample (and so every FIFO
     /// level) carries them, while the FIFO keeps filling at the ODR.
     pub stuck_output: Option<[i16; 3]>,
+    /// The Z axis reads full scale (+32767 counts) while X and Y stay live.
+    pub saturated: bool,
 }
 
 /// Transfer and sample counters. A transfer is one `SpiDevice::transaction`
@@ -66,6 +68,9 @@ pub(crate) struct Shared {
     pub power_cycle_pending: bool,
     pub who_am_i: u8,
     pub stuck_output: Option<[i16; 3]>,
+    pub saturated: bool,
+    /// The next transfer blocks this long on the device's clock first.
+    pub stall_ns: u64,
     pub counters: MockCounters,
 }
 
@@ -81,6 +86,8 @@ impl Shared {
             power_cycle_pending: false,
             who_am_i,
             stuck_output: faults.stuck_output,
+            saturated: faults.saturated,
+            stall_ns: 0,
             counters: MockCounters::default(),
         }
     }
@@ -189,14 +196,29 @@ impl MockHandle {
     }
 
     /// Removes every fault (error rate, burst, pending or current disconnect,
-    /// stuck output); a current disconnect ends as by `reconnect()`.
+    /// stuck or saturated output, a pending stall); a current disconnect ends as by `reconnect()`.
     pub fn clear_faults(&self) {
         let mut s = self.lock();
         s.bus_error_rate = 0.0;
         s.fail_next = 0;
         s.disconnect_countdown = None;
         s.stuck_output = None;
+        s.saturated = false;
+        s.stall_ns = 0;
         s.reconnect();
+    }
+
+    /// Puts the Z axis at full scale (+32767) or releases it.
+    pub fn set_saturated(&self, on: bool) {
+        self.lock().saturated = on;
+    }
+
+    /// The next transfer blocks for `ns` on the device's clock before it
+    /// starts, as a host thread descheduled mid-read would: the chip keeps
+    /// sampling meanwhile, so a stall longer than 32 samples overruns the
+    /// FIFO.
+    pub fn stall_next(&self, ns: u64) {
+        self.lock().stall_ns = ns;
     }
 
     pub fn counters(&self) -> MockCounters {

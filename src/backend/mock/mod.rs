@@ -131,6 +131,13 @@ pub struct MockL3gd20<C: Clock, S: SignalSource> {
     i2c_ptr: Pointer,
 }
 
+/// Faults that shape the samples the chip makes.
+#[derive(Clone, Copy, Debug, Default)]
+struct Output {
+    stuck: Option<[i16; 3]>,
+    saturated: bool,
+}
+
 #[derive(Clone, Copy, Debug, Default)]
 struct Pointer {
     read: bool,
@@ -171,8 +178,15 @@ impl<C: Clock, S: SignalSource> MockL3gd20<C, S> {
     /// diagnostics; a test of the chip should read FIFO_SRC_REG instead.
     pub fn fifo_level(&mut self) -> usize {
         self.now_ns = self.clock.now_ns();
-        let stuck = self.handle().lock().stuck_output;
-        self.catch_up(stuck);
+        let output = {
+            let h = self.handle();
+            let sh = h.lock();
+            Output {
+                stuck: sh.stuck_output,
+                saturated: sh.saturated,
+            }
+        };
+        self.catch_up(output);
         self.sync_counters();
         self.regs.fifo_level()
     }
@@ -184,8 +198,13 @@ impl<C: Clock, S: SignalSource> MockL3gd20<C, S> {
 
     /// Start of every transfer: fault verdict, power cycle, sample catch-up.
     fn begin(&mut self) -> Result<(), MockError> {
-        self.now_ns = self.clock.now_ns();
         let handle = self.handle();
+        let stall = std::mem::take(&mut handle.lock().stall_ns);
+        if stall > 0 {
+            self.clock
+                .sleep_until_ns(self.clock.now_ns().saturating_add(stall));
+        }
+        self.now_ns = self.clock.now_ns();
         let mut sh = handle.lock();
         let verdict = sh.admit();
         if std::mem::take(&mut sh.power_cycle_pending) {
@@ -194,14 +213,17 @@ impl<C: Clock, S: SignalSource> MockL3gd20<C, S> {
             self.i2c_ptr = Pointer::default();
         }
         self.regs.who_am_i = sh.who_am_i;
-        let stuck = sh.stuck_output;
+        let output = Output {
+            stuck: sh.stuck_output,
+            saturated: sh.saturated,
+        };
         drop(sh);
         match verdict {
             Err(Refusal::Injected) => return Err(MockError::Injected),
             Err(Refusal::Disconnected) => return Err(MockError::Disconnected),
             Ok(()) => {}
         }
-        self.catch_up(stuck);
+        self.catch_up(output);
         self.sync_counters();
         Ok(())
     }
@@ -213,7 +235,7 @@ impl<C: Clock, S: SignalSource> MockL3gd20<C, S> {
         sh.counters.fifo_lost += std::mem::take(&mut self.regs.lost);
     }
 
-    fn catch_up(&mut self, stuck: Option<[i16; 3]>) {
+    fn catch_up(&mut self, output: Output) {
         let Some(sched) = self.regs.schedule() else {
             return;
         };
@@ -222,7 +244,12 @@ impl<C: Clock, S: SignalSource> MockL3gd20<C, S> {
             let t_s = sched.sample_time_s(k, self.created_ns);
             let s = self.source.sample(t_s);
             let sens = self.regs.sensitivity_dps();
-            let counts = stuck.unwrap_or(s.rate_dps.map(|r| rate_to_counts(r, sens)));
+            let mut counts = output
+                .stuck
+                .unwrap_or(s.rate_dps.map(|r| rate_to_counts(r, sens)));
+            if output.saturated {
+                counts[2] = i16::MAX;
+            }
             self.regs.push_sample(counts, temp_to_raw(s.temp_c));
             self.regs.advance_schedule();
         }
