@@ -1229,7 +1229,10 @@ mod tests {
             h.stall_next(1_000_000_000);
             clock.advance_ns(period);
             let r = acq.step(&mut out).unwrap();
-            assert!(r.overrun, "a 1 s stall at 95 Hz must overrun a 32-level FIFO");
+            assert!(
+                r.overrun,
+                "a 1 s stall at 95 Hz must overrun a 32-level FIFO"
+            );
             assert_eq!(r.count, 32);
             assert_eq!(acq.counters().snapshot().overruns, 1);
             let first_after = out[before];

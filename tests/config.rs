@@ -160,6 +160,7 @@ format = "journald"
                 line: 17,
             }),
             mock_profile: "room".into(),
+            mock_faults: Default::default(),
         },
         acquire: AcquireConfig {
             ring_capacity: 1024,

@@ -11,7 +11,7 @@ use anyhow::Context;
 
 use crate::acquire::{AcquireConfig, Acquirer, Counters, Producer, WakeupSource};
 use crate::backend::linux;
-use crate::backend::mock::{MockConfig, MockHandle, MockL3gd20};
+use crate::backend::mock::{Faults, MockConfig, MockHandle, MockL3gd20};
 use crate::clock::MonotonicClock;
 use crate::config::{Bus, Config};
 use crate::driver::{self, Chip, FullScale, Interface, L3gd20, OdrCode, SlaveAddr};
@@ -140,6 +140,9 @@ pub fn open(cfg: &Config, mock_seed: u64) -> anyhow::Result<OpenedDevice> {
         },
         None => WakeupSource::Poll,
     };
+    if cfg.device.bus != Bus::Mock && !cfg.device.mock_faults.is_empty() {
+        tracing::warn!("device.mock_faults: ignored, the device is not the mock");
+    }
     let path = || -> PathBuf { cfg.device.effective_path().unwrap_or_default() };
     let (acquire, name, mock): (Box<dyn AcquireLoop>, String, Option<MockHandle>) =
         match cfg.device.bus {
@@ -172,7 +175,17 @@ pub fn open(cfg: &Config, mock_seed: u64) -> anyhow::Result<OpenedDevice> {
                 spec.odr_hz = device_info.odr_hz;
                 spec.fs_dps = settings.full_scale.dps();
                 let source = SimSource::new(&spec);
-                let dev = MockL3gd20::new(MockConfig::default(), MonotonicClock, source);
+                let faults = &cfg.device.mock_faults;
+                let mcfg = MockConfig {
+                    who_am_i: faults.who_am_i,
+                    seed: mock_seed,
+                    faults: Faults {
+                        bus_error_rate: faults.bus_error_rate,
+                        ..Faults::default()
+                    },
+                    ..MockConfig::default()
+                };
+                let dev = MockL3gd20::new(mcfg, MonotonicClock, source);
                 let handle = dev.handle();
                 let drv = L3gd20::new_with_spi(dev);
                 let name = format!("mock:{}", cfg.device.mock_profile);
@@ -223,6 +236,16 @@ mod tests {
         let mut dev = open(&cfg, 1).unwrap();
         assert_eq!(dev.acquire.init().unwrap(), Chip::L3gd20);
         assert_eq!(dev.device_info.odr_hz, 95.0);
+    }
+
+    #[test]
+    fn mock_faults_who_am_i_is_what_the_probe_reads() {
+        let mut cfg = Config::default();
+        cfg.device.bus = Bus::Mock;
+        cfg.device.mock_faults.who_am_i = Some(0x42);
+        let mut dev = open(&cfg, 1).unwrap();
+        let err = dev.acquire.init().unwrap_err();
+        assert!(format!("{err:#}").contains("0x42"), "{err:#}");
     }
 
     #[test]

@@ -14,6 +14,7 @@
 pub mod control;
 pub mod correction;
 pub mod device;
+pub mod faults;
 pub mod record;
 pub mod rt;
 
@@ -239,6 +240,26 @@ fn apply_realtime(cfg: &Config) {
     }
 }
 
+/// Probes at start, retrying transient bus errors a few times (a glitch at
+/// power-up must not cost a restart); a wrong WHO_AM_I is final at once.
+fn probe_with_retries(acq: &mut dyn device::AcquireLoop) -> anyhow::Result<crate::driver::Chip> {
+    const ATTEMPTS: u32 = 5;
+    let mut delay = Duration::from_millis(10);
+    let mut attempt = 1;
+    loop {
+        match acq.init() {
+            Ok(chip) => return Ok(chip),
+            Err(e) if crate::cli::is_usage_error(&e) || attempt >= ATTEMPTS => return Err(e),
+            Err(e) => {
+                tracing::warn!("probe attempt {attempt} of {ATTEMPTS} failed: {e:#}; retrying");
+                std::thread::sleep(delay);
+                delay *= 4;
+                attempt += 1;
+            }
+        }
+    }
+}
+
 pub fn cmd_run(args: RunArgs) -> anyhow::Result<ExitCode> {
     let overrides = Overrides {
         mock: args.mock.clone(),
@@ -258,7 +279,8 @@ pub fn cmd_run(args: RunArgs) -> anyhow::Result<ExitCode> {
     }
 
     let mut dev = device::open(&cfg, args.mock_seed)?;
-    let chip = dev.acquire.init().with_context(|| dev.name.clone())?;
+    let opened = std::time::Instant::now();
+    let chip = probe_with_retries(dev.acquire.as_mut()).with_context(|| dev.name.clone())?;
     tracing::info!(device = %dev.name, chip = %chip, odr_hz = dev.device_info.odr_hz, "gyro found");
 
     let shared = Arc::new(Shared::new(dev.acquire.counters()));
@@ -299,6 +321,17 @@ pub fn cmd_run(args: RunArgs) -> anyhow::Result<ExitCode> {
         Err(_) => anyhow::bail!("the correction thread ended before it could publish"),
     }
 
+    let fault_schedule = match &dev.mock {
+        Some(handle) => faults::spawn(
+            handle.clone(),
+            &cfg.device.mock_faults,
+            opened,
+            shared.clone(),
+        )
+        .context("cannot start the mock fault schedule")?,
+        None => None,
+    };
+
     let acquisition = {
         let shared = shared.clone();
         let wakeup = dev.wakeup.clone();
@@ -337,6 +370,9 @@ pub fn cmd_run(args: RunArgs) -> anyhow::Result<ExitCode> {
     let corr_result = correction
         .join()
         .map_err(|_| anyhow::anyhow!("the correction thread panicked"))?;
+    if let Some(t) = fault_schedule {
+        let _ = t.join();
+    }
     // The correction thread's last copy is final now.
     shared.save_state(&store);
     outcome?;

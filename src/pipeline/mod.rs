@@ -171,6 +171,11 @@ struct Running {
     degraded: bool,
 }
 
+/// A gap longer than this many sample periods (lost FIFO levels, a device
+/// gone and back) marks the output degraded until `degraded_clear_still_s`
+/// of stillness have re-measured the bias.
+pub const DEGRADING_GAP_PERIODS: f64 = 16.0;
+
 /// The correction pipeline.
 #[derive(Clone, Debug)]
 pub struct Pipeline {
@@ -344,6 +349,7 @@ impl Pipeline {
         let d = self.decoder.step(s);
         let step = self.timebase.step(s.t_s);
         let dt = step.dt;
+        let long_gap = step.gap && dt > DEGRADING_GAP_PERIODS * self.timebase.period();
         let mut out_flags = s.flags;
         if d.saturated {
             out_flags |= flags::SATURATED;
@@ -484,6 +490,13 @@ impl Pipeline {
                 Motion::Still | Motion::Straight => MotionState::Straight,
                 Motion::Turning | Motion::Accelerating => MotionState::Turning,
             };
+        }
+        if long_gap {
+            // The rate over the gap is unknown (it was integrated as the
+            // sample after it): degraded until the bias is measured again
+            // in a still period. The gap itself is no still time.
+            r.degraded = true;
+            r.still_total_s = 0.0;
         }
         if r.degraded {
             out_flags |= flags::DEGRADED;
@@ -655,6 +668,52 @@ mod tests {
         assert_eq!(
             o.flags & (flags::SATURATED | flags::GAP | flags::SENSOR_FAULT),
             flags::SATURATED | flags::GAP | flags::SENSOR_FAULT
+        );
+    }
+
+    #[test]
+    fn a_long_gap_degrades_the_output_until_a_still_period_clears_it() {
+        let cfg = PipelineConfig {
+            degraded_clear_still_s: 2.0,
+            ..config(1.0)
+        };
+        let mut p = Pipeline::new(cfg, dev());
+        let mut n = Noise(5);
+        let mut push = |p: &mut Pipeline, t: f64| {
+            let z = (40.0 + n.counts(2.0)).round() as i16;
+            let x = n.counts(2.0).round() as i16;
+            p.push(&sample(t, [x, 0, z]))
+        };
+        let mut t = 0.0;
+        for _ in 0..300 {
+            let o = push(&mut p, t);
+            t += 0.01;
+            assert_eq!(o.flags & flags::DEGRADED, 0, "t {t}");
+        }
+        // A short gap (a few lost samples) is flagged but does not degrade.
+        t += 0.05;
+        let o = push(&mut p, t);
+        assert_eq!(o.flags & (flags::GAP | flags::DEGRADED), flags::GAP);
+        // Two seconds lost.
+        t += 2.0;
+        let o = push(&mut p, t);
+        assert_eq!(
+            o.flags & (flags::GAP | flags::DEGRADED),
+            flags::GAP | flags::DEGRADED
+        );
+        let mut cleared_at = None;
+        for i in 0..600 {
+            t += 0.01;
+            let o = push(&mut p, t);
+            if o.flags & flags::DEGRADED == 0 {
+                cleared_at = Some(i);
+                break;
+            }
+        }
+        let i = cleared_at.expect("still samples never cleared the degraded flag");
+        assert!(
+            i >= 190,
+            "cleared after {i} samples, before 2 s of stillness"
         );
     }
 
