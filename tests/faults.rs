@@ -5,297 +5,15 @@
 //! iceoryx2 prefix and root path, and state directory; waits are bounded and
 //! nothing asserts timing.
 
+mod common;
+
 use std::fs::File;
-use std::io::Read;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::process::{Command, Stdio};
 
-use l3gd20d::publish::{DaemonState, HeadingV1, PublishSettings, StatusV1, Subscriber};
+use common::*;
+use l3gd20d::publish::DaemonState;
 use l3gd20d::sample::flags;
-
-const BIN: &str = env!("CARGO_BIN_EXE_l3gd20d");
-/// The mock's ODR with the default config.
-const ODR_HZ: f64 = 95.0;
-/// Generous bound on every wait: the machines running this are shared.
-const PATIENCE: Duration = Duration::from_secs(60);
-
-/// One test's private world: config, iceoryx2 files, state, logs.
-struct Env {
-    dir: tempfile::TempDir,
-    prefix: String,
-    iox_prefix: String,
-    config: PathBuf,
-}
-
-impl Env {
-    /// `extra` is appended to the config (e.g. a `[device.mock_faults]` table).
-    fn new(test: &str, extra: &str) -> Env {
-        Env::with_state(test, extra, None)
-    }
-
-    /// Like [`Env::new`], with the state directory at `state` instead of
-    /// the test's own.
-    fn with_state(test: &str, extra: &str, state: Option<&Path>) -> Env {
-        let dir = tempfile::tempdir().unwrap();
-        let pid = std::process::id();
-        let prefix = format!("l3gd20d-faults-{pid}-{test}");
-        // Short: it starts every shared-memory file name.
-        let iox_prefix = format!("lf{}{}_", pid % 100_000, &test[..test.len().min(6)]);
-        let root = dir.path().join("iox");
-        let state = state.map_or_else(|| dir.path().join("state"), Path::to_path_buf);
-        let body = format!(
-            "[pipeline]\nstartup_s = 1.0\ndegraded_clear_still_s = 2.0\n\
-             [publish]\nstatus_interval_s = 0.2\niceoryx2_root_path = \"{}/\"\niceoryx2_prefix = \"{iox_prefix}\"\n\
-             [state]\ndirectory = \"{}\"\nsave_interval_s = 1.0\n{extra}",
-            root.display(),
-            state.display()
-        );
-        let config = dir.path().join("l3gd20d.toml");
-        std::fs::write(&config, body).unwrap();
-        Env {
-            dir,
-            prefix,
-            iox_prefix,
-            config,
-        }
-    }
-
-    fn settings(&self) -> PublishSettings {
-        PublishSettings {
-            service_prefix: self.prefix.clone(),
-            root_path: Some(self.dir.path().join("iox/")),
-            iceoryx2_prefix: Some(self.iox_prefix.clone()),
-        }
-    }
-
-    fn log(&self, name: &str) -> PathBuf {
-        self.dir.path().join(format!("{name}.log"))
-    }
-
-    /// Starts `l3gd20d run --mock=PROFILE`; stderr goes to `{log}.log`.
-    fn start(&self, profile: &str, log: &str) -> Daemon {
-        let err = File::create(self.log(log)).unwrap();
-        let child = Command::new(BIN)
-            .arg("run")
-            .arg(format!("--mock={profile}"))
-            .arg("--service-prefix")
-            .arg(&self.prefix)
-            .arg("--config")
-            .arg(&self.config)
-            .stdout(Stdio::null())
-            .stderr(Stdio::from(err))
-            .spawn()
-            .unwrap();
-        Daemon {
-            child,
-            log: self.log(log),
-        }
-    }
-
-    /// Files of this test's iceoryx2 prefix in /dev/shm, except the
-    /// `*.global_mgmt` segment iceoryx2 0.10 keeps per prefix by design.
-    fn shm_files(&self) -> Vec<String> {
-        std::fs::read_dir("/dev/shm")
-            .map(|d| {
-                d.filter_map(|e| e.ok())
-                    .map(|e| e.file_name().to_string_lossy().into_owned())
-                    .filter(|n| n.starts_with(&self.iox_prefix) && !n.ends_with(".global_mgmt"))
-                    .collect()
-            })
-            .unwrap_or_default()
-    }
-
-    /// Files under this test's iceoryx2 root path (services, nodes).
-    fn root_files(&self) -> Vec<PathBuf> {
-        fn walk(p: &Path, out: &mut Vec<PathBuf>) {
-            if let Ok(d) = std::fs::read_dir(p) {
-                for e in d.flatten() {
-                    let path = e.path();
-                    if path.is_dir() {
-                        walk(&path, out);
-                    } else {
-                        out.push(path);
-                    }
-                }
-            }
-        }
-        let mut out = Vec::new();
-        walk(&self.dir.path().join("iox"), &mut out);
-        out
-    }
-}
-
-impl Drop for Env {
-    fn drop(&mut self) {
-        // The per-prefix management segment outlives every node; remove it
-        // so the tests leave /dev/shm as they found it.
-        if let Ok(d) = std::fs::read_dir("/dev/shm") {
-            for e in d.flatten() {
-                if e.file_name()
-                    .to_string_lossy()
-                    .starts_with(&self.iox_prefix)
-                {
-                    let _ = std::fs::remove_file(e.path());
-                }
-            }
-        }
-    }
-}
-
-struct Daemon {
-    child: Child,
-    log: PathBuf,
-}
-
-impl Daemon {
-    fn log_text(&self) -> String {
-        let mut s = String::new();
-        if let Ok(mut f) = File::open(&self.log) {
-            let _ = f.read_to_string(&mut s);
-        }
-        s
-    }
-
-    fn signal(&self, sig: i32) {
-        // SAFETY: kill(2) on our own child's pid.
-        let rc = unsafe { libc::kill(self.child.id() as i32, sig) };
-        assert_eq!(rc, 0, "kill failed");
-    }
-
-    fn assert_running(&mut self) {
-        if let Some(st) = self.child.try_wait().unwrap() {
-            panic!("the daemon exited ({st:?}):\n{}", self.log_text());
-        }
-    }
-
-    /// SIGTERM, then the exit must be clean and the log free of panics.
-    fn stop_cleanly(mut self) -> String {
-        self.signal(libc::SIGTERM);
-        let until = Instant::now() + PATIENCE;
-        let status = loop {
-            if let Some(st) = self.child.try_wait().unwrap() {
-                break st;
-            }
-            assert!(Instant::now() < until, "the daemon ignored SIGTERM");
-            std::thread::sleep(Duration::from_millis(20));
-        };
-        let log = self.log_text();
-        assert!(
-            status.success(),
-            "SIGTERM must stop cleanly: {status:?}\n{log}"
-        );
-        assert!(!log.contains("panicked"), "{log}");
-        log
-    }
-}
-
-impl Drop for Daemon {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-fn open_subscriber(settings: &PublishSettings) -> Subscriber {
-    let until = Instant::now() + PATIENCE;
-    loop {
-        if let Ok(Some(s)) = Subscriber::try_open(settings) {
-            return s;
-        }
-        assert!(
-            Instant::now() < until,
-            "the daemon's services never appeared"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
-}
-
-/// Everything one subscriber saw.
-#[derive(Default)]
-struct Seen {
-    headings: Vec<HeadingV1>,
-    statuses: Vec<StatusV1>,
-}
-
-impl Seen {
-    fn states(&self) -> impl Iterator<Item = Option<DaemonState>> + '_ {
-        self.statuses.iter().map(|s| s.daemon_state())
-    }
-
-    fn any_flag(&self, f: u32) -> bool {
-        self.headings.iter().any(|h| h.flags & f != 0)
-    }
-
-    /// Span of the received headings' daemon time, seconds.
-    fn span_s(&self) -> f64 {
-        match (self.headings.first(), self.headings.last()) {
-            (Some(a), Some(b)) => (b.timestamp_ns - a.timestamp_ns) as f64 * 1e-9,
-            _ => 0.0,
-        }
-    }
-
-    /// Index of the largest jump of the timestamps, and its length in s.
-    fn largest_jump(&self) -> (usize, f64) {
-        self.headings
-            .windows(2)
-            .enumerate()
-            .map(|(i, w)| (i + 1, (w[1].timestamp_ns - w[0].timestamp_ns) as f64 * 1e-9))
-            .fold((0, 0.0), |a, b| if b.1 > a.1 { b } else { a })
-    }
-}
-
-/// Receives headings and statuses until `done` says so; panics after
-/// [`PATIENCE`] with `what` it was waiting for.
-fn collect(sub: &mut Subscriber, what: &str, mut done: impl FnMut(&Seen) -> bool) -> Seen {
-    let mut seen = Seen::default();
-    let until = Instant::now() + PATIENCE;
-    loop {
-        while let Some(r) = sub.receive_timeout(Duration::from_millis(20)).unwrap() {
-            seen.headings.push(r.heading);
-            if seen.headings.len() % 64 == 0 {
-                break;
-            }
-        }
-        if let Some(st) = sub.latest_status(Duration::ZERO).unwrap() {
-            seen.statuses.push(st);
-        }
-        if done(&seen) {
-            return seen;
-        }
-        assert!(
-            Instant::now() < until,
-            "gave up waiting for {what}: {} headings over {:.1} s, states {:?}",
-            seen.headings.len(),
-            seen.span_s(),
-            seen.states().collect::<Vec<_>>()
-        );
-    }
-}
-
-fn assert_stamps_increase(seen: &Seen) {
-    for w in seen.headings.windows(2) {
-        assert!(
-            w[1].timestamp_ns > w[0].timestamp_ns,
-            "timestamps must increase: {} then {} (sequences {} {})",
-            w[0].timestamp_ns,
-            w[1].timestamp_ns,
-            w[0].sequence,
-            w[1].sequence
-        );
-    }
-}
-
-/// The sequence is continuous for this subscriber: nothing published was lost
-/// on the way, and no restart.
-fn assert_no_sequence_loss(sub: &Subscriber) {
-    let t = sub.tracker();
-    assert_eq!(
-        (t.gaps(), t.missed(), t.restarts()),
-        (0, 0, 0),
-        "sequence gaps, missed, restarts"
-    );
-}
 
 // ------------------------------------------------------------------ rows
 
@@ -318,6 +36,7 @@ fn bus_error_bursts_are_retried_and_no_sample_is_invented_or_lost_unflagged() {
     );
     assert_no_sequence_loss(&sub);
     assert_stamps_increase(&seen);
+    assert_stamps_no_denser_than_the_odr(&seen);
     // Never more samples than the chip made in that time (no duplicate of
     // a sample re-read after an error, none invented).
     let n = seen.headings.len() as f64;
@@ -434,6 +153,7 @@ fn a_stalled_acquisition_overruns_the_fifo_and_the_loss_is_counted_and_flagged()
     );
     assert_no_sequence_loss(&sub);
     assert_stamps_increase(&seen);
+    assert_stamps_no_denser_than_the_odr(&seen);
     d.stop_cleanly();
 }
 
@@ -550,32 +270,6 @@ fn a_bad_mock_fault_table_exits_2_naming_the_key_and_line() {
         "the file, line {line} and key must be named: {stderr}"
     );
     assert!(!stderr.contains("panicked"), "{stderr}");
-}
-
-fn spawn_echo(env: &Env, name: &str) -> Child {
-    Command::new(BIN)
-        .args(["echo", "--service-prefix", &env.prefix, "--config"])
-        .arg(&env.config)
-        .stdout(Stdio::from(
-            File::create(env.log(&format!("{name}.out"))).unwrap(),
-        ))
-        .stderr(Stdio::from(
-            File::create(env.log(&format!("{name}.err"))).unwrap(),
-        ))
-        .spawn()
-        .unwrap()
-}
-
-fn lines_of(path: &Path) -> usize {
-    std::fs::read_to_string(path).map_or(0, |t| t.lines().count())
-}
-
-fn wait_for(what: &str, mut cond: impl FnMut() -> bool) {
-    let until = Instant::now() + PATIENCE;
-    while !cond() {
-        assert!(Instant::now() < until, "gave up waiting for {what}");
-        std::thread::sleep(Duration::from_millis(50));
-    }
 }
 
 #[test]
