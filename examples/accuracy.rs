@@ -25,6 +25,8 @@ use l3gd20d::sim::{Profile, ProfileKind, SimSpec, UnitParams, simulate_records};
 const UNIT_SEEDS: [u64; 2] = [101, 202];
 /// Still time at the start of every simulated run, s.
 const STILL_S: f64 = 11.0;
+/// Length of the still warm-up calibration run, minutes.
+const CAL_STILL_MIN: f64 = 10.0;
 /// Still start of the bumped case, s.
 const BUMPED_STILL_S: f64 = 20.0;
 /// Seed offset of the separate calibration run of the same unit.
@@ -374,31 +376,43 @@ fn straight_runs(p: &Profile) -> Vec<(f64, f64)> {
         .collect()
 }
 
-/// Fits the unit's calibration on its separate calibration run (the paper's
-/// test on the same platform, another seed): the full model for the pipeline
-/// and a constant k for the paper's method.
+/// Fits the unit's calibration on its separate calibration runs (other
+/// seeds): the paper's test on the same platform, and a 10-minute still
+/// warm-up for the zero-rate change with temperature. Gives the full model
+/// for the pipeline and a constant k (the paper's test alone) for the
+/// paper's method.
 fn calibrate_unit(platform: Case, seed: u64, unit_seed: u64) -> (Calibration, f64) {
-    let spec = platform.spec(seed + CAL_SEED_OFFSET, unit_seed, 0.0);
-    let (recs, device, _) = records(&spec);
-    let input = FitInput {
-        name: format!("calibration run, unit {unit_seed}"),
-        sensitivity_dps: device.sensitivity_dps,
-        records: recs,
-        expected_net_rotation_deg: None,
+    let input = |spec: &SimSpec, name: &str| {
+        let (recs, device, _) = records(spec);
+        FitInput {
+            name: format!("{name}, unit {unit_seed}"),
+            sensitivity_dps: device.sensitivity_dps,
+            records: recs,
+            expected_net_rotation_deg: None,
+        }
     };
-    let full = fit(std::slice::from_ref(&input), &FitOptions::default())
-        .expect("the calibration run determines the calibration");
+    let turns = input(
+        &platform.spec(seed + CAL_SEED_OFFSET, unit_seed, 0.0),
+        "calibration turns",
+    );
+    let still = input(
+        &Case::Still30.spec(seed + 2 * CAL_SEED_OFFSET, unit_seed, CAL_STILL_MIN),
+        "calibration warm-up",
+    );
+    let full = fit(&[turns.clone(), still], &FitOptions::default())
+        .expect("the calibration runs determine the calibration");
     // The paper's k is fitted under the paper's own no-motion test.
     let constant = FitOptions {
         classifier: Classifier::Paper,
         fixed: Fixed {
             k_vibration: Some(0.0),
             k_temperature: Some(0.0),
+            bias_tempco: Some(0.0),
             ..Fixed::default()
         },
         ..FitOptions::default()
     };
-    let k = fit(&[input], &constant).expect("the calibration run determines k0");
+    let k = fit(&[turns], &constant).expect("the calibration run determines k0");
     (full.calibration(), -k.k0_dps.value)
 }
 

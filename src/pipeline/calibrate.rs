@@ -20,6 +20,9 @@
 //!   (angle random walk grows with T). A file with only a net rotation gives
 //!   one row for its whole motion.
 //!
+//! The still samples after start-up give the zero-rate change with
+//! temperature (`bias_tempco`), which is taken out of the motion rows first.
+//!
 //! The motion bias is relative to the start-up mean, the way the paper's `k`
 //! is: in motion the pipeline subtracts `k0 + k_vibration*vibr +
 //! k_temperature*temp` on top of the start-up offset. Standard errors come
@@ -52,7 +55,7 @@ pub struct CalibrateArgs {
     #[arg(long, short, value_name = "FILE")]
     pub output: PathBuf,
     /// Hold a parameter at a value instead of fitting it (repeatable):
-    /// scale_z, tilt_xz, tilt_yz, k_vibration, k_temperature.
+    /// scale_z, tilt_xz, tilt_yz, k_vibration, k_temperature, bias_tempco.
     #[arg(long, value_name = "NAME=VALUE")]
     pub fix: Vec<String>,
     /// Longest start-up window, seconds (the still start of each file).
@@ -80,6 +83,7 @@ pub struct Fixed {
     pub tilt_yz: Option<f64>,
     pub k_vibration: Option<f64>,
     pub k_temperature: Option<f64>,
+    pub bias_tempco: Option<f64>,
 }
 
 impl Fixed {
@@ -100,10 +104,11 @@ impl Fixed {
             "tilt_yz" => &mut self.tilt_yz,
             "k_vibration" => &mut self.k_vibration,
             "k_temperature" => &mut self.k_temperature,
+            "bias_tempco" => &mut self.bias_tempco,
             other => {
                 return Err(usage(anyhow!(
                     "--fix {spec}: unknown parameter {other:?} (scale_z, tilt_xz, tilt_yz, \
-                     k_vibration, k_temperature)"
+                     k_vibration, k_temperature, bias_tempco)"
                 )));
             }
         };
@@ -196,8 +201,11 @@ pub struct Fitted {
     pub k0_dps: Estimate,
     /// deg/s per (deg/s)^2 of vibration; `None` when not determined (0).
     pub k_vibration: Option<Estimate>,
-    /// deg/s per degC; `None` when not determined (0).
+    /// deg/s per degC of the motion bias itself; `None` when not determined (0).
     pub k_temperature: Option<Estimate>,
+    /// deg/s per degC of the still (zero-rate) bias, from the still samples
+    /// after start-up; `None` when the still data span too little temperature.
+    pub bias_tempco: Option<Estimate>,
     /// Regression rows (motion chunks) and their weighted residual rms, deg.
     pub rows: usize,
     pub residual_rms_deg: f64,
@@ -215,8 +223,8 @@ impl Fitted {
     /// motion bias is in scaled (true) units and a table over vibration (two points spanning the
     /// calibration data when `k_vibration` is fitted: the pipeline clamps
     /// outside them rather than extrapolate), and the temperature term is the
-    /// z bias slope `bias_tempco_dps_per_c` (relative to the start-up bias,
-    /// it is the zero-rate change and any rectification change together).
+    /// z bias slope `bias_tempco_dps_per_c`: the still bias slope plus any
+    /// motion-bias slope (both relative to the start-up bias).
     pub fn calibration(&self) -> Calibration {
         // The pipeline subtracts the offset after applying the scale.
         let point = |v: f64| MotionBiasPoint {
@@ -234,7 +242,12 @@ impl Fitted {
         Calibration {
             scale: [1.0, 1.0, 1.0 / self.scale_z.value],
             tilt: Some([self.tilt_xz.value, self.tilt_yz.value]),
-            bias_tempco_dps_per_c: self.k_temperature.map(|e| e.value),
+            bias_tempco_dps_per_c: match (self.bias_tempco, self.k_temperature) {
+                (None, None) => None,
+                (b, k) => Some(
+                    (b.map_or(0.0, |e| e.value) + k.map_or(0.0, |e| e.value)) / self.scale_z.value,
+                ),
+            },
             motion_bias,
             ..Calibration::default()
         }
@@ -261,6 +274,17 @@ impl Fitted {
             }
             None => {
                 let _ = writeln!(s, "k_temperature  = not fitted (0)");
+            }
+        }
+        match &self.bias_tempco {
+            Some(e) => {
+                let _ = writeln!(s, "bias_tempco    = {}", e.describe("dps/degC", 4));
+            }
+            None => {
+                let _ = writeln!(
+                    s,
+                    "bias_tempco    = not fitted (still data span under {MIN_TEMP_SPAN_C} degC or {MIN_STILL_S} s)"
+                );
             }
         }
         let _ = writeln!(
@@ -579,6 +603,12 @@ const MIN_MOTION_S: f64 = 5.0;
 const STEADY_DPS: f64 = 0.5;
 /// Relative temperature span below which its term is not fitted, degC.
 const MIN_TEMP_SPAN_C: f64 = 2.0;
+/// Still time below which the still bias slope is not fitted, seconds.
+const MIN_STILL_S: f64 = 60.0;
+
+fn fx_bias_tempco(opts: &FitOptions) -> Option<f64> {
+    opts.fixed.bias_tempco
+}
 
 /// Fits a calibration from the recordings.
 pub fn fit(inputs: &[FitInput], opts: &FitOptions) -> anyhow::Result<Fitted> {
@@ -602,22 +632,43 @@ pub fn fit(inputs: &[FitInput], opts: &FitOptions) -> anyhow::Result<Fitted> {
     }
 
     // Pass 1: tilt from the motion samples of every file (same mounting).
+    // Also the still bias against temperature from the still samples: the
+    // zero-rate change the pipeline carries through motion.
     let mut tilt_fit = [SlopeFit::default(); 2];
+    let mut still_fit = SlopeFit::default();
+    let (mut still_t_min, mut still_t_max, mut still_s) = (f64::INFINITY, f64::NEG_INFINITY, 0.0);
     let mut turned_deg = 0.0;
     let mut motion_s = 0.0;
     for d in &decoded {
         let recs = &d.input.records;
         for i in d.start..recs.len() {
             let w = d.w(i);
+            let dt = (recs[i].t_s - recs[i - 1].t_s).max(0.0);
             if d.moving(i, &w) {
-                let dt = (recs[i].t_s - recs[i - 1].t_s).max(0.0);
                 tilt_fit[0].push(w[2], w[0]);
                 tilt_fit[1].push(w[2], w[1]);
                 turned_deg += w[2].abs() * dt;
                 motion_s += dt;
+            } else {
+                let temp = -f64::from(recs[i].temp_raw) - d.temp0;
+                still_fit.push(temp, w[2]);
+                still_t_min = still_t_min.min(temp);
+                still_t_max = still_t_max.max(temp);
+                still_s += dt;
             }
         }
     }
+    let bias_tempco = match fx_bias_tempco(opts) {
+        Some(v) => Some(Estimate::fixed(v)),
+        None if still_t_max - still_t_min >= MIN_TEMP_SPAN_C && still_s >= MIN_STILL_S => {
+            still_fit.solve().map(|(v, se)| Estimate {
+                value: v,
+                std_err: se,
+                fixed: false,
+            })
+        }
+        None => None,
+    };
     if motion_s < MIN_MOTION_S {
         return Err(usage(anyhow!(
             "motion bias k0: the recordings hold only {motion_s:.1} s of motion (at least \
@@ -681,6 +732,11 @@ pub fn fit(inputs: &[FitInput], opts: &FitOptions) -> anyhow::Result<Fitted> {
             if let Some(f) = f {
                 y -= f * xi;
             }
+        }
+        // The still bias moves with temperature in motion too: what is left
+        // is the motion bias proper.
+        if let Some(b) = &bias_tempco {
+            y -= b.value * c.temp;
         }
         normal.push(x, y, 1.0 / c.t);
         chunk_vib.borrow_mut().push(c.vib / c.t);
@@ -846,6 +902,7 @@ pub fn fit(inputs: &[FitInput], opts: &FitOptions) -> anyhow::Result<Fitted> {
         k0_dps: est(K0).expect("k0 column fitted"),
         k_vibration: fx.k_vibration.map(Estimate::fixed).or_else(|| est(KV)),
         k_temperature: fx.k_temperature.map(Estimate::fixed).or_else(|| est(KT)),
+        bias_tempco,
         rows: normal.rows,
         // Weighted residual per row, scaled back to a 1 s chunk.
         residual_rms_deg: (rss / normal.rows.max(1) as f64 * opts.chunk_s).sqrt(),
@@ -986,6 +1043,9 @@ mod tests {
         k0: f64,
         kv: f64,
         noise_sd: f64,
+        /// Warm-up, degC per minute, and the z zero-rate change per degC.
+        warm_c_per_min: f64,
+        tempco: f64,
     }
 
     /// `segments`: (duration s, target yaw rate dps, vibration sd dps). The
@@ -1010,11 +1070,12 @@ mod tests {
                 }
                 let moving = rate != 0.0 || vib > 0.0;
                 let vibr = vib * vib;
+                let temp = unit.warm_c_per_min * f64::from(i) * dt / 60.0;
                 let bias = if moving {
                     unit.k0 + unit.kv * vibr
                 } else {
                     0.0
-                };
+                } + unit.tempco * temp;
                 // A tilted sensor sees the rotation along (a_xz, a_yz, 1)/norm.
                 let norm = (1.0 + unit.tilt[0].powi(2) + unit.tilt[1].powi(2)).sqrt();
                 let r = rate / norm;
@@ -1029,7 +1090,7 @@ mod tests {
                 records.push(Record {
                     t_s: f64::from(i) * dt,
                     raw: w.map(|v| (v / SENS).round() as i16),
-                    temp_raw: 0,
+                    temp_raw: -(temp.round() as i8),
                     truth_heading_deg: with_truth.then_some(heading),
                 });
                 i += 1;
@@ -1051,6 +1112,8 @@ mod tests {
             k0: 0.37,
             kv: 0.0,
             noise_sd: 0.3,
+            warm_c_per_min: 0.0,
+            tempco: 0.0,
         }
     }
 
@@ -1095,6 +1158,27 @@ mod tests {
         );
         assert!(f.notes.iter().any(|n| n.contains("k_vibration")));
         assert!(f.k_temperature.is_none());
+    }
+
+    #[test]
+    fn still_bias_slope_with_temperature_comes_from_the_still_samples() {
+        let u = Unit {
+            warm_c_per_min: 1.0,
+            tempco: 0.03,
+            ..unit()
+        };
+        // A 5-minute still warm-up, then the paper's test.
+        let mut segs = vec![(10.0, 0.0, 0.0), (300.0, 0.0, 0.0)];
+        segs.extend(paper_test(4, 2.0).into_iter().skip(1));
+        let f = fit(&[record(&u, &segs, 11, true)], &paper_opts()).unwrap();
+        let b = f.bias_tempco.expect("bias_tempco fitted");
+        // Temperature is read in whole degrees: allow for the quantisation.
+        assert!((b.value - 0.03).abs() < 0.005, "{b:?}");
+        // With the still slope taken out, the motion bias is the unit's.
+        assert!((f.k0_dps.value - u.k0).abs() < 0.03, "{:?}", f.k0_dps);
+        let cal = f.calibration();
+        let tempco = cal.bias_tempco_dps_per_c.unwrap();
+        assert!((tempco - b.value / f.scale_z.value).abs() < 1e-12);
     }
 
     #[test]
