@@ -514,3 +514,137 @@ fn echo_refuses_a_bad_prefix_with_status_2() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("service prefix"));
 }
+
+const HELPER_ENV: &str = "L3GD20D_TEST_HELPER_PREFIX";
+
+/// Not a test: the body of the process that `sigkilled_daemon_leaves_nothing_in_the_way`
+/// kills. It publishes three samples, says "ready" and waits to die.
+#[test]
+#[ignore = "helper process, started by sigkilled_daemon_leaves_nothing_in_the_way"]
+fn helper_publisher_process() {
+    let Ok(prefix) = std::env::var(HELPER_ENV) else {
+        return;
+    };
+    let mut p = Publisher::new(&PublishSettings::with_prefix(prefix)).unwrap();
+    for i in 0..3 {
+        p.publish(&output(i), 1000 * i).unwrap();
+    }
+    p.notify().unwrap();
+    println!("ready");
+    loop {
+        p.poll_control(|_| ControlResponse::ok(StatusV1::default()))
+            .ok();
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+#[test]
+fn sigkilled_daemon_leaves_nothing_in_the_way() {
+    // iceoryx2 warns at length when it removes the dead node; expected here.
+    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
+    use std::io::BufRead;
+    let settings = unique_settings();
+    let mut child = std::process::Command::new(std::env::current_exe().unwrap())
+        .args([
+            "--ignored",
+            "--exact",
+            "helper_publisher_process",
+            "--nocapture",
+        ])
+        .env(HELPER_ENV, &settings.service_prefix)
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let stdout = child.stdout.take().unwrap();
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in std::io::BufReader::new(stdout)
+            .lines()
+            .map_while(Result::ok)
+        {
+            if line.contains("ready") {
+                let _ = tx.send(());
+            }
+        }
+    });
+    rx.recv_timeout(TIMEOUT).expect("helper publisher ready");
+    let mut sub = Subscriber::open(&settings).unwrap();
+    assert_eq!(receive(&mut sub).heading.sequence, 2);
+    child.kill().unwrap(); // SIGKILL: no cleanup in the child
+    child.wait().unwrap();
+
+    // The dead publisher would hold the only publisher slot; the new daemon
+    // removes it at start and takes over the existing services.
+    let daemon = Daemon::start(&settings);
+    daemon.publish(0..1);
+    let r = receive(&mut sub);
+    assert_eq!((r.heading.sequence, r.event), (0, SequenceEvent::Restart));
+}
+
+#[test]
+fn echo_notices_a_sigkilled_daemon_and_takes_the_next_one() {
+    // iceoryx2 warns at length when it removes the dead node; expected here.
+    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
+    use std::io::BufRead;
+    let settings = unique_settings();
+    let mut child = std::process::Command::new(std::env::current_exe().unwrap())
+        .args([
+            "--ignored",
+            "--exact",
+            "helper_publisher_process",
+            "--nocapture",
+        ])
+        .env(HELPER_ENV, &settings.service_prefix)
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let stdout = child.stdout.take().unwrap();
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in std::io::BufReader::new(stdout)
+            .lines()
+            .map_while(Result::ok)
+        {
+            if line.contains("ready") {
+                let _ = tx.send(());
+            }
+        }
+    });
+    rx.recv_timeout(TIMEOUT).expect("helper publisher ready");
+    let echo = Echo::spawn(&settings, &["--count", "2"]);
+    let first = echo.stdout.recv_timeout(TIMEOUT).expect("history sample");
+    assert!(first.contains(" seq=2 "), "{first}");
+    child.kill().unwrap();
+    child.wait().unwrap();
+    echo.expect_note("waiting for it to come back");
+
+    let daemon = Daemon::start(&settings);
+    let mut next = 0;
+    let lines = echo.lines_while_publishing(&daemon, &mut next, 1);
+    assert!(lines[0].contains(" seq=0 "), "{lines:?}");
+    echo.expect_note("daemon restarted");
+    assert!(echo.wait_exit().success());
+}
+
+#[test]
+fn a_service_squatted_with_other_settings_is_a_clear_error() {
+    let settings = unique_settings();
+    let node = settings.node("squatter").unwrap();
+    let name = settings.names().unwrap().heading;
+    let _squat = node
+        .service_builder(&name)
+        .publish_subscribe::<l3gd20d::publish::HeadingV1>()
+        .history_size(0)
+        .subscriber_max_buffer_size(2)
+        .create()
+        .unwrap();
+    let e = std::thread::spawn(move || Publisher::new(&settings).err())
+        .join()
+        .unwrap()
+        .expect("refused");
+    let msg = format!("{e:#}");
+    assert!(
+        msg.contains("other settings") && msg.contains("/heading"),
+        "{msg}"
+    );
+}

@@ -5,22 +5,25 @@
 use std::fmt::Write as _;
 use std::io::Write as _;
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use anyhow::Context;
 
 use super::message::HeadingV1;
-use super::services::{DEFAULT_SERVICE_PREFIX, PublishSettings};
+use super::services::PublishSettings;
 use super::subscriber::{SequenceEvent, Subscriber};
 use crate::sample::flags;
 
-/// `l3gd20d echo [--service-prefix P] [--count N] [--json]`
+/// `l3gd20d echo [--service-prefix P] [--count N] [--json] [--config FILE]`
 #[derive(Debug, clap::Args)]
 pub struct EchoArgs {
-    /// Prefix of the iceoryx2 service names (default: l3gd20d).
+    /// Prefix of the iceoryx2 service names (default: the config's, l3gd20d).
     #[arg(long, value_name = "P")]
     pub service_prefix: Option<String>,
+    /// The daemon's configuration, for its `[publish]` iceoryx2 root path and
+    /// prefix (needed only when it changes them).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<std::path::PathBuf>,
     /// Stop after N samples.
     #[arg(long, value_name = "N")]
     pub count: Option<u64>,
@@ -31,46 +34,28 @@ pub struct EchoArgs {
 
 /// How long one wait lasts before the loop looks at signals and the daemon.
 const POLL: Duration = Duration::from_millis(100);
-
-static STOP: AtomicBool = AtomicBool::new(false);
-
-extern "C" fn on_signal(_: libc::c_int) {
-    STOP.store(true, Ordering::Relaxed);
-}
-
-/// SIGINT and SIGTERM end echo with status 0. No SA_RESTART, so a wait in
-/// progress returns at once.
-fn install_signal_handlers() -> anyhow::Result<()> {
-    for sig in [libc::SIGINT, libc::SIGTERM] {
-        // SAFETY: the handler only stores to an atomic (async-signal-safe);
-        // the sigaction struct is fully initialised before use.
-        let rc = unsafe {
-            let mut sa: libc::sigaction = std::mem::zeroed();
-            sa.sa_sigaction = on_signal as *const () as libc::sighandler_t;
-            libc::sigemptyset(&mut sa.sa_mask);
-            libc::sigaction(sig, &sa, std::ptr::null_mut())
-        };
-        if rc != 0 {
-            return Err(std::io::Error::last_os_error()).context("cannot install a signal handler");
-        }
-    }
-    Ok(())
-}
+/// Silence after which echo looks for a dead daemon.
+const QUIET: Duration = Duration::from_secs(1);
 
 fn stopped() -> bool {
-    STOP.load(Ordering::Relaxed)
+    crate::signals::stop_requested()
 }
 
 pub fn cmd_echo(args: EchoArgs) -> anyhow::Result<ExitCode> {
-    let settings = PublishSettings::with_prefix(
-        args.service_prefix
-            .unwrap_or_else(|| DEFAULT_SERVICE_PREFIX.to_string()),
-    );
+    let config = crate::config::Config::load_or_default(args.config.as_deref())?;
+    let settings = PublishSettings::from_config(&config.publish, args.service_prefix.as_deref());
+    let origin = match (&args.service_prefix, &args.config) {
+        (Some(_), _) => "--service-prefix".to_string(),
+        (None, Some(file)) => format!("{}: [publish]", file.display()),
+        (None, None) => "default settings".to_string(),
+    };
     settings
         .validate()
-        .map_err(|e| crate::cli::usage(e.context("--service-prefix")))?;
-    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Warn);
-    install_signal_handlers()?;
+        .map_err(|e| crate::cli::usage(e.context(origin)))?;
+    // iceoryx2 warns at length when it removes a dead daemon's resources; echo
+    // says so in one line itself (IOX2_LOG_LEVEL overrides).
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+    crate::signals::install_stop_handlers()?;
     match echo(&settings, args.count, args.json) {
         Err(e) if is_broken_pipe(&e) => Ok(ExitCode::SUCCESS),
         other => other.map(|()| ExitCode::SUCCESS),
@@ -114,6 +99,7 @@ fn echo(settings: &PublishSettings, count: Option<u64>, json: bool) -> anyhow::R
     let stdout = std::io::stdout();
     let mut out = std::io::BufWriter::new(stdout.lock());
     let mut said_gone = false;
+    let mut last_activity = Instant::now();
     let mut last_sequence = None;
     let mut line = String::new();
     loop {
@@ -121,6 +107,7 @@ fn echo(settings: &PublishSettings, count: Option<u64>, json: bool) -> anyhow::R
             return Ok(());
         }
         while let Some(r) = sub.try_receive()? {
+            last_activity = Instant::now();
             let seq = r.heading.sequence;
             match r.event {
                 SequenceEvent::Gap { missed } => note(format_args!(
@@ -147,6 +134,12 @@ fn echo(settings: &PublishSettings, count: Option<u64>, json: bool) -> anyhow::R
             }
         }
         out.flush().context("cannot write to stdout")?;
+        // A daemon killed with SIGKILL still counts as a publisher until
+        // someone removes its resources: do so when it has been quiet a while.
+        if last_activity.elapsed() >= QUIET {
+            sub.cleanup_dead_nodes();
+            last_activity = Instant::now();
+        }
         // The subscriber keeps the services alive, so a restarted daemon
         // reconnects to it: only say that we wait.
         if sub.publisher_count() == 0 {
