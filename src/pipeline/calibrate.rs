@@ -434,22 +434,28 @@ fn decode<'a>(input: &'a FitInput, opts: &FitOptions) -> anyhow::Result<Decoded<
                 sensitivity_dps: s,
                 odr_hz: ((recs.len() - 1) as f64 / span.max(1e-9)).max(1.0),
             };
+            let lookback = if cfg.stillness.enabled {
+                (cfg.stillness.lookback_s * device.odr_hz).round() as usize
+            } else {
+                0
+            };
             let mut p = Pipeline::new((**cfg).clone(), device);
-            Some(
-                recs.iter()
-                    .map(|r| {
-                        let o = p.push(&Sample {
-                            t_s: r.t_s,
-                            raw: r.raw,
-                            temp_raw: r.temp_raw,
-                            flags: 0,
-                        });
-                        let moving =
-                            matches!(o.motion_state, MotionState::Straight | MotionState::Turning);
-                        (moving, o.vibration)
-                    })
-                    .collect(),
-            )
+            let mut m: Vec<(bool, f64)> = recs
+                .iter()
+                .map(|r| {
+                    let o = p.push(&Sample {
+                        t_s: r.t_s,
+                        raw: r.raw,
+                        temp_raw: r.temp_raw,
+                        flags: 0,
+                    });
+                    let moving =
+                        matches!(o.motion_state, MotionState::Straight | MotionState::Turning);
+                    (moving, o.vibration)
+                })
+                .collect();
+            mark_lookback(&mut m, lookback);
+            Some(m)
         }
     };
     Ok(Decoded {
@@ -460,6 +466,22 @@ fn decode<'a>(input: &'a FitInput, opts: &FitOptions) -> anyhow::Result<Decoded<
         temp0: -f64::from(recs[0].temp_raw),
         pipeline,
     })
+}
+
+/// The pipeline reports the last `lookback` still samples before motion as
+/// still but integrates them as motion once it resumes (so the onset of a
+/// turn is not lost): they are motion for the fit too.
+fn mark_lookback(m: &mut [(bool, f64)], lookback: usize) {
+    for i in 1..m.len() {
+        if m[i].0 && !m[i - 1].0 {
+            for j in (i.saturating_sub(lookback)..i).rev() {
+                if m[j].0 {
+                    break;
+                }
+                m[j].0 = true;
+            }
+        }
+    }
 }
 
 /// Least-squares slope with intercept.
@@ -1282,6 +1304,17 @@ mod tests {
             msg.contains("not start still") || msg.contains("not still"),
             "{msg}"
         );
+    }
+
+    #[test]
+    fn the_pipelines_lookback_samples_before_motion_count_as_motion() {
+        let mut m: Vec<(bool, f64)> = [true, false, false, false, false, true, false, true]
+            .iter()
+            .map(|&b| (b, 0.0))
+            .collect();
+        mark_lookback(&mut m, 2);
+        let got: Vec<bool> = m.iter().map(|x| x.0).collect();
+        assert_eq!(got, [true, false, false, true, true, true, true, true]);
     }
 
     #[test]
