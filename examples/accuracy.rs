@@ -25,6 +25,8 @@ use l3gd20d::sim::{Profile, ProfileKind, SimSpec, UnitParams, simulate_records};
 const UNIT_SEEDS: [u64; 2] = [101, 202];
 /// Still time at the start of every simulated run, s.
 const STILL_S: f64 = 11.0;
+/// Number of separate paper-test runs `calibrate` sees per unit.
+const CAL_TURN_RUNS: u64 = 3;
 /// Length of the still warm-up calibration run, minutes.
 const CAL_STILL_MIN: f64 = 10.0;
 /// Still start of the bumped case, s.
@@ -377,7 +379,7 @@ fn straight_runs(p: &Profile) -> Vec<(f64, f64)> {
 }
 
 /// Fits the unit's calibration on its separate calibration runs (other
-/// seeds): the paper's test on the same platform, and a 10-minute still
+/// seeds): three of the paper's tests on the same platform, and a 10-minute still
 /// warm-up for the zero-rate change with temperature. Gives the full model
 /// for the pipeline and a constant k (the paper's test alone) for the
 /// paper's method.
@@ -391,16 +393,22 @@ fn calibrate_unit(platform: Case, seed: u64, unit_seed: u64) -> (Calibration, f6
             expected_net_rotation_deg: None,
         }
     };
-    let turns = input(
-        &platform.spec(seed + CAL_SEED_OFFSET, unit_seed, 0.0),
-        "calibration turns",
-    );
+    // Several turn runs: one run's bias wander (bias instability) would
+    // otherwise go into k0 whole.
+    let turns: Vec<FitInput> = (0..CAL_TURN_RUNS)
+        .map(|k| {
+            let spec = platform.spec(seed + (1 + k) * CAL_SEED_OFFSET, unit_seed, 0.0);
+            input(&spec, "calibration turns")
+        })
+        .collect();
     let still = input(
-        &Case::Still30.spec(seed + 2 * CAL_SEED_OFFSET, unit_seed, CAL_STILL_MIN),
+        &Case::Still30.spec(seed + 9 * CAL_SEED_OFFSET, unit_seed, CAL_STILL_MIN),
         "calibration warm-up",
     );
-    let full = fit(&[turns.clone(), still], &FitOptions::default())
-        .expect("the calibration runs determine the calibration");
+    let mut all = turns.clone();
+    all.push(still);
+    let full =
+        fit(&all, &FitOptions::default()).expect("the calibration runs determine the calibration");
     // The paper's k is fitted under the paper's own no-motion test.
     let constant = FitOptions {
         classifier: Classifier::Paper,
@@ -412,7 +420,7 @@ fn calibrate_unit(platform: Case, seed: u64, unit_seed: u64) -> (Calibration, f6
         },
         ..FitOptions::default()
     };
-    let k = fit(&[turns], &constant).expect("the calibration run determines k0");
+    let k = fit(&turns, &constant).expect("the calibration runs determine k0");
     (full.calibration(), -k.k0_dps.value)
 }
 
