@@ -24,7 +24,8 @@ pub struct HdeConfig {
     /// Dominant directions are this far apart, degrees. Default 90.
     pub spacing_deg: f64,
     /// Reference direction, degrees (heading frame); unset: learned from the
-    /// first straight run of `min_straight_s`. Default unset.
+    /// first straight run of `min_straight_s` (its heading at the start of
+    /// the run). Default unset.
     pub reference_deg: Option<f64>,
     /// Pull only within this distance of a dominant direction, degrees. Default 8.
     pub capture_deg: f64,
@@ -33,7 +34,7 @@ pub struct HdeConfig {
     /// A run whose heading wanders more than this from its start is a curve
     /// (the run restarts), degrees. Default 2.
     pub max_curve_deg: f64,
-    /// Pull time constant, seconds: the error decays as exp(-t/tau). Default 8.
+    /// Pull time constant, seconds: the error decays as exp(-t/tau). Default 2.
     pub tau_s: f64,
     /// Straight driving needs vibration above this multiple of the still
     /// noise variance of the silent axes (motors running). Default 2.
@@ -49,7 +50,7 @@ impl Default for HdeConfig {
             capture_deg: 8.0,
             min_straight_s: 4.0,
             max_curve_deg: 2.0,
-            tau_s: 8.0,
+            tau_s: 2.0,
             min_vibration_k: 2.0,
         }
     }
@@ -60,6 +61,8 @@ impl Default for HdeConfig {
 pub struct HdeStep {
     /// Heading correction to apply, degrees (0 when not applied).
     pub correction_deg: f64,
+    /// The fraction of the heading error this correction removes.
+    pub fraction: f64,
     pub applied: bool,
     /// A run that had pulled just ended: total correction of that run, degrees.
     pub run_total_deg: Option<f64>,
@@ -72,8 +75,8 @@ pub struct Hde {
     reference: Option<f64>,
     in_run: bool,
     run_start_h: f64,
+    run_first_h: f64,
     run_s: f64,
-    run_hsum: f64,
     run_total: f64,
 }
 
@@ -84,8 +87,8 @@ impl Hde {
             cfg,
             in_run: false,
             run_start_h: 0.0,
+            run_first_h: 0.0,
             run_s: 0.0,
-            run_hsum: 0.0,
             run_total: 0.0,
         }
     }
@@ -99,7 +102,6 @@ impl Hde {
         let total = self.run_total;
         self.in_run = false;
         self.run_s = 0.0;
-        self.run_hsum = 0.0;
         self.run_total = 0.0;
         had.then_some(total)
     }
@@ -120,18 +122,20 @@ impl Hde {
             let total = self.end_run();
             self.in_run = true;
             self.run_start_h = heading;
+            self.run_first_h = heading;
             return HdeStep {
                 run_total_deg: total,
                 ..HdeStep::default()
             };
         }
         self.run_s += dt;
-        self.run_hsum += heading * dt;
         if self.run_s < self.cfg.min_straight_s {
             return HdeStep::default();
         }
         let Some(reference) = self.reference else {
-            self.reference = Some(self.run_hsum / self.run_s);
+            // The run's start: the heading has drifted least there (an
+            // uncorrected rate error makes the run's mean lag behind).
+            self.reference = Some(self.run_first_h);
             return HdeStep::default();
         };
         let sp = self.cfg.spacing_deg;
@@ -141,13 +145,15 @@ impl Hde {
         if err.abs() > self.cfg.capture_deg {
             return HdeStep::default();
         }
-        let c = -err * (dt / self.cfg.tau_s.max(1e-3)).min(1.0);
+        let fraction = (dt / self.cfg.tau_s.max(1e-3)).min(1.0);
+        let c = -err * fraction;
         // The run's start moves with the pull, so the curve guard sees only
         // the robot's own turning.
         self.run_start_h += c;
         self.run_total += c;
         HdeStep {
             correction_deg: c,
+            fraction,
             applied: true,
             run_total_deg: None,
         }

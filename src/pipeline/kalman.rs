@@ -23,7 +23,8 @@ pub struct KalmanConfig {
     /// Track the bias in still periods and correct the heading through the
     /// cross-covariance; false: the bias stays the start-up value. Default true.
     pub enabled: bool,
-    /// Bias random walk, deg/s per sqrt(s) (bias instability). Default 0.002.
+    /// Bias random walk, deg/s per sqrt(s) (bias instability: 0.015 deg/s
+    /// over a few hundred seconds). Default 0.001.
     pub bias_rw_dps_per_sqrt_s: f64,
     /// White-jerk density driving rate/acceleration, (deg/s^3)/sqrt(Hz), per
     /// motion state: straight driving. Default 20.
@@ -42,7 +43,7 @@ impl Default for KalmanConfig {
     fn default() -> Self {
         KalmanConfig {
             enabled: true,
-            bias_rw_dps_per_sqrt_s: 0.002,
+            bias_rw_dps_per_sqrt_s: 0.001,
             jerk_straight: 20.0,
             jerk_turning: 200.0,
             jerk_accelerating: 2000.0,
@@ -122,19 +123,16 @@ impl Kalman {
         self.motion
     }
 
-    /// Shifts the heading (drift elimination, set-heading); its uncertainty
-    /// shrinks to `std` when given.
-    pub fn shift_heading(&mut self, dh: f64, std: Option<f64>) {
+    /// An absolute heading pull (drift elimination) by `dh` that removes the
+    /// fraction `frac` of the heading error: the heading's uncertainty, and
+    /// its correlation with the bias, shrink by that fraction, so a later
+    /// still period does not correct again for the bias error the pull has
+    /// already taken out.
+    pub fn anchor_heading(&mut self, dh: f64, frac: f64) {
+        let keep = (1.0 - frac).clamp(0.0, 1.0);
         self.h += dh;
-        if let Some(s) = std {
-            let s2 = s * s;
-            if s2 < self.phh {
-                // Keep the correlation coefficient with the bias.
-                let f = (s2 / self.phh.max(1e-300)).sqrt();
-                self.phb *= f;
-                self.phh = s2;
-            }
-        }
+        self.phh *= keep * keep;
+        self.phb *= keep;
     }
 
     /// A known change of the bias (temperature), deg/s.
@@ -259,6 +257,25 @@ mod tests {
         assert!(after.abs() < 0.4, "heading error after {after}");
         assert!((k.bias() - 1.02).abs() < 0.005);
         assert!(k.heading_std() > 0.0);
+    }
+
+    #[test]
+    fn an_anchored_heading_is_not_corrected_again_by_the_next_still_period() {
+        let cfg = KalmanConfig {
+            bias_rw_dps_per_sqrt_s: 0.0005,
+            ..KalmanConfig::default()
+        };
+        let mut k = Kalman::new(cfg, 0.0, 1.0, 0.01);
+        for _ in 0..10_000 {
+            k.moving(1.02 + 30.0, 0.04, 0.01);
+        }
+        // Drift elimination takes the 2 deg out entirely.
+        k.anchor_heading(-2.0, 1.0);
+        for _ in 0..6000 {
+            k.still(1.02, 0.04, 0.01);
+        }
+        assert!((k.heading() - 3000.0).abs() < 1e-9, "{}", k.heading());
+        assert!((k.bias() - 1.02).abs() < 0.005);
     }
 
     #[test]

@@ -451,7 +451,7 @@ impl Pipeline {
                 .hde
                 .step(motion == Motion::Straight && vib_ok, r.kalman.heading(), dt);
             if h.applied {
-                r.kalman.shift_heading(h.correction_deg, None);
+                r.kalman.anchor_heading(h.correction_deg, h.fraction);
                 out_flags |= flags::HDE_APPLIED;
             }
             if let Some(total) = h.run_total_deg {

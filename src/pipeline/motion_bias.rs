@@ -14,7 +14,8 @@ use super::calibration::MotionBiasPoint;
 pub struct MotionBiasConfig {
     /// Apply the calibrated motion bias in motion. Default true.
     pub enabled: bool,
-    /// Refine an extra offset online from drift-elimination corrections. Default false.
+    /// Refine an extra offset online from drift-elimination corrections
+    /// (learns an uncalibrated robot's motion bias in a room). Default true.
     pub refine_online: bool,
     /// Fraction of the bias implied by one correction taken over. Default 0.2.
     pub refine_gain: f64,
@@ -26,7 +27,7 @@ impl Default for MotionBiasConfig {
     fn default() -> Self {
         MotionBiasConfig {
             enabled: true,
-            refine_online: false,
+            refine_online: true,
             refine_gain: 0.2,
             refine_max_dps: 0.5,
         }
@@ -193,7 +194,11 @@ mod tests {
 
     #[test]
     fn online_refinement_moves_towards_the_implied_bias_only_when_enabled() {
-        let mut m = MotionBias::new(MotionBiasConfig::default(), &[]);
+        let off = MotionBiasConfig {
+            refine_online: false,
+            ..MotionBiasConfig::default()
+        };
+        let mut m = MotionBias::new(off, &[]);
         m.refine(-10.0, 100.0);
         assert_eq!(m.online_offset(), 0.0);
         let cfg = MotionBiasConfig {
