@@ -86,6 +86,8 @@ pub struct Stillness {
     noise: [f64; 3],
     quiet_run: usize,
     still: bool,
+    inv_sqrt_n: f64,
+    full_seen: bool,
 }
 
 impl Stillness {
@@ -99,6 +101,8 @@ impl Stillness {
             cfg,
             quiet_run: 0,
             still: false,
+            inv_sqrt_n: 1.0,
+            full_seen: false,
         }
     }
 
@@ -137,7 +141,10 @@ impl Stillness {
             return Still::Moving;
         }
         self.win.push(*c);
-        let n = self.win.count() as f64;
+        if !self.full_seen {
+            self.inv_sqrt_n = 1.0 / (self.win.count() as f64).sqrt();
+            self.full_seen = self.win.is_full();
+        }
         let cfg = &self.cfg;
         let mut inst_quiet = true;
         let mut inst_loud = false;
@@ -150,7 +157,7 @@ impl Stillness {
             inst_loud |= a > cfg.exit_inst_k * s;
             let m = self.win.mean(i).abs();
             let v = self.win.var(i);
-            let se = s / n.sqrt();
+            let se = s * self.inv_sqrt_n;
             win_quiet &= m < cfg.mean_k * se + cfg.mean_abs_dps && v < cfg.var_k * s * s;
             if self.win.is_full() {
                 win_loud |=

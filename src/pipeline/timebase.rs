@@ -109,12 +109,13 @@ impl Timebase {
         }
         let pred = prev + self.period;
         let e = t_s - pred;
-        let jitter = self.err2.sqrt();
-        let gap_limit = (self.cfg.gap_periods * self.period).max(self.cfg.gap_jitter_k * jitter);
+        // e > max(gap_periods x period, k x jitter), without a square root.
+        let k = self.cfg.gap_jitter_k;
+        let is_gap = e > self.cfg.gap_periods * self.period && e * e > k * k * self.err2;
         // Late stamps teach the loop its jitter too (bursty hosts), so only
         // the first few bursts of such a host look like gaps.
         self.err2 += (e * e - self.err2) / 256.0;
-        if e > gap_limit {
+        if is_gap {
             // Integrate the gap over its real length and restart the phase.
             self.t_est = Some(t_s);
             self.t_raw_prev = t_s;
@@ -130,8 +131,13 @@ impl Timebase {
             .clamp(self.nominal_period * 0.25, self.nominal_period * 4.0);
         // Never let the smoothed clock wander from the stamps by more than
         // the jitter allows: the integrated time stays the measured time.
-        let bound = (2.0 * self.period).max(3.0 * jitter);
-        t_new = t_new.clamp(t_s - bound, t_s + bound).max(prev);
+        let dev = t_new - t_s;
+        let two_t = 2.0 * self.period;
+        if dev.abs() > two_t {
+            let bound = two_t.max(3.0 * self.err2.sqrt());
+            t_new = t_new.clamp(t_s - bound, t_s + bound);
+        }
+        t_new = t_new.max(prev);
         self.t_est = Some(t_new);
         self.t_raw_prev = t_s;
         Step {
