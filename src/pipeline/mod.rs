@@ -22,6 +22,7 @@ pub mod hde;
 pub mod inclination;
 pub mod kalman;
 pub mod motion_bias;
+pub mod paper;
 pub mod startup;
 pub mod stillness;
 pub mod temperature;
@@ -183,6 +184,7 @@ pub struct Pipeline {
     temperature: Temperature,
     running: Option<Box<Running>>,
     heading_offset: f64,
+    device: DeviceInfo,
 }
 
 impl Pipeline {
@@ -207,7 +209,27 @@ impl Pipeline {
             config,
             running: None,
             heading_offset: 0.0,
+            device,
         }
+    }
+
+    /// The device this pipeline decodes.
+    pub fn device(&self) -> &DeviceInfo {
+        &self.device
+    }
+
+    /// Restarts the start-up calibration (control request "re-calibrate"):
+    /// the robot must stand still again; the heading is kept.
+    pub fn recalibrate(&mut self) {
+        let heading = self.current_heading();
+        self.startup = Startup::new(
+            self.config.startup.clone(),
+            self.config.startup_s,
+            self.config.startup_timeout_s,
+        );
+        self.running = None;
+        self.heading_offset = 0.0;
+        self.set_heading_deg(heading);
     }
 
     /// Applies a unit's calibration (before the first sample).
