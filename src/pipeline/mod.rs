@@ -168,6 +168,7 @@ struct Running {
     still_temp: f64,
     still_total_s: f64,
     moving_s: f64,
+    last_run_end_h: Option<f64>,
     degraded: bool,
 }
 
@@ -331,6 +332,7 @@ impl Pipeline {
             still_temp: 0.0,
             still_total_s: 0.0,
             moving_s: 0.0,
+            last_run_end_h: None,
             degraded: res.source.is_fallback(),
         }));
         if res.source == BiasSource::StillWindow {
@@ -463,7 +465,10 @@ impl Pipeline {
                 r.pending_len -= 1;
                 r.pending_head = (r.pending_head + 1) % MAX_LOOKBACK;
             }
-            rate = r.kalman.moving(y - motion_offset, noise_z2 + vibr, dt);
+            let k = self.motion_bias.scale_factor();
+            rate = r
+                .kalman
+                .moving(kb + (y - kb) * k - motion_offset, noise_z2 + vibr, dt);
             r.moving_s += dt;
             r.inclination.step(&cz, dt, !d.saturated);
             let motion = r.kalman.motion();
@@ -477,8 +482,13 @@ impl Pipeline {
                 out_flags |= flags::HDE_APPLIED;
             }
             if let Some(total) = h.run_total_deg {
-                self.motion_bias.refine(total, r.moving_s);
+                // Turned since the previous pulled run: the heading change
+                // less this run's own pull.
+                let now = r.kalman.heading();
+                let turned = now - total - r.last_run_end_h.unwrap_or(now - total);
+                self.motion_bias.refine(total, r.moving_s, turned);
                 r.moving_s = 0.0;
+                r.last_run_end_h = Some(now);
             }
             out.motion_state = match motion {
                 Motion::Still | Motion::Straight => MotionState::Straight,

@@ -2,7 +2,11 @@
 //! still bias (vibration rectification: the paper measured -0.37 deg/s on the
 //! robot against -1.0 on a turntable). The offset k(temperature, vibration)
 //! comes from the unit's calibration, interpolated; 0 without one. Optionally
-//! refined online from the corrections drift elimination makes.
+//! refined online from the corrections drift elimination makes: each
+//! correction is the heading error accumulated since the previous one, which
+//! a rate offset makes grow with the time moved and a scale error with the
+//! angle turned (U-turns alternate in sign, so the two separate); a
+//! normalised LMS step on both keeps them small where no calibration is.
 
 use serde::{Deserialize, Serialize};
 
@@ -21,6 +25,8 @@ pub struct MotionBiasConfig {
     pub refine_gain: f64,
     /// Largest online offset, deg/s. Default 0.5.
     pub refine_max_dps: f64,
+    /// Largest online scale correction (fraction). Default 0.05.
+    pub refine_max_scale: f64,
 }
 
 impl Default for MotionBiasConfig {
@@ -30,6 +36,7 @@ impl Default for MotionBiasConfig {
             refine_online: true,
             refine_gain: 0.2,
             refine_max_dps: 0.5,
+            refine_max_scale: 0.05,
         }
     }
 }
@@ -76,6 +83,7 @@ pub struct MotionBias {
     cfg: MotionBiasConfig,
     curves: Vec<Curve>,
     online: f64,
+    online_scale: f64,
 }
 
 impl MotionBias {
@@ -100,6 +108,7 @@ impl MotionBias {
             cfg,
             curves,
             online: 0.0,
+            online_scale: 0.0,
         }
     }
 
@@ -129,15 +138,33 @@ impl MotionBias {
     }
 
     /// Online refinement: drift elimination removed `correction_deg` of
-    /// heading error accumulated over `moving_s` seconds of motion.
-    pub fn refine(&mut self, correction_deg: f64, moving_s: f64) {
+    /// heading error accumulated over `moving_s` seconds of motion in which
+    /// the robot turned `turned_deg` (signed).
+    pub fn refine(&mut self, correction_deg: f64, moving_s: f64, turned_deg: f64) {
         if !(self.cfg.enabled && self.cfg.refine_online) || moving_s < 1.0 {
             return;
         }
-        // Heading ran ahead by -correction: the rate was too high by -c/T.
-        let implied = -correction_deg / moving_s;
+        // Error e = -correction = offset x T + scale x A; regressors scaled
+        // to a minute and a half turn so both count alike.
+        const T_REF: f64 = 60.0;
+        const A_REF: f64 = 180.0;
+        let e = -correction_deg;
+        let x = [moving_s / T_REF, turned_deg / A_REF];
+        let norm = x[0] * x[0] + x[1] * x[1];
+        let g = self.cfg.refine_gain * e / norm;
         let m = self.cfg.refine_max_dps;
-        self.online = (self.online + self.cfg.refine_gain * implied).clamp(-m, m);
+        self.online = (self.online + g * x[0] / T_REF).clamp(-m, m);
+        let ms = self.cfg.refine_max_scale;
+        self.online_scale = (self.online_scale + g * x[1] / A_REF).clamp(-ms, ms);
+    }
+
+    /// Factor the yaw rate is multiplied by in motion (online scale).
+    pub fn scale_factor(&self) -> f64 {
+        if self.cfg.enabled {
+            1.0 - self.online_scale
+        } else {
+            1.0
+        }
     }
 
     pub fn online_offset(&self) -> f64 {
@@ -199,15 +226,40 @@ mod tests {
             ..MotionBiasConfig::default()
         };
         let mut m = MotionBias::new(off, &[]);
-        m.refine(-10.0, 100.0);
+        m.refine(-10.0, 100.0, 0.0);
         assert_eq!(m.online_offset(), 0.0);
         let cfg = MotionBiasConfig {
             refine_online: true,
             ..MotionBiasConfig::default()
         };
         let mut m = MotionBias::new(cfg, &[]);
-        // The heading had drifted +10 deg in 100 s: rate 0.1 deg/s too high.
-        m.refine(-10.0, 100.0);
+        // The heading had drifted +10 deg in 100 s without turning: rate
+        // 0.1 deg/s too high.
+        m.refine(-10.0, 100.0, 0.0);
         assert!((m.online_offset() - 0.02).abs() < 1e-12);
+        assert_eq!(m.scale_factor(), 1.0);
+    }
+
+    #[test]
+    fn alternating_turns_separate_a_scale_error_from_an_offset() {
+        let cfg = MotionBiasConfig {
+            refine_online: true,
+            refine_gain: 0.5,
+            ..MotionBiasConfig::default()
+        };
+        let mut m = MotionBias::new(cfg, &[]);
+        // True: scale 3 % high, no offset; U-turns alternate +-180 deg, 30 s apart.
+        for i in 0..60 {
+            let a = if i % 2 == 0 { 180.0 } else { -180.0 };
+            let err =
+                0.03 * a * (1.0 - (1.0 - m.scale_factor()) / 0.03) + 30.0 * (-m.online_offset());
+            m.refine(-err, 30.0, a);
+        }
+        assert!(
+            (m.scale_factor() - 0.97).abs() < 0.003,
+            "{}",
+            m.scale_factor()
+        );
+        assert!(m.online_offset().abs() < 0.005, "{}", m.online_offset());
     }
 }
