@@ -29,12 +29,14 @@ fn env_or<T: std::str::FromStr>(name: &str, default: T) -> T {
 
 /// A `[device.mock_faults]` table with one fault every 2..6 s between 3 s
 /// and `length_s - 4` s.
-fn random_faults(length_s: f64, seed: u64) -> (String, usize) {
+/// What was drawn: the table, and how many of each kind (burst,
+/// disconnect, stall, stuck, saturated).
+fn random_faults(length_s: f64, seed: u64) -> (String, [usize; 5]) {
     let mut rng = Pcg64::seed_from_u64(seed);
     let (mut bursts, mut disconnects, mut stalls, mut stuck, mut saturated) =
         (vec![], vec![], vec![], vec![], vec![]);
     let mut t = 3.0;
-    let mut n = 0;
+    let mut n = [0; 5];
     loop {
         t += rng.random_range(2.0..6.0);
         let kind = rng.random_range(0..5);
@@ -57,7 +59,7 @@ fn random_faults(length_s: f64, seed: u64) -> (String, usize) {
             _ => saturated.push(pair(len)),
         }
         t += len;
-        n += 1;
+        n[kind] += 1;
     }
     let list = |v: &[String]| format!("[{}]", v.join(", "));
     let table = format!(
@@ -89,7 +91,7 @@ fn soak_with_random_faults_accounts_for_every_sample_and_leaks_nothing() {
     let seed: u64 = env_or("L3GD20D_SOAK_SEED", 1);
     assert!(length_s >= 20.0, "L3GD20D_SOAK_S must be at least 20");
     let (faults, n_faults) = random_faults(length_s, seed);
-    eprintln!("soak: {length_s} s, seed {seed}, {n_faults} faults\n{faults}");
+    eprintln!("soak: {length_s} s, seed {seed}, faults {n_faults:?}\n{faults}");
     let env = Env::new("soak", &faults);
     let mut d = env.start("room", "daemon");
     let pid = d.child.id();
@@ -160,6 +162,20 @@ fn soak_with_random_faults_accounts_for_every_sample_and_leaks_nothing() {
     );
     assert!(status.bus_errors > 0, "no fault reached the daemon");
     assert_ne!(flagged & flags::GAP, 0, "no gap was ever flagged");
+    if n_faults[3] > 0 {
+        assert_ne!(
+            flagged & flags::SENSOR_FAULT,
+            0,
+            "a stuck output was never flagged"
+        );
+    }
+    if n_faults[4] > 0 {
+        assert_ne!(
+            flagged & flags::SATURATED,
+            0,
+            "saturation was never flagged"
+        );
+    }
 
     // Memory flat: the last third of the run is not above the first third by
     // more than a margin (allocator noise, lazily touched pages).
