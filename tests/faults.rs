@@ -66,7 +66,7 @@ fn bus_error_bursts_are_retried_and_no_sample_is_invented_or_lost_unflagged() {
 fn a_device_gone_and_back_is_a_sensor_fault_then_resumes_flagged_gap_and_degraded() {
     let env = Env::new(
         "disconnect",
-        "[device.mock_faults]\ndisconnects = [[3.0, 2.0]]\n",
+        "[device.mock_faults]\ndisconnects = [[5.0, 2.0]]\n",
     );
     let mut d = env.start("static", "daemon");
     let mut sub = open_subscriber(&env.settings());
