@@ -242,7 +242,9 @@ fn apply_realtime(cfg: &Config) {
 
 /// Probes at start, retrying transient bus errors a few times (a glitch at
 /// power-up must not cost a restart); a wrong WHO_AM_I is final at once.
-fn probe_with_retries(acq: &mut dyn device::AcquireLoop) -> anyhow::Result<crate::driver::Chip> {
+pub(crate) fn probe_with_retries(
+    acq: &mut dyn device::AcquireLoop,
+) -> anyhow::Result<crate::driver::Chip> {
     const ATTEMPTS: u32 = 5;
     let mut delay = Duration::from_millis(10);
     let mut attempt = 1;

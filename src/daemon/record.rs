@@ -27,7 +27,8 @@ pub fn cmd_record(args: RecordArgs) -> anyhow::Result<ExitCode> {
     crate::signals::install_stop_handlers()?;
 
     let mut dev = device::open(&cfg, args.mock_seed)?;
-    let chip = dev.acquire.init().with_context(|| dev.name.clone())?;
+    let opened = std::time::Instant::now();
+    let chip = super::probe_with_retries(dev.acquire.as_mut()).with_context(|| dev.name.clone())?;
 
     let mut meta = Metadata::default();
     meta.set("odr_hz", dev.device_info.odr_hz);
@@ -56,6 +57,16 @@ pub fn cmd_record(args: RecordArgs) -> anyhow::Result<ExitCode> {
 
     let shared = Arc::new(Shared::new(dev.acquire.counters()));
     let (mut producer, mut consumer) = acquire::ring(cfg.acquire.ring_capacity);
+    let fault_schedule = match &dev.mock {
+        Some(handle) => super::faults::spawn(
+            handle.clone(),
+            &cfg.device.mock_faults,
+            opened,
+            shared.clone(),
+        )
+        .context("cannot start the mock fault schedule")?,
+        None => None,
+    };
     let acquisition = {
         let shared = shared.clone();
         let wakeup = dev.wakeup.clone();
@@ -125,6 +136,9 @@ pub fn cmd_record(args: RecordArgs) -> anyhow::Result<ExitCode> {
     let acq = acquisition
         .join()
         .map_err(|_| anyhow::anyhow!("the acquisition thread panicked"))?;
+    if let Some(t) = fault_schedule {
+        let _ = t.join();
+    }
     let mut out = writer.finish().map_err(write_err)?;
     out.flush().map_err(write_err)?;
     out.get_ref().sync_all().map_err(write_err)?;
