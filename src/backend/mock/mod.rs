@@ -393,3 +393,59 @@ impl<C: Clock, S: SignalSource> i2c::I2c for MockL3gd20<C, S> {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::clock::VirtualClock;
+    use crate::driver::registers::FIFO_DEPTH;
+    use crate::driver::{L3gd20, Settings};
+
+    fn driven() -> (
+        L3gd20<crate::driver::SpiInterface<MockL3gd20<VirtualClock, SimpleRobot>>>,
+        MockHandle,
+        VirtualClock,
+    ) {
+        let clock = VirtualClock::new(0);
+        let robot = SimpleRobot::new(YawProfile::still()).with_noise(0.3, 9);
+        let dev = MockL3gd20::new(MockConfig::default(), clock.clone(), robot);
+        let h = dev.handle();
+        let mut drv = L3gd20::new_with_spi(dev);
+        drv.probe().unwrap();
+        drv.configure(&Settings::default()).unwrap();
+        (drv, h, clock)
+    }
+
+    #[test]
+    fn saturation_puts_z_at_full_scale_and_leaves_x_and_y_live() {
+        let (mut drv, h, clock) = driven();
+        let mut buf = [[0i16; 3]; FIFO_DEPTH];
+        h.set_saturated(true);
+        clock.advance_ns(200_000_000);
+        let b = drv.read_fifo(&mut buf).unwrap();
+        assert!(b.count >= 16);
+        assert!(buf[..b.count].iter().all(|s| s[2] == i16::MAX));
+        assert!(
+            buf[..b.count].windows(2).any(|w| w[0][0] != w[1][0]),
+            "x is frozen too"
+        );
+        h.set_saturated(false);
+        clock.advance_ns(200_000_000);
+        let b = drv.read_fifo(&mut buf).unwrap();
+        assert!(buf[..b.count].iter().all(|s| s[2] != i16::MAX));
+    }
+
+    #[test]
+    fn a_stall_blocks_one_transfer_on_the_device_clock() {
+        let (mut drv, h, clock) = driven();
+        let mut buf = [[0i16; 3]; FIFO_DEPTH];
+        h.stall_next(2_000_000_000);
+        let t0 = clock.now_ns();
+        let b = drv.read_fifo(&mut buf).unwrap();
+        assert_eq!(clock.now_ns() - t0, 2_000_000_000);
+        assert!(b.overrun && b.count == FIFO_DEPTH, "{b:?}");
+        let t1 = clock.now_ns();
+        drv.read_fifo(&mut buf).unwrap();
+        assert_eq!(clock.now_ns(), t1, "only the next transfer stalls");
+    }
+}
