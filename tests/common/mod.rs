@@ -254,7 +254,9 @@ pub fn collect(sub: &mut Subscriber, what: &str, mut done: impl FnMut(&Seen) -> 
                 break;
             }
         }
-        if let Some(st) = sub.latest_status(Duration::ZERO).unwrap() {
+        // The status service is created just after the heading one: an
+        // error here at start is a race, retried on the next round.
+        if let Ok(Some(st)) = sub.latest_status(Duration::ZERO) {
             seen.statuses.push(st);
         }
         if done(&seen) {
