@@ -25,8 +25,10 @@ pub struct EvaluateArgs {
     /// A recording (format v1) with a `truth_heading_deg` column or an
     /// `expected_net_rotation_deg` metadata line.
     pub file: PathBuf,
+    /// Configuration file (TOML): its `[pipeline]` and `[calibration]` settings apply.
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
+    /// The unit's calibration (from `l3gd20d calibrate`); overrides the config's `[calibration] file`.
     #[arg(long, value_name = "FILE")]
     pub calibration: Option<PathBuf>,
     /// Write an SVG plot: heading vs truth, and error over time.

@@ -61,6 +61,7 @@ pub struct RecordArgs {
     /// The recording to write (format v1).
     #[arg(long, short, value_name = "FILE")]
     pub output: PathBuf,
+    /// Configuration file (TOML): its `[device]` settings say what to record from.
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
     /// Record from the mock device with a simulated robot (default profile: room).

@@ -21,8 +21,10 @@ use crate::sample::{HeadingOutput, Sample};
 pub struct ReplayArgs {
     /// A recording in format v1.
     pub file: PathBuf,
+    /// Configuration file (TOML): its `[pipeline]`, `[calibration]` and `[publish]` settings apply.
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
+    /// The unit's calibration (from `l3gd20d calibrate`); overrides the config's `[calibration] file`.
     #[arg(long, value_name = "FILE")]
     pub calibration: Option<PathBuf>,
     /// Heading output CSV (default: stdout).
@@ -34,6 +36,7 @@ pub struct ReplayArgs {
     /// Also publish the heading over iceoryx2.
     #[arg(long)]
     pub publish: bool,
+    /// Prefix of the iceoryx2 service names, with --publish (default from the config: l3gd20d).
     #[arg(long, value_name = "P")]
     pub service_prefix: Option<String>,
 }
