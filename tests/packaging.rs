@@ -403,3 +403,82 @@ fn deb_installs_the_files_conffiles_and_maintainer_scripts() {
     let postrm = fs::read_to_string(control.join("postrm")).unwrap();
     assert!(postrm.contains("rm -rf /var/lib/l3gd20d"));
 }
+
+// --- the man pages' source: the CLI's help, and the README that quotes it ---
+
+#[test]
+fn every_option_and_subcommand_has_help_text() {
+    use clap::CommandFactory;
+    let cli = l3gd20d::cli::Cli::command();
+    for sub in cli.get_subcommands() {
+        assert!(sub.get_about().is_some(), "{} has no about", sub.get_name());
+        for arg in sub.get_arguments() {
+            if arg.is_hide_set() || matches!(arg.get_id().as_str(), "help" | "version") {
+                continue;
+            }
+            assert!(
+                arg.get_help()
+                    .is_some_and(|h| !h.to_string().trim().is_empty()),
+                "l3gd20d {} {}: no help text (it would be blank in --help and the man page)",
+                sub.get_name(),
+                arg.get_long()
+                    .map_or(arg.get_id().to_string(), |l| format!("--{l}"))
+            );
+        }
+    }
+}
+
+#[test]
+fn readme_command_lines_match_the_cli() {
+    use clap::CommandFactory;
+    let readme = fs::read_to_string(root().join("README.md")).unwrap();
+    let section = readme
+        .split("\n## Command line\n")
+        .nth(1)
+        .expect("README has a Command line section");
+    let block = section
+        .split("```")
+        .nth(1)
+        .expect("a code block in the Command line section");
+    // Built: with the generated --help/--version, as a user sees them.
+    let mut cli = l3gd20d::cli::Cli::command();
+    cli.build();
+    let mut seen = BTreeSet::new();
+    for line in block.lines().filter(|l| l.starts_with("l3gd20d ")) {
+        let name = line.split_whitespace().nth(1).unwrap();
+        let sub = cli
+            .find_subcommand(name)
+            .unwrap_or_else(|| panic!("README names `l3gd20d {name}`, which the CLI lacks"));
+        seen.insert(name.to_string());
+        // And the other way: every option is in the README's line, unless the
+        // line sends the reader to --help (simulate has dozens of flags).
+        if !line.contains("see --help") {
+            for arg in sub.get_arguments() {
+                let Some(long) = arg.get_long() else { continue };
+                if matches!(long, "help" | "version") {
+                    continue;
+                }
+                assert!(
+                    line.contains(&format!("--{long}")),
+                    "README's `l3gd20d {name}` line lacks --{long}"
+                );
+            }
+        }
+        for flag in line
+            .split(|c: char| !(c.is_ascii_alphanumeric() || c == '-'))
+            .filter(|w| w.starts_with("--") && w.len() > 2)
+        {
+            let long = &flag[2..];
+            assert!(
+                sub.get_arguments().any(|a| a.get_long() == Some(long)),
+                "README: `l3gd20d {name}` has no {flag} in the CLI"
+            );
+        }
+    }
+    let all: BTreeSet<String> = cli
+        .get_subcommands()
+        .map(|s| s.get_name().to_string())
+        .filter(|n| n != "help")
+        .collect();
+    assert_eq!(seen, all, "README's Command line lists every subcommand");
+}
