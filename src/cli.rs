@@ -28,7 +28,9 @@ pub fn is_usage_error(e: &anyhow::Error) -> bool {
 #[command(
     name = "l3gd20d",
     version,
-    about = "L3GD20 gyroscope heading daemon for indoor wheeled robots"
+    about = "L3GD20 gyroscope heading daemon for indoor wheeled robots",
+    after_help = "Configuration: /etc/l3gd20d/l3gd20d.toml (check it with `l3gd20d check-config FILE`).\n\
+                  More: `l3gd20d COMMAND --help`, `man l3gd20d`, /usr/share/doc/l3gd20d/README.md."
 )]
 pub struct Cli {
     #[command(subcommand)]
