@@ -263,6 +263,50 @@ pub(crate) fn probe_with_retries(
     }
 }
 
+/// The threads started for an opened device.
+type Started = (
+    Option<std::thread::JoinHandle<()>>,
+    std::thread::JoinHandle<anyhow::Result<()>>,
+);
+
+/// Starts the mock device's fault schedule (mock bus only) and the
+/// acquisition thread, which runs with the configured real-time settings and
+/// sets the stop flag when it ends.
+pub(crate) fn start_acquisition(
+    mut acq: Box<dyn device::AcquireLoop>,
+    mock: Option<&crate::backend::mock::MockHandle>,
+    wakeup: acquire::WakeupSource,
+    cfg: &Config,
+    opened: std::time::Instant,
+    shared: &Arc<Shared>,
+    mut producer: acquire::Producer,
+) -> anyhow::Result<Started> {
+    let fault_schedule = match mock {
+        Some(handle) => faults::spawn(
+            handle.clone(),
+            &cfg.device.mock_faults,
+            opened,
+            shared.clone(),
+        )
+        .context("cannot start the mock fault schedule")?,
+        None => None,
+    };
+    let shared = shared.clone();
+    let cfg = cfg.clone();
+    let acquisition = std::thread::Builder::new()
+        .name("l3gd20d-acquire".into())
+        .spawn(move || {
+            apply_realtime(&cfg);
+            let r = acq.run(&shared.stop, &mut producer, wakeup);
+            // Returns only when stopped or on a fatal error: either way the
+            // other threads stop too.
+            shared.stop.store(true, Ordering::Relaxed);
+            r
+        })
+        .context("cannot start the acquisition thread")?;
+    Ok((fault_schedule, acquisition))
+}
+
 pub fn cmd_run(args: RunArgs) -> anyhow::Result<ExitCode> {
     let overrides = Overrides {
         mock: args.mock.clone(),
@@ -324,35 +368,15 @@ pub fn cmd_run(args: RunArgs) -> anyhow::Result<ExitCode> {
         Err(_) => anyhow::bail!("the correction thread ended before it could publish"),
     }
 
-    let fault_schedule = match &dev.mock {
-        Some(handle) => faults::spawn(
-            handle.clone(),
-            &cfg.device.mock_faults,
-            opened,
-            shared.clone(),
-        )
-        .context("cannot start the mock fault schedule")?,
-        None => None,
-    };
-
-    let acquisition = {
-        let shared = shared.clone();
-        let wakeup = dev.wakeup.clone();
-        let cfg = cfg.clone();
-        let mut acq = dev.acquire;
-        let mut producer = producer;
-        std::thread::Builder::new()
-            .name("l3gd20d-acquire".into())
-            .spawn(move || {
-                apply_realtime(&cfg);
-                let r = acq.run(&shared.stop, &mut producer, wakeup);
-                if r.is_err() {
-                    shared.stop.store(true, Ordering::Relaxed);
-                }
-                r
-            })
-            .context("cannot start the acquisition thread")?
-    };
+    let (fault_schedule, acquisition) = start_acquisition(
+        dev.acquire,
+        dev.mock.as_ref(),
+        dev.wakeup.clone(),
+        &cfg,
+        opened,
+        &shared,
+        producer,
+    )?;
 
     let control = control::ControlPlane {
         shared: shared.clone(),

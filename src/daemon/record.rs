@@ -56,30 +56,16 @@ pub fn cmd_record(args: RecordArgs) -> anyhow::Result<ExitCode> {
         .with_context(|| format!("{}: cannot write", args.output.display()))?;
 
     let shared = Arc::new(Shared::new(dev.acquire.counters()));
-    let (mut producer, mut consumer) = acquire::ring(cfg.acquire.ring_capacity);
-    let fault_schedule = match &dev.mock {
-        Some(handle) => super::faults::spawn(
-            handle.clone(),
-            &cfg.device.mock_faults,
-            opened,
-            shared.clone(),
-        )
-        .context("cannot start the mock fault schedule")?,
-        None => None,
-    };
-    let acquisition = {
-        let shared = shared.clone();
-        let wakeup = dev.wakeup.clone();
-        let mut acq = dev.acquire;
-        std::thread::Builder::new()
-            .name("l3gd20d-acquire".into())
-            .spawn(move || {
-                let r = acq.run(&shared.stop, &mut producer, wakeup);
-                shared.stop.store(true, Ordering::Relaxed);
-                r
-            })
-            .context("cannot start the acquisition thread")?
-    };
+    let (producer, mut consumer) = acquire::ring(cfg.acquire.ring_capacity);
+    let (fault_schedule, acquisition) = super::start_acquisition(
+        dev.acquire,
+        dev.mock.as_ref(),
+        dev.wakeup.clone(),
+        &cfg,
+        opened,
+        &shared,
+        producer,
+    )?;
 
     let started = MonotonicClock::now();
     let tty = std::io::stderr().is_terminal();
