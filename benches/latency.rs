@@ -19,9 +19,10 @@
 //! 1. `l3gd20d run` on the mock device at 760 Hz (temp config, its own
 //!    `--service-prefix`, state in a temp dir); this process subscribes and
 //!    records, per sample, CLOCK_MONOTONIC at receipt and `timestamp_ns`.
-//!    The daemon's CPU (utime + stime from /proc/PID/stat, per thread from
-//!    /proc/PID/task) is taken over the measured window, its peak RSS
-//!    (VmHWM) at the end.
+//!    The daemon's CPU over the measured window is the sum of its threads'
+//!    run time from /proc/PID/task/TID/schedstat (nanoseconds; utime +
+//!    stime from /proc/PID/stat, in 10 ms ticks, is printed beside it), its
+//!    peak RSS (VmHWM from /proc/PID/status) is read at the end.
 //! 2. The floor: this binary started again as a bare `Publisher` (no
 //!    device, no ring, no pipeline) that publishes a batch of `watermark`
 //!    samples every `watermark / 760` s, each stamped just before its
@@ -169,13 +170,14 @@ fn main() -> anyhow::Result<()> {
     for r in &rows {
         if let Some(p) = &r.process {
             println!(
-                "{} ({}): CPU {:.2} % of one core over {:.1} s [{}]; VmHWM {:.1} MiB (VmRSS {:.1} MiB: \
+                "{} ({}): CPU {:.2} % of one core over {:.1} s [{}] ({:.2} % from utime+stime); VmHWM {:.1} MiB (VmRSS {:.1} MiB: \
                  anon {:.1}, file {:.1}, shmem {:.1})",
                 r.who,
                 r.mode.name(),
                 p.cpu_share * 100.0,
                 p.wall_s,
                 p.threads,
+                p.cpu_share_ticks * 100.0,
                 p.hwm_kib as f64 / 1024.0,
                 p.rss_kib as f64 / 1024.0,
                 p.anon_kib as f64 / 1024.0,
@@ -478,11 +480,21 @@ impl Stats {
 
 // ---------------------------------------------------------------- /proc
 
-/// CPU ticks of a process and of each of its threads at one moment.
+/// CPU time of a process at one moment: utime + stime ticks of the process
+/// (/proc/PID/stat), and per thread the nanoseconds on CPU from
+/// /proc/PID/task/TID/schedstat (exact, where ticks are sampled).
 struct ProcessSample {
     at: Instant,
     ticks: u64,
     threads: Vec<(String, u64)>,
+}
+
+fn schedstat_ns(task: &Path) -> anyhow::Result<u64> {
+    let s = fs::read_to_string(task.join("schedstat"))?;
+    Ok(s.split_whitespace()
+        .next()
+        .ok_or_else(|| anyhow::anyhow!("{}: empty schedstat", task.display()))?
+        .parse()?)
 }
 
 fn stat_ticks(path: &Path) -> anyhow::Result<(String, u64)> {
@@ -512,8 +524,10 @@ impl ProcessSample {
         let mut threads = Vec::new();
         for e in fs::read_dir(format!("/proc/{pid}/task"))? {
             let e = e?;
-            if let Ok(t) = stat_ticks(&e.path().join("stat")) {
-                threads.push(t);
+            if let (Ok((comm, _)), Ok(ns)) =
+                (stat_ticks(&e.path().join("stat")), schedstat_ns(&e.path()))
+            {
+                threads.push((comm, ns));
             }
         }
         threads.sort();
@@ -523,7 +537,10 @@ impl ProcessSample {
 
 struct ProcessFigures {
     wall_s: f64,
+    /// From the threads' schedstat.
     cpu_share: f64,
+    /// From utime + stime (10 ms ticks), as a cross-check.
+    cpu_share_ticks: f64,
     /// "name 1.23 %" per thread with CPU time in the window.
     threads: String,
     hwm_kib: u64,
@@ -538,8 +555,9 @@ impl ProcessFigures {
         // SAFETY: sysconf has no preconditions.
         let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as f64;
         let wall_s = (a.at - b.at).as_secs_f64();
-        let share = |ticks: u64| ticks as f64 / hz / wall_s;
+        let share = |ns: u64| ns as f64 / 1e9 / wall_s;
         let mut threads = Vec::new();
+        let mut total_ns = 0;
         for (name, t) in &a.threads {
             let before = b
                 .threads
@@ -547,6 +565,7 @@ impl ProcessFigures {
                 .find(|(n, _)| n == name)
                 .map_or(0, |(_, t)| *t);
             let d = t.saturating_sub(before);
+            total_ns += d;
             if d > 0 {
                 threads.push(format!("{name} {:.2} %", share(d) * 100.0));
             }
@@ -562,7 +581,8 @@ impl ProcessFigures {
         };
         Ok(ProcessFigures {
             wall_s,
-            cpu_share: share(a.ticks.saturating_sub(b.ticks)),
+            cpu_share: share(total_ns),
+            cpu_share_ticks: a.ticks.saturating_sub(b.ticks) as f64 / hz / wall_s,
             threads: threads.join(", "),
             hwm_kib: kib("VmHWM:"),
             rss_kib: kib("VmRSS:"),

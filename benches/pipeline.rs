@@ -96,11 +96,20 @@ fn bench(c: &mut Criterion) {
         n / device.odr_hz / 60.0,
         t.elapsed().as_secs_f64()
     );
+    // Interleaved rounds, best per variant: on a shared machine the load
+    // drifts, and the minimum CPU time is the least disturbed run.
     let variants = variants();
-    for (name, cfg) in &variants {
-        let (wall, cpu) = best_of(5, || {
-            black_box(run(cfg, &device, &samples));
-        });
+    let mut best = vec![(Duration::MAX, Duration::MAX); variants.len()];
+    for _round in 0..4 {
+        for (i, (_, cfg)) in variants.iter().enumerate() {
+            let (wall, cpu) = best_of(5, || {
+                black_box(run(cfg, &device, &samples));
+            });
+            best[i].0 = best[i].0.min(wall);
+            best[i].1 = best[i].1.min(cpu);
+        }
+    }
+    for ((name, _), (wall, cpu)) in variants.iter().zip(&best) {
         println!(
             "pipeline {name:>15}: {:6.2} M samples/s cpu ({:6.2} M/s wall), {:5.1} ns/sample (target >= 10 M/s)",
             n / cpu.as_secs_f64() / 1e6,
