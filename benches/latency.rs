@@ -265,7 +265,9 @@ fn floor_run(args: &Args, mode: Mode) -> anyhow::Result<Run> {
             "--floor-publisher",
             &prefix,
             &args.watermark.to_string(),
-            &(args.floor_seconds + WARMUP.as_secs_f64() + 30.0).to_string(),
+            // Ends by itself just after the subscriber: a killed publisher
+            // would leave stale iceoryx2 resources behind.
+            &(args.floor_seconds + WARMUP.as_secs_f64() + 1.5).to_string(),
         ])
         .stdout(Stdio::null())
         .spawn()?;
@@ -281,8 +283,8 @@ fn floor_run(args: &Args, mode: Mode) -> anyhow::Result<Run> {
         _ => None,
     };
     drop(sub);
-    let _ = child.0.kill();
-    let _ = child.0.wait();
+    let status = child.0.wait()?;
+    anyhow::ensure!(status.success(), "the floor publisher exited {status}");
     let (per_sample, per_batch) = rec.stats(args.watermark);
     Ok(Run {
         who: "floor",
