@@ -83,6 +83,7 @@ fn parse_args() -> anyhow::Result<Option<Args>> {
         watermark: 8,
         modes: vec![Mode::Event, Mode::Busy],
     };
+    let mut filters = Vec::new();
     let mut it = argv.iter();
     while let Some(flag) = it.next() {
         let mut value = || {
@@ -100,9 +101,15 @@ fn parse_args() -> anyhow::Result<Option<Args>> {
                     other => anyhow::bail!("--only: {other:?} is not event or busy"),
                 }
             }
-            // cargo bench passes --bench; criterion-style filters are ignored.
-            _ => {}
+            // cargo bench passes --bench; other flags are criterion's.
+            f if f.starts_with('-') => {}
+            filter => filters.push(filter.to_string()),
         }
+    }
+    // `cargo bench pipeline` passes the filter to every bench: run only
+    // when it names this one (3 minutes otherwise spent for nothing).
+    if !filters.is_empty() && !filters.iter().any(|f| "latency".contains(f.as_str())) {
+        return Ok(None);
     }
     anyhow::ensure!(
         (1..=31).contains(&a.watermark),
