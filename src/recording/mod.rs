@@ -83,7 +83,18 @@ impl<W: Write> RecordingWriter<W> {
             writeln!(out, "# {}", words.join(" "))?;
         }
         for (k, v) in long {
-            writeln!(out, "# {k}={}", v.replace(['\n', '\r'], " "))?;
+            let v = v.replace(['\n', '\r'], " ");
+            // A line whose words all contain `=` reads back as several pairs
+            // (format v1), so such a value cannot be written as one pair.
+            if v.split_whitespace().count() > 1 && v.split_whitespace().all(|w| w.contains('=')) {
+                return Err(io::Error::new(
+                    io::ErrorKind::InvalidInput,
+                    format!(
+                        "metadata {k}: the value {v:?} would read back as several key=value pairs"
+                    ),
+                ));
+            }
+            writeln!(out, "# {k}={v}")?;
         }
         let header = if with_truth {
             "t_s,gx_raw,gy_raw,gz_raw,temp_raw,truth_heading_deg"
@@ -159,6 +170,20 @@ impl<W: Write> RecordingWriter<W> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_value_that_would_read_back_as_several_pairs_is_refused() {
+        let mut m = Metadata::default();
+        m.set("odr_hz", 95);
+        m.set("note", "x=1 y=2");
+        let err = RecordingWriter::new(Vec::new(), &m, false)
+            .err()
+            .expect("refused");
+        assert!(err.to_string().contains("metadata note"), "{err}");
+        // One word with `=` is fine: `# k=x=1` reads back as k -> "x=1".
+        m.set("note", "x=1");
+        assert!(RecordingWriter::new(Vec::new(), &m, false).is_ok());
+    }
 
     #[test]
     fn writer_puts_simple_pairs_on_one_line_and_long_values_on_their_own() {
