@@ -393,5 +393,9 @@ fn plain_integration_of_a_robot_seed_test_is_off_by_several_degrees() {
     // walk alone is about 0.5 deg, so a median of 1.5 deg is already
     // well past noise.
     errors.sort_by(f64::total_cmp);
-    assert!(errors[2] > 1.5, "median plain-integration error {:.2} deg", errors[2]);
+    assert!(
+        errors[2] > 1.5,
+        "median plain-integration error {:.2} deg",
+        errors[2]
+    );
 }

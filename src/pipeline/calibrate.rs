@@ -318,6 +318,9 @@ struct Decoded<'a> {
     mean: [f64; 3],
     threshold_dps: f64,
     temp0: f64,
+    /// Standard error of the start-up mean of z, deg/s: the reference every
+    /// motion bias of this file is measured against.
+    startup_se_z: f64,
     /// Per sample (moving, vibration) from the pipeline, when it classifies.
     pipeline: Option<Vec<(bool, f64)>>,
 }
@@ -464,6 +467,7 @@ fn decode<'a>(input: &'a FitInput, opts: &FitOptions) -> anyhow::Result<Decoded<
         mean,
         threshold_dps,
         temp0: -f64::from(recs[0].temp_raw),
+        startup_se_z: (spread[2] / n).sqrt(),
         pipeline,
     })
 }
@@ -917,7 +921,7 @@ pub fn fit(inputs: &[FitInput], opts: &FitOptions) -> anyhow::Result<Fitted> {
             }
         }
     };
-    Ok(Fitted {
+    let mut fitted = Fitted {
         scale_z,
         tilt_xz: tilt[0],
         tilt_yz: tilt[1],
@@ -931,7 +935,187 @@ pub fn fit(inputs: &[FitInput], opts: &FitOptions) -> anyhow::Result<Fitted> {
         mean_vibration: if vib_t > 0.0 { vib_sum / vib_t } else { 0.0 },
         vibration_range: percentile_range(chunk_vib.into_inner()),
         notes,
-    })
+    };
+    shrink_optional_terms(&mut fitted);
+    if let Classifier::Pipeline(cfg) = &opts.classifier {
+        refine_in_loop(&decoded, cfg, &mut fitted);
+    }
+    Ok(fitted)
+}
+
+/// The share of a fitted value to keep given its standard error: v^2 / (v^2 +
+/// se^2), the least-squares shrinkage towards 0. A term whose error is as
+/// large as its value is mostly noise, and applying noise makes the heading
+/// worse than not calibrating it at all.
+fn shrinkage(e: &Estimate) -> f64 {
+    match (e.fixed, e.std_err) {
+        (false, Some(se)) if se > 0.0 => e.value * e.value / (e.value * e.value + se * se),
+        _ => 1.0,
+    }
+}
+
+/// The optional motion-bias terms (vibration, temperature) are shrunk by
+/// their own uncertainty; one that keeps under half its value is dropped.
+fn shrink_optional_terms(f: &mut Fitted) {
+    for (name, slot) in [
+        ("k_vibration", &mut f.k_vibration),
+        ("k_temperature", &mut f.k_temperature),
+    ] {
+        let Some(e) = slot.as_mut() else { continue };
+        let keep = shrinkage(e);
+        if keep < 0.5 {
+            f.notes.push(format!(
+                "{name} dropped: {:.4} +- {:.4} is not distinguishable from 0",
+                e.value,
+                e.std_err.unwrap_or(0.0)
+            ));
+            *slot = None;
+        } else if keep < 1.0 {
+            f.notes.push(format!(
+                "{name} shrunk to {:.0} % of its fit ({:.4}) for its uncertainty",
+                keep * 100.0,
+                e.value
+            ));
+            e.value *= keep;
+        }
+    }
+}
+
+/// Size of the motion-bias probe of [`refine_in_loop`], deg/s.
+const LOOP_PROBE_DPS: f64 = 0.01;
+
+/// The chunk regression measures the motion bias against the start-up mean,
+/// but the pipeline also re-measures the bias in every still pause (and
+/// corrects the heading for it backwards), so part of what the regression
+/// calls motion bias the pipeline removes already. Replaying each
+/// calibration recording through the pipeline with the fitted calibration,
+/// and once more with the motion bias moved by a probe, gives how the
+/// pipeline's heading error depends on the offset; the least-squares offset
+/// change over all files' error traces is added to k0. Its standard error
+/// comes from the spread of the per-file changes (the files are independent,
+/// unlike the 1 s chunks), and k0 is shrunk by it.
+fn refine_in_loop(decoded: &[Decoded], cfg: &PipelineConfig, f: &mut Fitted) {
+    if !cfg.motion_bias.enabled {
+        return;
+    }
+    let base = f.calibration();
+    let mut probe = base.clone();
+    for p in &mut probe.motion_bias {
+        p.offset_dps += LOOP_PROBE_DPS;
+    }
+    let mut per_file = Vec::new();
+    let (mut num, mut den) = (0.0, 0.0);
+    let mut floor2 = 0.0;
+    for d in decoded {
+        let recs = &d.input.records;
+        let with_truth = recs
+            .iter()
+            .any(|r| r.truth_heading_deg.is_some_and(f64::is_finite));
+        let net = d.input.expected_net_rotation_deg;
+        if !with_truth && net.is_none() {
+            continue;
+        }
+        let span = recs[recs.len() - 1].t_s - recs[0].t_s;
+        let device = DeviceInfo {
+            sensitivity_dps: d.input.sensitivity_dps,
+            odr_hz: ((recs.len() - 1) as f64 / span.max(1e-9)).max(1.0),
+        };
+        let e0 = loop_errors(recs, &device, cfg, &base, net);
+        let e1 = loop_errors(recs, &device, cfg, &probe, net);
+        let (mut n, mut m) = (0.0, 0.0);
+        for (a, b) in e0.iter().zip(&e1) {
+            let s = (b - a) / LOOP_PROBE_DPS;
+            n += a * s;
+            m += s * s;
+        }
+        // A file without motion does not see the offset.
+        if m > 1e-6 {
+            num += n;
+            den += m;
+            per_file.push(-n / m);
+            floor2 += d.startup_se_z * d.startup_se_z;
+        }
+    }
+    if den <= 0.0 {
+        return;
+    }
+    let delta = -num / den;
+    let k = per_file.len() as f64;
+    // A few files can agree by chance: no file's offset is known better
+    // than the start-up mean it is relative to.
+    let floor = floor2.sqrt() / k;
+    let se = (k >= 2.0).then(|| {
+        let mean = per_file.iter().sum::<f64>() / k;
+        let var = per_file.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (k - 1.0);
+        (var / k).sqrt().max(floor)
+    });
+    // The calibration divides the offset by scale_z (true units).
+    let k0 = &mut f.k0_dps;
+    k0.value += delta * f.scale_z.value;
+    if let Some(se) = se {
+        let se = se * f.scale_z.value;
+        k0.std_err = Some(se);
+    }
+    let keep = shrinkage(k0);
+    f.notes.push(format!(
+        "k0 refined by {:+.4} dps replaying the pipeline over {} recordings{}",
+        delta * f.scale_z.value,
+        per_file.len(),
+        if keep < 1.0 {
+            format!(", then shrunk to {:.0} % for its uncertainty", keep * 100.0)
+        } else {
+            String::new()
+        }
+    ));
+    k0.value *= keep;
+    // Keep the vibration term's table consistent with the shrunk k0.
+    if let Some(kv) = f.k_vibration.as_mut() {
+        kv.value *= keep;
+    }
+}
+
+/// The pipeline's heading error per sample after start-up (relative to the
+/// error when it starts running), against the truth column; or, with only a
+/// net rotation, the one error at the end.
+fn loop_errors(
+    recs: &[Record],
+    device: &DeviceInfo,
+    cfg: &PipelineConfig,
+    cal: &Calibration,
+    net: Option<f64>,
+) -> Vec<f64> {
+    let mut p = Pipeline::new(cfg.clone(), device.clone()).with_calibration(cal.clone());
+    let mut out = Vec::with_capacity(recs.len());
+    let mut origin: Option<(f64, f64)> = None;
+    let mut last = 0.0;
+    for r in recs {
+        let o = p.push(&Sample {
+            t_s: r.t_s,
+            raw: r.raw,
+            temp_raw: r.temp_raw,
+            flags: 0,
+        });
+        if o.flags & crate::sample::flags::CALIBRATING != 0 {
+            continue;
+        }
+        last = o.heading_deg;
+        match r.truth_heading_deg.filter(|v| v.is_finite()) {
+            Some(t) => {
+                let (h0, t0) = *origin.get_or_insert((o.heading_deg, t));
+                out.push((o.heading_deg - h0) - (t - t0));
+            }
+            None if net.is_some() => {
+                origin.get_or_insert((o.heading_deg, 0.0));
+            }
+            None => {}
+        }
+    }
+    if out.is_empty()
+        && let (Some(net), Some((h0, _))) = (net, origin)
+    {
+        out.push(last - h0 - net);
+    }
+    out
 }
 
 /// The 5th and 95th percentiles (0, 0 when empty).
@@ -1315,6 +1499,30 @@ mod tests {
         mark_lookback(&mut m, 2);
         let got: Vec<bool> = m.iter().map(|x| x.0).collect();
         assert_eq!(got, [true, false, false, true, true, true, true, true]);
+    }
+
+    #[test]
+    fn a_term_as_uncertain_as_its_value_is_shrunk_or_dropped() {
+        let est = |value, se| Estimate {
+            value,
+            std_err: Some(se),
+            fixed: false,
+        };
+        assert!((shrinkage(&est(0.1, 0.001)) - 1.0).abs() < 1e-3);
+        assert!((shrinkage(&est(0.01, 0.01)) - 0.5).abs() < 1e-12);
+        assert_eq!(shrinkage(&Estimate::fixed(0.3)), 1.0);
+        let mut f = fit(
+            &[record(&unit(), &paper_test(6, 2.0), 1, true)],
+            &paper_opts(),
+        )
+        .unwrap();
+        f.k_vibration = Some(est(-0.3, 0.4));
+        f.k_temperature = Some(est(0.02, 0.005));
+        shrink_optional_terms(&mut f);
+        assert!(f.k_vibration.is_none(), "noise is not applied");
+        let kt = f.k_temperature.unwrap().value;
+        assert!(kt < 0.02 && kt > 0.018, "{kt}");
+        assert!(f.notes.iter().any(|n| n.contains("k_vibration dropped")));
     }
 
     #[test]

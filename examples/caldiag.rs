@@ -1,0 +1,199 @@
+//! Diagnostic (not a benchmark): per seed and unit, what `calibrate` fits on
+//! the calibration runs against the simulated unit's true parameters, and the
+//! paper test's final error with each part of the calibration left out.
+//! `cargo run --release --example caldiag -- [turntable|robot] [seeds]`
+
+use l3gd20d::pipeline::calibrate::{FitInput, FitOptions, fit};
+use l3gd20d::pipeline::{Calibration, DeviceInfo, Pipeline, PipelineConfig};
+use l3gd20d::recording::Record;
+use l3gd20d::sample::Sample;
+use l3gd20d::sim::noise::TURNTABLE_VIBRATION_DPS;
+use l3gd20d::sim::{ProfileKind, SimSpec, UnitParams, simulate_records};
+
+fn spec(kind: ProfileKind, turntable: bool, seed: u64, unit: u64, minutes: f64) -> SimSpec {
+    let mut s = SimSpec::new(kind, seed);
+    s.unit = UnitParams::draw(unit);
+    s.unit_label = unit.to_string();
+    s.options.minutes = minutes;
+    s.options.still_s = 11.0;
+    if turntable {
+        s.vibration_dps = TURNTABLE_VIBRATION_DPS;
+    }
+    s
+}
+
+fn recs(s: &SimSpec) -> (Vec<Record>, DeviceInfo) {
+    let d = DeviceInfo {
+        sensitivity_dps: s.sensitivity_dps(),
+        odr_hz: s.odr_hz,
+    };
+    (simulate_records(s).collect(), d)
+}
+
+fn final_err(recs: &[Record], d: &DeviceInfo, cal: Option<&Calibration>) -> f64 {
+    let p = Pipeline::new(PipelineConfig::default(), d.clone());
+    let mut p = match cal {
+        Some(c) => p.with_calibration(c.clone()),
+        None => p,
+    };
+    let mut last = 0.0;
+    for r in recs {
+        last = p
+            .push(&Sample {
+                t_s: r.t_s,
+                raw: r.raw,
+                temp_raw: r.temp_raw,
+                flags: 0,
+            })
+            .heading_deg;
+    }
+    last - recs.last().unwrap().truth_heading_deg.unwrap()
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let turntable = args.get(1).is_none_or(|a| a == "turntable");
+    let seeds: u64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(5);
+    if args.get(3).is_some_and(|a| a == "budget") {
+        budget(turntable, seeds);
+        return;
+    }
+    println!(
+        "seed unit | fit: scale_z tilt k0 kv kt bias_tempco | truth: 1/(1+se_z) rect_off rect_z*p tc_z | err: none full -scale -tilt -mb -tempco"
+    );
+    for unit in [101u64, 202] {
+        for seed in 1..=seeds {
+            let u = UnitParams::draw(unit);
+            let input = |s: &SimSpec| {
+                let (r, d) = recs(s);
+                FitInput {
+                    name: "x".into(),
+                    sensitivity_dps: d.sensitivity_dps,
+                    records: r,
+                    expected_net_rotation_deg: None,
+                }
+            };
+            let mut all: Vec<FitInput> = (0..3)
+                .map(|k| {
+                    input(&spec(
+                        ProfileKind::SeedTest,
+                        turntable,
+                        seed + (1 + k) * 10_000,
+                        unit,
+                        0.0,
+                    ))
+                })
+                .collect();
+            all.push(input(&spec(
+                ProfileKind::Static,
+                false,
+                seed + 90_000,
+                unit,
+                10.0,
+            )));
+            let f = fit(&all, &FitOptions::default()).unwrap();
+            let cal = f.calibration();
+            let (r, d) = recs(&spec(ProfileKind::SeedTest, turntable, seed, unit, 0.0));
+            let lvl = if turntable {
+                TURNTABLE_VIBRATION_DPS
+            } else {
+                4.0
+            };
+            let p = (lvl / 4.0f64).powi(2);
+            let e = |s: Option<&Estimate>| {
+                s.map_or("-".to_string(), |e| {
+                    format!("{:.4}±{:.4}", e.value, e.std_err.unwrap_or(f64::NAN))
+                })
+            };
+            use l3gd20d::pipeline::calibrate::Estimate;
+            let mut no_scale = cal.clone();
+            no_scale.scale = [1.0; 3];
+            let mut no_tilt = cal.clone();
+            no_tilt.tilt = None;
+            let mut no_mb = cal.clone();
+            no_mb.motion_bias.clear();
+            let mut no_tc = cal.clone();
+            no_tc.bias_tempco_dps_per_c = None;
+            println!(
+                "{seed} {unit} | {} {:?} {} {} {} {} | {:.5} {:.4} {:.4} {:.4} | {:.2} {:.2} {:.2} {:.2} {:.2} {:.2}",
+                e(Some(&f.scale_z)),
+                cal.tilt
+                    .map(|t| [(t[0] * 1e4).round() / 1e4, (t[1] * 1e4).round() / 1e4]),
+                e(Some(&f.k0_dps)),
+                e(f.k_vibration.as_ref()),
+                e(f.k_temperature.as_ref()),
+                e(f.bias_tempco.as_ref()),
+                1.0 / (1.0 + u.scale_error[2]),
+                u.rectification_offset_dps,
+                u.rectification_z_dps * p,
+                u.temp_coeff_dps_per_c[2],
+                final_err(&r, &d, None),
+                final_err(&r, &d, Some(&cal)),
+                final_err(&r, &d, Some(&no_scale)),
+                final_err(&r, &d, Some(&no_tilt)),
+                final_err(&r, &d, Some(&no_mb)),
+                final_err(&r, &d, Some(&no_tc)),
+            );
+            for n in &f.notes {
+                println!("   {n}");
+            }
+            println!(
+                "   mb table {:?} scale {:?}",
+                cal.motion_bias
+                    .iter()
+                    .map(|m| (m.vibration, m.offset_dps))
+                    .collect::<Vec<_>>(),
+                cal.scale
+            );
+        }
+    }
+}
+
+/// Error budget: the uncalibrated pipeline's final error on the paper test
+/// with one simulated error source switched off at a time (diagnosis only).
+fn budget(turntable: bool, seeds: u64) {
+    type Edit = fn(&mut SimSpec);
+    let edits: [(&str, Edit); 8] = [
+        ("all", |_| {}),
+        ("-bias_instab", |s| s.unit.bias_instability_dps = [0.0; 3]),
+        ("-warmup", |s| s.unit.warmup_degc = 0.0),
+        ("-white", |s| s.unit.noise_density = [0.0; 3]),
+        ("-rectif", |s| {
+            s.unit.rectification_z_dps = 0.0;
+            s.unit.rectification_offset_dps = 0.0;
+            s.unit.rectification_xy_dps = [0.0; 2];
+        }),
+        ("-scale", |s| {
+            s.unit.scale_error = [0.0; 3];
+            s.unit.scale_temp_coeff_per_c = [0.0; 3];
+        }),
+        ("-cross", |s| s.unit.cross_axis = [[0.0; 3]; 3]),
+        ("-vibznoise", |s| s.unit.vibration_z_noise_ratio = 0.0),
+    ];
+    print!("seed unit");
+    for (n, _) in &edits {
+        print!(" {n:>12}");
+    }
+    println!();
+    let mut cols: Vec<Vec<f64>> = vec![Vec::new(); edits.len()];
+    for unit in [101u64, 202] {
+        for seed in 1..=seeds {
+            print!("{seed} {unit}");
+            for (k, (_, e)) in edits.iter().enumerate() {
+                let mut s = spec(ProfileKind::SeedTest, turntable, seed, unit, 0.0);
+                e(&mut s);
+                let (r, d) = recs(&s);
+                let v = final_err(&r, &d, None);
+                cols[k].push(v);
+                print!(" {v:>12.2}");
+            }
+            println!();
+        }
+    }
+    print!("rms      ");
+    for c in &cols {
+        let rms = (c.iter().map(|v| v * v).sum::<f64>() / c.len() as f64).sqrt();
+        print!(" {rms:>12.2}");
+    }
+    println!();
+}
