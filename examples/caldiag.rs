@@ -1,7 +1,17 @@
 //! Diagnostic (not a benchmark): per seed and unit, what `calibrate` fits on
 //! the calibration runs against the simulated unit's true parameters, and the
 //! paper test's final error with each part of the calibration left out.
-//! `cargo run --release --example caldiag -- [turntable|robot] [seeds]`
+//! Uses the simulator's true unit parameters, so it is for diagnosis only:
+//! nothing here feeds the pipeline or `calibrate`.
+//!
+//! ```text
+//! cargo run --release --example caldiag -- [turntable|robot] [SEEDS]
+//!     fit vs truth, and the error with each part of the calibration left out
+//! ... -- [turntable|robot] SEEDS budget      error budget, uncalibrated
+//! ... -- [turntable|robot] SEEDS budgetcal   error budget, after calibrate
+//! ... -- [turntable|robot] SEEDS variants    Kalman bias random walk variants
+//! ... -- [turntable|robot] SEEDS k0 UNIT     k0 fitted from one run at a time
+//! ```
 
 use l3gd20d::pipeline::calibrate::{FitInput, FitOptions, fit};
 use l3gd20d::pipeline::{Calibration, DeviceInfo, Pipeline, PipelineConfig};
@@ -55,7 +65,21 @@ fn main() {
     let turntable = args.get(1).is_none_or(|a| a == "turntable");
     let seeds: u64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(5);
     if args.get(3).is_some_and(|a| a == "budget") {
-        budget(turntable, seeds);
+        budget(turntable, seeds, false);
+        return;
+    }
+    if args.get(3).is_some_and(|a| a == "budgetcal") {
+        budget(turntable, seeds, true);
+        return;
+    }
+    if args.get(3).is_some_and(|a| a == "k0") {
+        let unit = args.get(4).and_then(|s| s.parse().ok()).unwrap_or(202);
+        let list: Vec<u64> = (1..=seeds).chain((1..=seeds).map(|s| s + 10_000)).collect();
+        k0_spread(turntable, unit, &list);
+        return;
+    }
+    if args.get(3).is_some_and(|a| a == "variants") {
+        variants(turntable, seeds);
         return;
     }
     println!(
@@ -151,7 +175,7 @@ fn main() {
 
 /// Error budget: the uncalibrated pipeline's final error on the paper test
 /// with one simulated error source switched off at a time (diagnosis only).
-fn budget(turntable: bool, seeds: u64) {
+fn budget(turntable: bool, seeds: u64, with_cal: bool) {
     type Edit = fn(&mut SimSpec);
     let edits: [(&str, Edit); 8] = [
         ("all", |_| {}),
@@ -183,7 +207,38 @@ fn budget(turntable: bool, seeds: u64) {
                 let mut s = spec(ProfileKind::SeedTest, turntable, seed, unit, 0.0);
                 e(&mut s);
                 let (r, d) = recs(&s);
-                let v = final_err(&r, &d, None);
+                let cal = with_cal.then(|| {
+                    let input = |sp: &mut SimSpec| {
+                        e(sp);
+                        let (r, d) = recs(sp);
+                        FitInput {
+                            name: "x".into(),
+                            sensitivity_dps: d.sensitivity_dps,
+                            records: r,
+                            expected_net_rotation_deg: None,
+                        }
+                    };
+                    let mut all: Vec<FitInput> = (0..3)
+                        .map(|k| {
+                            input(&mut spec(
+                                ProfileKind::SeedTest,
+                                turntable,
+                                seed + (1 + k) * 10_000,
+                                unit,
+                                0.0,
+                            ))
+                        })
+                        .collect();
+                    all.push(input(&mut spec(
+                        ProfileKind::Static,
+                        false,
+                        seed + 90_000,
+                        unit,
+                        10.0,
+                    )));
+                    fit(&all, &FitOptions::default()).unwrap().calibration()
+                });
+                let v = final_err(&r, &d, cal.as_ref());
                 cols[k].push(v);
                 print!(" {v:>12.2}");
             }
@@ -196,4 +251,100 @@ fn budget(turntable: bool, seeds: u64) {
         print!(" {rms:>12.2}");
     }
     println!();
+}
+
+/// Uncalibrated paper test with Kalman/stillness variants: rms and median
+/// |final error| over seeds and both units, and the still share of the pauses.
+pub fn variants(turntable: bool, seeds: u64) {
+    let base = PipelineConfig::default();
+    let mut list: Vec<(String, PipelineConfig)> = vec![("default".into(), base.clone())];
+    for rw in [0.0003, 0.002, 0.005] {
+        let mut c = base.clone();
+        c.kalman.bias_rw_dps_per_sqrt_s = rw;
+        list.push((format!("bias_rw {rw}"), c));
+    }
+    for (name, c) in list {
+        let mut errs = Vec::new();
+        let mut still_share = Vec::new();
+        for unit in [101u64, 202] {
+            for seed in 1..=seeds {
+                let (r, d) = recs(&spec(ProfileKind::SeedTest, turntable, seed, unit, 0.0));
+                let mut p = Pipeline::new(c.clone(), d.clone());
+                let (mut still, mut n) = (0usize, 0usize);
+                let mut last = 0.0;
+                for (i, rec) in r.iter().enumerate() {
+                    let o = p.push(&Sample {
+                        t_s: rec.t_s,
+                        raw: rec.raw,
+                        temp_raw: rec.temp_raw,
+                        flags: 0,
+                    });
+                    last = o.heading_deg;
+                    // Truth not moving after start-up: a pause.
+                    if i > 0
+                        && rec.t_s > 12.0
+                        && rec.truth_heading_deg == r[i - 1].truth_heading_deg
+                    {
+                        n += 1;
+                        if o.motion_state == l3gd20d::sample::MotionState::Still {
+                            still += 1;
+                        }
+                    }
+                }
+                errs.push(last - r.last().unwrap().truth_heading_deg.unwrap());
+                still_share.push(still as f64 / n.max(1) as f64);
+            }
+        }
+        let rms = (errs.iter().map(|v| v * v).sum::<f64>() / errs.len() as f64).sqrt();
+        let mut a: Vec<f64> = errs.iter().map(|v| v.abs()).collect();
+        a.sort_by(f64::total_cmp);
+        let med = 0.5 * (a[a.len() / 2 - 1] + a[a.len() / 2]);
+        let share = still_share.iter().sum::<f64>() / still_share.len() as f64;
+        println!(
+            "{name:>16}: rms {rms:.2} median {med:.2} worst {:.2} still share of pauses {share:.2}",
+            a[a.len() - 1]
+        );
+    }
+}
+
+/// k0 fitted from one paper-test run at a time (plus the still warm-up run).
+pub fn k0_spread(turntable: bool, unit: u64, seeds: &[u64]) {
+    let input = |s: &SimSpec| {
+        let (r, d) = recs(s);
+        FitInput {
+            name: "x".into(),
+            sensitivity_dps: d.sensitivity_dps,
+            records: r,
+            expected_net_rotation_deg: None,
+        }
+    };
+    let still = input(&spec(ProfileKind::Static, false, 90_001, unit, 10.0));
+    for &seed in seeds {
+        let run = input(&spec(ProfileKind::SeedTest, turntable, seed, unit, 0.0));
+        let f = fit(&[run.clone(), still.clone()], &FitOptions::default()).unwrap();
+        let g = fit(
+            &[run, still.clone()],
+            &FitOptions {
+                classifier: l3gd20d::pipeline::calibrate::Classifier::Pipeline(Box::new({
+                    let mut c = PipelineConfig::default();
+                    c.motion_bias.enabled = false;
+                    c
+                })),
+                ..FitOptions::default()
+            },
+        )
+        .unwrap();
+        print!(
+            "chunk k0 {:.4} ± {:.4} | ",
+            g.k0_dps.value,
+            g.k0_dps.std_err.unwrap_or(0.0)
+        );
+        let refine = f
+            .notes
+            .iter()
+            .find(|n| n.contains("refined"))
+            .cloned()
+            .unwrap_or_default();
+        println!("seed {seed}: k0 {:.4} ({refine})", f.k0_dps.value);
+    }
 }
