@@ -162,6 +162,13 @@ struct Running {
     pending_len: usize,
     pending_head: usize,
     lookback: usize,
+    /// Settling samples (yaw measurement, its noise variance) waiting for
+    /// confirmation.
+    settle: [(f64, f64); MAX_LOOKBACK],
+    settle_len: usize,
+    settle_head: usize,
+    /// Seconds since the robot last turned (infinite before the first turn).
+    since_turn_s: f64,
     still_n: f64,
     still_s: f64,
     still_sum: [f64; 3],
@@ -331,6 +338,10 @@ impl Pipeline {
             pending_head: 0,
             lookback: ((cfg.stillness.lookback_s / period.max(1e-6)).round() as usize)
                 .min(MAX_LOOKBACK),
+            settle: [(0.0, 0.0); MAX_LOOKBACK],
+            settle_len: 0,
+            settle_head: 0,
+            since_turn_s: f64::INFINITY,
             still_n: 0.0,
             still_s: 0.0,
             still_sum: [0.0; 3],
@@ -416,10 +427,13 @@ impl Pipeline {
         if verdict.is_still() {
             if verdict == Still::Entered {
                 r.frozen_heading = Some(r.kalman.heading());
-                // The quiet window that led here measures the bias too.
+                // The quiet window that led here measures the bias too, at
+                // the still noise (settling measured its older samples at a
+                // larger noise, so counting them again adds little).
                 let n = r.stillness.window_count().max(1) as f64;
                 let m = r.stillness.window_mean(2) + kb;
                 r.kalman.measure_bias(m, noise_z2 / n);
+                r.settle_len = 0;
                 r.still_n = 0.0;
                 r.still_s = 0.0;
                 r.still_sum = [0.0; 3];
@@ -478,6 +492,36 @@ impl Pipeline {
             r.moving_s += dt;
             r.inclination.step(&cz, dt, !d.saturated);
             let motion = r.kalman.motion();
+            if matches!(motion, Motion::Turning | Motion::Accelerating) {
+                r.since_turn_s = 0.0;
+            } else {
+                r.since_turn_s += dt;
+            }
+            // Settling after a turn: the yaw rate is zero while the motors
+            // spin down, but the silent axes still ring, so the stillness
+            // test waits. Each confirmed yaw-quiet sample measures the bias
+            // with the still noise plus the ringing's excess variance (what
+            // is left of the vibration, and of its rectification, weighs
+            // little); motion resuming drops the unconfirmed ones.
+            let quiet = if r.since_turn_s < cfg.stillness.settle_s {
+                r.stillness.yaw_quiet()
+            } else {
+                None
+            };
+            match quiet {
+                Some(excess) => {
+                    if r.settle_len > 0 && r.settle_len >= r.lookback {
+                        let (yo, ro) = r.settle[r.settle_head];
+                        r.kalman.measure_bias(yo, ro);
+                        r.settle_len -= 1;
+                        r.settle_head = (r.settle_head + 1) % MAX_LOOKBACK;
+                    }
+                    let idx = (r.settle_head + r.settle_len) % MAX_LOOKBACK;
+                    r.settle[idx] = (y, noise_z2 + excess);
+                    r.settle_len += 1;
+                }
+                None => r.settle_len = 0,
+            }
             let vib_ok = !cfg.vibration.enabled
                 || vibr > cfg.hde.min_vibration_k * 0.5 * (r.noise[0].powi(2) + r.noise[1].powi(2));
             let h = r
@@ -763,6 +807,80 @@ mod tests {
                 .collect::<Vec<_>>()
         };
         assert_eq!(run(), run());
+    }
+
+    /// 2 s still (bias 100 counts), then per cycle a 1 s turn and a 0.35 s
+    /// pause in which the silent axes ring down (`ring` counts, 0.1 s decay)
+    /// and z shows `pause_z` counts. Returns the pipeline's z bias at the end.
+    fn pauses_after_turns(settle_s: f64, pause_z: f64, ring: f64, cycles: usize) -> f64 {
+        let mut cfg = config(2.0);
+        cfg.stillness.settle_s = settle_s;
+        let mut p = Pipeline::new(cfg, dev());
+        let mut n = Noise(21);
+        let mut t = 0.0;
+        let mut last = HeadingOutput::default();
+        let mut push = |p: &mut Pipeline, t: f64, x: f64, y: f64, z: f64| {
+            let raw = [x, y, z].map(|v| (v + n.counts(20.0)).round() as i16);
+            p.push(&sample(t, raw))
+        };
+        for _ in 0..200 {
+            last = push(&mut p, t, 0.0, 0.0, 100.0);
+            t += 0.01;
+        }
+        for _ in 0..cycles {
+            for _ in 0..100 {
+                last = push(&mut p, t, 0.0, 0.0, 100.0 + 5000.0);
+                t += 0.01;
+            }
+            for k in 0..35 {
+                let tau = k as f64 * 0.01;
+                let v = ring * (-tau / 0.1).exp() * (2.0 * std::f64::consts::PI * 13.0 * tau).sin();
+                last = push(&mut p, t, v, -v, pause_z);
+                t += 0.01;
+            }
+        }
+        last.bias_dps
+    }
+
+    #[test]
+    fn a_pause_while_the_motors_spin_down_measures_the_bias() {
+        // The bias moved by 10 counts (0.0875 deg/s) since start-up; the
+        // silent axes ring (8.75 deg/s, 0.1 s decay) too long for the
+        // stillness test in most pauses.
+        let (start, truth) = (100.0 * 8.75e-3, 110.0 * 8.75e-3);
+        let on = pauses_after_turns(0.6, 110.0, 1000.0, 30);
+        let off = pauses_after_turns(0.0, 110.0, 1000.0, 30);
+        assert!(on < truth && off < truth, "settling {on}, without {off}");
+        assert!(
+            on - start > 1.3 * (off - start),
+            "settling {on}, without {off}, truth {truth}"
+        );
+    }
+
+    #[test]
+    fn a_slow_turn_with_the_motors_running_after_a_turn_barely_moves_the_bias() {
+        // After one turn the robot keeps turning at 0.1 deg/s (11 counts)
+        // with the silent axes vibrating at 1 deg/s amplitude.
+        let run = |settle_s: f64| {
+            let mut cfg = config(2.0);
+            cfg.stillness.settle_s = settle_s;
+            let mut p = Pipeline::new(cfg, dev());
+            let mut n = Noise(22);
+            let mut last = HeadingOutput::default();
+            for i in 0..800 {
+                let t = i as f64 * 0.01;
+                let (v, z) = match i {
+                    0..200 => (0.0, 100.0),
+                    200..300 => (0.0, 5100.0),
+                    _ => (114.0 * (2.0 * std::f64::consts::PI * 13.0 * t).sin(), 111.0),
+                };
+                let raw = [v, -v, z].map(|c| (c + n.counts(20.0)).round() as i16);
+                last = p.push(&sample(t, raw));
+            }
+            last.bias_dps
+        };
+        let (on, off) = (run(0.6), run(0.0));
+        assert!((on - off).abs() < 0.01, "settling {on}, without {off}");
     }
 
     #[test]

@@ -41,6 +41,11 @@ pub struct StillnessConfig {
     /// Floor of the per-axis noise used by the tests, deg/s (quantised or
     /// unusually quiet sensors). Default 0.02.
     pub noise_floor_dps: f64,
+    /// Settling: for this long after a turn, a window whose yaw axis alone
+    /// passes the entry tests (the silent axes may still ring while the
+    /// motors spin down) measures the bias, with a noise that grows with the
+    /// silent axes' excess variance; 0: off, seconds. Default 0.6.
+    pub settle_s: f64,
 }
 
 impl Default for StillnessConfig {
@@ -57,6 +62,7 @@ impl Default for StillnessConfig {
             exit_mean_k: 7.0,
             exit_var_k: 5.0,
             noise_floor_dps: 0.02,
+            settle_s: 0.6,
         }
     }
 }
@@ -85,6 +91,7 @@ pub struct Stillness {
     win: Window<3>,
     noise: [f64; 3],
     quiet_run: usize,
+    yaw_quiet_run: usize,
     still: bool,
     inv_sqrt_n: f64,
     full_seen: bool,
@@ -100,6 +107,7 @@ impl Stillness {
             noise: noise.map(|s| s.max(floor)),
             cfg,
             quiet_run: 0,
+            yaw_quiet_run: 0,
             still: false,
             inv_sqrt_n: 1.0,
             full_seen: false,
@@ -135,6 +143,28 @@ impl Stillness {
         self.still = self.cfg.enabled;
     }
 
+    /// Whether the last full window was quiet on the yaw axis alone (every
+    /// sample within `inst_k`, mean within `mean_k` standard errors plus
+    /// `mean_abs_dps`, variance below `var_k` times the noise), whatever
+    /// the silent axes do; if so, the silent axes' mean variance in excess
+    /// of their still noise, (deg/s)^2. Call after [`Stillness::step`].
+    /// Not stillness: a slow turn with the motors running passes it too;
+    /// the caller weighs such a window by its vibration.
+    pub fn yaw_quiet(&self) -> Option<f64> {
+        let cfg = &self.cfg;
+        if !cfg.enabled || !self.win.is_full() || self.yaw_quiet_run < self.win.capacity() {
+            return None;
+        }
+        let s = self.noise[2];
+        let se = s * self.inv_sqrt_n;
+        let quiet = self.win.mean(2).abs() < cfg.mean_k * se + cfg.mean_abs_dps
+            && self.win.var(2) < cfg.var_k * s * s;
+        quiet.then(|| {
+            let excess = |i: usize| (self.win.var(i) - self.noise[i] * self.noise[i]).max(0.0);
+            0.5 * (excess(0) + excess(1))
+        })
+    }
+
     /// One sample of bias-corrected rates (x, y and the yaw rate), deg/s.
     pub fn step(&mut self, c: &[f64; 3]) -> Still {
         if !self.cfg.enabled {
@@ -163,6 +193,11 @@ impl Stillness {
                 win_loud |=
                     m > cfg.exit_mean_k * se + cfg.mean_abs_dps || v > cfg.exit_var_k * s * s;
             }
+        }
+        if c[2].abs() < cfg.inst_k * self.noise[2] {
+            self.yaw_quiet_run += 1;
+        } else {
+            self.yaw_quiet_run = 0;
         }
         if inst_quiet {
             self.quiet_run += 1;
@@ -283,6 +318,52 @@ mod tests {
             [0.0, 0.0, if t < 4.0 { 90.0 } else { 0.0 }]
         });
         assert!(still >= 17, "{still}");
+    }
+
+    #[test]
+    fn a_quiet_yaw_axis_is_yaw_quiet_while_the_silent_axes_ring_down() {
+        // Motors just stopped: the silent axes ring at 2 deg/s decaying with
+        // 0.1 s, the yaw rate is zero.
+        let mut d = detector();
+        let mut n = Noise(14);
+        let mut quiet = 0;
+        let mut still = 0;
+        for k in 0..35 {
+            let t = k as f64 * 0.01;
+            let v = 2.0 * (-t / 0.1).exp() * (2.0 * std::f64::consts::PI * 13.0 * t).sin();
+            let c = [v + 0.2 * n.next(), -v + 0.2 * n.next(), 0.2 * n.next()];
+            still += usize::from(d.step(&c).is_still());
+            if let Some(excess) = d.yaw_quiet() {
+                quiet += 1;
+                assert!(excess >= 0.0);
+            }
+        }
+        assert!(quiet >= 20, "{quiet}");
+        assert!(still < quiet, "still {still}, yaw quiet {quiet}");
+    }
+
+    #[test]
+    fn ringing_silent_axes_show_as_excess_variance() {
+        let mut d = detector();
+        let mut n = Noise(15);
+        count_still(&mut d, &mut n, 1.0, |t| {
+            let v = 1.0 * (2.0 * std::f64::consts::PI * 13.0 * t).sin();
+            [v, -v, 0.0]
+        });
+        let excess = d.yaw_quiet().expect("the yaw axis is quiet");
+        // A 1 deg/s sine has variance 0.5.
+        assert!((excess - 0.5).abs() < 0.2, "{excess}");
+    }
+
+    #[test]
+    fn a_turn_is_not_yaw_quiet() {
+        let mut d = detector();
+        let mut n = Noise(16);
+        for k in 0..500 {
+            let t = k as f64 * 0.01;
+            d.step(&[0.2 * n.next(), 0.2 * n.next(), 1.0 + 0.2 * n.next()]);
+            assert_eq!(d.yaw_quiet(), None, "t {t}");
+        }
     }
 
     #[test]
