@@ -11,6 +11,7 @@
 //! ... -- [turntable|robot] SEEDS budgetcal   error budget, after calibrate
 //! ... -- [turntable|robot] SEEDS variants    Kalman bias random walk variants
 //! ... -- [turntable|robot] SEEDS k0 UNIT     k0 fitted from one run at a time
+//! ... -- robot SEEDS room                    uncalibrated room: the worst straight-run ends
 //! ```
 
 use l3gd20d::pipeline::calibrate::{FitInput, FitOptions, fit};
@@ -76,6 +77,10 @@ fn main() {
         let unit = args.get(4).and_then(|s| s.parse().ok()).unwrap_or(202);
         let list: Vec<u64> = (1..=seeds).chain((1..=seeds).map(|s| s + 10_000)).collect();
         k0_spread(turntable, unit, &list);
+        return;
+    }
+    if args.get(3).is_some_and(|a| a == "room") {
+        room(seeds);
         return;
     }
     if args.get(3).is_some_and(|a| a == "variants") {
@@ -346,5 +351,69 @@ pub fn k0_spread(turntable: bool, unit: u64, seeds: &[u64]) {
             .cloned()
             .unwrap_or_default();
         println!("seed {seed}: k0 {:.4} ({refine})", f.k0_dps.value);
+    }
+}
+
+/// Uncalibrated room runs: the straight runs whose end error is the largest,
+/// with their length, heading and whether drift elimination pulled in them.
+fn room(seeds: u64) {
+    use l3gd20d::sample::flags;
+    use l3gd20d::sim::profile::SegmentKind;
+    println!("seed unit | worst straight-run ends: t_end dur heading err pulled");
+    for unit in [101u64, 202] {
+        for seed in 1..=seeds {
+            let s = spec(ProfileKind::Room, false, seed, unit, 30.0);
+            let rows = simulate_records(&s);
+            let profile = rows.source().profile().clone();
+            let d = DeviceInfo {
+                sensitivity_dps: s.sensitivity_dps(),
+                odr_hz: s.odr_hz,
+            };
+            let recs: Vec<Record> = rows.collect();
+            let mut p = Pipeline::new(PipelineConfig::default(), d);
+            let outs: Vec<_> = recs
+                .iter()
+                .map(|r| {
+                    p.push(&Sample {
+                        t_s: r.t_s,
+                        raw: r.raw,
+                        temp_raw: r.temp_raw,
+                        flags: 0,
+                    })
+                })
+                .collect();
+            let mut ends = Vec::new();
+            for seg in &profile.segments {
+                if !matches!(seg.kind, SegmentKind::Straight { .. }) {
+                    continue;
+                }
+                let a = recs.partition_point(|r| r.t_s < seg.start_s);
+                let b = recs.partition_point(|r| r.t_s < seg.start_s + seg.duration_s);
+                if b <= a {
+                    continue;
+                }
+                let e = outs[b - 1].heading_deg - recs[b - 1].truth_heading_deg.unwrap();
+                let pulled = outs[a..b].iter().any(|o| o.flags & flags::HDE_APPLIED != 0);
+                ends.push((
+                    e,
+                    seg.start_s + seg.duration_s,
+                    seg.duration_s,
+                    seg.heading0_deg,
+                    pulled,
+                ));
+            }
+            ends.sort_by(|x, y| y.0.abs().total_cmp(&x.0.abs()));
+            print!(
+                "{seed} {unit} (z scale error {:+.2} %) |",
+                100.0 * UnitParams::draw(unit).scale_error[2]
+            );
+            for (e, t, dur, h, pulled) in ends.iter().take(4) {
+                print!(
+                    " {t:.0} {dur:.1} {h:.0} {e:+.2} {}",
+                    if *pulled { "P" } else { "-" }
+                );
+            }
+            println!();
+        }
     }
 }
