@@ -26,6 +26,8 @@ pub mod paper;
 pub mod startup;
 pub mod stillness;
 pub mod temperature;
+#[cfg(test)]
+mod testing;
 pub mod timebase;
 pub mod vibration;
 mod window;
@@ -541,21 +543,7 @@ mod tests {
         }
     }
 
-    /// Deterministic noise in counts (sum of uniforms, about +-3 sigma).
-    struct Noise(u64);
-    impl Noise {
-        fn counts(&mut self, sigma: f64) -> f64 {
-            let mut s = 0.0;
-            for _ in 0..4 {
-                self.0 = self
-                    .0
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
-                s += (self.0 >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
-            }
-            s * 3.0f64.sqrt() * sigma
-        }
-    }
+    use super::testing::Noise;
 
     fn config(startup_s: f64) -> PipelineConfig {
         PipelineConfig {

@@ -337,21 +337,7 @@ impl Startup {
 mod tests {
     use super::*;
 
-    /// Deterministic pseudo-Gaussian noise (sum of uniforms).
-    struct Noise(u64);
-    impl Noise {
-        fn next(&mut self) -> f64 {
-            let mut s = 0.0;
-            for _ in 0..4 {
-                self.0 = self
-                    .0
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
-                s += (self.0 >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
-            }
-            s * 3.0f64.sqrt()
-        }
-    }
+    use crate::pipeline::testing::Noise;
 
     fn run(
         st: &mut Startup,

@@ -189,20 +189,7 @@ impl Stillness {
 mod tests {
     use super::*;
 
-    struct Noise(u64);
-    impl Noise {
-        fn next(&mut self) -> f64 {
-            let mut s = 0.0;
-            for _ in 0..4 {
-                self.0 = self
-                    .0
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
-                s += (self.0 >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
-            }
-            s * 3.0f64.sqrt()
-        }
-    }
+    use crate::pipeline::testing::Noise;
 
     fn detector() -> Stillness {
         Stillness::new(StillnessConfig::default(), 0.01, [0.2; 3])
