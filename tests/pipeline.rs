@@ -2,7 +2,7 @@
 //! Bounds are the DESIGN.md section 6 targets where the run is the target's
 //! own case, looser where the run is shortened to keep the test fast.
 
-use std::path::PathBuf;
+mod common;
 
 use l3gd20d::pipeline::{DeviceInfo, Pipeline, PipelineConfig};
 use l3gd20d::recording::RecordingReader;
@@ -11,18 +11,10 @@ use l3gd20d::sample::{HeadingOutput, flags};
 use l3gd20d::sim::profile::ProfileKind;
 use l3gd20d::sim::{SimSpec, simulate_records};
 
-/// shared/data/real beside the repository (CI) or in the workplace.
-fn real_dir() -> PathBuf {
-    let beside = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data/real");
-    let candidates = [beside, PathBuf::from("/work/shared/data/real")];
-    candidates
-        .into_iter()
-        .find(|p| p.join("README.md").exists())
-        .expect("shared/data/real not found beside the repository or in /work/shared")
-}
-
-fn replay_file(name: &str) -> Vec<HeadingOutput> {
-    let path = real_dir().join(name);
+/// The pipeline's output for a real recording; `None` where the recordings
+/// are absent outside CI.
+fn replay_file(name: &str) -> Option<Vec<HeadingOutput>> {
+    let path = common::real_dir()?.join(name);
     let mut r = RecordingReader::open(&path).unwrap();
     let dev = DeviceInfo {
         sensitivity_dps: r.sensitivity_dps(),
@@ -33,7 +25,7 @@ fn replay_file(name: &str) -> Vec<HeadingOutput> {
     while let Some(rec) = r.next_record().unwrap() {
         out.push(p.push(&record_to_sample(&rec)));
     }
-    out
+    Some(out)
 }
 
 #[test]
@@ -43,7 +35,7 @@ fn real_static_recordings_hold_the_heading_within_a_hundredth_of_a_degree() {
         "mpu6050_static_2min_xup_remapped.csv",
         "mpu6050_static_2min_ydown_remapped.csv",
     ] {
-        let out = replay_file(name);
+        let Some(out) = replay_file(name) else { return };
         let worst = out.iter().map(|o| o.heading_deg.abs()).fold(0.0, f64::max);
         assert!(worst <= 0.01, "{name}: heading moved {worst} deg");
         let last = out.last().unwrap();
@@ -58,7 +50,9 @@ fn real_static_recordings_hold_the_heading_within_a_hundredth_of_a_degree() {
 #[test]
 fn a_recording_that_never_stands_still_still_gives_a_sensible_heading() {
     // Two hand turns, +720 deg expected (676 upstream): degraded, not stuck.
-    let out = replay_file("mpu6050_rot_z_2x360ccw.csv");
+    let Some(out) = replay_file("mpu6050_rot_z_2x360ccw.csv") else {
+        return;
+    };
     let last = out.last().unwrap();
     assert_eq!(last.flags & flags::CALIBRATING, 0);
     assert_eq!(last.flags & flags::DEGRADED, flags::DEGRADED);

@@ -1,6 +1,9 @@
 //! Recording format v1 (DESIGN.md section 4): the reader against every
 //! malformed case, the writer round trip, and the real recordings.
 
+mod common;
+use common::real_dir;
+
 use std::path::{Path, PathBuf};
 
 use l3gd20d::recording::{
@@ -396,22 +399,6 @@ proptest! {
         let text = rows(&body);
         let _ = read_all(text.as_bytes());
     }
-}
-
-/// The real recordings beside the repository (CI puts `shared/` beside the
-/// clone). Missing is a failure under CI and a skip elsewhere.
-fn real_dir() -> Option<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/real");
-    if dir.is_dir() {
-        return Some(dir);
-    }
-    assert!(
-        std::env::var("CI").as_deref() != Ok("true"),
-        "{} is missing (CI must provide shared/ beside the clone)",
-        dir.display()
-    );
-    eprintln!("skipping: {} not found", dir.display());
-    None
 }
 
 #[test]

@@ -5,6 +5,9 @@
 //! `L3GD20D_BLESS=1 cargo test --test replay` (see tests/data/README.md),
 //! and review the diff.
 
+mod common;
+use common::real_dir;
+
 use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
@@ -573,22 +576,6 @@ fn rows_before_a_malformed_row_are_written() {
     let o = replay(&f);
     assert_eq!(o.status.code(), Some(2));
     assert_eq!(stdout(&o), text);
-}
-
-/// The real recordings beside the repository: CI puts `shared/` beside its
-/// clone. Missing is a failure under CI and a skip elsewhere.
-fn real_dir() -> Option<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/real");
-    if dir.is_dir() {
-        return Some(dir);
-    }
-    assert!(
-        std::env::var("CI").as_deref() != Ok("true"),
-        "{} is missing (CI must provide shared/ beside the clone)",
-        dir.display()
-    );
-    eprintln!("skipping: {} not found", dir.display());
-    None
 }
 
 fn real_files(dir: &Path) -> Vec<PathBuf> {

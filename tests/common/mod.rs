@@ -1,6 +1,8 @@
-//! The harness shared by tests/faults.rs and tests/soak.rs: the built daemon
-//! on the mock device in a private world (service prefix, iceoryx2 prefix and
-//! root path, state directory), and a subscriber that records what it sees.
+//! Helpers shared by the integration tests (`mod common;`): the real
+//! recordings' directory, and the harness of tests/faults.rs and
+//! tests/soak.rs: the built daemon on the mock device in a private world
+//! (service prefix, iceoryx2 prefix and root path, state directory), and a
+//! subscriber that records what it sees.
 #![allow(dead_code)] // each test crate uses its own part
 
 use std::fs::File;
@@ -337,4 +339,20 @@ pub fn wait_for(what: &str, mut cond: impl FnMut() -> bool) {
         assert!(Instant::now() < until, "gave up waiting for {what}");
         std::thread::sleep(Duration::from_millis(50));
     }
+}
+
+/// The real recordings beside the repository: CI puts `shared/` beside its
+/// clone. Missing is a failure under CI and a skip elsewhere.
+pub fn real_dir() -> Option<PathBuf> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/real");
+    if dir.is_dir() {
+        return Some(dir);
+    }
+    assert!(
+        std::env::var("CI").as_deref() != Ok("true"),
+        "{} is missing (CI must provide shared/ beside the clone)",
+        dir.display()
+    );
+    eprintln!("skipping: {} not found", dir.display());
+    None
 }
