@@ -6,6 +6,8 @@
 //!
 //! `cargo bench --bench pipeline`
 
+mod common;
+use common::best_of;
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
@@ -38,30 +40,6 @@ fn run(config: &PipelineConfig, device: &DeviceInfo, samples: &[Sample]) -> f64 
         acc += out.heading_deg + f64::from(out.flags);
     }
     acc
-}
-
-/// CPU time of this thread (the machine is shared; wall time would measure
-/// the neighbours too).
-fn thread_cpu() -> Duration {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: clock_gettime writes into the timespec we own.
-    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32)
-}
-
-/// Best of `runs`: (wall, thread CPU).
-fn best_of(runs: u32, mut f: impl FnMut()) -> (Duration, Duration) {
-    let mut best = (Duration::MAX, Duration::MAX);
-    for _ in 0..runs {
-        let (w, c) = (Instant::now(), thread_cpu());
-        f();
-        best.0 = best.0.min(w.elapsed());
-        best.1 = best.1.min(thread_cpu() - c);
-    }
-    best
 }
 
 /// The default config with one stage switched off.

@@ -1,10 +1,12 @@
 //! Replay throughput, CSV in and CSV out (DESIGN.md section 6: a 10-minute
 //! 760 Hz recording in < 0.3 s). `cargo bench --bench replay`.
 
+mod common;
+use common::best_of;
 use std::fs::File;
 use std::io::{self, BufWriter, Write};
 use std::path::Path;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use l3gd20d::config::Config;
@@ -49,30 +51,6 @@ fn replay<W: Write>(path: &Path, out: W) -> u64 {
     let n = replay_records(&mut reader, &mut pipeline, |_, h| csv.write(h)).unwrap();
     csv.finish().unwrap();
     n
-}
-
-/// CPU time of this thread: on a shared machine wall time measures the
-/// neighbours as much as the replay.
-fn thread_cpu() -> Duration {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: clock_gettime writes into the timespec we own.
-    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32)
-}
-
-/// Runs `f` `runs` times, returns the best wall and the best CPU time.
-fn best_of(runs: u32, mut f: impl FnMut()) -> (Duration, Duration) {
-    let mut best = (Duration::MAX, Duration::MAX);
-    for _ in 0..runs {
-        let (w, c) = (Instant::now(), thread_cpu());
-        f();
-        best.0 = best.0.min(w.elapsed());
-        best.1 = best.1.min(thread_cpu() - c);
-    }
-    best
 }
 
 fn bench(c: &mut Criterion) {

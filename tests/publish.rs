@@ -538,12 +538,10 @@ fn helper_publisher_process() {
     }
 }
 
-#[test]
-fn sigkilled_daemon_leaves_nothing_in_the_way() {
-    // iceoryx2 warns at length when it removes the dead node; expected here.
-    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
+/// Starts `helper_publisher_process` (this test binary, re-executed) as a
+/// separate publisher process and waits until it says it is ready.
+fn spawn_helper_publisher(settings: &PublishSettings) -> std::process::Child {
     use std::io::BufRead;
-    let settings = unique_settings();
     let mut child = std::process::Command::new(std::env::current_exe().unwrap())
         .args([
             "--ignored",
@@ -568,6 +566,15 @@ fn sigkilled_daemon_leaves_nothing_in_the_way() {
         }
     });
     rx.recv_timeout(TIMEOUT).expect("helper publisher ready");
+    child
+}
+
+#[test]
+fn sigkilled_daemon_leaves_nothing_in_the_way() {
+    // iceoryx2 warns at length when it removes the dead node; expected here.
+    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
+    let settings = unique_settings();
+    let mut child = spawn_helper_publisher(&settings);
     let mut sub = Subscriber::open(&settings).unwrap();
     assert_eq!(receive(&mut sub).heading.sequence, 2);
     child.kill().unwrap(); // SIGKILL: no cleanup in the child
@@ -585,32 +592,8 @@ fn sigkilled_daemon_leaves_nothing_in_the_way() {
 fn echo_notices_a_sigkilled_daemon_and_takes_the_next_one() {
     // iceoryx2 warns at length when it removes the dead node; expected here.
     iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
-    use std::io::BufRead;
     let settings = unique_settings();
-    let mut child = std::process::Command::new(std::env::current_exe().unwrap())
-        .args([
-            "--ignored",
-            "--exact",
-            "helper_publisher_process",
-            "--nocapture",
-        ])
-        .env(HELPER_ENV, &settings.service_prefix)
-        .stdout(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let stdout = child.stdout.take().unwrap();
-    let (tx, rx) = mpsc::channel();
-    std::thread::spawn(move || {
-        for line in std::io::BufReader::new(stdout)
-            .lines()
-            .map_while(Result::ok)
-        {
-            if line.contains("ready") {
-                let _ = tx.send(());
-            }
-        }
-    });
-    rx.recv_timeout(TIMEOUT).expect("helper publisher ready");
+    let mut child = spawn_helper_publisher(&settings);
     let echo = Echo::spawn(&settings, &["--count", "2"]);
     let first = echo.stdout.recv_timeout(TIMEOUT).expect("history sample");
     assert!(first.contains(" seq=2 "), "{first}");
