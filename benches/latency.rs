@@ -207,6 +207,47 @@ struct Run {
     process: Option<ProcessFigures>,
 }
 
+impl Run {
+    fn new(
+        who: &'static str,
+        mode: Mode,
+        rec: &Recording,
+        watermark: u8,
+        process: Option<ProcessFigures>,
+    ) -> Run {
+        let (per_sample, per_batch) = rec.stats(watermark);
+        Run {
+            who,
+            mode,
+            per_sample,
+            per_batch,
+            gaps: rec.gaps,
+            process,
+        }
+    }
+}
+
+/// Subscribes to the publisher process `child` (service prefix `prefix`),
+/// records for `seconds`, and takes its CPU and memory figures over the
+/// recording.
+fn record_from(
+    child: &mut Child,
+    prefix: &str,
+    dir: &Path,
+    mode: Mode,
+    seconds: f64,
+) -> anyhow::Result<(Recording, Option<ProcessFigures>)> {
+    let pid = child.id();
+    let settings = PublishSettings::with_prefix(prefix);
+    let mut sub = open_subscriber(&settings, child, dir)?;
+    let rec = measure(&mut sub, mode, seconds, || ProcessSample::take(pid).ok())?;
+    let figures = match (rec.before.as_ref(), ProcessSample::take(pid)) {
+        (Some(b), Ok(a)) => Some(ProcessFigures::between(b, &a, pid)?),
+        _ => None,
+    };
+    Ok((rec, figures))
+}
+
 fn daemon_run(args: &Args, mode: Mode) -> anyhow::Result<Run> {
     let dir = tempfile::tempdir()?;
     let config = dir.path().join("l3gd20d.toml");
@@ -236,16 +277,7 @@ fn daemon_run(args: &Args, mode: Mode) -> anyhow::Result<Run> {
         .spawn()?;
     let mut child = KillOnDrop(child);
     let pid = child.0.id();
-    let settings = PublishSettings::with_prefix(prefix);
-    let mut sub = open_subscriber(&settings, &mut child.0, dir.path())?;
-    let rec = measure(&mut sub, mode, args.seconds, || {
-        ProcessSample::take(pid).ok()
-    })?;
-    let figures = match (rec.before.as_ref(), ProcessSample::take(pid)) {
-        (Some(b), Ok(a)) => Some(ProcessFigures::between(b, &a, pid)?),
-        _ => None,
-    };
-    drop(sub);
+    let (rec, figures) = record_from(&mut child.0, &prefix, dir.path(), mode, args.seconds)?;
     // SAFETY: signalling our own child by its pid.
     unsafe { libc::kill(pid as i32, libc::SIGTERM) };
     let status = child.0.wait()?;
@@ -253,15 +285,7 @@ fn daemon_run(args: &Args, mode: Mode) -> anyhow::Result<Run> {
     if !status.success() || !log.trim().is_empty() {
         eprintln!("daemon exited {status}; its stderr:\n{log}");
     }
-    let (per_sample, per_batch) = rec.stats(args.watermark);
-    Ok(Run {
-        who: "daemon",
-        mode,
-        per_sample,
-        per_batch,
-        gaps: rec.gaps,
-        process: figures,
-    })
+    Ok(Run::new("daemon", mode, &rec, args.watermark, figures))
 }
 
 fn floor_run(args: &Args, mode: Mode) -> anyhow::Result<Run> {
@@ -279,28 +303,10 @@ fn floor_run(args: &Args, mode: Mode) -> anyhow::Result<Run> {
         .stdout(Stdio::null())
         .spawn()?;
     let mut child = KillOnDrop(child);
-    let pid = child.0.id();
-    let settings = PublishSettings::with_prefix(prefix);
-    let mut sub = open_subscriber(&settings, &mut child.0, dir.path())?;
-    let rec = measure(&mut sub, mode, args.floor_seconds, || {
-        ProcessSample::take(pid).ok()
-    })?;
-    let figures = match (rec.before.as_ref(), ProcessSample::take(pid)) {
-        (Some(b), Ok(a)) => Some(ProcessFigures::between(b, &a, pid)?),
-        _ => None,
-    };
-    drop(sub);
+    let (rec, figures) = record_from(&mut child.0, &prefix, dir.path(), mode, args.floor_seconds)?;
     let status = child.0.wait()?;
     anyhow::ensure!(status.success(), "the floor publisher exited {status}");
-    let (per_sample, per_batch) = rec.stats(args.watermark);
-    Ok(Run {
-        who: "floor",
-        mode,
-        per_sample,
-        per_batch,
-        gaps: rec.gaps,
-        process: figures,
-    })
+    Ok(Run::new("floor", mode, &rec, args.watermark, figures))
 }
 
 /// Kills the child if the run fails half-way.
