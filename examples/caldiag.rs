@@ -263,10 +263,23 @@ fn budget(turntable: bool, seeds: u64, with_cal: bool) {
 pub fn variants(turntable: bool, seeds: u64) {
     let base = PipelineConfig::default();
     let mut list: Vec<(String, PipelineConfig)> = vec![("default".into(), base.clone())];
-    for rw in [0.0003, 0.002, 0.005] {
+    let grid: Vec<(f64, f64, f64)> = match std::env::var("L3GD20D_KALMAN_GRID") {
+        // "rw,drift_rw,drift_init;..."
+        Ok(g) => g
+            .split(';')
+            .map(|t| {
+                let v: Vec<f64> = t.split(',').map(|x| x.parse().unwrap()).collect();
+                (v[0], v[1], v[2])
+            })
+            .collect(),
+        Err(_) => vec![(0.0003, 0.0, 0.0), (0.002, 0.0, 0.0), (0.005, 0.0, 0.0)],
+    };
+    for (rw, qd, pd) in grid {
         let mut c = base.clone();
         c.kalman.bias_rw_dps_per_sqrt_s = rw;
-        list.push((format!("bias_rw {rw}"), c));
+        c.kalman.bias_drift_rw = qd;
+        c.kalman.bias_drift_init_dps_per_s = pd;
+        list.push((format!("bias_rw {rw} drift_rw {qd} drift_init {pd}"), c));
     }
     for (name, c) in list {
         let mut errs = Vec::new();

@@ -5,11 +5,15 @@
 //! bias), and letting a moving-robot innovation leak into it costs far more
 //! than it gains: a 90 deg/s turn start times a 1e-4 gain is already a
 //! 0.01 deg/s bias error. So the filter is split by what is observable:
-//! - (heading, bias): the gyro is the input, heading += (y - bias) dt; the
-//!   cross-covariance grows with motion; stillness is the zero-rate
-//!   pseudo-measurement, which measures the bias and, through the
-//!   cross-covariance, corrects the heading for the bias error it
-//!   accumulated in the preceding motion.
+//! - (heading, bias, bias drift): the gyro is the input, heading +=
+//!   (y - bias) dt, bias += drift dt; the cross-covariance grows with
+//!   motion; stillness is the zero-rate pseudo-measurement, which measures
+//!   the bias and, through the cross-covariance, corrects the heading for
+//!   the bias error it accumulated in the preceding motion. The drift
+//!   state follows the smooth part of the bias change (the board warming
+//!   up moves the zero-rate level by a few hundredths of a deg/s over
+//!   minutes), so the bias random walk can stay small and short still
+//!   periods (pauses between turns) average over a long memory.
 //! - (rate, acceleration): a constant-acceleration model driven by the
 //!   bias-corrected gyro; its process noise (white jerk) is selected by the
 //!   motion state; it classifies straight / turning / accelerating.
@@ -26,6 +30,17 @@ pub struct KalmanConfig {
     /// Bias random walk, deg/s per sqrt(s) (bias instability: 0.015 deg/s
     /// over a few hundred seconds). Default 0.001.
     pub bias_rw_dps_per_sqrt_s: f64,
+    /// Random walk of the bias drift rate, (deg/s per s) per sqrt(s): how
+    /// fast a smooth bias trend may bend. With `bias_drift_init_dps_per_s`,
+    /// a drift state that follows a board warming up fast (8 degC in 200 s:
+    /// paper-test error rms 4.3 -> 1.7 deg on the simulator with 0.0005 /
+    /// 0.00002 / 0.001); off by default, because on the usual units it turns
+    /// the steps between still and moving bias into trends (0.4 deg worse
+    /// medians). Default 0 (a pure random-walk bias).
+    pub bias_drift_rw: f64,
+    /// Prior standard deviation of the bias drift rate at start-up, deg/s
+    /// per s (a warming board: up to ~0.002). Default 0.
+    pub bias_drift_init_dps_per_s: f64,
     /// White-jerk density driving rate/acceleration, (deg/s^3)/sqrt(Hz), per
     /// motion state: straight driving. Default 20.
     pub jerk_straight: f64,
@@ -44,6 +59,8 @@ impl Default for KalmanConfig {
         KalmanConfig {
             enabled: true,
             bias_rw_dps_per_sqrt_s: 0.001,
+            bias_drift_rw: 0.0,
+            bias_drift_init_dps_per_s: 0.0,
             jerk_straight: 20.0,
             jerk_turning: 200.0,
             jerk_accelerating: 2000.0,
@@ -66,12 +83,16 @@ pub enum Motion {
 #[derive(Clone, Debug)]
 pub struct Kalman {
     cfg: KalmanConfig,
-    /// heading (deg), bias (deg/s)
+    /// heading (deg), bias (deg/s), bias drift (deg/s per s)
     h: f64,
     b: f64,
+    d: f64,
     phh: f64,
     phb: f64,
     pbb: f64,
+    phd: f64,
+    pbd: f64,
+    pdd: f64,
     /// rate (deg/s), acceleration (deg/s^2)
     r: f64,
     a: f64,
@@ -85,13 +106,18 @@ impl Kalman {
     /// `heading`: starting heading; `bias`, `bias_std`: the start-up bias of
     /// the yaw measurement and its standard error.
     pub fn new(cfg: KalmanConfig, heading: f64, bias: f64, bias_std: f64) -> Self {
+        let pdd = cfg.bias_drift_init_dps_per_s * cfg.bias_drift_init_dps_per_s;
         Kalman {
             cfg,
             h: heading,
             b: bias,
+            d: 0.0,
             phh: 0.0,
             phb: 0.0,
             pbb: bias_std * bias_std,
+            phd: 0.0,
+            pbd: 0.0,
+            pdd,
             r: 0.0,
             a: 0.0,
             prr: 1.0,
@@ -113,6 +139,10 @@ impl Kalman {
     pub fn bias_std(&self) -> f64 {
         self.pbb.max(0.0).sqrt()
     }
+    /// The bias trend, deg/s per s.
+    pub fn bias_drift(&self) -> f64 {
+        self.d
+    }
     pub fn rate(&self) -> f64 {
         self.r
     }
@@ -133,6 +163,7 @@ impl Kalman {
         self.h += dh;
         self.phh *= keep * keep;
         self.phb *= keep;
+        self.phd *= keep;
     }
 
     /// A known change of the bias (temperature), deg/s.
@@ -140,19 +171,29 @@ impl Kalman {
         self.b += db;
     }
 
+    /// The bias follows its trend over `dt`: b += d dt (F = [[1, dt], [0, 1]]
+    /// on (b, d), the heading's covariances carried along), plus both
+    /// random walks.
     fn grow_bias(&mut self, dt: f64) {
+        self.b += self.d * dt;
+        self.phb += dt * self.phd;
+        self.pbb += dt * (2.0 * self.pbd + dt * self.pdd);
+        self.pbd += dt * self.pdd;
         let q = self.cfg.bias_rw_dps_per_sqrt_s;
         self.pbb += q * q * dt;
+        let qd = self.cfg.bias_drift_rw;
+        self.pdd += qd * qd * dt;
     }
 
     /// A moving sample: `y` the yaw measurement (deg/s, bias included),
     /// `r_meas` its noise variance, `dt` seconds. Returns the corrected rate.
     pub fn moving(&mut self, y: f64, r_meas: f64, dt: f64) -> f64 {
         let w = y - self.b;
-        // (heading, bias): gyro as input.
+        // (heading, bias, drift): gyro as input, h += (y - b) dt.
         self.h += w * dt;
         self.phh += dt * (-2.0 * self.phb + dt * (self.pbb + r_meas));
         self.phb -= dt * self.pbb;
+        self.phd -= dt * self.pbd;
         self.grow_bias(dt);
         // (rate, acceleration): predict with the motion state's jerk noise.
         let q = match self.motion {
@@ -208,14 +249,20 @@ impl Kalman {
         if s <= 0.0 {
             return;
         }
-        let (kh, kb) = (self.phb / s, self.pbb / s);
+        let (kh, kb, kd) = (self.phb / s, self.pbb / s, self.pbd / s);
         let innov = y - self.b;
         self.h += kh * innov;
         self.b += kb * innov;
-        let (phh, phb, pbb) = (self.phh, self.phb, self.pbb);
+        self.d += kd * innov;
+        // P -= K (H P), H = [0, 1, 0]: row b of P is (phb, pbb, pbd).
+        let (phh, phb, pbb, phd, pbd, pdd) =
+            (self.phh, self.phb, self.pbb, self.phd, self.pbd, self.pdd);
         self.phh = phh - kh * phb;
         self.phb = phb - kh * pbb;
+        self.phd = phd - kh * pbd;
         self.pbb = pbb - kb * pbb;
+        self.pbd = pbd - kb * pbd;
+        self.pdd = pdd - kd * pbd;
     }
 }
 
@@ -290,6 +337,56 @@ mod tests {
             k.still(0.0, 0.04, 0.01);
         }
         assert!(k.heading_std() <= s1);
+    }
+
+    /// The bias ramps by 0.001 deg/s per s (a board warming up); still
+    /// periods of 0.5 s every 5 s measure it. Returns the bias error at the
+    /// end and the heading error the 200 s of turning left.
+    fn follow_a_bias_ramp(cfg: KalmanConfig) -> (f64, f64) {
+        let mut k = Kalman::new(cfg, 0.0, 0.0, 0.005);
+        let (mut t, mut true_h) = (0.0, 0.0);
+        let ramp = |t: f64| 0.001 * t;
+        for cycle in 0..40 {
+            let w = if cycle % 2 == 0 { 90.0 } else { -90.0 };
+            for _ in 0..450 {
+                t += 0.01;
+                k.moving(w + ramp(t), 0.04, 0.01);
+                true_h += w * 0.01;
+            }
+            for _ in 0..50 {
+                t += 0.01;
+                k.still(ramp(t), 0.04, 0.01);
+            }
+        }
+        ((k.bias() - ramp(t)).abs(), (k.heading() - true_h).abs())
+    }
+
+    #[test]
+    fn the_drift_state_follows_a_warming_board_that_a_random_walk_lags() {
+        let rw = KalmanConfig {
+            bias_rw_dps_per_sqrt_s: 0.0005,
+            ..KalmanConfig::default()
+        };
+        let drift = KalmanConfig {
+            bias_drift_rw: 0.00002,
+            bias_drift_init_dps_per_s: 0.001,
+            ..rw.clone()
+        };
+        let (b_rw, h_rw) = follow_a_bias_ramp(rw);
+        let (b_dr, h_dr) = follow_a_bias_ramp(drift);
+        assert!(b_dr < 0.2 * b_rw, "bias error {b_dr} vs {b_rw}");
+        assert!(h_dr < 0.5 * h_rw, "heading error {h_dr} vs {h_rw}");
+        assert!(h_dr < 0.5, "{h_dr}");
+    }
+
+    #[test]
+    fn without_drift_noise_or_prior_the_filter_is_a_random_walk_bias() {
+        let mut k = Kalman::new(KalmanConfig::default(), 0.0, 0.0, 0.01);
+        for _ in 0..1000 {
+            k.moving(10.0, 0.04, 0.01);
+            k.still(0.05, 0.04, 0.01);
+        }
+        assert_eq!(k.bias_drift(), 0.0);
     }
 
     #[test]

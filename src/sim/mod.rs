@@ -8,13 +8,13 @@
 //!   (the rows a recording would hold, with truth, without touching disk) and
 //!   `l3gd20d simulate`.
 //!
-//! Rate noise: the datasheet's density (0.03 dps/sqrt(Hz)) is read as
-//! one-sided, flat up to Nyquist, then through the chip's low-pass at the
-//! selected bandwidth (first order; DC gain 1). So the per-sample spread is
-//! about density * sqrt(noise bandwidth) (0.17 dps at 95 Hz / 25 Hz) and
-//! the angle random walk is density / sqrt(2) deg/sqrt(s) (0.021; 0.35 deg
-//! over the 280 s seed test). The 10 s start-up mean then carries about
-//! 0.007 dps of noise, which alone is ~1.8 deg over the seed test.
+//! Rate noise: the datasheet's density (0.03 dps/sqrt(Hz)) in the gyro
+//! (IEEE 952) convention DESIGN.md section 6 states: the angle random walk
+//! is density x sqrt(t) (0.03 deg/sqrt(s): about 0.5 deg over the paper's
+//! 270 s test), then through the chip's low-pass at the selected bandwidth
+//! (first order; DC gain 1): about 0.25 dps per sample at 95 Hz / 25 Hz.
+//! The 10 s start-up mean then carries about 0.0095 dps of noise, which
+//! alone is ~2.5 deg (1 sigma) over the test's 260 s of turning.
 //!
 //! Time stamps are what a host reading the FIFO would write: the chip samples
 //! at its real rate (nominal ODR times 1 + the unit's oscillator error), and

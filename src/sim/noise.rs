@@ -30,7 +30,7 @@ pub struct UnitParams {
     /// Standard deviation of the change of the zero-rate level from one
     /// power-up to the next (the paper: means change "over 15 %"), dps.
     pub turn_on_repeat_dps: f64,
-    /// Rate noise density (one-sided), dps/sqrt(Hz).
+    /// Rate noise density, dps/sqrt(Hz): angle random walk density x sqrt(t).
     pub noise_density: [f64; 3],
     /// Bias instability: stationary standard deviation of a first-order
     /// Gauss-Markov bias, dps.
@@ -395,9 +395,13 @@ impl LowPass {
 }
 
 /// Per-sample standard deviation, at the filter input, of white rate noise of
-/// one-sided density `density` sampled every `dt_s` (flat up to Nyquist).
+/// density `density` sampled every `dt_s`, in the gyro (IEEE 952) convention
+/// that DESIGN.md section 6 uses: the angle random walk is `density x
+/// sqrt(t)` (0.03 dps/sqrt(Hz): about 0.5 deg over the paper's 270 s test).
+/// (Reading the density as one-sided and flat to Nyquist would give 1/sqrt(2)
+/// of that: a quieter gyro than the targets assume.)
 pub fn white_sigma(density: f64, dt_s: f64) -> f64 {
-    density * (0.5 / dt_s).sqrt()
+    density / dt_s.sqrt()
 }
 
 /// The per-sample standard deviation of that noise at the chip's output,
@@ -546,8 +550,9 @@ mod tests {
         let sd = (s2 / n as f64).sqrt();
         let want = output_noise_sigma(0.03, dt, 25.0);
         assert!((sd / want - 1.0).abs() < 0.02, "{sd} vs {want}");
-        // About density * sqrt(noise bandwidth): between sqrt(25) and sqrt(47.5).
-        assert!(want > 0.03 * 25f64.sqrt() && want < 0.03 * 47.5f64.sqrt());
+        // About density * sqrt(2 x noise bandwidth) in this convention:
+        // between sqrt(50) (the cut-off) and sqrt(95) (no filter at all).
+        assert!(want > 0.03 * 50f64.sqrt() && want < 0.03 * 95f64.sqrt());
     }
 
     #[test]
