@@ -478,6 +478,7 @@ impl Pipeline {
                     b[2] = r.result.bias[2] + r.kalman.bias();
                     self.temperature.add_still(r.still_temp / n, b, r.still_s);
                 }
+                self.motion_bias.still_measured(r.still_s);
             }
             motion_offset = self.motion_bias.offset(d.temp_rel_c, vibr);
             // Unconfirmed still samples were the onset of this motion.
