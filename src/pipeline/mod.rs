@@ -520,7 +520,12 @@ impl Pipeline {
                         r.settle_head = (r.settle_head + 1) % MAX_LOOKBACK;
                     }
                     let idx = (r.settle_head + r.settle_len) % MAX_LOOKBACK;
-                    r.settle[idx] = (y, noise_z2 + excess);
+                    // Weighed by how far the ringing has decayed against the
+                    // last second's vibration: motors spinning down leave
+                    // little (the yaw measures the bias), motors still
+                    // running (a slow turn) count in full.
+                    let decayed = (excess / vibr.max(f64::MIN_POSITIVE)).min(1.0);
+                    r.settle[idx] = (y, noise_z2 + excess * decayed);
                     r.settle_len += 1;
                 }
                 None => r.settle_len = 0,
