@@ -290,9 +290,14 @@ enum Case {
     BumpedStartup,
     Room30,
     Room30Calibrated,
+    /// Reference, not a target: the turntable paper test with white noise
+    /// as the unit's only error (no drift, rectification, scale, tilt):
+    /// what the bias information in the start-up window and the pauses
+    /// allows at best.
+    PaperTurntableWhiteOnly,
 }
 
-const CASES: [Case; 8] = [
+const CASES: [Case; 9] = [
     Case::PaperTurntable,
     Case::PaperTurntableCalibrated,
     Case::PaperRobot,
@@ -301,6 +306,7 @@ const CASES: [Case; 8] = [
     Case::BumpedStartup,
     Case::Room30,
     Case::Room30Calibrated,
+    Case::PaperTurntableWhiteOnly,
 ];
 
 impl Case {
@@ -314,6 +320,9 @@ impl Case {
             Case::BumpedStartup => "paper test, turntable, bumped 4 s into a 20 s still start",
             Case::Room30 => "room 30 min, end of straight runs",
             Case::Room30Calibrated => "room 30 min, after calibrate, end of straight runs",
+            Case::PaperTurntableWhiteOnly => {
+                "reference: paper test, turntable, white noise the only error"
+            }
         }
     }
 
@@ -326,6 +335,7 @@ impl Case {
             Case::Still30 => "<= 0.05",
             Case::BumpedStartup => "<= 1",
             Case::Room30 | Case::Room30Calibrated => "<= 1, no snap",
+            Case::PaperTurntableWhiteOnly => "",
         }
     }
 
@@ -344,10 +354,26 @@ impl Case {
         // longer than that.
         s.options.still_s = STILL_S;
         match self {
-            Case::PaperTurntable | Case::PaperTurntableCalibrated | Case::BumpedStartup => {
-                s.vibration_dps = TURNTABLE_VIBRATION_DPS
-            }
+            Case::PaperTurntable
+            | Case::PaperTurntableCalibrated
+            | Case::BumpedStartup
+            | Case::PaperTurntableWhiteOnly => s.vibration_dps = TURNTABLE_VIBRATION_DPS,
             _ => {}
+        }
+        if self == Case::PaperTurntableWhiteOnly {
+            let u = &mut s.unit;
+            u.bias_instability_dps = [0.0; 3];
+            u.temp_coeff_dps_per_c = [0.0; 3];
+            u.temp_coeff2_dps_per_c2 = [0.0; 3];
+            u.warmup_degc = 0.0;
+            u.scale_error = [0.0; 3];
+            u.scale_temp_coeff_per_c = [0.0; 3];
+            u.tilt_deg = 0.0;
+            u.cross_axis = [[0.0; 3]; 3];
+            u.rectification_z_dps = 0.0;
+            u.rectification_xy_dps = [0.0; 2];
+            u.rectification_offset_dps = 0.0;
+            u.vibration_z_noise_ratio = 0.0;
         }
         if self == Case::BumpedStartup {
             // Bumped 4 s into start-up; the robot waits for the calibrating
@@ -584,7 +610,7 @@ struct Args {
 
 fn parse_args() -> Result<Args, String> {
     let mut a = Args {
-        seeds: 5,
+        seeds: 20,
         quick: false,
         real: PathBuf::from("/work/shared/data/real"),
         threads: 2,
