@@ -100,6 +100,8 @@ pub struct Kalman {
     pra: f64,
     paa: f64,
     motion: Motion,
+    /// Correlation factor of the gyro samples (see `with_lf_factor`).
+    lf: f64,
 }
 
 impl Kalman {
@@ -124,7 +126,20 @@ impl Kalman {
             pra: 0.0,
             paa: 1.0,
             motion: Motion::Still,
+            lf: 1.0,
         }
+    }
+
+    /// Neighbouring gyro samples are correlated (the chip's low-pass): sums
+    /// and means of `n` samples of variance `r` vary as `lf x r / n`, not
+    /// `r / n`. The heading's angle random walk, every bias measurement and
+    /// the bias random walk are scaled by that factor (at least 1): the
+    /// filter's gains are unchanged and `heading_std` is what the gyro's
+    /// low-frequency noise allows (about 1.2 times larger at 95 Hz / 25 Hz).
+    pub fn with_lf_factor(mut self, lf: f64) -> Self {
+        self.lf = if lf.is_finite() { lf.max(1.0) } else { 1.0 };
+        self.pdd *= self.lf;
+        self
     }
 
     pub fn heading(&self) -> f64 {
@@ -179,10 +194,12 @@ impl Kalman {
         self.phb += dt * self.phd;
         self.pbb += dt * (2.0 * self.pbd + dt * self.pdd);
         self.pbd += dt * self.pdd;
+        // Scaled with the measurements (see `with_lf_factor`): the gains
+        // stay those of the tuned model, the covariances become honest.
         let q = self.cfg.bias_rw_dps_per_sqrt_s;
-        self.pbb += q * q * dt;
+        self.pbb += self.lf * q * q * dt;
         let qd = self.cfg.bias_drift_rw;
-        self.pdd += qd * qd * dt;
+        self.pdd += self.lf * qd * qd * dt;
     }
 
     /// A moving sample: `y` the yaw measurement (deg/s, bias included),
@@ -191,7 +208,7 @@ impl Kalman {
         let w = y - self.b;
         // (heading, bias, drift): gyro as input, h += (y - b) dt.
         self.h += w * dt;
-        self.phh += dt * (-2.0 * self.phb + dt * (self.pbb + r_meas));
+        self.phh += dt * (-2.0 * self.phb + dt * (self.pbb + self.lf * r_meas));
         self.phb -= dt * self.pbb;
         self.phd -= dt * self.pbd;
         self.grow_bias(dt);
@@ -245,7 +262,7 @@ impl Kalman {
         if !self.cfg.enabled {
             return;
         }
-        let s = self.pbb + r_meas;
+        let s = self.pbb + self.lf * r_meas;
         if s <= 0.0 {
             return;
         }
@@ -387,6 +404,29 @@ mod tests {
             k.still(0.05, 0.04, 0.01);
         }
         assert_eq!(k.bias_drift(), 0.0);
+    }
+
+    #[test]
+    fn the_correlation_factor_widens_the_heading_std_and_keeps_the_estimates() {
+        let run = |lf: f64| {
+            let mut k =
+                Kalman::new(KalmanConfig::default(), 0.0, 1.0, 0.01 * lf.sqrt()).with_lf_factor(lf);
+            for i in 0..3000 {
+                if (i / 500) % 2 == 0 {
+                    k.moving(31.0 + 0.001 * i as f64, 0.04, 0.01);
+                } else {
+                    k.still(1.02, 0.04, 0.01);
+                }
+            }
+            (k.heading(), k.bias(), k.heading_std())
+        };
+        let (h1, b1, s1) = run(1.0);
+        let (h4, b4, s4) = run(4.0);
+        assert!(
+            (h1 - h4).abs() < 1e-9 && (b1 - b4).abs() < 1e-12,
+            "{h1} {h4}"
+        );
+        assert!((s4 / s1 - 2.0).abs() < 1e-6, "{s1} {s4}");
     }
 
     #[test]

@@ -319,7 +319,8 @@ impl Pipeline {
         let period = self.timebase.period();
         let cfg = &self.config;
         let noise = res.noise;
-        let kalman = Kalman::new(cfg.kalman.clone(), res.heading_deg, 0.0, res.bias_std_z);
+        let kalman = Kalman::new(cfg.kalman.clone(), res.heading_deg, 0.0, res.bias_std_z)
+            .with_lf_factor(res.lf_factor_z);
         let mut stillness = Stillness::new(cfg.stillness.clone(), period, noise);
         let still_now = res.source == BiasSource::StillWindow && cfg.stillness.enabled;
         if still_now {

@@ -92,8 +92,14 @@ pub struct StartupResult {
     pub bias: [f64; 3],
     /// Per-sample noise (standard deviation) per axis, deg/s.
     pub noise: [f64; 3],
-    /// Standard error of `bias[2]`, deg/s.
+    /// Standard error of `bias[2]`, deg/s (with the samples' correlation).
     pub bias_std_z: f64,
+    /// How much more a mean of z samples varies than independent samples of
+    /// the same spread would: (1 + rho) / (1 - rho) from the lag-1
+    /// autocorrelation rho of the still z samples (the chip's low-pass
+    /// correlates neighbours: about 1.5 at 95 Hz / 25 Hz, 2.6 at 12.5 Hz),
+    /// at least 1.
+    pub lf_factor_z: f64,
     /// Rotation about z during the blocks that were not still, bias removed, deg.
     pub heading_deg: f64,
     /// Length of the still stretch used, seconds.
@@ -112,6 +118,10 @@ struct Acc {
     sum: [f64; 3],
     sum2: [f64; 3],
     temp: f64,
+    /// Sum of products of neighbouring samples, and their count.
+    lag_sum: [f64; 3],
+    pairs: f64,
+    prev: Option<[f64; 3]>,
 }
 
 impl Acc {
@@ -123,6 +133,21 @@ impl Acc {
             self.sum[i] += w[i];
             self.sum2[i] += w[i] * w[i];
         }
+        if let Some(p) = self.prev {
+            for i in 0..3 {
+                self.lag_sum[i] += w[i] * p[i];
+            }
+            self.pairs += 1.0;
+        }
+        self.prev = Some(*w);
+    }
+    /// Lag-1 autocovariance about the block mean.
+    fn cov1(&self, i: usize) -> f64 {
+        if self.pairs < 1.0 {
+            return 0.0;
+        }
+        let m = self.mean(i);
+        self.lag_sum[i] / self.pairs - m * m
     }
     fn mean(&self, i: usize) -> f64 {
         self.sum[i] / self.n.max(1.0)
@@ -139,6 +164,7 @@ struct WindowAcc {
     all: Acc,
     blocks: f64,
     var_sum: [f64; 3],
+    cov1_sum: [f64; 3],
 }
 
 impl WindowAcc {
@@ -147,6 +173,7 @@ impl WindowAcc {
             self.all.sum[i] += b.sum[i];
             self.all.sum2[i] += b.sum2[i];
             self.var_sum[i] += b.var(i);
+            self.cov1_sum[i] += b.cov1(i);
         }
         self.all.n += b.n;
         self.all.dur += b.dur;
@@ -155,6 +182,16 @@ impl WindowAcc {
     }
     fn pooled_var(&self, i: usize) -> f64 {
         self.var_sum[i] / self.blocks.max(1.0)
+    }
+    /// (1 + rho) / (1 - rho) of axis `i`, rho the pooled lag-1
+    /// autocorrelation, clamped to [1, 16] (rho in [0, 0.88]).
+    fn lf_factor(&self, i: usize) -> f64 {
+        let v = self.var_sum[i];
+        if self.blocks < 1.0 || v <= 0.0 {
+            return 1.0;
+        }
+        let rho = (self.cov1_sum[i] / v).clamp(0.0, 15.0 / 17.0);
+        (1.0 + rho) / (1.0 - rho)
     }
 }
 
@@ -316,10 +353,12 @@ impl Startup {
             }
         }
         let n = win.all.n.max(1.0);
+        let lf_factor_z = win.lf_factor(2);
         StartupResult {
             bias,
             noise,
-            bias_std_z: noise[2] / n.sqrt(),
+            bias_std_z: noise[2] * (lf_factor_z / n).sqrt(),
+            lf_factor_z,
             heading_deg: self.moving_heading(bias[2]),
             still_s: win.all.dur,
             source,
@@ -374,6 +413,40 @@ mod tests {
         assert!((r.noise[0] - 0.2).abs() < 0.02, "{:?}", r.noise);
         assert!(r.heading_deg.abs() < 1e-9);
         assert!((r.still_s - 10.0).abs() < 0.02);
+    }
+
+    #[test]
+    fn low_pass_filtered_noise_widens_the_bias_standard_error() {
+        // White noise through a one-pole low-pass with rho = 0.5: means of it
+        // vary (1 + rho) / (1 - rho) = 3 times more than independent samples.
+        let filtered = |rho: f64| {
+            let mut st = Startup::new(StartupConfig::default(), 10.0, 30.0);
+            let mut n = Noise(5);
+            let mut y = [0.0; 3];
+            let mut out = None;
+            for _ in 0..2000 {
+                for v in &mut y {
+                    *v = rho * *v + (1.0 - rho) * 0.4 * n.next();
+                }
+                let w = [y[0], y[1], 2.0 + y[2]];
+                if let StartupStep::Done(res) = st.step(&w, 0.01, 25.0, None) {
+                    out = Some(res);
+                    break;
+                }
+            }
+            out.unwrap()
+        };
+        let white = filtered(0.0);
+        let lp = filtered(0.5);
+        assert!(
+            (white.lf_factor_z - 1.0).abs() < 0.15,
+            "{}",
+            white.lf_factor_z
+        );
+        assert!((lp.lf_factor_z - 3.0).abs() < 0.5, "{}", lp.lf_factor_z);
+        let se = |r: &StartupResult| r.noise[2] * (r.lf_factor_z / 1000.0).sqrt();
+        assert!((lp.bias_std_z - se(&lp)).abs() < 1e-12);
+        assert!(lp.bias_std_z > 1.5 * lp.noise[2] / 1000f64.sqrt());
     }
 
     #[test]
