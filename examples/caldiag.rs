@@ -182,8 +182,17 @@ fn main() {
 /// with one simulated error source switched off at a time (diagnosis only).
 fn budget(turntable: bool, seeds: u64, with_cal: bool) {
     type Edit = fn(&mut SimSpec);
-    let edits: [(&str, Edit); 8] = [
+    let edits: [(&str, Edit); 10] = [
         ("all", |_| {}),
+        ("-drifts", |s| {
+            s.unit.bias_instability_dps = [0.0; 3];
+            s.unit.warmup_degc = 0.0;
+        }),
+        ("-white-drifts", |s| {
+            s.unit.noise_density = [0.0; 3];
+            s.unit.bias_instability_dps = [0.0; 3];
+            s.unit.warmup_degc = 0.0;
+        }),
         ("-bias_instab", |s| s.unit.bias_instability_dps = [0.0; 3]),
         ("-warmup", |s| s.unit.warmup_degc = 0.0),
         ("-white", |s| s.unit.noise_density = [0.0; 3]),
