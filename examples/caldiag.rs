@@ -61,6 +61,14 @@ fn final_err(recs: &[Record], d: &DeviceInfo, cal: Option<&Calibration>) -> f64 
     last - recs.last().unwrap().truth_heading_deg.unwrap()
 }
 
+/// Calibration turn runs per fit: `L3GD20D_CAL_RUNS` (default 3).
+fn cal_runs() -> u64 {
+    std::env::var("L3GD20D_CAL_RUNS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(3)
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let turntable = args.get(1).is_none_or(|a| a == "turntable");
@@ -102,7 +110,7 @@ fn main() {
                     expected_net_rotation_deg: None,
                 }
             };
-            let mut all: Vec<FitInput> = (0..3)
+            let mut all: Vec<FitInput> = (0..cal_runs())
                 .map(|k| {
                     input(&spec(
                         ProfileKind::SeedTest,
@@ -232,7 +240,7 @@ fn budget(turntable: bool, seeds: u64, with_cal: bool) {
                             expected_net_rotation_deg: None,
                         }
                     };
-                    let mut all: Vec<FitInput> = (0..3)
+                    let mut all: Vec<FitInput> = (0..cal_runs())
                         .map(|k| {
                             input(&mut spec(
                                 ProfileKind::SeedTest,

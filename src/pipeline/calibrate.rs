@@ -1020,8 +1020,8 @@ fn refine_in_loop(decoded: &[Decoded], cfg: &PipelineConfig, f: &mut Fitted) {
             sensitivity_dps: d.input.sensitivity_dps,
             odr_hz: ((recs.len() - 1) as f64 / span.max(1e-9)).max(1.0),
         };
-        let e0 = loop_errors(recs, &device, cfg, &base, net);
-        let e1 = loop_errors(recs, &device, cfg, &probe, net);
+        let (e0, startup_se) = loop_errors(recs, &device, cfg, &base, net);
+        let (e1, _) = loop_errors(recs, &device, cfg, &probe, net);
         let (mut n, mut m) = (0.0, 0.0);
         for (a, b) in e0.iter().zip(&e1) {
             let s = (b - a) / LOOP_PROBE_DPS;
@@ -1033,7 +1033,10 @@ fn refine_in_loop(decoded: &[Decoded], cfg: &PipelineConfig, f: &mut Fitted) {
             num += n;
             den += m;
             per_file.push(-n / m);
-            floor2 += d.startup_se_z * d.startup_se_z;
+            // The pipeline's start-up standard error counts the samples'
+            // correlation; the decoder's does not.
+            let se = startup_se.unwrap_or(d.startup_se_z).max(d.startup_se_z);
+            floor2 += se * se;
         }
     }
     if den <= 0.0 {
@@ -1044,11 +1047,16 @@ fn refine_in_loop(decoded: &[Decoded], cfg: &PipelineConfig, f: &mut Fitted) {
     // A few files can agree by chance: no file's offset is known better
     // than the start-up mean it is relative to.
     let floor = floor2.sqrt() / k;
-    let se = (k >= 2.0).then(|| {
+    // One file has no spread to show: its offset is known as well as its
+    // start-up mean (the chunk regression's error, from residuals of
+    // correlated samples, says far less and would shrink k0 away).
+    let se = if k >= 2.0 {
         let mean = per_file.iter().sum::<f64>() / k;
         let var = per_file.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (k - 1.0);
-        (var / k).sqrt().max(floor)
-    });
+        Some((var / k).sqrt().max(floor))
+    } else {
+        Some(floor)
+    };
     // The calibration divides the offset by scale_z (true units).
     let k0 = &mut f.k0_dps;
     k0.value += delta * f.scale_z.value;
@@ -1083,7 +1091,7 @@ fn loop_errors(
     cfg: &PipelineConfig,
     cal: &Calibration,
     net: Option<f64>,
-) -> Vec<f64> {
+) -> (Vec<f64>, Option<f64>) {
     let mut p = Pipeline::new(cfg.clone(), device.clone()).with_calibration(cal.clone());
     let mut out = Vec::with_capacity(recs.len());
     let mut origin: Option<(f64, f64)> = None;
@@ -1115,7 +1123,7 @@ fn loop_errors(
     {
         out.push(last - h0 - net);
     }
-    out
+    (out, p.startup_result().map(|r| r.bias_std_z))
 }
 
 /// The 5th and 95th percentiles (0, 0 when empty).
@@ -1364,6 +1372,37 @@ mod tests {
         );
         assert!(f.notes.iter().any(|n| n.contains("k_vibration")));
         assert!(f.k_temperature.is_none());
+    }
+
+    #[test]
+    fn one_recording_states_k0_as_well_as_its_start_up_mean_allows() {
+        // A motion bias three start-up standard errors from 0: one recording
+        // is all `calibrate` gets, and its k0 must survive shrinkage.
+        let noise_sd = 0.3;
+        let se_startup = noise_sd / (10.0f64 * 95.0).sqrt();
+        let u = Unit {
+            k0: 3.0 * se_startup,
+            noise_sd,
+            ..unit()
+        };
+        let input = record(&u, &paper_test(12, 0.0), 4, true);
+        let f = fit(&[input], &FitOptions::default()).unwrap();
+        let se = f.k0_dps.std_err.unwrap();
+        assert!(
+            se > 0.7 * se_startup && se < 1.5 * se_startup,
+            "k0 se {se} vs start-up {se_startup}"
+        );
+        assert!(
+            (f.k0_dps.value - u.k0).abs() < 4.0 * se,
+            "{} +- {se} vs {}",
+            f.k0_dps.value,
+            u.k0
+        );
+        assert!(
+            f.k0_dps.value > 0.3 * u.k0,
+            "{} shrunk away",
+            f.k0_dps.value
+        );
     }
 
     #[test]
