@@ -286,6 +286,8 @@ enum Case {
     PaperTurntableCalibrated,
     PaperRobot,
     PaperRobotCalibrated,
+    /// The same, with `calibrate` given a single paper test of the unit.
+    PaperRobotCalibratedOneRun,
     Still30,
     BumpedStartup,
     Room30,
@@ -297,11 +299,12 @@ enum Case {
     PaperTurntableWhiteOnly,
 }
 
-const CASES: [Case; 9] = [
+const CASES: [Case; 10] = [
     Case::PaperTurntable,
     Case::PaperTurntableCalibrated,
     Case::PaperRobot,
     Case::PaperRobotCalibrated,
+    Case::PaperRobotCalibratedOneRun,
     Case::Still30,
     Case::BumpedStartup,
     Case::Room30,
@@ -316,6 +319,9 @@ impl Case {
             Case::PaperTurntableCalibrated => "paper test, turntable, after calibrate",
             Case::PaperRobot => "paper test, robot",
             Case::PaperRobotCalibrated => "paper test, robot, after calibrate",
+            Case::PaperRobotCalibratedOneRun => {
+                "paper test, robot, after calibrate on one run only"
+            }
             Case::Still30 => "still 30 min, warm-up (heading moved)",
             Case::BumpedStartup => "paper test, turntable, bumped 4 s into a 20 s still start",
             Case::Room30 => "room 30 min, end of straight runs",
@@ -331,7 +337,8 @@ impl Case {
             Case::PaperTurntable
             | Case::PaperTurntableCalibrated
             | Case::PaperRobot
-            | Case::PaperRobotCalibrated => "<= 1",
+            | Case::PaperRobotCalibrated
+            | Case::PaperRobotCalibratedOneRun => "<= 1",
             Case::Still30 => "<= 0.05",
             Case::BumpedStartup => "<= 1",
             Case::Room30 | Case::Room30Calibrated => "<= 1, no snap",
@@ -405,11 +412,12 @@ fn straight_runs(p: &Profile) -> Vec<(f64, f64)> {
 }
 
 /// Fits the unit's calibration on its separate calibration runs (other
-/// seeds): three of the paper's tests on the same platform, and a 10-minute still
-/// warm-up for the zero-rate change with temperature. Gives the full model
+/// seeds): `runs` of the paper's tests on the same platform and, with more
+/// than one, a 10-minute still warm-up for the zero-rate change with
+/// temperature. Gives the full model
 /// for the pipeline and a constant k (the paper's test alone) for the
 /// paper's method.
-fn calibrate_unit(platform: Case, seed: u64, unit_seed: u64) -> (Calibration, f64) {
+fn calibrate_unit(platform: Case, seed: u64, unit_seed: u64, runs: u64) -> (Calibration, f64) {
     let input = |spec: &SimSpec, name: &str| {
         let (recs, device, _) = records(spec);
         FitInput {
@@ -421,7 +429,7 @@ fn calibrate_unit(platform: Case, seed: u64, unit_seed: u64) -> (Calibration, f6
     };
     // Several turn runs: one run's bias wander (bias instability) would
     // otherwise go into k0 whole.
-    let turns: Vec<FitInput> = (0..CAL_TURN_RUNS)
+    let turns: Vec<FitInput> = (0..runs)
         .map(|k| {
             let spec = platform.spec(seed + (1 + k) * CAL_SEED_OFFSET, unit_seed, 0.0);
             input(&spec, "calibration turns")
@@ -432,7 +440,9 @@ fn calibrate_unit(platform: Case, seed: u64, unit_seed: u64) -> (Calibration, f6
         "calibration warm-up",
     );
     let mut all = turns.clone();
-    all.push(still);
+    if runs > 1 {
+        all.push(still);
+    }
     let full =
         fit(&all, &FitOptions::default()).expect("the calibration runs determine the calibration");
     // The paper's k is fitted under the paper's own no-motion test.
@@ -462,12 +472,19 @@ fn run_case(case: Case, seed: u64, unit_seed: u64, methods: &[Method], minutes: 
     let (recs, device, profile) = records(&spec);
     let platform = match case {
         Case::PaperTurntableCalibrated => Some(Case::PaperTurntable),
-        Case::PaperRobotCalibrated | Case::Room30Calibrated => Some(Case::PaperRobot),
+        Case::PaperRobotCalibrated | Case::PaperRobotCalibratedOneRun | Case::Room30Calibrated => {
+            Some(Case::PaperRobot)
+        }
         _ => None,
+    };
+    let runs = if case == Case::PaperRobotCalibratedOneRun {
+        1
+    } else {
+        CAL_TURN_RUNS
     };
     let (cal, paper_k) = match platform {
         Some(p) => {
-            let (c, k) = calibrate_unit(p, seed, unit_seed);
+            let (c, k) = calibrate_unit(p, seed, unit_seed, runs);
             (Some(c), k)
         }
         None => (None, 0.0),
