@@ -521,12 +521,15 @@ impl Pipeline {
                         r.settle_head = (r.settle_head + 1) % MAX_LOOKBACK;
                     }
                     let idx = (r.settle_head + r.settle_len) % MAX_LOOKBACK;
-                    // Weighed by how far the ringing has decayed against the
-                    // last second's vibration: motors spinning down leave
-                    // little (the yaw measures the bias), motors still
-                    // running (a slow turn) count in full.
+                    // Weighed by the square of how far the ringing has decayed
+                    // against the last second's vibration: motors spinning
+                    // down leave little (the yaw measures the bias), motors
+                    // still running (a slow turn) count in full. (Linear in
+                    // the share: robot after calibrate 1.58 / one run 2.20
+                    // deg over 40 seeds x 2 units; squared: 1.57 / 2.10,
+                    // f1tenth DS3 2.43 -> 1.39.)
                     let decayed = (excess / vibr.max(f64::MIN_POSITIVE)).min(1.0);
-                    r.settle[idx] = (y, noise_z2 + excess * decayed);
+                    r.settle[idx] = (y, noise_z2 + excess * decayed * decayed);
                     r.settle_len += 1;
                 }
                 None => r.settle_len = 0,

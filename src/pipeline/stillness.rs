@@ -44,9 +44,10 @@ pub struct StillnessConfig {
     /// Settling: for this long after a turn, a window whose yaw axis alone
     /// passes the entry tests (the silent axes may still ring while the
     /// motors spin down) measures the bias, with a noise that grows with the
-    /// silent axes' excess variance as a share of the last second's
-    /// vibration (motors spinning down leave little; motors still running,
-    /// as in a slow turn, count in full); 0: off, seconds. Default 0.6.
+    /// silent axes' excess variance times the square of its share of the
+    /// last second's vibration (motors spinning down leave little; motors
+    /// still running, as in a slow turn, count in full); 0: off, seconds.
+    /// Default 0.6.
     pub settle_s: f64,
 }
 
