@@ -14,7 +14,7 @@
 //! ... -- robot SEEDS room                    uncalibrated room: the worst straight-run ends
 //! ```
 
-use l3gd20d::pipeline::calibrate::{FitInput, FitOptions, fit};
+use l3gd20d::pipeline::calibrate::{FitInput, FitOptions, Fitted, fit};
 use l3gd20d::pipeline::{Calibration, DeviceInfo, Pipeline, PipelineConfig};
 use l3gd20d::recording::Record;
 use l3gd20d::sample::Sample;
@@ -61,6 +61,41 @@ fn final_err(recs: &[Record], d: &DeviceInfo, cal: Option<&Calibration>) -> f64 
     last - recs.last().unwrap().truth_heading_deg.unwrap()
 }
 
+/// What `calibrate` fits for one unit from its separate calibration runs:
+/// `cal_runs()` paper tests (other seeds) and a 10-minute still warm-up,
+/// each simulated with `edit` applied.
+fn calibration_fit(turntable: bool, seed: u64, unit: u64, edit: impl Fn(&mut SimSpec)) -> Fitted {
+    let input = |mut sp: SimSpec| {
+        edit(&mut sp);
+        let (r, d) = recs(&sp);
+        FitInput {
+            name: "x".into(),
+            sensitivity_dps: d.sensitivity_dps,
+            records: r,
+            expected_net_rotation_deg: None,
+        }
+    };
+    let mut all: Vec<FitInput> = (0..cal_runs())
+        .map(|k| {
+            input(spec(
+                ProfileKind::SeedTest,
+                turntable,
+                seed + (1 + k) * 10_000,
+                unit,
+                0.0,
+            ))
+        })
+        .collect();
+    all.push(input(spec(
+        ProfileKind::Static,
+        false,
+        seed + 90_000,
+        unit,
+        10.0,
+    )));
+    fit(&all, &FitOptions::default()).unwrap()
+}
+
 /// Calibration turn runs per fit: `L3GD20D_CAL_RUNS` (default 3).
 fn cal_runs() -> u64 {
     std::env::var("L3GD20D_CAL_RUNS")
@@ -101,34 +136,7 @@ fn main() {
     for unit in [101u64, 202] {
         for seed in 1..=seeds {
             let u = UnitParams::draw(unit);
-            let input = |s: &SimSpec| {
-                let (r, d) = recs(s);
-                FitInput {
-                    name: "x".into(),
-                    sensitivity_dps: d.sensitivity_dps,
-                    records: r,
-                    expected_net_rotation_deg: None,
-                }
-            };
-            let mut all: Vec<FitInput> = (0..cal_runs())
-                .map(|k| {
-                    input(&spec(
-                        ProfileKind::SeedTest,
-                        turntable,
-                        seed + (1 + k) * 10_000,
-                        unit,
-                        0.0,
-                    ))
-                })
-                .collect();
-            all.push(input(&spec(
-                ProfileKind::Static,
-                false,
-                seed + 90_000,
-                unit,
-                10.0,
-            )));
-            let f = fit(&all, &FitOptions::default()).unwrap();
+            let f = calibration_fit(turntable, seed, unit, |_| {});
             let cal = f.calibration();
             let (r, d) = recs(&spec(ProfileKind::SeedTest, turntable, seed, unit, 0.0));
             let lvl = if turntable {
@@ -229,37 +237,7 @@ fn budget(turntable: bool, seeds: u64, with_cal: bool) {
                 let mut s = spec(ProfileKind::SeedTest, turntable, seed, unit, 0.0);
                 e(&mut s);
                 let (r, d) = recs(&s);
-                let cal = with_cal.then(|| {
-                    let input = |sp: &mut SimSpec| {
-                        e(sp);
-                        let (r, d) = recs(sp);
-                        FitInput {
-                            name: "x".into(),
-                            sensitivity_dps: d.sensitivity_dps,
-                            records: r,
-                            expected_net_rotation_deg: None,
-                        }
-                    };
-                    let mut all: Vec<FitInput> = (0..cal_runs())
-                        .map(|k| {
-                            input(&mut spec(
-                                ProfileKind::SeedTest,
-                                turntable,
-                                seed + (1 + k) * 10_000,
-                                unit,
-                                0.0,
-                            ))
-                        })
-                        .collect();
-                    all.push(input(&mut spec(
-                        ProfileKind::Static,
-                        false,
-                        seed + 90_000,
-                        unit,
-                        10.0,
-                    )));
-                    fit(&all, &FitOptions::default()).unwrap().calibration()
-                });
+                let cal = with_cal.then(|| calibration_fit(turntable, seed, unit, e).calibration());
                 let v = final_err(&r, &d, cal.as_ref());
                 cols[k].push(v);
                 print!(" {v:>12.2}");
