@@ -1053,17 +1053,14 @@ fn refine_in_loop(decoded: &[Decoded], cfg: &PipelineConfig, f: &mut Fitted) {
     let se = if k >= 2.0 {
         let mean = per_file.iter().sum::<f64>() / k;
         let var = per_file.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (k - 1.0);
-        Some((var / k).sqrt().max(floor))
+        (var / k).sqrt().max(floor)
     } else {
-        Some(floor)
+        floor
     };
     // The calibration divides the offset by scale_z (true units).
     let k0 = &mut f.k0_dps;
     k0.value += delta * f.scale_z.value;
-    if let Some(se) = se {
-        let se = se * f.scale_z.value;
-        k0.std_err = Some(se);
-    }
+    k0.std_err = Some(se * f.scale_z.value);
     let keep = shrinkage(k0);
     f.notes.push(format!(
         "k0 refined by {:+.4} dps replaying the pipeline over {} recordings{}",

@@ -10,10 +10,9 @@
 //!   motion; stillness is the zero-rate pseudo-measurement, which measures
 //!   the bias and, through the cross-covariance, corrects the heading for
 //!   the bias error it accumulated in the preceding motion. The drift
-//!   state follows the smooth part of the bias change (the board warming
-//!   up moves the zero-rate level by a few hundredths of a deg/s over
-//!   minutes), so the bias random walk can stay small and short still
-//!   periods (pauses between turns) average over a long memory.
+//!   state (optional, off by default) follows the smooth part of the bias
+//!   change of a board that warms up fast, so the bias random walk can
+//!   stay small and short still periods average over a long memory.
 //! - (rate, acceleration): a constant-acceleration model driven by the
 //!   bias-corrected gyro; its process noise (white jerk) is selected by the
 //!   motion state; it classifies straight / turning / accelerating.

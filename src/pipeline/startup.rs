@@ -118,10 +118,11 @@ struct Acc {
     sum: [f64; 3],
     sum2: [f64; 3],
     temp: f64,
-    /// Sum of products of neighbouring samples, and their count.
-    lag_sum: [f64; 3],
+    /// Sum of products of neighbouring z samples (the only axis whose
+    /// correlation the pipeline uses), and their count.
+    lag_sum_z: f64,
     pairs: f64,
-    prev: Option<[f64; 3]>,
+    prev_z: Option<f64>,
 }
 
 impl Acc {
@@ -133,21 +134,19 @@ impl Acc {
             self.sum[i] += w[i];
             self.sum2[i] += w[i] * w[i];
         }
-        if let Some(p) = self.prev {
-            for i in 0..3 {
-                self.lag_sum[i] += w[i] * p[i];
-            }
+        if let Some(p) = self.prev_z {
+            self.lag_sum_z += w[2] * p;
             self.pairs += 1.0;
         }
-        self.prev = Some(*w);
+        self.prev_z = Some(w[2]);
     }
-    /// Lag-1 autocovariance about the block mean.
-    fn cov1(&self, i: usize) -> f64 {
+    /// Lag-1 autocovariance of z about the block mean.
+    fn cov1_z(&self) -> f64 {
         if self.pairs < 1.0 {
             return 0.0;
         }
-        let m = self.mean(i);
-        self.lag_sum[i] / self.pairs - m * m
+        let m = self.mean(2);
+        self.lag_sum_z / self.pairs - m * m
     }
     fn mean(&self, i: usize) -> f64 {
         self.sum[i] / self.n.max(1.0)
@@ -164,7 +163,7 @@ struct WindowAcc {
     all: Acc,
     blocks: f64,
     var_sum: [f64; 3],
-    cov1_sum: [f64; 3],
+    cov1_sum_z: f64,
 }
 
 impl WindowAcc {
@@ -173,8 +172,8 @@ impl WindowAcc {
             self.all.sum[i] += b.sum[i];
             self.all.sum2[i] += b.sum2[i];
             self.var_sum[i] += b.var(i);
-            self.cov1_sum[i] += b.cov1(i);
         }
+        self.cov1_sum_z += b.cov1_z();
         self.all.n += b.n;
         self.all.dur += b.dur;
         self.all.temp += b.temp;
@@ -183,14 +182,14 @@ impl WindowAcc {
     fn pooled_var(&self, i: usize) -> f64 {
         self.var_sum[i] / self.blocks.max(1.0)
     }
-    /// (1 + rho) / (1 - rho) of axis `i`, rho the pooled lag-1
-    /// autocorrelation, clamped to [1, 16] (rho in [0, 0.88]).
-    fn lf_factor(&self, i: usize) -> f64 {
-        let v = self.var_sum[i];
+    /// (1 + rho) / (1 - rho) of z, rho the pooled lag-1 autocorrelation,
+    /// clamped to [1, 16] (rho in [0, 0.88]).
+    fn lf_factor_z(&self) -> f64 {
+        let v = self.var_sum[2];
         if self.blocks < 1.0 || v <= 0.0 {
             return 1.0;
         }
-        let rho = (self.cov1_sum[i] / v).clamp(0.0, 15.0 / 17.0);
+        let rho = (self.cov1_sum_z / v).clamp(0.0, 15.0 / 17.0);
         (1.0 + rho) / (1.0 - rho)
     }
 }
@@ -353,7 +352,7 @@ impl Startup {
             }
         }
         let n = win.all.n.max(1.0);
-        let lf_factor_z = win.lf_factor(2);
+        let lf_factor_z = win.lf_factor_z();
         StartupResult {
             bias,
             noise,
