@@ -12,11 +12,11 @@ use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use l3gd20::register::{FIFO_DEPTH, FifoSrcReg};
+use l3gd20::{Interface, L3gd20, OdrCode, Settings, decode_fifo};
 use l3gd20d::acquire::{AcquireConfig, Acquirer, Stamped};
 use l3gd20d::backend::mock::{MockConfig, MockL3gd20};
 use l3gd20d::clock::VirtualClock;
-use l3gd20d::driver::registers::{FIFO_DEPTH, FifoSrcReg};
-use l3gd20d::driver::{Interface, L3gd20, OdrCode, Settings, decode_fifo};
 use l3gd20d::sim::{ProfileKind, SimSource, SimSpec};
 
 /// A bus whose FIFO always holds `level` samples of fixed bytes.

@@ -27,10 +27,9 @@ use std::thread::Thread;
 use std::time::Duration;
 
 use crossbeam_queue::ArrayQueue;
+use l3gd20::{Chip, Error, FIFO_DEPTH, FifoMode, Interface, L3gd20, Settings};
 
 use crate::clock::Clock;
-use crate::driver::registers::FIFO_DEPTH;
-use crate::driver::{Chip, Error, FifoMode, Interface, L3gd20, Settings};
 use crate::sample::{Sample, flags};
 
 /// One acquired sample with its time.
@@ -867,7 +866,7 @@ where
 mod tests {
     use super::*;
     use crate::clock::VirtualClock;
-    use crate::driver::{FullScale, OdrCode};
+    use l3gd20::{FullScale, OdrCode};
 
     fn st(t: u64, v: i16) -> Stamped {
         Stamped {
@@ -1196,10 +1195,8 @@ mod tests {
         use super::*;
         use crate::backend::mock::{MockConfig, MockHandle, MockL3gd20, SimpleRobot, YawProfile};
 
-        type MockAcq = Acquirer<
-            crate::driver::SpiInterface<MockL3gd20<VirtualClock, SimpleRobot>>,
-            VirtualClock,
-        >;
+        type MockAcq =
+            Acquirer<l3gd20::SpiInterface<MockL3gd20<VirtualClock, SimpleRobot>>, VirtualClock>;
 
         fn mock_acquirer() -> (MockAcq, MockHandle, VirtualClock) {
             let clock = VirtualClock::new(0);

@@ -8,8 +8,9 @@
 //! recording (replay) ----------------------------^
 //! ```
 //!
-//! Module rooms follow that flow: [`driver`] knows the chip and nothing of
-//! Linux; [`backend`] provides the buses (Linux and the register-level mock
+//! Module rooms follow that flow: the driver, a `no_std` crate of its own
+//! ([`l3gd20`], in `crates/l3gd20`), knows the chip and nothing of Linux;
+//! [`backend`] provides the buses (Linux and the register-level mock
 //! device); [`acquire`] drains the FIFO and stamps samples; [`pipeline`] turns
 //! samples into a corrected heading with no I/O and no clock; [`publish`]
 //! carries it over iceoryx2; [`daemon`] wires the threads; [`config`],
@@ -21,7 +22,6 @@ pub mod cli;
 pub mod clock;
 pub mod config;
 pub mod daemon;
-pub mod driver;
 pub mod evaluate;
 pub mod logging;
 pub mod pipeline;

@@ -3,9 +3,9 @@
 //! written again from the datasheet (table 17).
 
 use embedded_hal_mock::eh1::i2c::{Mock, Transaction as T};
+use l3gd20::{L3gd20, SlaveAddr};
 use l3gd20d::acquire::{AcquireConfig, Acquirer, Stamped, ring};
 use l3gd20d::clock::{Clock, VirtualClock};
-use l3gd20d::driver::{L3gd20, SlaveAddr};
 use l3gd20d::sample::flags;
 
 const ADDR: u8 = 0x6B;

@@ -7,10 +7,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+use l3gd20::L3gd20;
 use l3gd20d::acquire::{AcquireConfig, Acquirer, Stamped};
 use l3gd20d::backend::mock::{MockConfig, MockL3gd20};
 use l3gd20d::clock::{Clock, VirtualClock};
-use l3gd20d::driver::L3gd20;
 use l3gd20d::pipeline::{DeviceInfo, Pipeline, PipelineConfig};
 use l3gd20d::publish::{PublishSettings, Subscriber};
 use l3gd20d::recording::reader::RecordingReader;

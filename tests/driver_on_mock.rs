@@ -9,13 +9,11 @@
 
 use std::fmt::Debug;
 
+use l3gd20::{Chip, Error, FifoMode, FullScale, Interface, L3gd20, OdrCode, Settings, SlaveAddr};
 use l3gd20d::backend::mock::{
     ChipModel, MockConfig, MockError, MockL3gd20, SimpleRobot, YawProfile,
 };
 use l3gd20d::clock::VirtualClock;
-use l3gd20d::driver::{
-    Chip, Error, FifoMode, FullScale, Interface, L3gd20, OdrCode, Settings, SlaveAddr,
-};
 use l3gd20d::signal::{SignalSource, SourceSample, rate_to_counts};
 
 const RUN_NS: u64 = 10_000_000_000;

@@ -14,12 +14,12 @@
 
 use std::path::Path;
 
-use l3gd20d::config::Config;
-use l3gd20d::driver::registers::{FIFO_DEPTH, FifoSrcReg, Register, StatusReg};
-use l3gd20d::driver::{
+use l3gd20::register::{FIFO_DEPTH, FifoSrcReg, OutXL, StatusReg};
+use l3gd20::{
     Chip, FifoMode, FifoStatus, FullScale, Interface, L3gd20, OdrCode, Status, decode_fifo,
     decode_sample,
 };
+use l3gd20d::config::Config;
 use l3gd20d::pipeline::{BiasBin, BiasTable, Calibration, MotionBiasPoint};
 use l3gd20d::recording::{Metadata, Record, RecordingError, RecordingReader, RecordingWriter};
 use l3gd20d::state::{LoadOutcome, StateStore};
@@ -596,7 +596,7 @@ impl Interface for ScriptedBus {
     }
 
     fn read_registers(&mut self, start: u8, buf: &mut [u8]) -> Result<(), Self::Error> {
-        assert_eq!(start, Register::OUT_X_L, "burst from the wrong register");
+        assert_eq!(start, OutXL::ADDR, "burst from the wrong register");
         self.burst_len_asked = Some(buf.len());
         for (i, b) in buf.iter_mut().enumerate() {
             *b = self.burst.get(i).copied().unwrap_or(0);

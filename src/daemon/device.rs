@@ -14,9 +14,9 @@ use crate::backend::linux;
 use crate::backend::mock::{Faults, MockConfig, MockHandle, MockL3gd20};
 use crate::clock::MonotonicClock;
 use crate::config::{Bus, Config};
-use crate::driver::{self, Chip, FullScale, Interface, L3gd20, OdrCode, SlaveAddr};
 use crate::pipeline::DeviceInfo;
 use crate::sim::{ProfileKind, SimSource, SimSpec};
+use l3gd20::{Chip, FullScale, Interface, L3gd20, OdrCode, SlaveAddr};
 
 /// An acquisition loop over some bus, ready to move into its thread.
 pub trait AcquireLoop: Send {
@@ -59,9 +59,9 @@ where
 
 /// A wrong WHO_AM_I at start is bad input (exit 2, naming the value); a bus
 /// that does not answer is a failure (exit 1, systemd restarts us).
-fn probe_error<E: Debug>(e: driver::Error<E>) -> anyhow::Error {
+fn probe_error<E: Debug>(e: l3gd20::Error<E>) -> anyhow::Error {
     match e {
-        driver::Error::WrongDeviceId(v) => crate::cli::usage(anyhow::anyhow!(
+        l3gd20::Error::WrongDeviceId(v) => crate::cli::usage(anyhow::anyhow!(
             "WHO_AM_I read {v:#04x}: not an L3GD20 (0xd4), L3GD20H (0xd7) or L3G4200D (0xd3)"
         )),
         other => anyhow::anyhow!("cannot probe the gyro: {other}"),
@@ -81,7 +81,7 @@ pub struct OpenedDevice {
 
 /// The chip settings the config asks for. The ODR table is the L3GD20's for
 /// 95/190/380/760 and the L3GD20H's for 100/200/400/800.
-pub fn chip_settings(cfg: &Config) -> anyhow::Result<driver::Settings> {
+pub fn chip_settings(cfg: &Config) -> anyhow::Result<l3gd20::Settings> {
     let d = &cfg.device;
     let odr = Chip::L3gd20
         .odr_code_for_hz(f64::from(d.odr_hz))
@@ -101,18 +101,18 @@ pub fn chip_settings(cfg: &Config) -> anyhow::Result<driver::Settings> {
             )
         })
         .map_err(crate::cli::usage)?;
-    Ok(driver::Settings {
+    Ok(l3gd20::Settings {
         odr,
         bandwidth: d.bandwidth,
         full_scale,
         fifo_watermark: d.fifo_watermark,
         int2_data_ready: false,
         int2_watermark: d.drdy_gpio.is_some(),
-        ..driver::Settings::default()
+        ..l3gd20::Settings::default()
     })
 }
 
-fn nominal_odr(settings: &driver::Settings, cfg: &Config) -> f64 {
+fn nominal_odr(settings: &l3gd20::Settings, cfg: &Config) -> f64 {
     // The table the configured rate came from decides the nominal rate.
     let l3gd20 = Chip::L3gd20.odr_hz(settings.odr);
     if (l3gd20 - f64::from(cfg.device.odr_hz)).abs() < 0.5 {

@@ -245,7 +245,7 @@ fn apply_realtime(cfg: &Config) {
 /// power-up must not cost a restart); a wrong WHO_AM_I is final at once.
 pub(crate) fn probe_with_retries(
     acq: &mut dyn device::AcquireLoop,
-) -> anyhow::Result<crate::driver::Chip> {
+) -> anyhow::Result<l3gd20::Chip> {
     const ATTEMPTS: u32 = 5;
     let mut delay = Duration::from_millis(10);
     let mut attempt = 1;

@@ -398,11 +398,10 @@ impl<C: Clock, S: SignalSource> i2c::I2c for MockL3gd20<C, S> {
 mod tests {
     use super::*;
     use crate::clock::VirtualClock;
-    use crate::driver::registers::FIFO_DEPTH;
-    use crate::driver::{L3gd20, Settings};
+    use l3gd20::{FIFO_DEPTH, L3gd20, Settings};
 
     fn driven() -> (
-        L3gd20<crate::driver::SpiInterface<MockL3gd20<VirtualClock, SimpleRobot>>>,
+        L3gd20<l3gd20::SpiInterface<MockL3gd20<VirtualClock, SimpleRobot>>>,
         MockHandle,
         VirtualClock,
     ) {

@@ -9,7 +9,7 @@
 use embedded_hal::spi::{ErrorKind as SpiErrorKind, ErrorType, Operation, SpiDevice};
 use embedded_hal_mock::eh1::i2c::{Mock as I2cMock, Transaction as I2cTrans};
 use embedded_hal_mock::eh1::spi::{Mock as SpiMock, Transaction as SpiTrans};
-use l3gd20d::driver::{
+use l3gd20::{
     Chip, Error, FifoBatch, FifoMode, FifoStatus, FullScale, L3gd20, OdrCode, Settings, SlaveAddr,
 };
 
@@ -465,7 +465,7 @@ fn i2c_alternative_address_is_used() {
 }
 
 mod pure {
-    use l3gd20d::driver::{FifoStatus, decode_fifo};
+    use l3gd20::{FifoStatus, decode_fifo};
     use proptest::prelude::*;
 
     proptest! {

@@ -5,28 +5,73 @@
 //! The L3GD20H and L3G4200D share this map for everything the driver touches
 //! (the L3GD20H adds LOW_ODR at 0x39, which the driver leaves at reset).
 
-/// Register addresses that hold no configuration bits of their own.
-pub struct Register;
-
-impl Register {
-    pub const WHO_AM_I: u8 = 0x0F;
-    pub const REFERENCE: u8 = 0x25;
-    pub const OUT_TEMP: u8 = 0x26;
-    pub const OUT_X_L: u8 = 0x28;
-    pub const OUT_X_H: u8 = 0x29;
-    pub const OUT_Y_L: u8 = 0x2A;
-    pub const OUT_Y_H: u8 = 0x2B;
-    pub const OUT_Z_L: u8 = 0x2C;
-    pub const OUT_Z_H: u8 = 0x2D;
-}
-
-/// WHO_AM_I values of the parts this driver knows.
+/// WHO_AM_I: the device identification, and the values of the parts this
+/// driver knows.
 pub struct WhoAmI;
 
 impl WhoAmI {
+    pub const ADDR: u8 = 0x0F;
     pub const L3GD20: u8 = 0xD4;
     pub const L3GD20H: u8 = 0xD7;
     pub const L3G4200D: u8 = 0xD3;
+}
+
+/// REFERENCE: the high-pass filter's reference value (left at reset).
+pub struct Reference;
+
+impl Reference {
+    pub const ADDR: u8 = 0x25;
+}
+
+/// OUT_TEMP: temperature, a signed byte.
+pub struct OutTemp;
+
+impl OutTemp {
+    pub const ADDR: u8 = 0x26;
+}
+
+/// OUT_X_L: the first of the six output bytes (X, Y, Z, little endian by
+/// default); burst reads start here.
+pub struct OutXL;
+
+impl OutXL {
+    pub const ADDR: u8 = 0x28;
+}
+
+/// OUT_X_H.
+pub struct OutXH;
+
+impl OutXH {
+    pub const ADDR: u8 = 0x29;
+}
+
+/// OUT_Y_L.
+pub struct OutYL;
+
+impl OutYL {
+    pub const ADDR: u8 = 0x2A;
+}
+
+/// OUT_Y_H.
+pub struct OutYH;
+
+impl OutYH {
+    pub const ADDR: u8 = 0x2B;
+}
+
+/// OUT_Z_L.
+pub struct OutZL;
+
+impl OutZL {
+    pub const ADDR: u8 = 0x2C;
+}
+
+/// OUT_Z_H: the last output byte; with the FIFO on, a burst wraps from here
+/// back to OUT_X_L.
+pub struct OutZH;
+
+impl OutZH {
+    pub const ADDR: u8 = 0x2D;
 }
 
 /// CTRL_REG1: DR1 DR0 BW1 BW0 PD Zen Xen Yen.
