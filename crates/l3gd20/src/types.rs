@@ -48,6 +48,9 @@ pub enum Chip {
 }
 
 impl Chip {
+    /// Every part the driver knows.
+    pub const ALL: [Chip; 3] = [Chip::L3gd20, Chip::L3gd20h, Chip::L3g4200d];
+
     pub fn from_who_am_i(v: u8) -> Option<Chip> {
         match v {
             WhoAmI::L3GD20 => Some(Chip::L3gd20),
@@ -76,11 +79,17 @@ impl Chip {
     /// Nominal output data rate of a DR code on this part (the real rate
     /// differs by the oscillator tolerance; acquisition measures it).
     pub fn odr_hz(self, code: OdrCode) -> f64 {
-        let table: [f64; 4] = match self {
+        self.odr_table_hz()[code.bits() as usize]
+    }
+
+    /// Nominal output data rates in Hz for DR = 0, 1, 2, 3: the DR column of
+    /// each datasheet's DR/BW table (L3GD20 table 21; the L3GD20H's with
+    /// LOW_ODR = 0).
+    pub fn odr_table_hz(self) -> [f64; 4] {
+        match self {
             Chip::L3gd20 => [95.0, 190.0, 380.0, 760.0],
             Chip::L3gd20h | Chip::L3g4200d => [100.0, 200.0, 400.0, 800.0],
-        };
-        table[code.bits() as usize]
+        }
     }
 
     /// The DR code whose nominal rate is exactly `hz` on this part.
@@ -158,6 +167,9 @@ pub enum FullScale {
 }
 
 impl FullScale {
+    /// Every full scale, smallest first.
+    pub const ALL: [FullScale; 3] = [FullScale::Dps250, FullScale::Dps500, FullScale::Dps2000];
+
     /// Degrees per second per digit (datasheet table 4: 8.75 / 17.50 / 70
     /// mdps/digit).
     pub fn sensitivity_dps(self) -> f64 {
@@ -475,6 +487,9 @@ mod tests {
         assert_eq!(Chip::L3gd20.bandwidth_hz(OdrCode::DR3, 3), Some(100.0));
         assert_eq!(Chip::L3gd20.bandwidth_hz(OdrCode::DR3, 4), None);
         assert_eq!(Chip::L3gd20h.bandwidth_hz(OdrCode::DR0, 0), None);
+        for chip in Chip::ALL {
+            assert_eq!(Chip::from_who_am_i(chip.who_am_i()), Some(chip));
+        }
     }
 
     #[test]
@@ -486,13 +501,14 @@ mod tests {
 
     #[test]
     fn full_scale_round_trips() {
-        for fs in [FullScale::Dps250, FullScale::Dps500, FullScale::Dps2000] {
+        for fs in FullScale::ALL {
             assert_eq!(FullScale::from_dps(fs.dps()), Some(fs));
             assert_eq!(FullScale::from_bits(fs.bits()), fs);
         }
         assert_eq!(FullScale::from_bits(0b11), FullScale::Dps2000);
         assert_eq!(FullScale::from_dps(1000), None);
         assert_eq!(FullScale::Dps500.sensitivity_dps(), 17.5e-3);
+        assert_eq!(FullScale::from_dps(245), Some(FullScale::Dps250));
     }
 
     #[test]

@@ -26,6 +26,9 @@ impl ChipModel {
 
     /// Nominal ODR in Hz for DR[1:0] = 00, 01, 10, 11. (The L3GD20H's
     /// LOW_ODR register is not emulated: its table is the LOW_ODR = 0 one.)
+    /// The driver's `Chip::odr_hz` is the daemon's table; this one is the
+    /// test witness's own copy, written from the datasheets, so a wrong rate
+    /// cannot hide in both the driver and the device it is tested against.
     pub fn odr_table_hz(self) -> [u32; 4] {
         match self {
             ChipModel::L3gd20 => [95, 190, 380, 760],
@@ -35,6 +38,9 @@ impl ChipModel {
 }
 
 /// Sensitivity in dps/digit for FS[1:0] (00 250, 01 500, 10 and 11 2000 dps).
+/// The daemon's table is the driver's `FullScale::sensitivity_dps`; this is
+/// the mock's independent copy from the datasheet (table 4), kept on purpose
+/// as a test witness, like the register map in [`super::regs`].
 pub fn sensitivity_dps(fs_bits: u8) -> f64 {
     match fs_bits & 0x03 {
         0b00 => 8.75e-3,
