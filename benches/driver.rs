@@ -14,7 +14,7 @@ use std::time::Duration;
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use l3gd20::register::{FIFO_DEPTH, FifoSrcReg};
 use l3gd20::{Interface, L3gd20, OdrCode, Settings, decode_fifo};
-use l3gd20d::acquire::{AcquireConfig, Acquirer, Stamped};
+use l3gd20d::acquire::{Acquirer, AcquirerSettings, Stamped};
 use l3gd20d::backend::mock::{MockConfig, MockL3gd20};
 use l3gd20d::clock::VirtualClock;
 use l3gd20d::sim::{ProfileKind, SimSource, SimSpec};
@@ -88,9 +88,9 @@ fn bench(c: &mut Criterion) {
         fifo_watermark: batch as u8,
         ..Settings::default()
     };
-    let cfg = AcquireConfig {
-        settings,
-        ..AcquireConfig::default()
+    let cfg = AcquirerSettings {
+        chip: settings,
+        ..AcquirerSettings::default()
     };
     let mut acq = Acquirer::new(L3gd20::new_with_spi(dev), clock.clone(), cfg);
     acq.init().unwrap();

@@ -4,7 +4,7 @@
 
 use embedded_hal_mock::eh1::i2c::{Mock, Transaction as T};
 use l3gd20::{L3gd20, SlaveAddr};
-use l3gd20d::acquire::{AcquireConfig, Acquirer, Stamped, ring};
+use l3gd20d::acquire::{Acquirer, AcquirerSettings, Stamped, ring};
 use l3gd20d::clock::{Clock, VirtualClock};
 use l3gd20d::sample::flags;
 
@@ -61,7 +61,7 @@ fn a_cycle_is_fifo_src_one_burst_and_a_temperature_read_per_second() {
     ));
     let clock = VirtualClock::new(1_000_000_000);
     let drv = L3gd20::new_with_i2c(Mock::new(&e), SlaveAddr::Default);
-    let mut a = Acquirer::new(drv, clock.clone(), AcquireConfig::default());
+    let mut a = Acquirer::new(drv, clock.clone(), AcquirerSettings::default());
     let (mut p, mut c) = ring(64);
     a.step(&mut p).unwrap();
     clock.advance_ns(168_000_000);
@@ -98,7 +98,7 @@ fn overrun_over_the_bus_flags_gap_and_counts() {
     let mut a = Acquirer::new(
         drv,
         VirtualClock::new(1_000_000_000),
-        AcquireConfig::default(),
+        AcquirerSettings::default(),
     );
     let mut out = Vec::new();
     let r = a.step(&mut out).unwrap();

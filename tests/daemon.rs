@@ -8,7 +8,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use l3gd20::L3gd20;
-use l3gd20d::acquire::{AcquireConfig, Acquirer, Stamped};
+use l3gd20d::acquire::{Acquirer, AcquirerSettings, Stamped};
 use l3gd20d::backend::mock::{MockConfig, MockL3gd20};
 use l3gd20d::clock::{Clock, VirtualClock};
 use l3gd20d::pipeline::{DeviceInfo, Pipeline, PipelineConfig};
@@ -290,7 +290,7 @@ fn acquire_virtual(seconds: u64) -> Vec<Stamped> {
     let mut acq = Acquirer::new(
         L3gd20::new_with_spi(dev),
         clock.clone(),
-        AcquireConfig::default(),
+        AcquirerSettings::default(),
     );
     acq.init().unwrap();
     let period = acq.watermark_period_ns();

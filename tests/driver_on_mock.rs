@@ -304,17 +304,17 @@ fn out_temp_reads_through_the_driver() {
 
 #[test]
 fn acquirer_on_the_mock_gets_every_sample_then_flags_gap_after_an_overrun() {
-    use l3gd20d::acquire::{AcquireConfig, Acquirer, Stamped};
+    use l3gd20d::acquire::{Acquirer, AcquirerSettings, Stamped};
     use l3gd20d::sample::flags;
 
     let clock = VirtualClock::new(0);
     let mock = MockL3gd20::new(MockConfig::default(), clock.clone(), Ramp { n: 0 });
     let h = mock.handle();
-    let cfg = AcquireConfig {
-        settings: settings(0, FullScale::Dps250),
+    let cfg = AcquirerSettings {
+        chip: settings(0, FullScale::Dps250),
         // The ramp never repeats, but keep the check out of a count test.
-        stuck_samples: None,
-        ..AcquireConfig::default()
+        repeated_samples: None,
+        ..AcquirerSettings::default()
     };
     let mut acq = Acquirer::new(L3gd20::new_with_spi(mock), clock.clone(), cfg);
     let mut out: Vec<Stamped> = Vec::new();

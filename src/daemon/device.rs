@@ -9,7 +9,7 @@ use std::sync::atomic::AtomicBool;
 
 use anyhow::Context;
 
-use crate::acquire::{AcquireConfig, Acquirer, Counters, Producer, WakeupSource};
+use crate::acquire::{Acquirer, AcquirerSettings, Counters, Producer, WakeupSource};
 use crate::backend::linux;
 use crate::backend::mock::{Faults, MockConfig, MockHandle, MockL3gd20};
 use crate::clock::MonotonicClock;
@@ -125,9 +125,9 @@ fn nominal_odr(settings: &l3gd20::Settings, cfg: &Config) -> f64 {
 /// Opens the configured device. `mock_seed` seeds the simulated robot.
 pub fn open(cfg: &Config, mock_seed: u64) -> anyhow::Result<OpenedDevice> {
     let settings = chip_settings(cfg)?;
-    let acfg = AcquireConfig {
-        settings,
-        ..AcquireConfig::default()
+    let acfg = AcquirerSettings {
+        chip: settings,
+        ..AcquirerSettings::default()
     };
     let device_info = DeviceInfo {
         sensitivity_dps: settings.full_scale.sensitivity_dps(),

@@ -255,7 +255,7 @@ impl FifoMode {
     }
 }
 
-/// What [`L3gd20::configure`] sets.
+/// What [`L3gd20::configure`](crate::L3gd20::configure) sets.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Settings {
     /// DR code; the rate depends on the chip ([`Chip::odr_hz`]).

@@ -1,0 +1,96 @@
+//! The acquisition counters the control plane reads (status, watchdog).
+
+use std::fmt::Debug;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+
+use l3gd20::Error;
+
+use super::lock;
+
+/// Acquisition counters, shared with the control plane (status, watchdog).
+#[derive(Debug, Default)]
+pub struct Counters {
+    /// Samples pushed.
+    pub samples: AtomicU64,
+    /// FIFO drains that returned at least one sample.
+    pub batches: AtomicU64,
+    /// FIFO overruns seen (samples lost in the chip).
+    pub overruns: AtomicU64,
+    /// Samples dropped from the ring because the consumer fell behind.
+    pub dropped: AtomicU64,
+    /// Failed bus transfers (each failed step or init counts once).
+    pub bus_errors: AtomicU64,
+    /// Probes that found a WHO_AM_I no supported chip has.
+    pub wrong_id: AtomicU64,
+    /// Re-probes after repeated bus errors.
+    pub reprobes: AtomicU64,
+    /// Batches flagged because the output did not change (stuck sensor).
+    pub stuck: AtomicU64,
+    /// The measured sample rate in millihertz (0 until known).
+    pub rate_mhz: AtomicU64,
+    /// True while the sensor is failing (consecutive bus errors, wrong id).
+    pub sensor_fault: AtomicBool,
+    /// The last error, for status.
+    pub last_error: Mutex<Option<String>>,
+}
+
+/// A copy of [`Counters`] at one moment.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct CountersSnapshot {
+    pub samples: u64,
+    pub batches: u64,
+    pub overruns: u64,
+    pub dropped: u64,
+    pub bus_errors: u64,
+    pub wrong_id: u64,
+    pub reprobes: u64,
+    pub stuck: u64,
+    pub rate_hz: f64,
+    pub sensor_fault: bool,
+    pub last_error: Option<String>,
+}
+
+impl Counters {
+    pub fn snapshot(&self) -> CountersSnapshot {
+        CountersSnapshot {
+            samples: self.samples.load(Ordering::Relaxed),
+            batches: self.batches.load(Ordering::Relaxed),
+            overruns: self.overruns.load(Ordering::Relaxed),
+            dropped: self.dropped.load(Ordering::Relaxed),
+            bus_errors: self.bus_errors.load(Ordering::Relaxed),
+            wrong_id: self.wrong_id.load(Ordering::Relaxed),
+            reprobes: self.reprobes.load(Ordering::Relaxed),
+            stuck: self.stuck.load(Ordering::Relaxed),
+            rate_hz: self.rate_mhz.load(Ordering::Relaxed) as f64 / 1e3,
+            sensor_fault: self.sensor_fault.load(Ordering::Relaxed),
+            last_error: lock(&self.last_error).clone(),
+        }
+    }
+
+    pub(super) fn record_error<E: Debug>(&self, e: &Error<E>) {
+        let c = match e {
+            Error::WrongDeviceId(_) => &self.wrong_id,
+            _ => &self.bus_errors,
+        };
+        c.fetch_add(1, Ordering::Relaxed);
+        *lock(&self.last_error) = Some(e.to_string());
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_wrong_chip_and_a_bus_error_are_counted_apart_and_the_last_is_kept() {
+        let c = Counters::default();
+        c.record_error(&Error::<&str>::Comm("nak"));
+        c.record_error(&Error::<&str>::WrongDeviceId(0x33));
+        c.rate_mhz.store(95_012, Ordering::Relaxed);
+        let s = c.snapshot();
+        assert_eq!((s.bus_errors, s.wrong_id), (1, 1));
+        assert_eq!(s.rate_hz, 95.012);
+        assert!(s.last_error.unwrap().contains("0x33"));
+    }
+}

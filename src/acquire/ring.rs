@@ -1,0 +1,209 @@
+//! The queue between the acquire thread and the correction thread: a
+//! bounded single-producer single-consumer ring that drops its oldest sample
+//! rather than block the producer. Every pushed sample carries a sequence
+//! number, so the consumer marks [`flags::GAP`] on exactly the first sample
+//! after a hole.
+
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::thread::Thread;
+use std::time::Duration;
+
+use crossbeam_queue::ArrayQueue;
+
+use super::{SampleSink, Stamped, lock};
+use crate::sample::flags;
+
+struct Slot {
+    seq: u64,
+    s: Stamped,
+}
+
+struct RingShared {
+    q: ArrayQueue<Slot>,
+    dropped: AtomicU64,
+    /// The consumer's thread while it waits in [`Consumer::pop_timeout`].
+    waiter: Mutex<Option<Thread>>,
+}
+
+/// The acquire side of the ring. Not `Clone`: one producer.
+pub struct Producer {
+    shared: Arc<RingShared>,
+    next_seq: u64,
+}
+
+/// The correction side of the ring. Not `Clone`: one consumer.
+pub struct Consumer {
+    shared: Arc<RingShared>,
+    expect_seq: u64,
+}
+
+/// A bounded single-producer single-consumer ring of `capacity` samples
+/// (at least 1). The producer never blocks: when the ring is full it drops
+/// the oldest sample and counts it.
+pub fn ring(capacity: usize) -> (Producer, Consumer) {
+    let shared = Arc::new(RingShared {
+        q: ArrayQueue::new(capacity.max(1)),
+        dropped: AtomicU64::new(0),
+        waiter: Mutex::new(None),
+    });
+    (
+        Producer {
+            shared: shared.clone(),
+            next_seq: 0,
+        },
+        Consumer {
+            shared,
+            expect_seq: 0,
+        },
+    )
+}
+
+impl Producer {
+    /// Pushes a sample; returns true when the oldest one was dropped to make
+    /// room.
+    pub fn push(&mut self, s: Stamped) -> bool {
+        let seq = self.next_seq;
+        self.next_seq += 1;
+        let dropped = self.shared.q.force_push(Slot { seq, s }).is_some();
+        if dropped {
+            self.shared.dropped.fetch_add(1, Ordering::Relaxed);
+        }
+        // try_lock: never wait on the consumer; if it is registering right
+        // now it checks the queue after registering anyway.
+        if let Ok(w) = self.shared.waiter.try_lock()
+            && let Some(t) = w.as_ref()
+        {
+            t.unpark();
+        }
+        dropped
+    }
+
+    /// Samples dropped so far because the consumer fell behind.
+    pub fn dropped(&self) -> u64 {
+        self.shared.dropped.load(Ordering::Relaxed)
+    }
+}
+
+impl Consumer {
+    /// The oldest sample, with [`flags::GAP`] added when samples were
+    /// dropped just before it.
+    pub fn pop(&mut self) -> Option<Stamped> {
+        let Slot { seq, mut s } = self.shared.q.pop()?;
+        if seq != self.expect_seq {
+            s.flags |= flags::GAP;
+        }
+        self.expect_seq = seq + 1;
+        Some(s)
+    }
+
+    /// Like [`Consumer::pop`], but waits up to `timeout` for a sample.
+    pub fn pop_timeout(&mut self, timeout: Duration) -> Option<Stamped> {
+        if let Some(s) = self.pop() {
+            return Some(s);
+        }
+        *lock(&self.shared.waiter) = Some(std::thread::current());
+        let r = match self.pop() {
+            Some(s) => Some(s),
+            None => {
+                std::thread::park_timeout(timeout);
+                self.pop()
+            }
+        };
+        *lock(&self.shared.waiter) = None;
+        r
+    }
+
+    pub fn len(&self) -> usize {
+        self.shared.q.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.shared.q.is_empty()
+    }
+
+    pub fn capacity(&self) -> usize {
+        self.shared.q.capacity()
+    }
+
+    /// Samples dropped so far because this consumer fell behind.
+    pub fn dropped(&self) -> u64 {
+        self.shared.dropped.load(Ordering::Relaxed)
+    }
+}
+
+impl SampleSink for Producer {
+    fn push(&mut self, s: Stamped) -> bool {
+        Producer::push(self, s)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn st(t: u64, v: i16) -> Stamped {
+        Stamped {
+            t_ns: t,
+            raw: [v, 0, 0],
+            temp_raw: 0,
+            flags: 0,
+        }
+    }
+
+    #[test]
+    fn ring_drops_oldest_and_flags_the_next_sample_as_gap() {
+        let (mut p, mut c) = ring(3);
+        for i in 0..5 {
+            let dropped = p.push(st(i, i as i16));
+            assert_eq!(dropped, i >= 3, "push {i}");
+        }
+        assert_eq!(p.dropped(), 2);
+        let a = c.pop().unwrap();
+        assert_eq!(a.raw[0], 2);
+        assert_ne!(a.flags & flags::GAP, 0);
+        let b = c.pop().unwrap();
+        assert_eq!((b.raw[0], b.flags), (3, 0));
+        let d = c.pop().unwrap();
+        assert_eq!((d.raw[0], d.flags), (4, 0));
+        assert!(c.pop().is_none());
+        p.push(st(9, 9));
+        assert_eq!(c.pop().unwrap().flags, 0);
+    }
+
+    #[test]
+    fn ring_ends_are_send() {
+        fn is_send<T: Send>() {}
+        is_send::<Producer>();
+        is_send::<Consumer>();
+    }
+
+    #[test]
+    fn ring_delivers_in_order_across_threads() {
+        let (mut p, mut c) = ring(1024);
+        let h = std::thread::spawn(move || {
+            for i in 0..10_000u64 {
+                p.push(st(i, 0));
+            }
+            p
+        });
+        let mut got = Vec::new();
+        while got.len() < 10_000 {
+            match c.pop_timeout(Duration::from_millis(50)) {
+                Some(s) => got.push(s),
+                None => {
+                    if h.is_finished() && c.is_empty() {
+                        break;
+                    }
+                }
+            }
+        }
+        let p = h.join().unwrap();
+        // Whatever was dropped shows as a gap; the rest is in order.
+        let gaps = got.iter().filter(|s| s.flags & flags::GAP != 0).count() as u64;
+        assert_eq!(got.len() as u64 + p.dropped(), 10_000);
+        assert!(gaps <= p.dropped());
+        assert_eq!(p.dropped() > 0, gaps > 0);
+        assert!(got.windows(2).all(|w| w[0].t_ns < w[1].t_ns));
+    }
+}
