@@ -151,11 +151,6 @@ impl MockHandle {
         self.0.lock().unwrap_or_else(|e| e.into_inner())
     }
 
-    /// Probability (0..=1) that each following transfer fails.
-    pub fn set_bus_error_rate(&self, p: f64) {
-        self.lock().bus_error_rate = p;
-    }
-
     /// The next `n` transfers fail (a burst).
     pub fn fail_next(&self, n: u64) {
         self.lock().fail_next = n;
@@ -193,19 +188,6 @@ impl MockHandle {
     /// Freezes the output at `counts` (or releases it with `None`).
     pub fn set_stuck_output(&self, counts: Option<[i16; 3]>) {
         self.lock().stuck_output = counts;
-    }
-
-    /// Removes every fault (error rate, burst, pending or current disconnect,
-    /// stuck or saturated output, a pending stall); a current disconnect ends as by `reconnect()`.
-    pub fn clear_faults(&self) {
-        let mut s = self.lock();
-        s.bus_error_rate = 0.0;
-        s.fail_next = 0;
-        s.disconnect_countdown = None;
-        s.stuck_output = None;
-        s.saturated = false;
-        s.stall_ns = 0;
-        s.reconnect();
     }
 
     /// Puts the Z axis at full scale (+32767) or releases it.
