@@ -6,10 +6,8 @@
 //! cargo bench --bench latency                      # 60 s per daemon run
 //! cargo bench --bench latency -- --seconds 10      # shorter
 //! cargo bench --bench latency -- --watermark 1     # drain every sample
+//! cargo bench --bench latency -- --help            # every flag
 //! ```
-//! Flags: `--seconds S` (each daemon run, default 60), `--floor-seconds S`
-//! (each bare-publisher run, default 20), `--watermark N` (FIFO watermark,
-//! default 8 = the shipped config), `--only event|busy`.
 //!
 //! Not a criterion bench: one long run of a separate daemon process gives a
 //! latency distribution and a CPU share, not a per-iteration time to average.
@@ -42,6 +40,7 @@ use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+use clap::{Parser, ValueEnum};
 use l3gd20d::HeadingOutput;
 use l3gd20d::clock::MonotonicClock;
 use l3gd20d::publish::{PublishSettings, Publisher, SequenceEvent, Subscriber};
@@ -49,9 +48,12 @@ use l3gd20d::publish::{PublishSettings, Publisher, SequenceEvent, Subscriber};
 const ODR_HZ: f64 = 760.0;
 const WARMUP: Duration = Duration::from_secs(2);
 
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// How the subscriber waits for samples.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 enum Mode {
+    /// Wait on the listener, then drain.
     Event,
+    /// `try_receive` in a loop.
     Busy,
 }
 
@@ -64,6 +66,34 @@ impl Mode {
     }
 }
 
+/// End-to-end latency, CPU and memory of `l3gd20d run` on the mock device at
+/// 760 Hz, beside iceoryx2's own floor (a bare publisher).
+#[derive(Parser, Debug)]
+#[command(name = "latency")]
+struct Cli {
+    /// Length of each daemon run, seconds.
+    #[arg(long, default_value_t = 60.0)]
+    seconds: f64,
+    /// Length of each bare-publisher (floor) run, seconds.
+    #[arg(long, default_value_t = 20.0)]
+    floor_seconds: f64,
+    /// FIFO watermark (8 is the shipped config; 1 drains every sample).
+    #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u8).range(1..=31))]
+    watermark: u8,
+    /// Measure one subscriber mode only (default: both).
+    #[arg(long, value_enum)]
+    only: Option<Mode>,
+    /// Passed by `cargo bench`; changes nothing.
+    #[arg(long, hide = true)]
+    bench: bool,
+    /// Internal: run as the floor's bare publisher (PREFIX BATCH SECONDS).
+    #[arg(long, hide = true, num_args = 3, value_names = ["PREFIX", "BATCH", "SECONDS"])]
+    floor_publisher: Option<Vec<String>>,
+    /// `cargo bench FILTER` passes its filter to every bench: this one runs
+    /// only when a filter names it.
+    filters: Vec<String>,
+}
+
 struct Args {
     seconds: f64,
     floor_seconds: f64,
@@ -72,51 +102,25 @@ struct Args {
 }
 
 fn parse_args() -> anyhow::Result<Option<Args>> {
-    let argv: Vec<String> = std::env::args().skip(1).collect();
-    if argv.first().map(String::as_str) == Some("--floor-publisher") {
-        floor_publisher(&argv[1], argv[2].parse()?, argv[3].parse()?)?;
+    let cli = Cli::parse();
+    if let Some(p) = &cli.floor_publisher {
+        floor_publisher(&p[0], p[1].parse()?, p[2].parse()?)?;
         return Ok(None);
     }
-    let mut a = Args {
-        seconds: 60.0,
-        floor_seconds: 20.0,
-        watermark: 8,
-        modes: vec![Mode::Event, Mode::Busy],
-    };
-    let mut filters = Vec::new();
-    let mut it = argv.iter();
-    while let Some(flag) = it.next() {
-        let mut value = || {
-            it.next()
-                .ok_or_else(|| anyhow::anyhow!("{flag}: missing value"))
-        };
-        match flag.as_str() {
-            "--seconds" => a.seconds = value()?.parse()?,
-            "--floor-seconds" => a.floor_seconds = value()?.parse()?,
-            "--watermark" => a.watermark = value()?.parse()?,
-            "--only" => {
-                a.modes = match value()?.as_str() {
-                    "event" => vec![Mode::Event],
-                    "busy" => vec![Mode::Busy],
-                    other => anyhow::bail!("--only: {other:?} is not event or busy"),
-                }
-            }
-            // cargo bench passes --bench; other flags are criterion's.
-            f if f.starts_with('-') => {}
-            filter => filters.push(filter.to_string()),
-        }
-    }
-    // `cargo bench pipeline` passes the filter to every bench: run only
-    // when it names this one (3 minutes otherwise spent for nothing).
-    if !filters.is_empty() && !filters.iter().any(|f| "latency".contains(f.as_str())) {
+    // Skipping matters: 3 minutes otherwise spent for nothing on `cargo
+    // bench pipeline`.
+    if !cli.filters.is_empty() && !cli.filters.iter().any(|f| "latency".contains(f.as_str())) {
         return Ok(None);
     }
-    anyhow::ensure!(
-        (1..=31).contains(&a.watermark),
-        "--watermark: 1..=31, got {}",
-        a.watermark
-    );
-    Ok(Some(a))
+    Ok(Some(Args {
+        seconds: cli.seconds,
+        floor_seconds: cli.floor_seconds,
+        watermark: cli.watermark,
+        modes: match cli.only {
+            Some(m) => vec![m],
+            None => vec![Mode::Event, Mode::Busy],
+        },
+    }))
 }
 
 fn main() -> anyhow::Result<()> {
