@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use l3gd20d::config::Config;
-use l3gd20d::pipeline::{DeviceInfo, Pipeline, PipelineConfig};
+use l3gd20d::pipeline::{DeviceInfo, Pipeline, PipelineConfig, PipelineInit};
 use l3gd20d::recording::replay::record_to_sample;
 use l3gd20d::sample::Sample;
 use l3gd20d::sim::{ProfileKind, SimSpec, simulate_records};
@@ -33,7 +33,7 @@ fn input() -> (Vec<Sample>, DeviceInfo) {
 /// Runs a fresh pipeline over every sample; returns a value that depends on
 /// every output so nothing is optimised away.
 fn run(config: &PipelineConfig, device: &DeviceInfo, samples: &[Sample]) -> f64 {
-    let mut p = Pipeline::new(config.clone(), device.clone());
+    let mut p = Pipeline::new(config.clone(), device.clone(), PipelineInit::default());
     let mut acc = 0.0;
     for s in samples {
         let out = p.push(black_box(s));

@@ -14,7 +14,7 @@ use std::time::Instant;
 
 use l3gd20d::pipeline::calibrate::{Classifier, FitInput, FitOptions, Fixed, fit};
 use l3gd20d::pipeline::paper::{PaperConfig, PaperPipeline};
-use l3gd20d::pipeline::{Calibration, DeviceInfo, Pipeline, PipelineConfig};
+use l3gd20d::pipeline::{Calibration, DeviceInfo, Pipeline, PipelineConfig, PipelineInit};
 use l3gd20d::recording::{Record, RecordingReader};
 use l3gd20d::sample::{HeadingOutput, Sample, flags};
 use l3gd20d::sim::noise::TURNTABLE_VIBRATION_DPS;
@@ -158,11 +158,11 @@ impl Method {
                 if let Method::Without(s) = self {
                     s.switch_off(&mut cfg);
                 }
-                let p = Pipeline::new(cfg, device.clone());
-                Box::new(match cal {
-                    Some(c) => p.with_calibration(c.clone()),
-                    None => p,
-                })
+                let init = PipelineInit {
+                    calibration: cal.cloned().unwrap_or_default(),
+                    ..PipelineInit::default()
+                };
+                Box::new(Pipeline::new(cfg, device.clone(), init))
             }
         }
     }

@@ -15,7 +15,7 @@
 //! ```
 
 use l3gd20d::pipeline::calibrate::{FitInput, FitOptions, Fitted, fit};
-use l3gd20d::pipeline::{Calibration, DeviceInfo, Pipeline, PipelineConfig};
+use l3gd20d::pipeline::{Calibration, DeviceInfo, Pipeline, PipelineConfig, PipelineInit};
 use l3gd20d::recording::Record;
 use l3gd20d::sample::Sample;
 use l3gd20d::sim::noise::TURNTABLE_VIBRATION_DPS;
@@ -42,11 +42,11 @@ fn recs(s: &SimSpec) -> (Vec<Record>, DeviceInfo) {
 }
 
 fn final_err(recs: &[Record], d: &DeviceInfo, cal: Option<&Calibration>) -> f64 {
-    let p = Pipeline::new(PipelineConfig::default(), d.clone());
-    let mut p = match cal {
-        Some(c) => p.with_calibration(c.clone()),
-        None => p,
+    let init = PipelineInit {
+        calibration: cal.cloned().unwrap_or_default(),
+        ..PipelineInit::default()
     };
+    let mut p = Pipeline::new(PipelineConfig::default(), d.clone(), init);
     let mut last = 0.0;
     for r in recs {
         last = p
@@ -282,7 +282,7 @@ pub fn variants(turntable: bool, seeds: u64) {
         for unit in [101u64, 202] {
             for seed in 1..=seeds {
                 let (r, d) = recs(&spec(ProfileKind::SeedTest, turntable, seed, unit, 0.0));
-                let mut p = Pipeline::new(c.clone(), d.clone());
+                let mut p = Pipeline::new(c.clone(), d.clone(), PipelineInit::default());
                 let (mut still, mut n) = (0usize, 0usize);
                 let mut last = 0.0;
                 for (i, rec) in r.iter().enumerate() {
@@ -378,7 +378,7 @@ fn room(seeds: u64) {
                 odr_hz: s.odr_hz,
             };
             let recs: Vec<Record> = rows.collect();
-            let mut p = Pipeline::new(PipelineConfig::default(), d);
+            let mut p = Pipeline::new(PipelineConfig::default(), d, PipelineInit::default());
             let outs: Vec<_> = recs
                 .iter()
                 .map(|r| {

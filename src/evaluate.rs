@@ -599,6 +599,7 @@ mod tests {
                 ..Default::default()
             },
             crate::recording::replay::device_info(&r),
+            crate::pipeline::PipelineInit::default(),
         );
         let e = evaluate_records(&mut r, &mut p, truth, |_, _, _| Ok(())).unwrap();
         assert_eq!(e.samples, 20);

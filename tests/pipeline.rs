@@ -4,7 +4,7 @@
 
 mod common;
 
-use l3gd20d::pipeline::{DeviceInfo, Pipeline, PipelineConfig};
+use l3gd20d::pipeline::{DeviceInfo, Pipeline, PipelineConfig, PipelineInit};
 use l3gd20d::recording::RecordingReader;
 use l3gd20d::recording::replay::record_to_sample;
 use l3gd20d::sample::{HeadingOutput, flags};
@@ -20,7 +20,7 @@ fn replay_file(name: &str) -> Option<Vec<HeadingOutput>> {
         sensitivity_dps: r.sensitivity_dps(),
         odr_hz: r.odr_hz(),
     };
-    let mut p = Pipeline::new(PipelineConfig::default(), dev);
+    let mut p = Pipeline::new(PipelineConfig::default(), dev, PipelineInit::default());
     let mut out = Vec::new();
     while let Some(rec) = r.next_record().unwrap() {
         out.push(p.push(&record_to_sample(&rec)));
@@ -69,7 +69,7 @@ fn simulate(spec: &SimSpec) -> (f64, f64) {
         sensitivity_dps: spec.sensitivity_dps(),
         odr_hz: spec.odr_hz,
     };
-    let mut p = Pipeline::new(PipelineConfig::default(), dev);
+    let mut p = Pipeline::new(PipelineConfig::default(), dev, PipelineInit::default());
     let mut last = (0.0, 0.0);
     for rec in recs.by_ref() {
         let o = p.push(&record_to_sample(&rec));

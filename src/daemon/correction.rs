@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 use crate::acquire::Consumer;
 use crate::clock::MonotonicClock;
-use crate::pipeline::{Calibration, Pipeline, PipelineConfig};
+use crate::pipeline::{Calibration, Pipeline, PipelineConfig, PipelineInit};
 use crate::publish::{
     CalibrationState, ControlRequest, ControlResponse, DaemonState, HeadingV1, Publisher, StatusV1,
 };
@@ -183,10 +183,11 @@ pub fn run(
                     calibration,
                 } => {
                     let heading = last.map_or(0.0, |h| h.heading_deg);
-                    let mut p = Pipeline::new(*pcfg, pipeline.device().clone());
-                    if let Some(cal) = calibration {
-                        p = p.with_calibration(cal);
-                    }
+                    let init = PipelineInit {
+                        calibration: calibration.unwrap_or_default(),
+                        ..PipelineInit::default()
+                    };
+                    let mut p = Pipeline::new(*pcfg, pipeline.device().clone(), init);
                     p.set_heading_deg(heading);
                     pipeline = p;
                     restarts += 1;

@@ -28,7 +28,7 @@ use anyhow::Context;
 
 use crate::acquire::{self, Counters};
 use crate::config::{Bus, Config};
-use crate::pipeline::{BiasTable, Calibration, Pipeline};
+use crate::pipeline::{BiasTable, Calibration, Pipeline, PipelineInit};
 use crate::publish::{PublishSettings, StatusV1};
 use crate::state::{LoadOutcome, StateStore};
 
@@ -333,14 +333,15 @@ pub fn cmd_run(args: RunArgs) -> anyhow::Result<ExitCode> {
     let shared = Arc::new(Shared::new(dev.acquire.counters()));
     let (producer, consumer) = acquire::ring(cfg.acquire.ring_capacity);
 
-    let mut pipeline = Pipeline::new(cfg.pipeline.clone(), dev.device_info.clone());
-    if let Some(cal) = calibration {
-        pipeline = pipeline.with_calibration(cal);
-    }
     let store = state_store(&cfg);
-    if let Some(table) = load_bias_table(&store) {
-        pipeline = pipeline.with_bias_table(table);
-    }
+    let pipeline = Pipeline::new(
+        cfg.pipeline.clone(),
+        dev.device_info.clone(),
+        PipelineInit {
+            calibration: calibration.unwrap_or_default(),
+            bias_table: load_bias_table(&store).unwrap_or_default(),
+        },
+    );
 
     let (ready_tx, ready_rx) = mpsc::sync_channel(1);
     let (cmd_tx, cmd_rx) = mpsc::channel();

@@ -40,7 +40,7 @@ use anyhow::anyhow;
 
 use super::calibration::{Calibration, MotionBiasPoint};
 use super::paper::{SlidingVariance, paper_threshold_dps};
-use super::{DeviceInfo, Pipeline, PipelineConfig};
+use super::{DeviceInfo, Pipeline, PipelineConfig, PipelineInit};
 use crate::cli::usage;
 use crate::recording::Record;
 use crate::sample::{MotionState, Sample};
@@ -442,7 +442,7 @@ fn decode<'a>(input: &'a FitInput, opts: &FitOptions) -> anyhow::Result<Decoded<
             } else {
                 0
             };
-            let mut p = Pipeline::new((**cfg).clone(), device);
+            let mut p = Pipeline::new((**cfg).clone(), device, PipelineInit::default());
             let mut m: Vec<(bool, f64)> = recs
                 .iter()
                 .map(|r| {
@@ -1089,7 +1089,11 @@ fn loop_errors(
     cal: &Calibration,
     net: Option<f64>,
 ) -> (Vec<f64>, Option<f64>) {
-    let mut p = Pipeline::new(cfg.clone(), device.clone()).with_calibration(cal.clone());
+    let init = PipelineInit {
+        calibration: cal.clone(),
+        ..PipelineInit::default()
+    };
+    let mut p = Pipeline::new(cfg.clone(), device.clone(), init);
     let mut out = Vec::with_capacity(recs.len());
     let mut origin: Option<(f64, f64)> = None;
     let mut last = 0.0;

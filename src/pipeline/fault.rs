@@ -26,16 +26,16 @@ impl Default for FaultConfig {
 }
 
 #[derive(Clone, Debug)]
-pub struct StuckDetector {
+pub struct StuckSensor {
     cfg: FaultConfig,
     last: Option<[i16; 3]>,
     same_n: u32,
     same_s: f64,
 }
 
-impl StuckDetector {
+impl StuckSensor {
     pub fn new(cfg: FaultConfig) -> Self {
-        StuckDetector {
+        StuckSensor {
             cfg,
             last: None,
             same_n: 0,
@@ -66,7 +66,7 @@ mod tests {
 
     #[test]
     fn a_frozen_output_is_a_fault_and_a_change_clears_it() {
-        let mut d = StuckDetector::new(FaultConfig::default());
+        let mut d = StuckSensor::new(FaultConfig::default());
         let mut stuck = false;
         for _ in 0..300 {
             stuck = d.step([5, -3, 100], 0.01);
@@ -77,7 +77,7 @@ mod tests {
 
     #[test]
     fn a_short_repeat_is_not_a_fault() {
-        let mut d = StuckDetector::new(FaultConfig::default());
+        let mut d = StuckSensor::new(FaultConfig::default());
         let stuck = (0..100).any(|_| d.step([1, 1, 1], 0.01));
         assert!(!stuck);
     }

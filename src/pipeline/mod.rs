@@ -3,27 +3,49 @@
 //! same recording gives bit-identical output in replay, in the daemon and in
 //! tests.
 //!
-//! Stages, each its own type with its own tests, composed by [`Pipeline`]:
-//! [`decode`] -> [`timebase`] -> [`startup`] (until calibrated) ->
-//! [`inclination`] (projection onto the vertical) -> [`vibration`] ->
-//! [`stillness`] -> [`temperature`] and [`motion_bias`] -> [`kalman`] ->
-//! [`hde`] -> output. [`fault`] watches for a stuck sensor. Every stage has an
-//! `enabled` switch in its `[pipeline.<stage>]` table, so an ablation is one
-//! flag away.
+//! Stages, each its own type with its own tests, in the order
+//! [`Pipeline::push`] runs them:
+//! 1. [`decode`]: counts to deg/s, temperature;
+//! 2. [`timebase`]: dt from the timestamps, gaps;
+//! 3. [`fault`]: a stuck sensor;
+//! 4. [`startup`]: the zero-rate offset, until it is measured;
+//! 5. [`temperature`]: the bias change with temperature (and, when a still
+//!    period ends, its point in the bias table);
+//! 6. [`bias`]: the offset removed (x and y tracked while still) and the scale;
+//! 7. [`inclination`]: the projection onto the vertical;
+//! 8. [`vibration`]: the silent axes' variance;
+//! 9. [`stillness`]: still or moving; while still the heading is frozen,
+//!    the samples measure the bias once confirmed ([`delay`]) and a
+//!    [`still_period`] is summed;
+//! 10. [`motion_bias`]: in motion, the offset of the bias from the still one;
+//! 11. [`kalman`]: heading and bias;
+//! 12. [`settling`]: after a turn, yaw-quiet samples measure the bias;
+//! 13. [`hde`]: heading drift elimination on straight runs, whose
+//!     corrections refine the motion bias ([`pulled_runs`]);
+//!
+//! then the [`degraded`] latch and the output. Every stage has an `enabled`
+//! switch in its `[pipeline.<stage>]` table, so an ablation is one flag away.
 
 // Per-axis loops index several arrays at once; indices read clearer there.
 #![allow(clippy::needless_range_loop)]
 
+pub mod bias;
 pub mod calibrate;
 pub mod calibration;
 pub mod decode;
+pub mod degraded;
+pub mod delay;
 pub mod fault;
 pub mod hde;
 pub mod inclination;
 pub mod kalman;
 pub mod motion_bias;
 pub mod paper;
+pub mod pulled_runs;
+mod running;
+pub mod settling;
 pub mod startup;
+pub mod still_period;
 pub mod stillness;
 pub mod temperature;
 #[cfg(test)]
@@ -33,6 +55,7 @@ pub mod vibration;
 mod window;
 
 pub use calibration::{Calibration, MotionBiasPoint};
+pub use degraded::DEGRADING_GAP_PERIODS;
 pub use startup::BiasSource;
 pub use temperature::{BiasBin, BiasTable};
 
@@ -40,16 +63,18 @@ use serde::{Deserialize, Serialize};
 
 use crate::sample::{HeadingOutput, MotionState, Sample, flags};
 use decode::Decoder;
-use fault::{FaultConfig, StuckDetector};
-use hde::{Hde, HdeConfig};
-use inclination::{Inclination, InclinationConfig};
-use kalman::{Kalman, KalmanConfig, Motion};
+use degraded::is_long_gap;
+use fault::{FaultConfig, StuckSensor};
+use hde::HdeConfig;
+use inclination::InclinationConfig;
+use kalman::KalmanConfig;
 use motion_bias::{MotionBias, MotionBiasConfig};
+use running::Running;
 use startup::{Startup, StartupConfig, StartupResult, StartupStep};
-use stillness::{Still, Stillness, StillnessConfig};
+use stillness::StillnessConfig;
 use temperature::{Temperature, TemperatureConfig};
 use timebase::{Timebase, TimebaseConfig};
-use vibration::{Vibration, VibrationConfig};
+use vibration::VibrationConfig;
 
 /// The pipeline's settings: the `[pipeline]` table of the config.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -143,86 +168,76 @@ impl std::fmt::Display for PipelineStatus {
     }
 }
 
-const MAX_LOOKBACK: usize = 64;
-
-/// The stages that exist once start-up calibration is done.
-#[derive(Clone, Debug)]
-struct Running {
-    result: StartupResult,
-    /// x, y biases (tracked while still); z: the start-up value (the Kalman
-    /// filter tracks the residual).
-    bias: [f64; 3],
-    noise: [f64; 3],
-    stillness: Stillness,
-    inclination: Inclination,
-    vibration: Vibration,
-    kalman: Kalman,
-    hde: Hde,
-    frozen_heading: Option<f64>,
-    /// Still samples (yaw measurement, dt) waiting for confirmation.
-    pending: [(f64, f64); MAX_LOOKBACK],
-    pending_len: usize,
-    pending_head: usize,
-    lookback: usize,
-    /// Settling samples (yaw measurement, its noise variance) waiting for
-    /// confirmation.
-    settle: [(f64, f64); MAX_LOOKBACK],
-    settle_len: usize,
-    settle_head: usize,
-    /// Seconds since the robot last turned (infinite before the first turn).
-    since_turn_s: f64,
-    still_n: f64,
-    still_s: f64,
-    still_sum: [f64; 3],
-    still_temp: f64,
-    still_total_s: f64,
-    moving_s: f64,
-    last_run_end_h: Option<f64>,
-    degraded: bool,
+/// What a pipeline starts from besides its settings: the unit's
+/// calibration and the bias table persisted from earlier runs. Both only
+/// make sense before the first sample, so they are given at construction.
+#[derive(Clone, Debug, Default)]
+pub struct PipelineInit {
+    pub calibration: Calibration,
+    /// The start-up fallback, and the temperature slope in motion.
+    pub bias_table: BiasTable,
 }
 
-/// A gap longer than this many sample periods (lost FIFO levels, a device
-/// gone and back) marks the output degraded until `degraded_clear_still_s`
-/// of stillness have re-measured the bias.
-pub const DEGRADING_GAP_PERIODS: f64 = 16.0;
+/// What outlives a re-calibration: the settings, the unit's calibration and
+/// what the pipeline has learned about the unit.
+#[derive(Clone, Debug)]
+struct Unit {
+    config: PipelineConfig,
+    calibration: Calibration,
+    temperature: Temperature,
+    motion_bias: MotionBias,
+}
+
+/// Start-up calibration until it has a bias, then the running stages.
+#[derive(Clone, Debug)]
+enum Phase {
+    Starting(Box<Startup>),
+    Running(Box<Running>),
+}
+
+impl Phase {
+    fn starting(config: &PipelineConfig) -> Self {
+        Phase::Starting(Box::new(Startup::new(
+            config.startup.clone(),
+            config.startup_s,
+            config.startup_timeout_s,
+        )))
+    }
+}
 
 /// The correction pipeline.
 #[derive(Clone, Debug)]
 pub struct Pipeline {
-    config: PipelineConfig,
-    calibration: Calibration,
+    unit: Unit,
     decoder: Decoder,
     timebase: Timebase,
-    fault: StuckDetector,
-    startup: Startup,
-    motion_bias: MotionBias,
-    temperature: Temperature,
-    running: Option<Box<Running>>,
+    stuck: StuckSensor,
+    phase: Phase,
     heading_offset: f64,
     device: DeviceInfo,
 }
 
 impl Pipeline {
-    pub fn new(config: PipelineConfig, device: DeviceInfo) -> Self {
-        let calibration = Calibration::default();
+    pub fn new(config: PipelineConfig, device: DeviceInfo, init: PipelineInit) -> Self {
+        let PipelineInit {
+            calibration,
+            bias_table,
+        } = init;
         Pipeline {
             decoder: Decoder::new(device.sensitivity_dps),
             timebase: Timebase::new(config.timebase.clone(), device.odr_hz),
-            fault: StuckDetector::new(config.fault.clone()),
-            startup: Startup::new(
-                config.startup.clone(),
-                config.startup_s,
-                config.startup_timeout_s,
-            ),
-            motion_bias: MotionBias::new(config.motion_bias.clone(), &calibration.motion_bias),
-            temperature: Temperature::new(
-                config.temperature.clone(),
-                BiasTable::default(),
-                calibration.bias_tempco_dps_per_c,
-            ),
-            calibration,
-            config,
-            running: None,
+            stuck: StuckSensor::new(config.fault.clone()),
+            phase: Phase::starting(&config),
+            unit: Unit {
+                motion_bias: MotionBias::new(config.motion_bias.clone(), &calibration.motion_bias),
+                temperature: Temperature::new(
+                    config.temperature.clone(),
+                    bias_table,
+                    calibration.bias_tempco_dps_per_c,
+                ),
+                calibration,
+                config,
+            },
             heading_offset: 0.0,
             device,
         }
@@ -237,68 +252,44 @@ impl Pipeline {
     /// the robot must stand still again; the heading is kept.
     pub fn recalibrate(&mut self) {
         let heading = self.current_heading();
-        self.startup = Startup::new(
-            self.config.startup.clone(),
-            self.config.startup_s,
-            self.config.startup_timeout_s,
-        );
-        self.running = None;
+        self.phase = Phase::starting(&self.unit.config);
         self.heading_offset = 0.0;
         self.set_heading_deg(heading);
     }
 
-    /// Applies a unit's calibration (before the first sample).
-    pub fn with_calibration(mut self, calibration: Calibration) -> Self {
-        self.motion_bias =
-            MotionBias::new(self.config.motion_bias.clone(), &calibration.motion_bias);
-        let table = self.temperature.table().clone();
-        self.temperature = Temperature::new(
-            self.config.temperature.clone(),
-            table,
-            calibration.bias_tempco_dps_per_c,
-        );
-        self.calibration = calibration;
-        self
-    }
-
-    /// Starts from a persisted bias table (the daemon's state file): the
-    /// start-up fallback, and the temperature slope in motion.
-    pub fn with_bias_table(mut self, table: BiasTable) -> Self {
-        self.temperature = Temperature::new(
-            self.config.temperature.clone(),
-            table,
-            self.calibration.bias_tempco_dps_per_c,
-        );
-        self
-    }
-
     /// The bias table as grown so far (for the daemon to persist).
     pub fn bias_table(&self) -> &BiasTable {
-        self.temperature.table()
+        self.unit.temperature.table()
     }
 
     pub fn status(&self) -> PipelineStatus {
-        match &self.running {
-            None => PipelineStatus::Calibrating {
-                still_s: self.startup.still_s(),
-                restarts: self.startup.restarts(),
+        match &self.phase {
+            Phase::Starting(startup) => PipelineStatus::Calibrating {
+                still_s: startup.still_s(),
+                restarts: startup.restarts(),
             },
-            Some(r) => PipelineStatus::Running {
+            Phase::Running(r) => PipelineStatus::Running {
                 source: r.result.source,
                 restarts: r.result.restarts,
-                degraded: r.degraded,
+                degraded: r.is_degraded(),
             },
         }
     }
 
     /// The start-up calibration's outcome, once done.
     pub fn startup_result(&self) -> Option<StartupResult> {
-        self.running.as_ref().map(|r| r.result)
+        match &self.phase {
+            Phase::Starting(_) => None,
+            Phase::Running(r) => Some(r.result),
+        }
     }
 
     /// The current inclination coefficients (a_xz, a_yz), once running.
     pub fn tilt(&self) -> Option<[f64; 2]> {
-        self.running.as_ref().map(|r| r.inclination.coeffs())
+        match &self.phase {
+            Phase::Starting(_) => None,
+            Phase::Running(r) => Some(r.inclination.coeffs()),
+        }
     }
 
     /// Sets the current heading (control request "set heading").
@@ -308,273 +299,66 @@ impl Pipeline {
     }
 
     fn current_heading(&self) -> f64 {
-        let h = match &self.running {
-            None => 0.0,
-            Some(r) => r.frozen_heading.unwrap_or(r.kalman.heading()),
+        let h = match &self.phase {
+            Phase::Starting(_) => 0.0,
+            Phase::Running(r) => r.heading(),
         };
         h + self.heading_offset
     }
 
-    fn start_running(&mut self, res: StartupResult) {
-        let period = self.timebase.period();
-        let cfg = &self.config;
-        let noise = res.noise;
-        let kalman = Kalman::new(cfg.kalman.clone(), res.heading_deg, 0.0, res.bias_std_z)
-            .with_lf_factor(res.lf_factor_z);
-        let mut stillness = Stillness::new(cfg.stillness.clone(), period, noise);
-        let still_now = res.source == BiasSource::StillWindow && cfg.stillness.enabled;
-        if still_now {
-            stillness.start_still();
-        }
-        self.running = Some(Box::new(Running {
-            result: res,
-            bias: res.bias,
-            noise,
-            stillness,
-            inclination: Inclination::new(cfg.inclination.clone(), self.calibration.tilt),
-            vibration: Vibration::new(&cfg.vibration, period),
-            kalman,
-            hde: Hde::new(cfg.hde.clone()),
-            frozen_heading: still_now.then_some(res.heading_deg),
-            pending: [(0.0, 0.0); MAX_LOOKBACK],
-            pending_len: 0,
-            pending_head: 0,
-            lookback: ((cfg.stillness.lookback_s / period.max(1e-6)).round() as usize)
-                .min(MAX_LOOKBACK),
-            settle: [(0.0, 0.0); MAX_LOOKBACK],
-            settle_len: 0,
-            settle_head: 0,
-            since_turn_s: f64::INFINITY,
-            still_n: 0.0,
-            still_s: 0.0,
-            still_sum: [0.0; 3],
-            still_temp: 0.0,
-            still_total_s: 0.0,
-            moving_s: 0.0,
-            last_run_end_h: None,
-            degraded: res.source.is_fallback(),
-        }));
-        if res.source == BiasSource::StillWindow {
-            self.temperature
-                .add_still(res.temp_abs_c, res.bias, res.still_s);
-        }
-    }
-
-    /// Processes one sample.
+    /// Processes one sample: the stages in the order they run.
     pub fn push(&mut self, s: &Sample) -> HeadingOutput {
+        // 1. decode, 2. timebase, 3. fault.
         let d = self.decoder.step(s);
         let step = self.timebase.step(s.t_s);
-        let dt = step.dt;
-        let long_gap = step.gap && dt > DEGRADING_GAP_PERIODS * self.timebase.period();
-        let mut out_flags = s.flags;
-        if d.saturated {
-            out_flags |= flags::SATURATED;
-        }
-        if step.gap {
-            out_flags |= flags::GAP;
-        }
-        if self.fault.step(s.raw, dt) {
-            out_flags |= flags::SENSOR_FAULT;
-        }
-        let mut out = HeadingOutput {
+        let long_gap = is_long_gap(step.gap, step.dt, self.timebase.period());
+        let stuck = self.stuck.step(s.raw, step.dt);
+        let out = HeadingOutput {
             t_s: s.t_s,
             temperature_c: d.temp_rel_c,
+            flags: input_flags(s.flags, d.saturated, step.gap, stuck),
             ..HeadingOutput::default()
         };
-        if self.running.is_none() {
-            let table_bias = self.temperature.lookup(d.temp_abs_c);
-            match self.startup.step(&d.w, dt, d.temp_abs_c, table_bias) {
-                StartupStep::Collecting { .. } => {
-                    out.heading_deg = self.heading_offset;
-                    out.motion_state = MotionState::Calibrating;
-                    out.flags = out_flags | flags::CALIBRATING;
-                    return out;
-                }
-                StartupStep::Done(res) => {
-                    // This sample is already in the start-up sums.
-                    self.start_running(res);
-                    let r = self.running.as_ref().expect("just started");
-                    if r.degraded {
-                        out_flags |= flags::DEGRADED;
+        let mut out = match &mut self.phase {
+            // 4. start-up calibration (this sample is in its sums).
+            Phase::Starting(startup) => {
+                let table_bias = self.unit.temperature.lookup(d.temp_abs_c);
+                match startup.step(&d.w, step.dt, d.temp_abs_c, table_bias) {
+                    StartupStep::Collecting { .. } => HeadingOutput {
+                        motion_state: MotionState::Calibrating,
+                        flags: out.flags | flags::CALIBRATING,
+                        ..out
+                    },
+                    StartupStep::Done(res) => {
+                        let running = Running::start(res, &mut self.unit, self.timebase.period());
+                        let out = running.first_output(out);
+                        self.phase = Phase::Running(Box::new(running));
+                        out
                     }
-                    out.heading_deg = r.kalman.heading() + self.heading_offset;
-                    out.bias_dps = res.bias[2];
-                    out.heading_std_deg = r.kalman.heading_std();
-                    out.motion_state = if r.frozen_heading.is_some() {
-                        MotionState::Still
-                    } else {
-                        MotionState::Straight
-                    };
-                    out.flags = out_flags;
-                    return out;
                 }
             }
-        }
-        let cal = &self.calibration;
-        let cfg = &self.config;
-        let db = self.temperature.bias_change(d.temp_abs_c);
-        let r = self.running.as_mut().expect("running after start-up");
-        r.kalman.shift_bias(db);
-
-        let scale_t = 1.0 + cal.scale_tempco_per_c * d.temp_rel_c;
-        let c: [f64; 3] = std::array::from_fn(|i| (d.w[i] - r.bias[i]) * cal.scale[i] * scale_t);
-        let y = r.inclination.yaw_rate(&c);
-        let kb = r.kalman.bias();
-        let cz = [c[0], c[1], c[2] - kb];
-        let vibr = r.vibration.step(r.inclination.residuals(&cz));
-        let verdict = r.stillness.step(&[c[0], c[1], y - kb]);
-
-        let noise_z2 = r.noise[2] * r.noise[2];
-        let mut rate = 0.0;
-        let mut motion_offset = 0.0;
-        if verdict.is_still() {
-            if verdict == Still::Entered {
-                r.frozen_heading = Some(r.kalman.heading());
-                // The quiet window that led here measures the bias too, at
-                // the still noise (settling measured its older samples at a
-                // larger noise, so counting them again adds little).
-                let n = r.stillness.window_count().max(1) as f64;
-                let m = r.stillness.window_mean(2) + kb;
-                r.kalman.measure_bias(m, noise_z2 / n);
-                r.settle_len = 0;
-                r.still_n = 0.0;
-                r.still_s = 0.0;
-                r.still_sum = [0.0; 3];
-                r.still_temp = 0.0;
-            }
-            // Delay the bias measurement until the sample is confirmed still.
-            if r.lookback == 0 {
-                r.kalman.still(y, noise_z2, dt);
-            } else {
-                if r.pending_len == r.lookback {
-                    let (yo, dto) = r.pending[r.pending_head];
-                    r.kalman.still(yo, noise_z2, dto);
-                    r.pending_len -= 1;
-                    r.pending_head = (r.pending_head + 1) % MAX_LOOKBACK;
-                }
-                let idx = (r.pending_head + r.pending_len) % MAX_LOOKBACK;
-                r.pending[idx] = (y, dt);
-                r.pending_len += 1;
-            }
-            let f = (dt / cfg.xy_bias_tau_s.max(1e-3)).min(1.0);
-            r.bias[0] += f * (d.w[0] - r.bias[0]);
-            r.bias[1] += f * (d.w[1] - r.bias[1]);
-            r.still_n += 1.0;
-            r.still_s += dt;
-            r.still_total_s += dt;
-            for i in 0..3 {
-                r.still_sum[i] += d.w[i];
-            }
-            r.still_temp += d.temp_abs_c;
-            if r.degraded && r.still_total_s >= cfg.degraded_clear_still_s {
-                r.degraded = false;
-            }
-            out.motion_state = MotionState::Still;
-        } else {
-            if verdict == Still::Exited {
-                r.frozen_heading = None;
-                if r.still_n > 0.0 {
-                    let n = r.still_n;
-                    let mut b = r.still_sum.map(|v| v / n);
-                    b[2] = r.result.bias[2] + r.kalman.bias();
-                    self.temperature.add_still(r.still_temp / n, b, r.still_s);
-                }
-                self.motion_bias.still_measured(r.still_s);
-            }
-            motion_offset = self.motion_bias.offset(d.temp_rel_c, vibr);
-            // Unconfirmed still samples were the onset of this motion.
-            while r.pending_len > 0 {
-                let (yo, dto) = r.pending[r.pending_head];
-                r.kalman.moving(yo - motion_offset, noise_z2 + vibr, dto);
-                r.pending_len -= 1;
-                r.pending_head = (r.pending_head + 1) % MAX_LOOKBACK;
-            }
-            let k = self.motion_bias.scale_factor();
-            rate = r
-                .kalman
-                .moving(kb + (y - kb) * k - motion_offset, noise_z2 + vibr, dt);
-            r.moving_s += dt;
-            r.inclination.step(&cz, dt, !d.saturated);
-            let motion = r.kalman.motion();
-            if matches!(motion, Motion::Turning | Motion::Accelerating) {
-                r.since_turn_s = 0.0;
-            } else {
-                r.since_turn_s += dt;
-            }
-            // Settling after a turn: the yaw rate is zero while the motors
-            // spin down, but the silent axes still ring, so the stillness
-            // test waits. Each confirmed yaw-quiet sample measures the bias
-            // with the still noise plus the ringing's excess variance (what
-            // is left of the vibration, and of its rectification, weighs
-            // little); motion resuming drops the unconfirmed ones.
-            let quiet = if r.since_turn_s < cfg.stillness.settle_s {
-                r.stillness.yaw_quiet()
-            } else {
-                None
-            };
-            match quiet {
-                Some(excess) => {
-                    if r.settle_len > 0 && r.settle_len >= r.lookback {
-                        let (yo, ro) = r.settle[r.settle_head];
-                        r.kalman.measure_bias(yo, ro);
-                        r.settle_len -= 1;
-                        r.settle_head = (r.settle_head + 1) % MAX_LOOKBACK;
-                    }
-                    let idx = (r.settle_head + r.settle_len) % MAX_LOOKBACK;
-                    // Weighed by the square of how far the ringing has decayed
-                    // against the last second's vibration: motors spinning
-                    // down leave little (the yaw measures the bias), motors
-                    // still running (a slow turn) count in full. (Linear in
-                    // the share: robot after calibrate 1.58 / one run 2.20
-                    // deg over 40 seeds x 2 units; squared: 1.57 / 2.10,
-                    // f1tenth DS3 2.43 -> 1.39.)
-                    let decayed = (excess / vibr.max(f64::MIN_POSITIVE)).min(1.0);
-                    r.settle[idx] = (y, noise_z2 + excess * decayed * decayed);
-                    r.settle_len += 1;
-                }
-                None => r.settle_len = 0,
-            }
-            let vib_ok = !cfg.vibration.enabled
-                || vibr > cfg.hde.min_vibration_k * 0.5 * (r.noise[0].powi(2) + r.noise[1].powi(2));
-            let h = r
-                .hde
-                .step(motion == Motion::Straight && vib_ok, r.kalman.heading(), dt);
-            if h.applied {
-                r.kalman.anchor_heading(h.correction_deg, h.fraction);
-                out_flags |= flags::HDE_APPLIED;
-            }
-            if let Some(total) = h.run_total_deg {
-                // Turned since the previous pulled run: the heading change
-                // less this run's own pull.
-                let now = r.kalman.heading();
-                let turned = now - total - r.last_run_end_h.unwrap_or(now - total);
-                self.motion_bias.refine(total, r.moving_s, turned);
-                r.moving_s = 0.0;
-                r.last_run_end_h = Some(now);
-            }
-            out.motion_state = match motion {
-                Motion::Still | Motion::Straight => MotionState::Straight,
-                Motion::Turning | Motion::Accelerating => MotionState::Turning,
-            };
-        }
-        if long_gap {
-            // The rate over the gap is unknown (it was integrated as the
-            // sample after it): degraded until the bias is measured again
-            // in a still period. The gap itself is no still time.
-            r.degraded = true;
-            r.still_total_s = 0.0;
-        }
-        if r.degraded {
-            out_flags |= flags::DEGRADED;
-        }
-        out.heading_deg = r.frozen_heading.unwrap_or(r.kalman.heading()) + self.heading_offset;
-        out.yaw_rate_dps = rate;
-        out.bias_dps = r.result.bias[2] + r.kalman.bias() + motion_offset;
-        out.heading_std_deg = r.kalman.heading_std();
-        out.vibration = vibr;
-        out.flags = out_flags;
+            // 5. to 13.
+            Phase::Running(r) => r.step(&mut self.unit, &d, step.dt, long_gap, out),
+        };
+        out.heading_deg += self.heading_offset;
         out
     }
+}
+
+/// The sample's own flags, and what decoding, the timebase and the stuck
+/// sensor test found.
+fn input_flags(input: u32, saturated: bool, gap: bool, stuck: bool) -> u32 {
+    let mut f = input;
+    if saturated {
+        f |= flags::SATURATED;
+    }
+    if gap {
+        f |= flags::GAP;
+    }
+    if stuck {
+        f |= flags::SENSOR_FAULT;
+    }
+    f
 }
 
 #[cfg(test)]
@@ -608,7 +392,7 @@ mod tests {
 
     #[test]
     fn startup_mean_is_removed_and_rate_is_integrated_with_measured_dt() {
-        let mut p = Pipeline::new(config(1.0), dev());
+        let mut p = Pipeline::new(config(1.0), dev(), PipelineInit::default());
         let mut last = HeadingOutput::default();
         // 2 s still with a bias of 100 counts, then 1 s at +1000 counts above bias.
         for i in 0..300 {
@@ -629,7 +413,7 @@ mod tests {
 
     #[test]
     fn output_is_calibrating_with_zero_heading_until_the_window_is_done() {
-        let mut p = Pipeline::new(config(2.0), dev());
+        let mut p = Pipeline::new(config(2.0), dev(), PipelineInit::default());
         let o = p.push(&sample(0.0, [10, 10, 10]));
         assert_eq!(o.flags & flags::CALIBRATING, flags::CALIBRATING);
         assert_eq!(o.motion_state, MotionState::Calibrating);
@@ -655,7 +439,7 @@ mod tests {
 
     #[test]
     fn while_still_the_heading_does_not_move_at_all() {
-        let mut p = Pipeline::new(config(2.0), dev());
+        let mut p = Pipeline::new(config(2.0), dev(), PipelineInit::default());
         let mut n = Noise(2);
         let mut first = None;
         for i in 0..6000 {
@@ -680,7 +464,7 @@ mod tests {
             startup_timeout_s: 5.0,
             ..PipelineConfig::default()
         };
-        let mut p = Pipeline::new(cfg, dev());
+        let mut p = Pipeline::new(cfg, dev(), PipelineInit::default());
         let mut last = HeadingOutput::default();
         // Turning back and forth from the first sample for 20 s.
         let mut expected = 0.0;
@@ -707,7 +491,7 @@ mod tests {
 
     #[test]
     fn saturation_gap_and_input_flags_reach_the_output() {
-        let mut p = Pipeline::new(config(0.5), dev());
+        let mut p = Pipeline::new(config(0.5), dev(), PipelineInit::default());
         for i in 0..100 {
             p.push(&sample(i as f64 * 0.01, [0, 0, 0]));
         }
@@ -729,7 +513,7 @@ mod tests {
             degraded_clear_still_s: 2.0,
             ..config(1.0)
         };
-        let mut p = Pipeline::new(cfg, dev());
+        let mut p = Pipeline::new(cfg, dev(), PipelineInit::default());
         let mut n = Noise(5);
         let mut push = |p: &mut Pipeline, t: f64| {
             let z = (40.0 + n.counts(2.0)).round() as i16;
@@ -771,7 +555,7 @@ mod tests {
 
     #[test]
     fn a_stuck_sensor_is_flagged() {
-        let mut p = Pipeline::new(config(0.5), dev());
+        let mut p = Pipeline::new(config(0.5), dev(), PipelineInit::default());
         let mut last = HeadingOutput::default();
         for i in 0..500 {
             last = p.push(&sample(i as f64 * 0.01, [3, 4, 5]));
@@ -781,7 +565,7 @@ mod tests {
 
     #[test]
     fn set_heading_moves_the_output_heading() {
-        let mut p = Pipeline::new(config(0.5), dev());
+        let mut p = Pipeline::new(config(0.5), dev(), PipelineInit::default());
         for i in 0..100 {
             p.push(&sample(i as f64 * 0.01, [0, 0, 0]));
         }
@@ -793,7 +577,7 @@ mod tests {
     #[test]
     fn the_same_input_gives_bit_identical_output() {
         let run = || {
-            let mut p = Pipeline::new(config(1.0), dev());
+            let mut p = Pipeline::new(config(1.0), dev(), PipelineInit::default());
             let mut n = Noise(3);
             (0..3000)
                 .map(|i| {
@@ -813,7 +597,7 @@ mod tests {
     fn pauses_after_turns(settle_s: f64, pause_z: f64, ring: f64, cycles: usize) -> f64 {
         let mut cfg = config(2.0);
         cfg.stillness.settle_s = settle_s;
-        let mut p = Pipeline::new(cfg, dev());
+        let mut p = Pipeline::new(cfg, dev(), PipelineInit::default());
         let mut n = Noise(21);
         let mut t = 0.0;
         let mut last = HeadingOutput::default();
@@ -862,7 +646,7 @@ mod tests {
         let run = |settle_s: f64| {
             let mut cfg = config(2.0);
             cfg.stillness.settle_s = settle_s;
-            let mut p = Pipeline::new(cfg, dev());
+            let mut p = Pipeline::new(cfg, dev(), PipelineInit::default());
             let mut n = Noise(22);
             let mut last = HeadingOutput::default();
             for i in 0..800 {

@@ -13,7 +13,7 @@ use anyhow::Context as _;
 use super::{HeadingCsvWriter, Record, RecordingError, RecordingReader};
 use crate::clock::{Clock, MonotonicClock};
 use crate::config::Config;
-use crate::pipeline::{Calibration, DeviceInfo, Pipeline};
+use crate::pipeline::{Calibration, DeviceInfo, Pipeline, PipelineInit};
 use crate::sample::{HeadingOutput, Sample};
 
 /// `l3gd20d replay FILE [--config FILE] [--calibration FILE] [--output FILE] [--realtime] [--publish] [--service-prefix P]`
@@ -77,11 +77,11 @@ pub fn pipeline_for<R: BufRead>(
     config: &Config,
     calibration: Option<&Calibration>,
 ) -> Pipeline {
-    let p = Pipeline::new(config.pipeline.clone(), device_info(reader));
-    match calibration {
-        Some(c) => p.with_calibration(c.clone()),
-        None => p,
-    }
+    let init = PipelineInit {
+        calibration: calibration.cloned().unwrap_or_default(),
+        ..PipelineInit::default()
+    };
+    Pipeline::new(config.pipeline.clone(), device_info(reader), init)
 }
 
 /// Feeds every row of `reader` through `pipeline` and hands each row with
@@ -243,6 +243,7 @@ mod tests {
                 ..Default::default()
             },
             device_info(&r),
+            PipelineInit::default(),
         );
         let mut outs = Vec::new();
         let n = replay_records(&mut r, &mut p, |rec, h| {
@@ -260,7 +261,11 @@ mod tests {
     fn rows_before_a_malformed_row_reach_the_sink() {
         let text = FILE.replace("0.02,0,0,1100,5", "0.02,0,0,x,5");
         let mut r = reader(&text);
-        let mut p = Pipeline::new(PipelineConfig::default(), device_info(&r));
+        let mut p = Pipeline::new(
+            PipelineConfig::default(),
+            device_info(&r),
+            PipelineInit::default(),
+        );
         let mut n = 0;
         let e = replay_records(&mut r, &mut p, |_, _| {
             n += 1;
@@ -277,7 +282,11 @@ mod tests {
     #[test]
     fn sink_errors_stop_the_replay() {
         let mut r = reader(FILE);
-        let mut p = Pipeline::new(PipelineConfig::default(), device_info(&r));
+        let mut p = Pipeline::new(
+            PipelineConfig::default(),
+            device_info(&r),
+            PipelineInit::default(),
+        );
         let e = replay_records(&mut r, &mut p, |_, _| {
             Err(io::Error::from(io::ErrorKind::BrokenPipe))
         })

@@ -1,0 +1,280 @@
+//! The stages that exist once start-up calibration is done (stages 5 to 13
+//! of the list in the module docs), in the order they run.
+
+use super::Unit;
+use super::bias::GyroBias;
+use super::decode::Decoded;
+use super::degraded::DegradedLatch;
+use super::delay::{DelayLine, delay_samples};
+use super::hde::Hde;
+use super::inclination::Inclination;
+use super::kalman::{Kalman, Motion};
+use super::pulled_runs::PulledRuns;
+use super::settling::Settling;
+use super::startup::{BiasSource, StartupResult};
+use super::still_period::StillPeriod;
+use super::stillness::{Still, Stillness};
+use super::vibration::Vibration;
+use crate::sample::{HeadingOutput, MotionState, flags};
+
+/// What one sample gives the still and moving steps.
+struct Yaw {
+    /// The yaw measurement (bias and scale corrected, projected on the vertical), deg/s.
+    y: f64,
+    /// The Kalman filter's z bias residual before this sample, deg/s.
+    kb: f64,
+    /// Still noise variance of z, (deg/s)^2.
+    noise_z2: f64,
+    /// The silent axes' vibration, (deg/s)^2.
+    vibr: f64,
+    dt: f64,
+}
+
+/// The running stages and their state.
+#[derive(Clone, Debug)]
+pub(super) struct Running {
+    pub(super) result: StartupResult,
+    bias: GyroBias,
+    noise: [f64; 3],
+    stillness: Stillness,
+    pub(super) inclination: Inclination,
+    vibration: Vibration,
+    kalman: Kalman,
+    hde: Hde,
+    frozen_heading: Option<f64>,
+    /// Still samples (yaw measurement, dt) waiting for confirmation.
+    lookback: DelayLine<(f64, f64)>,
+    settling: Settling,
+    still_period: StillPeriod,
+    pulled_runs: PulledRuns,
+    degraded: DegradedLatch,
+}
+
+impl Running {
+    /// Starts from the start-up result at sample period `period`; a still
+    /// start-up window goes into the bias table.
+    pub(super) fn start(res: StartupResult, unit: &mut Unit, period: f64) -> Self {
+        let cfg = &unit.config;
+        let noise = res.noise;
+        let kalman = Kalman::new(cfg.kalman.clone(), res.heading_deg, 0.0, res.bias_std_z)
+            .with_lf_factor(res.lf_factor_z);
+        let mut stillness = Stillness::new(cfg.stillness.clone(), period, noise);
+        let still_now = res.source == BiasSource::StillWindow && cfg.stillness.enabled;
+        if still_now {
+            stillness.start_still();
+        }
+        let lookback = delay_samples(cfg.stillness.lookback_s, period);
+        let running = Running {
+            result: res,
+            bias: GyroBias::new(res.bias, cfg.xy_bias_tau_s),
+            noise,
+            stillness,
+            inclination: Inclination::new(cfg.inclination.clone(), unit.calibration.tilt),
+            vibration: Vibration::new(&cfg.vibration, period),
+            kalman,
+            hde: Hde::new(cfg.hde.clone()),
+            frozen_heading: still_now.then_some(res.heading_deg),
+            lookback: DelayLine::new(lookback),
+            settling: Settling::new(cfg.stillness.settle_s, lookback),
+            still_period: StillPeriod::default(),
+            pulled_runs: PulledRuns::default(),
+            degraded: DegradedLatch::new(res.source.is_fallback(), cfg.degraded_clear_still_s),
+        };
+        if res.source == BiasSource::StillWindow {
+            unit.temperature
+                .add_still(res.temp_abs_c, res.bias, res.still_s);
+        }
+        running
+    }
+
+    pub(super) fn is_degraded(&self) -> bool {
+        self.degraded.is_degraded()
+    }
+
+    /// The heading (before the user's offset).
+    pub(super) fn heading(&self) -> f64 {
+        self.frozen_heading.unwrap_or(self.kalman.heading())
+    }
+
+    /// The output of the sample that finished start-up (already in the
+    /// start-up sums: no stage runs on it).
+    pub(super) fn first_output(&self, mut out: HeadingOutput) -> HeadingOutput {
+        if self.degraded.is_degraded() {
+            out.flags |= flags::DEGRADED;
+        }
+        out.heading_deg = self.kalman.heading();
+        out.bias_dps = self.bias.z_startup_dps();
+        out.heading_std_deg = self.kalman.heading_std();
+        out.motion_state = if self.frozen_heading.is_some() {
+            MotionState::Still
+        } else {
+            MotionState::Straight
+        };
+        out
+    }
+
+    /// One sample; `out` carries its time, temperature and input flags.
+    pub(super) fn step(
+        &mut self,
+        unit: &mut Unit,
+        d: &Decoded,
+        dt: f64,
+        long_gap: bool,
+        mut out: HeadingOutput,
+    ) -> HeadingOutput {
+        // 5. temperature: a known bias change goes into the filter.
+        self.kalman
+            .shift_bias(unit.temperature.bias_change(d.temp_abs_c));
+        // 6. bias and scale.
+        let cal = &unit.calibration;
+        let scale_t = 1.0 + cal.scale_tempco_per_c * d.temp_rel_c;
+        let u = self.bias.remove(&d.w);
+        let c: [f64; 3] = std::array::from_fn(|i| u[i] * cal.scale[i] * scale_t);
+        // 7. inclination, 8. vibration, 9. stillness.
+        let y = self.inclination.yaw_rate(&c);
+        let kb = self.kalman.bias();
+        let cz = [c[0], c[1], c[2] - kb];
+        let vibr = self.vibration.step(self.inclination.residuals(&cz));
+        let verdict = self.stillness.step(&[c[0], c[1], y - kb]);
+        let m = Yaw {
+            y,
+            kb,
+            noise_z2: self.noise[2] * self.noise[2],
+            vibr,
+            dt,
+        };
+        let stepped = if verdict.is_still() {
+            self.still(verdict == Still::Entered, d, &m);
+            Stepped::STILL
+        } else {
+            self.moving(verdict == Still::Exited, unit, d, &m, &cz)
+        };
+        if stepped.hde_applied {
+            out.flags |= flags::HDE_APPLIED;
+        }
+        if self
+            .degraded
+            .step(verdict.is_still().then_some(dt), long_gap)
+        {
+            out.flags |= flags::DEGRADED;
+        }
+        out.heading_deg = self.heading();
+        out.yaw_rate_dps = stepped.rate;
+        out.bias_dps = self.bias.z_dps(self.kalman.bias(), stepped.motion_offset);
+        out.heading_std_deg = self.kalman.heading_std();
+        out.vibration = vibr;
+        out.motion_state = stepped.state;
+        out
+    }
+
+    /// Still: the heading is frozen; each sample, once the lookback has
+    /// confirmed it, measures the bias; x and y follow their still rate.
+    fn still(&mut self, entered: bool, d: &Decoded, m: &Yaw) {
+        if entered {
+            self.frozen_heading = Some(self.kalman.heading());
+            // The quiet window that led here measures the bias too, at the
+            // still noise (settling measured its older samples at a larger
+            // noise, so counting them again adds little).
+            let n = self.stillness.window_count().max(1) as f64;
+            let mean = self.stillness.window_mean(2) + m.kb;
+            self.kalman.measure_bias(mean, m.noise_z2 / n);
+            self.settling.reset();
+            self.still_period.start();
+        }
+        if let Some((y, dt)) = self.lookback.push((m.y, m.dt)) {
+            self.kalman.still(y, m.noise_z2, dt);
+        }
+        self.bias.track_still(&d.w, m.dt);
+        self.still_period.add(&d.w, m.dt, d.temp_abs_c);
+    }
+
+    /// Moving: the filter integrates the yaw rate less the motion bias; a
+    /// still period just ended goes into the bias table; after a turn
+    /// settling measures the bias; on a straight run drift elimination pulls
+    /// the heading and its corrections refine the motion bias.
+    fn moving(
+        &mut self,
+        exited: bool,
+        unit: &mut Unit,
+        d: &Decoded,
+        m: &Yaw,
+        cz: &[f64; 3],
+    ) -> Stepped {
+        if exited {
+            self.frozen_heading = None;
+            let z = self.bias.z_still_dps(self.kalman.bias());
+            if let Some(p) = self.still_period.mean(z) {
+                unit.temperature
+                    .add_still(p.temp_abs_c, p.bias, p.duration_s);
+            }
+            unit.motion_bias
+                .still_measured(self.still_period.duration_s());
+        }
+        // 10. motion bias, 11. the Kalman filter.
+        let motion_offset = unit.motion_bias.offset(d.temp_rel_c, m.vibr);
+        let r_meas = m.noise_z2 + m.vibr;
+        // Unconfirmed still samples were the onset of this motion.
+        while let Some((y, dt)) = self.lookback.pop() {
+            self.kalman.moving(y - motion_offset, r_meas, dt);
+        }
+        let k = unit.motion_bias.scale_factor();
+        let y = m.kb + (m.y - m.kb) * k - motion_offset;
+        let rate = self.kalman.moving(y, r_meas, m.dt);
+        self.pulled_runs.moving(m.dt);
+        self.inclination.step(cz, m.dt, !d.saturated);
+        let motion = self.kalman.motion();
+        let turning = matches!(motion, Motion::Turning | Motion::Accelerating);
+        // 12. settling.
+        let quiet = self.stillness.yaw_quiet();
+        if let Some((y, var)) = self
+            .settling
+            .step(turning, m.dt, quiet, m.y, m.noise_z2, m.vibr)
+        {
+            self.kalman.measure_bias(y, var);
+        }
+        // 13. heading drift elimination, on straight runs with the motors on.
+        let cfg = &unit.config;
+        let vib_ok = !cfg.vibration.enabled
+            || m.vibr
+                > cfg.hde.min_vibration_k * 0.5 * (self.noise[0].powi(2) + self.noise[1].powi(2));
+        let h = self.hde.step(
+            motion == Motion::Straight && vib_ok,
+            self.kalman.heading(),
+            m.dt,
+        );
+        if h.applied {
+            self.kalman.anchor_heading(h.correction_deg, h.fraction);
+        }
+        if let Some(total) = h.run_total_deg {
+            let run = self.pulled_runs.run_ended(total, self.kalman.heading());
+            unit.motion_bias.refine(total, run.moving_s, run.turned_deg);
+        }
+        Stepped {
+            rate,
+            motion_offset,
+            state: if turning {
+                MotionState::Turning
+            } else {
+                MotionState::Straight
+            },
+            hde_applied: h.applied,
+        }
+    }
+}
+
+/// What the still or moving step gives the output.
+struct Stepped {
+    rate: f64,
+    motion_offset: f64,
+    state: MotionState,
+    hde_applied: bool,
+}
+
+impl Stepped {
+    const STILL: Stepped = Stepped {
+        rate: 0.0,
+        motion_offset: 0.0,
+        state: MotionState::Still,
+        hde_applied: false,
+    };
+}
