@@ -1,4 +1,4 @@
-//! Stuck-sensor detection: the same raw value on all three axes for far
+//! Stage 3: stuck-sensor detection: the same raw value on all three axes for far
 //! longer than the noise allows means the sensor (or its bus) is frozen.
 
 use serde::{Deserialize, Serialize};

@@ -1,4 +1,4 @@
-//! Stage 10: heading drift elimination (paper III.E.2, after Borenstein's
+//! Stage 13: heading drift elimination (paper III.E.2, after Borenstein's
 //! HDE). Rooms have orthogonal walls and a cleaning robot drives along them
 //! most of the time. While it drives straight (vibration up, yaw rate near
 //! zero) for long enough, and its heading lies within a capture band of a

@@ -1,4 +1,4 @@
-//! Stage 5: inclination (paper III.D.2, extended). The z axis is not exactly
+//! Stage 7: inclination (paper III.D.2, extended). The z axis is not exactly
 //! vertical, so a turn shows on x and y in proportion to the yaw rate. During
 //! turns w_x and w_y are regressed on w_z by recursive least squares with
 //! forgetting (one coefficient each, biases already removed): a_xz, a_yz.

@@ -1,4 +1,4 @@
-//! Stage 9: the Kalman filter (paper III.E.1) over (heading, yaw rate, yaw
+//! Stage 11: the Kalman filter (paper III.E.1) over (heading, yaw rate, yaw
 //! acceleration, bias).
 //!
 //! The bias is not observable while the robot moves (the gyro sees rate plus
@@ -32,10 +32,9 @@ pub struct KalmanConfig {
     /// Random walk of the bias drift rate, (deg/s per s) per sqrt(s): how
     /// fast a smooth bias trend may bend. With `bias_drift_init_dps_per_s`,
     /// a drift state that follows a board warming up fast (8 degC in 200 s:
-    /// paper-test error rms 4.3 -> 1.7 deg on the simulator with 0.0005 /
-    /// 0.00002 / 0.001); off by default, because on the usual units it turns
-    /// the steps between still and moving bias into trends (0.4 deg worse
-    /// medians). Default 0 (a pure random-walk bias).
+    /// `bias_rw_dps_per_sqrt_s` 0.0005, this 0.00002, the init 0.001); off
+    /// by default, because on the usual units it turns the steps between
+    /// still and moving bias into trends. Default 0 (a pure random-walk bias).
     pub bias_drift_rw: f64,
     /// Prior standard deviation of the bias drift rate at start-up, deg/s
     /// per s (a warming board: up to ~0.002). Default 0.
@@ -159,9 +158,6 @@ impl Kalman {
     }
     pub fn rate(&self) -> f64 {
         self.r
-    }
-    pub fn accel(&self) -> f64 {
-        self.a
     }
     pub fn motion(&self) -> Motion {
         self.motion

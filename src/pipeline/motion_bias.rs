@@ -1,4 +1,4 @@
-//! Stage 7: motion bias (paper IV). In motion the z bias differs from the
+//! Stage 10: motion bias (paper IV). In motion the z bias differs from the
 //! still bias (vibration rectification: the paper measured -0.37 deg/s on the
 //! robot against -1.0 on a turntable). The offset k(temperature, vibration)
 //! comes from the unit's calibration, interpolated; 0 without one. Optionally

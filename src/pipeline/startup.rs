@@ -1,4 +1,4 @@
-//! Stage 3: start-up calibration (paper IV). The robot stands still for
+//! Stage 4: start-up calibration (paper IV). The robot stands still for
 //! `startup_s`; the mean per axis is the zero-rate offset, the within-block
 //! spread is the noise. The window is cut into blocks; a block whose spread
 //! exceeds what a still gyro allows, or whose mean jumps away from the

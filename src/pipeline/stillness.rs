@@ -1,4 +1,4 @@
-//! Stage 4: no-motion detection (paper III.E.1, tightened). The paper tests
+//! Stage 9: no-motion detection (paper III.E.1, tightened). The paper tests
 //! |w| < 0.15/sqrt(Ts) per sample on all axes (1.5 deg/s at 100 Hz: a slow
 //! turn passes). Here a short sliding window on all three bias-corrected
 //! axes must show a mean within what the start-up noise allows and a
@@ -117,10 +117,6 @@ impl Stillness {
         }
     }
 
-    pub fn window_len(&self) -> usize {
-        self.win.capacity()
-    }
-
     /// The window's mean of axis `i` (bias-corrected rates), deg/s.
     pub fn window_mean(&self, i: usize) -> f64 {
         self.win.mean(i)
@@ -128,12 +124,6 @@ impl Stillness {
 
     pub fn window_count(&self) -> usize {
         self.win.count()
-    }
-
-    /// Updates the noise the thresholds are made of (online tracking).
-    pub fn set_noise(&mut self, noise: [f64; 3]) {
-        let floor = self.cfg.noise_floor_dps;
-        self.noise = noise.map(|s| s.max(floor));
     }
 
     pub fn is_still(&self) -> bool {

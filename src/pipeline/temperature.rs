@@ -1,4 +1,4 @@
-//! Stage 8: temperature (paper III.D.1). The zero-rate offset as a function
+//! Stage 5: temperature (paper III.D.1). The zero-rate offset as a function
 //! of the chip's temperature, in a table binned by degC that grows from every
 //! still period the pipeline sees and that the daemon persists between runs
 //! (serde). It is keyed by the uncalibrated absolute reading (`-temp_raw`),

@@ -1,4 +1,4 @@
-//! Stage 6: vibration (paper IV): the variance of the silent-axis residuals
+//! Stage 8: vibration (paper IV): the variance of the silent-axis residuals
 //! r_x, r_y over a sliding window (about 1 s), O(1) per sample.
 
 use serde::{Deserialize, Serialize};
