@@ -62,6 +62,10 @@ pub fn paper_threshold_dps(ts_s: f64) -> f64 {
 
 /// Running mean and variance over the last `n` values (a ring buffer with
 /// running sums, re-summed once per lap so rounding cannot accumulate).
+/// Kept apart from the pipeline's `Window`: it adds `v - old` in one step
+/// where `Window` subtracts and adds, so the two round differently, and the
+/// paper pipeline's vibration output and the calibration fit depend on
+/// these bits.
 #[derive(Clone, Debug)]
 pub struct SlidingVariance {
     buf: Vec<f64>,
