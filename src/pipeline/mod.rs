@@ -412,6 +412,81 @@ mod tests {
     }
 
     #[test]
+    fn the_calibration_given_at_construction_scales_the_rate() {
+        let init = PipelineInit {
+            calibration: Calibration {
+                scale: [1.0, 1.0, 2.0],
+                ..Calibration::default()
+            },
+            ..PipelineInit::default()
+        };
+        let mut p = Pipeline::new(config(1.0), dev(), init);
+        let mut last = HeadingOutput::default();
+        for i in 0..300 {
+            let z = if i < 200 { 100 } else { 1100 };
+            last = p.push(&sample(i as f64 * 0.01, [0, 0, z]));
+        }
+        let expected = 2.0 * 1000.0 * 8.75e-3 * 0.01 * 100.0;
+        assert!(
+            (last.heading_deg - expected).abs() < 1e-6,
+            "{}",
+            last.heading_deg
+        );
+    }
+
+    #[test]
+    fn the_bias_table_given_at_construction_is_the_start_up_fallback() {
+        let mut bias_table = BiasTable::default();
+        bias_table.add(0.0, [0.0, 0.0, 0.5], 60.0, 600.0);
+        let init = PipelineInit {
+            bias_table,
+            ..PipelineInit::default()
+        };
+        let cfg = PipelineConfig {
+            startup_timeout_s: 2.0,
+            ..config(1.0)
+        };
+        let mut p = Pipeline::new(cfg, dev(), init);
+        for i in 0..300 {
+            let t = i as f64 * 0.01;
+            let z = (1500.0 + 1000.0 * (t * 5.0).sin()).round() as i16;
+            p.push(&sample(t, [0, 0, z]));
+        }
+        assert!(matches!(
+            p.status(),
+            PipelineStatus::Running {
+                source: BiasSource::Table,
+                degraded: true,
+                ..
+            }
+        ));
+        assert_eq!(p.startup_result().map(|r| r.bias[2]), Some(0.5));
+    }
+
+    #[test]
+    fn recalibrating_restarts_start_up_and_keeps_the_heading() {
+        let mut p = Pipeline::new(config(0.5), dev(), PipelineInit::default());
+        let mut t = 0.0;
+        for i in 0..200 {
+            let z = if i < 100 { 0 } else { 1000 };
+            p.push(&sample(t, [0, 0, z]));
+            t += 0.01;
+        }
+        let before = p.push(&sample(t, [0, 0, 0])).heading_deg;
+        p.recalibrate();
+        assert!(matches!(p.status(), PipelineStatus::Calibrating { .. }));
+        assert_eq!(p.startup_result(), None);
+        t += 0.01;
+        let o = p.push(&sample(t, [0, 0, 0]));
+        assert_eq!(o.motion_state, MotionState::Calibrating);
+        assert!(
+            (o.heading_deg - before).abs() < 1e-9,
+            "{} vs {before}",
+            o.heading_deg
+        );
+    }
+
+    #[test]
     fn output_is_calibrating_with_zero_heading_until_the_window_is_done() {
         let mut p = Pipeline::new(config(2.0), dev(), PipelineInit::default());
         let o = p.push(&sample(0.0, [10, 10, 10]));
