@@ -201,14 +201,7 @@ impl Running {
         cz: &[f64; 3],
     ) -> Stepped {
         if exited {
-            self.frozen_heading = None;
-            let z = self.bias.z_still_dps(self.kalman.bias());
-            if let Some(p) = self.still_period.mean(z) {
-                unit.temperature
-                    .add_still(p.temp_abs_c, p.bias, p.duration_s);
-            }
-            unit.motion_bias
-                .still_measured(self.still_period.duration_s());
+            self.end_still_period(unit);
         }
         // 10. motion bias, 11. the Kalman filter.
         let motion_offset = unit.motion_bias.offset(d.temp_rel_c, m.vibr);
@@ -232,23 +225,8 @@ impl Running {
         {
             self.kalman.measure_bias(y, var);
         }
-        // 13. heading drift elimination, on straight runs with the motors on.
-        let cfg = &unit.config;
-        let vib_ok = !cfg.vibration.enabled
-            || m.vibr
-                > cfg.hde.min_vibration_k * 0.5 * (self.noise[0].powi(2) + self.noise[1].powi(2));
-        let h = self.hde.step(
-            motion == Motion::Straight && vib_ok,
-            self.kalman.heading(),
-            m.dt,
-        );
-        if h.applied {
-            self.kalman.anchor_heading(h.correction_deg, h.fraction);
-        }
-        if let Some(total) = h.run_total_deg {
-            let run = self.pulled_runs.run_ended(total, self.kalman.heading());
-            unit.motion_bias.refine(total, run.moving_s, run.turned_deg);
-        }
+        // 13. heading drift elimination.
+        let hde_applied = self.eliminate_drift(motion == Motion::Straight, unit, m);
         Stepped {
             rate,
             motion_offset,
@@ -257,8 +235,42 @@ impl Running {
             } else {
                 MotionState::Straight
             },
-            hde_applied: h.applied,
+            hde_applied,
         }
+    }
+
+    /// The still period just ended: its mean is a point of the bias table,
+    /// its length tells the motion-bias refinement the bias is fresh.
+    fn end_still_period(&mut self, unit: &mut Unit) {
+        self.frozen_heading = None;
+        let z = self.bias.z_still_dps(self.kalman.bias());
+        if let Some(p) = self.still_period.mean(z) {
+            unit.temperature
+                .add_still(p.temp_abs_c, p.bias, p.duration_s);
+        }
+        unit.motion_bias
+            .still_measured(self.still_period.duration_s());
+    }
+
+    /// On straight runs with the motors on, drift elimination pulls the
+    /// heading towards the room's axes; each pulled run refines the motion
+    /// bias. Returns whether this sample was pulled.
+    fn eliminate_drift(&mut self, straight: bool, unit: &mut Unit, m: &Yaw) -> bool {
+        let cfg = &unit.config;
+        let vib_ok = !cfg.vibration.enabled
+            || m.vibr
+                > cfg.hde.min_vibration_k * 0.5 * (self.noise[0].powi(2) + self.noise[1].powi(2));
+        let h = self
+            .hde
+            .step(straight && vib_ok, self.kalman.heading(), m.dt);
+        if h.applied {
+            self.kalman.anchor_heading(h.correction_deg, h.fraction);
+        }
+        if let Some(total) = h.run_total_deg {
+            let run = self.pulled_runs.run_ended(total, self.kalman.heading());
+            unit.motion_bias.refine(total, run.moving_s, run.turned_deg);
+        }
+        h.applied
     }
 }
 
