@@ -269,8 +269,8 @@ impl Pipeline {
                 restarts: startup.restarts(),
             },
             Phase::Running(r) => PipelineStatus::Running {
-                source: r.result.source,
-                restarts: r.result.restarts,
+                source: r.startup_result().source,
+                restarts: r.startup_result().restarts,
                 degraded: r.is_degraded(),
             },
         }
@@ -280,7 +280,7 @@ impl Pipeline {
     pub fn startup_result(&self) -> Option<StartupResult> {
         match &self.phase {
             Phase::Starting(_) => None,
-            Phase::Running(r) => Some(r.result),
+            Phase::Running(r) => Some(r.startup_result()),
         }
     }
 
@@ -288,7 +288,7 @@ impl Pipeline {
     pub fn tilt(&self) -> Option<[f64; 2]> {
         match &self.phase {
             Phase::Starting(_) => None,
-            Phase::Running(r) => Some(r.inclination.coeffs()),
+            Phase::Running(r) => Some(r.tilt()),
         }
     }
 

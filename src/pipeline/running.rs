@@ -33,11 +33,11 @@ struct Yaw {
 /// The running stages and their state.
 #[derive(Clone, Debug)]
 pub(super) struct Running {
-    pub(super) result: StartupResult,
+    result: StartupResult,
     bias: GyroBias,
     noise: [f64; 3],
     stillness: Stillness,
-    pub(super) inclination: Inclination,
+    inclination: Inclination,
     vibration: Vibration,
     kalman: Kalman,
     hde: Hde,
@@ -85,6 +85,16 @@ impl Running {
                 .add_still(res.temp_abs_c, res.bias, res.still_s);
         }
         running
+    }
+
+    /// The start-up calibration's outcome this phase began from.
+    pub(super) fn startup_result(&self) -> StartupResult {
+        self.result
+    }
+
+    /// The inclination coefficients (a_xz, a_yz) in use.
+    pub(super) fn tilt(&self) -> [f64; 2] {
+        self.inclination.coeffs()
     }
 
     pub(super) fn is_degraded(&self) -> bool {
