@@ -25,6 +25,9 @@ impl Default for FaultConfig {
     }
 }
 
+/// Flags a sensor whose raw output has not changed for `stuck_s` seconds
+/// and `stuck_samples` samples (both: a gap alone does not make one repeat
+/// a fault, nor a short burst of repeats at a fast rate).
 #[derive(Clone, Debug)]
 pub struct StuckSensor {
     cfg: FaultConfig,
