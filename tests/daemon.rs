@@ -11,7 +11,7 @@ use l3gd20d::acquire::{AcquireConfig, Acquirer, Stamped};
 use l3gd20d::backend::mock::{MockConfig, MockL3gd20};
 use l3gd20d::clock::{Clock, VirtualClock};
 use l3gd20d::driver::L3gd20;
-use l3gd20d::pipeline::{DeviceInfo, Pipeline, PipelineConfig, PipelineInit};
+use l3gd20d::pipeline::{DeviceInfo, Pipeline, PipelineConfig};
 use l3gd20d::publish::{PublishSettings, Subscriber};
 use l3gd20d::recording::reader::RecordingReader;
 use l3gd20d::recording::{Metadata, RecordingWriter};
@@ -316,7 +316,7 @@ fn a_recording_of_a_mock_run_replays_bit_identically_to_the_live_pipeline() {
     let mut live = Pipeline::new(
         PipelineConfig::default(),
         device.clone(),
-        PipelineInit::default(),
+        l3gd20d::pipeline::PipelineInit::default(),
     );
     let live_out: Vec<_> = samples
         .iter()
@@ -333,7 +333,11 @@ fn a_recording_of_a_mock_run_replays_bit_identically_to_the_live_pipeline() {
     }
     let bytes = w.finish().unwrap();
     let mut reader = RecordingReader::new(bytes.as_slice(), "mem.csv").unwrap();
-    let mut replay = Pipeline::new(PipelineConfig::default(), device, PipelineInit::default());
+    let mut replay = Pipeline::new(
+        PipelineConfig::default(),
+        device,
+        l3gd20d::pipeline::PipelineInit::default(),
+    );
     let mut i = 0;
     while let Some(r) = reader.next_record().unwrap() {
         let s = l3gd20d::Sample {
