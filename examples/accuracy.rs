@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::time::Instant;
 
-use l3gd20d::pipeline::calibrate::{Classifier, FitInput, FitOptions, Fixed, fit};
+use l3gd20d::calib::{Classifier, FitInput, FitOptions, Fixed, fit};
 use l3gd20d::pipeline::paper::{PaperConfig, PaperPipeline};
 use l3gd20d::pipeline::{Calibration, DeviceInfo, Pipeline, PipelineConfig};
 use l3gd20d::recording::{Record, RecordingReader};

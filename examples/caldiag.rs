@@ -14,7 +14,7 @@
 //! ... -- robot SEEDS room                    uncalibrated room: the worst straight-run ends
 //! ```
 
-use l3gd20d::pipeline::calibrate::{FitInput, FitOptions, Fitted, fit};
+use l3gd20d::calib::{FitInput, FitOptions, Fitted, fit};
 use l3gd20d::pipeline::{Calibration, DeviceInfo, Pipeline, PipelineConfig};
 use l3gd20d::recording::Record;
 use l3gd20d::sample::Sample;
@@ -150,7 +150,7 @@ fn main() {
                     format!("{:.4}±{:.4}", e.value, e.std_err.unwrap_or(f64::NAN))
                 })
             };
-            use l3gd20d::pipeline::calibrate::Estimate;
+            use l3gd20d::calib::Estimate;
             let mut no_scale = cal.clone();
             no_scale.scale = [1.0; 3];
             let mut no_tilt = cal.clone();
@@ -338,7 +338,7 @@ pub fn k0_spread(turntable: bool, unit: u64, seeds: &[u64]) {
         let g = fit(
             &[run, still.clone()],
             &FitOptions {
-                classifier: l3gd20d::pipeline::calibrate::Classifier::Pipeline(Box::new({
+                classifier: l3gd20d::calib::Classifier::Pipeline(Box::new({
                     let mut c = PipelineConfig::default();
                     c.motion_bias.enabled = false;
                     c

@@ -50,7 +50,7 @@ pub enum Command {
     /// Write a simulated recording of an L3GD20 on a robot.
     Simulate(crate::sim::SimulateArgs),
     /// Fit a unit's calibration from recordings with known heading or rotation.
-    Calibrate(crate::pipeline::calibrate::CalibrateArgs),
+    Calibrate(crate::cmd::calibrate::CalibrateArgs),
     /// Replay a recording with truth and report the heading error.
     Evaluate(crate::evaluate::EvaluateArgs),
     /// Print the published heading, one line per sample (like gpspipe).
@@ -66,7 +66,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Replay(a) => crate::recording::replay::cmd_replay(a),
         Command::Record(a) => crate::daemon::cmd_record(a),
         Command::Simulate(a) => crate::sim::cmd_simulate(a),
-        Command::Calibrate(a) => crate::pipeline::calibrate::cmd_calibrate(a),
+        Command::Calibrate(a) => crate::cmd::calibrate::run(a),
         Command::Evaluate(a) => crate::evaluate::cmd_evaluate(a),
         Command::Echo(a) => crate::publish::echo::cmd_echo(a),
         Command::CheckConfig(a) => crate::config::cmd_check_config(a),

@@ -17,8 +17,10 @@
 
 pub mod acquire;
 pub mod backend;
+pub mod calib;
 pub mod cli;
 pub mod clock;
+pub mod cmd;
 pub mod config;
 pub mod daemon;
 pub mod driver;

@@ -4,8 +4,9 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+use l3gd20d::calib::{FitOptions, fit};
+use l3gd20d::cmd::calibrate::read_input;
 use l3gd20d::pipeline::Calibration;
-use l3gd20d::pipeline::calibrate::{FitOptions, fit, read_input};
 use l3gd20d::recording::RecordingWriter;
 use l3gd20d::sim::{ProfileKind, SimSpec, UnitParams, simulate_records};
 

@@ -14,7 +14,6 @@
 // Per-axis loops index several arrays at once; indices read clearer there.
 #![allow(clippy::needless_range_loop)]
 
-pub mod calibrate;
 pub mod calibration;
 pub mod decode;
 pub mod fault;

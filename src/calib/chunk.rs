@@ -1,0 +1,209 @@
+//! The motion time cut into chunks (about `chunk_s`, ended at every still
+//! period): each chunk's measured and true heading change, duration and
+//! integrated vibration and temperature become one regression row.
+
+use super::FitOptions;
+use super::segment::SegmentedRecording;
+use crate::pipeline::paper::SlidingVariance;
+
+/// Change of the true rate between samples below which it is steady, deg/s.
+const STEADY_DPS: f64 = 0.5;
+
+/// Integrals over one chunk of motion.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(super) struct Chunk {
+    /// sum(yaw dt), deg.
+    pub meas: f64,
+    /// Truth change, deg.
+    pub truth: f64,
+    /// Duration, s.
+    pub t: f64,
+    /// sum(vibr dt).
+    pub vib: f64,
+    /// sum(temp dt).
+    pub temp: f64,
+}
+
+impl Chunk {
+    fn add(&mut self, o: &Chunk) {
+        self.meas += o.meas;
+        self.truth += o.truth;
+        self.t += o.t;
+        self.vib += o.vib;
+        self.temp += o.temp;
+    }
+}
+
+/// The chunks of every recording, in order, and what they span.
+#[derive(Clone, Debug, Default)]
+pub(super) struct Chunks {
+    /// Chunks of positive duration.
+    pub rows: Vec<Chunk>,
+    /// Turned angle by the truth column, deg.
+    pub truth_turned_deg: f64,
+    /// Turned angle of the net-rotation-only files, deg.
+    pub net_turned_deg: f64,
+    /// sum(vibr dt) and sum(dt) over the motion samples.
+    pub vib_sum: f64,
+    pub vib_t: f64,
+    /// Lowest and highest relative temperature in motion, degC.
+    pub temp_min: f64,
+    pub temp_max: f64,
+}
+
+impl Chunks {
+    fn push(&mut self, c: &Chunk) {
+        if c.t > 0.0 {
+            self.rows.push(*c);
+        }
+    }
+}
+
+/// Cuts the motion of every recording into chunks, with the yaw rate taken
+/// as the pipeline takes it given the tilt `a` = (a_xz, a_yz). A recording
+/// with only a net rotation gives one chunk for its whole motion.
+pub(super) fn cut(recordings: &[SegmentedRecording], a: [f64; 2], opts: &FitOptions) -> Chunks {
+    let mut out = Chunks {
+        temp_min: f64::INFINITY,
+        temp_max: f64::NEG_INFINITY,
+        ..Chunks::default()
+    };
+    let n_vib = |d: &SegmentedRecording| {
+        (opts.vibration_window_s * d.input.measured_rate_hz())
+            .round()
+            .max(2.0) as usize
+    };
+    // The yaw rate as the pipeline takes it: the projection onto the
+    // vertical the tilt gives (the silent axes' motion biases leak into it).
+    let norm = (1.0 + a[0] * a[0] + a[1] * a[1]).sqrt();
+    let yaw = |w: &[f64; 3]| (a[0] * w[0] + a[1] * w[1] + w[2]) / norm;
+    for d in recordings {
+        let recs = &d.input.records;
+        let n = n_vib(d);
+        let (mut vx, mut vy) = (SlidingVariance::new(n), SlidingVariance::new(n));
+        let with_truth = d.input.has_truth();
+        let mut chunk = Chunk::default();
+        let mut whole = Chunk::default();
+        let mut prev_truth_step: Option<f64> = None;
+        for i in d.start..recs.len() {
+            let w = d.w(i);
+            vx.push(w[0] - a[0] * w[2]);
+            vy.push(w[1] - a[1] * w[2]);
+            let dt = (recs[i].t_s - recs[i - 1].t_s).max(0.0);
+            let truth_step = match (recs[i].truth_heading_deg, recs[i - 1].truth_heading_deg) {
+                (Some(b), Some(a)) if a.is_finite() && b.is_finite() => Some(b - a),
+                _ => None,
+            };
+            let moving = d.moving(i, &w);
+            if !moving || (with_truth && truth_step.is_none()) {
+                out.push(&chunk);
+                chunk = Chunk::default();
+                prev_truth_step = None;
+                continue;
+            }
+            let vibr = match &d.pipeline {
+                Some(m) => m[i].1,
+                None => 0.5 * (vx.variance() + vy.variance()),
+            };
+            let temp = d.temp(i);
+            out.vib_sum += vibr * dt;
+            out.vib_t += dt;
+            out.temp_min = out.temp_min.min(temp);
+            out.temp_max = out.temp_max.max(temp);
+            // Trapezoid: the truth is the heading at the sample times, so
+            // pairing it with the rectangle sum would leave half a sample of
+            // every rate change in the rows that cut a turn.
+            let step = Chunk {
+                meas: 0.5 * (yaw(&w) + yaw(&d.w(i - 1))) * dt,
+                truth: truth_step.unwrap_or(0.0),
+                t: dt,
+                vib: vibr * dt,
+                temp: temp * dt,
+            };
+            if with_truth {
+                chunk.add(&step);
+                out.truth_turned_deg += step.truth.abs();
+                // Cut inside motion only where the true rate is steady (a
+                // cut across a rate step would miscount a sample's turn).
+                let steady = matches!(
+                    (prev_truth_step, truth_step),
+                    (Some(a), Some(b)) if (b - a).abs() <= STEADY_DPS * dt
+                );
+                if chunk.t >= opts.chunk_s && steady {
+                    out.push(&chunk);
+                    chunk = Chunk::default();
+                }
+                prev_truth_step = truth_step;
+            } else {
+                whole.add(&step);
+            }
+        }
+        if with_truth {
+            out.push(&chunk);
+        } else if let Some(net) = d.input.expected_net_rotation_deg {
+            whole.truth = net;
+            out.net_turned_deg += net.abs();
+            out.push(&whole);
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::segment::segment;
+    use super::super::testing::{paper_opts, paper_test, record, unit};
+    use super::*;
+
+    #[test]
+    fn chunks_last_about_chunk_s_and_add_up_to_the_turned_angle() {
+        let input = record(&unit(), &paper_test(2, 0.0), 31, true);
+        let opts = paper_opts();
+        let s = segment(&input, &opts).unwrap();
+        let c = cut(std::slice::from_ref(&s), [0.0, 0.0], &opts);
+        assert!(c.rows.len() >= 12, "{} rows", c.rows.len());
+        assert!(c.rows.iter().all(|r| r.t > 0.0 && r.t < 2.0 * opts.chunk_s));
+        let truth: f64 = c.rows.iter().map(|r| r.truth.abs()).sum();
+        // Two cycles of 360 deg left and right.
+        assert!(
+            (c.truth_turned_deg - 4.0 * 360.0).abs() < 5.0,
+            "{}",
+            c.truth_turned_deg
+        );
+        assert!((truth - c.truth_turned_deg).abs() < 1e-6 * truth);
+        assert_eq!(c.net_turned_deg, 0.0);
+    }
+
+    #[test]
+    fn a_net_rotation_file_gives_one_chunk_for_its_whole_motion() {
+        let segs = [(10.0, 0.0, 0.0), (8.0, 90.0, 1.0), (1.0, 0.0, 0.0)];
+        let input = record(&unit(), &segs, 32, false);
+        let opts = paper_opts();
+        let s = segment(&input, &opts).unwrap();
+        let c = cut(std::slice::from_ref(&s), [0.0, 0.0], &opts);
+        assert_eq!(c.rows.len(), 1);
+        assert_eq!(c.rows[0].truth, input.expected_net_rotation_deg.unwrap());
+        assert!(c.rows[0].t > 7.5, "{}", c.rows[0].t);
+        assert_eq!(c.net_turned_deg, c.rows[0].truth.abs());
+    }
+
+    #[test]
+    fn a_chunks_heading_error_is_the_motion_bias_times_its_duration() {
+        // No noise, no scale error, no tilt: only k0 drives the error.
+        let u = super::super::testing::Unit {
+            noise_sd: 0.0,
+            scale: 1.0,
+            tilt: [0.0, 0.0],
+            ..unit()
+        };
+        let input = record(&u, &paper_test(1, 0.0), 33, true);
+        let opts = paper_opts();
+        let s = segment(&input, &opts).unwrap();
+        let c = cut(std::slice::from_ref(&s), [0.0, 0.0], &opts);
+        for r in c.rows.iter().filter(|r| r.t > 0.5) {
+            let err = r.meas - r.truth;
+            // Counts are quantised to 8.75 mdps.
+            assert!((err / r.t - u.k0).abs() < 0.02, "{err} over {} s", r.t);
+        }
+    }
+}

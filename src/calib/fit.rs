@@ -1,0 +1,635 @@
+//! The fit, as its steps in order: segment each recording at its still
+//! start, survey the samples after it (tilt and still bias against
+//! temperature), cut the motion into chunks, regress the chunks' heading
+//! errors on the columns they determine, shrink the optional terms, and
+//! refine k0 by replaying the pipeline.
+
+use super::chunk::{self, Chunks};
+use super::lsq::{Normal, SlopeFit};
+use super::segment::{SegmentedRecording, segment};
+use super::shrink::shrink_optional_terms;
+use super::{CalibError, Classifier, Estimate, FitInput, FitOptions, Fitted, Fixed, refine};
+
+/// Below this share a column is taken as determined by the others.
+const MIN_INDEPENDENCE: f64 = 0.05;
+/// The vibration and temperature terms need real variety, not noise.
+const MIN_INDEPENDENCE_OPTIONAL: f64 = 0.1;
+/// Turned angle below which scale and tilt are not determined, degrees.
+pub(super) const MIN_TURNED_DEG: f64 = 180.0;
+/// Motion time below which the motion bias is not determined, seconds.
+pub(super) const MIN_MOTION_S: f64 = 5.0;
+/// Relative temperature span below which its term is not fitted, degC.
+pub(super) const MIN_TEMP_SPAN_C: f64 = 2.0;
+/// Still time below which the still bias slope is not fitted, seconds.
+pub(super) const MIN_STILL_S: f64 = 60.0;
+
+/// Parameter columns of the chunk regression: `(scale_z - 1) * truth_change
+/// + k0 * T + k_vibration * sum(vibr dt) + k_temperature * sum(temp dt)`.
+const SCALE: usize = 0;
+const K0: usize = 1;
+const KV: usize = 2;
+const KT: usize = 3;
+const NPAR: usize = 4;
+
+/// Fits a calibration from the recordings.
+pub fn fit(inputs: &[FitInput], opts: &FitOptions) -> Result<Fitted, CalibError> {
+    let recordings = segment_all(inputs, opts)?;
+    let survey = survey(&recordings);
+    let bias_tempco = still_bias_tempco(&survey, &opts.fixed);
+    if survey.motion_s < MIN_MOTION_S {
+        return Err(CalibError::TooLittleMotion {
+            motion_s: survey.motion_s,
+        });
+    }
+    let tilt = fit_tilt(&survey, &opts.fixed)?;
+    let chunks = chunk::cut(&recordings, [tilt[0].value, tilt[1].value], opts);
+    let rows = Rows::new(&chunks, &opts.fixed, bias_tempco.as_ref());
+    let (cols, notes) = choose_columns(&rows.normal, &chunks, &opts.fixed)?;
+    let r = regress(&rows, &cols, opts)?;
+    let mut fitted = Fitted {
+        scale_z: r.scale_z,
+        tilt_xz: tilt[0],
+        tilt_yz: tilt[1],
+        k0_dps: r.k0,
+        k_vibration: r.k_vibration,
+        k_temperature: r.k_temperature,
+        bias_tempco,
+        rows: rows.normal.rows,
+        residual_rms_deg: r.residual_rms_deg,
+        mean_vibration: if chunks.vib_t > 0.0 {
+            chunks.vib_sum / chunks.vib_t
+        } else {
+            0.0
+        },
+        vibration_range: percentile_range(rows.vibration),
+        notes,
+    };
+    shrink_optional_terms(&mut fitted);
+    if let Classifier::Pipeline(cfg) = &opts.classifier {
+        refine::refine_in_loop(&recordings, cfg, &mut fitted);
+    }
+    Ok(fitted)
+}
+
+/// Step 1: every recording needs something to fit against and a still start.
+fn segment_all<'a>(
+    inputs: &'a [FitInput],
+    opts: &FitOptions,
+) -> Result<Vec<SegmentedRecording<'a>>, CalibError> {
+    if inputs.is_empty() {
+        return Err(CalibError::NoRecordings);
+    }
+    let mut out = Vec::with_capacity(inputs.len());
+    for input in inputs {
+        if !input.has_truth() && input.expected_net_rotation_deg.is_none() {
+            return Err(CalibError::NothingToFitAgainst {
+                name: input.name.clone(),
+            });
+        }
+        out.push(segment(input, opts)?);
+    }
+    Ok(out)
+}
+
+/// What the samples after start-up show before any chunking.
+#[derive(Clone, Debug, Default)]
+struct Survey {
+    /// x and y on z over the motion samples of every file (same mounting).
+    tilt: [SlopeFit; 2],
+    /// z against relative temperature over the still samples.
+    still: SlopeFit,
+    still_t_min: f64,
+    still_t_max: f64,
+    still_s: f64,
+    turned_deg: f64,
+    motion_s: f64,
+}
+
+/// Step 2: tilt from the motion samples, and the still bias against
+/// temperature from the still samples: the zero-rate change the pipeline
+/// carries through motion.
+fn survey(recordings: &[SegmentedRecording]) -> Survey {
+    let mut s = Survey {
+        still_t_min: f64::INFINITY,
+        still_t_max: f64::NEG_INFINITY,
+        ..Survey::default()
+    };
+    for d in recordings {
+        let recs = &d.input.records;
+        for i in d.start..recs.len() {
+            let w = d.w(i);
+            let dt = (recs[i].t_s - recs[i - 1].t_s).max(0.0);
+            if d.moving(i, &w) {
+                s.tilt[0].push(w[2], w[0]);
+                s.tilt[1].push(w[2], w[1]);
+                s.turned_deg += w[2].abs() * dt;
+                s.motion_s += dt;
+            } else {
+                let temp = d.temp(i);
+                s.still.push(temp, w[2]);
+                s.still_t_min = s.still_t_min.min(temp);
+                s.still_t_max = s.still_t_max.max(temp);
+                s.still_s += dt;
+            }
+        }
+    }
+    s
+}
+
+/// Step 3: the still bias slope, when the still data span enough
+/// temperature and time.
+fn still_bias_tempco(survey: &Survey, fixed: &Fixed) -> Option<Estimate> {
+    match fixed.bias_tempco {
+        Some(v) => Some(Estimate::fixed(v)),
+        None if survey.still_t_max - survey.still_t_min >= MIN_TEMP_SPAN_C
+            && survey.still_s >= MIN_STILL_S =>
+        {
+            survey.still.solve().map(|(v, se)| Estimate::fitted(v, se))
+        }
+        None => None,
+    }
+}
+
+/// Step 4: the tilt (a_xz, a_yz), fitted unless fixed.
+fn fit_tilt(survey: &Survey, fixed: &Fixed) -> Result<[Estimate; 2], CalibError> {
+    let mut tilt = [Estimate::fixed(0.0); 2];
+    for (k, (param, fixed)) in [("tilt_xz", fixed.tilt_xz), ("tilt_yz", fixed.tilt_yz)]
+        .into_iter()
+        .enumerate()
+    {
+        tilt[k] = match fixed {
+            Some(v) => Estimate::fixed(v),
+            None => {
+                if survey.turned_deg < MIN_TURNED_DEG {
+                    return Err(CalibError::TooFewTurnsForTilt {
+                        param,
+                        turned_deg: survey.turned_deg,
+                    });
+                }
+                let (v, se) = survey.tilt[k]
+                    .solve()
+                    .ok_or(CalibError::RateDoesNotVary { param })?;
+                Estimate::fitted(v, se)
+            }
+        };
+    }
+    Ok(tilt)
+}
+
+/// Step 5: the chunks as weighted regression rows (weight 1/T: angle random
+/// walk grows with T), the fixed parameters and the still bias slope moved to
+/// the left-hand side.
+struct Rows {
+    normal: Normal<NPAR>,
+    /// Each row's mean vibration, (deg/s)^2.
+    vibration: Vec<f64>,
+}
+
+impl Rows {
+    fn new(chunks: &Chunks, fx: &Fixed, bias_tempco: Option<&Estimate>) -> Self {
+        let mut rows = Rows {
+            normal: Normal::default(),
+            vibration: Vec::with_capacity(chunks.rows.len()),
+        };
+        let fixed = [
+            fx.scale_z.map(|s| s - 1.0),
+            None,
+            fx.k_vibration,
+            fx.k_temperature,
+        ];
+        for c in &chunks.rows {
+            let x = [c.truth, c.t, c.vib, c.temp];
+            let mut y = c.meas - c.truth;
+            for (xi, f) in x.iter().zip(fixed) {
+                if let Some(f) = f {
+                    y -= f * xi;
+                }
+            }
+            // The still bias moves with temperature in motion too: what is
+            // left is the motion bias proper.
+            if let Some(b) = bias_tempco {
+                y -= b.value * c.temp;
+            }
+            rows.normal.push(x, y, 1.0 / c.t);
+            rows.vibration.push(c.vib / c.t);
+        }
+        rows
+    }
+}
+
+/// Step 6: which columns the rows determine, in order of need. A needed
+/// column they cannot determine is refused; an optional one is left out
+/// with a note.
+fn choose_columns(
+    normal: &Normal<NPAR>,
+    chunks: &Chunks,
+    fx: &Fixed,
+) -> Result<(Vec<usize>, Vec<String>), CalibError> {
+    let mut notes = Vec::new();
+    let mut cols = vec![K0];
+    if fx.scale_z.is_none() {
+        let turned_deg = chunks.truth_turned_deg + chunks.net_turned_deg;
+        if turned_deg < MIN_TURNED_DEG {
+            return Err(CalibError::TooFewTurnsForScale { turned_deg });
+        }
+        let ind = normal.independence(&cols, SCALE);
+        if ind < MIN_INDEPENDENCE {
+            return Err(CalibError::ScaleConfounded {
+                independent_pct: ind * 100.0,
+            });
+        }
+        cols.push(SCALE);
+    }
+    if fx.k_vibration.is_none() {
+        let ind = normal.independence(&cols, KV);
+        if ind >= MIN_INDEPENDENCE_OPTIONAL {
+            cols.push(KV);
+        } else {
+            notes.push(format!(
+                "k_vibration not fitted: the vibration hardly varies between motion chunks \
+                 ({:.1} % independent of the motion time); the motion bias is k0 alone",
+                ind * 100.0
+            ));
+        }
+    }
+    if fx.k_temperature.is_none() {
+        let span = chunks.temp_max - chunks.temp_min;
+        let ind = normal.independence(&cols, KT);
+        if span >= MIN_TEMP_SPAN_C && ind >= MIN_INDEPENDENCE_OPTIONAL {
+            cols.push(KT);
+        } else {
+            notes.push(format!(
+                "k_temperature not fitted: the recordings span {:.1} degC in motion (at least \
+                 {MIN_TEMP_SPAN_C} needed)",
+                span.max(0.0)
+            ));
+        }
+    }
+    Ok((cols, notes))
+}
+
+/// The chunk regression's estimates.
+struct Regression {
+    scale_z: Estimate,
+    k0: Estimate,
+    k_vibration: Option<Estimate>,
+    k_temperature: Option<Estimate>,
+    residual_rms_deg: f64,
+}
+
+/// Step 7: the solve over the chosen columns, with standard errors from the
+/// residuals.
+fn regress(rows: &Rows, cols: &[usize], opts: &FitOptions) -> Result<Regression, CalibError> {
+    let normal = &rows.normal;
+    let fx = &opts.fixed;
+    let sol = normal.solve(cols).ok_or(CalibError::DegenerateRows)?;
+    let rss = normal.residual(cols, &sol.beta);
+    let dof = normal.rows as f64 - cols.len() as f64;
+    let sigma2 = (dof > 0.0).then(|| rss / dof);
+    let est = |col: usize| -> Option<Estimate> {
+        let k = cols.iter().position(|&c| c == col)?;
+        Some(Estimate::fitted(
+            sol.beta[k],
+            sigma2.map(|s2| (s2 * sol.inv[k][k]).max(0.0).sqrt()),
+        ))
+    };
+    let scale_z = match fx.scale_z {
+        Some(v) => Estimate::fixed(v),
+        None => {
+            let e = est(SCALE).expect("scale column fitted");
+            Estimate {
+                value: 1.0 + e.value,
+                ..e
+            }
+        }
+    };
+    Ok(Regression {
+        scale_z,
+        k0: est(K0).expect("k0 column fitted"),
+        k_vibration: fx.k_vibration.map(Estimate::fixed).or_else(|| est(KV)),
+        k_temperature: fx.k_temperature.map(Estimate::fixed).or_else(|| est(KT)),
+        // Weighted residual per row, scaled back to a 1 s chunk.
+        residual_rms_deg: (rss / normal.rows.max(1) as f64 * opts.chunk_s).sqrt(),
+    })
+}
+
+/// The 5th and 95th percentiles (0, 0 when empty).
+fn percentile_range(mut v: Vec<f64>) -> (f64, f64) {
+    if v.is_empty() {
+        return (0.0, 0.0);
+    }
+    v.sort_by(f64::total_cmp);
+    let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
+    (at(0.05), at(0.95))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::testing::{Unit, paper_opts, paper_test, record, unit};
+    use super::*;
+
+    #[test]
+    fn known_motion_bias_scale_and_tilt_are_recovered_within_their_uncertainty() {
+        let u = unit();
+        let input = record(&u, &paper_test(6, 2.0), 1, true);
+        let f = fit(&[input], &paper_opts()).unwrap();
+        let check = |name: &str, e: Estimate, truth: f64| {
+            let se = e.std_err.unwrap();
+            assert!(
+                se > 0.0 && se < 0.05 * truth.abs().max(0.1),
+                "{name}: se {se}"
+            );
+            assert!(
+                (e.value - truth).abs() < 4.0 * se,
+                "{name}: {} +- {se} vs {truth}",
+                e.value
+            );
+        };
+        check("k0", f.k0_dps, u.k0);
+        check("scale_z", f.scale_z, u.scale);
+        check("tilt_xz", f.tilt_xz, u.tilt[0]);
+        check("tilt_yz", f.tilt_yz, u.tilt[1]);
+        assert!(
+            f.k_vibration.is_none(),
+            "one vibration level cannot give k1"
+        );
+        assert!(f.notes.iter().any(|n| n.contains("k_vibration")));
+        assert!(f.k_temperature.is_none());
+    }
+
+    #[test]
+    fn one_recording_states_k0_as_well_as_its_start_up_mean_allows() {
+        // A motion bias three start-up standard errors from 0: one recording
+        // is all `calibrate` gets, and its k0 must survive shrinkage.
+        let noise_sd = 0.3;
+        let se_startup = noise_sd / (10.0f64 * 95.0).sqrt();
+        let u = Unit {
+            k0: 3.0 * se_startup,
+            noise_sd,
+            ..unit()
+        };
+        let input = record(&u, &paper_test(12, 0.0), 4, true);
+        let f = fit(&[input], &FitOptions::default()).unwrap();
+        let se = f.k0_dps.std_err.unwrap();
+        assert!(
+            se > 0.7 * se_startup && se < 1.5 * se_startup,
+            "k0 se {se} vs start-up {se_startup}"
+        );
+        assert!(
+            (f.k0_dps.value - u.k0).abs() < 4.0 * se,
+            "{} +- {se} vs {}",
+            f.k0_dps.value,
+            u.k0
+        );
+        assert!(
+            f.k0_dps.value > 0.3 * u.k0,
+            "{} shrunk away",
+            f.k0_dps.value
+        );
+    }
+
+    #[test]
+    fn still_bias_slope_with_temperature_comes_from_the_still_samples() {
+        let u = Unit {
+            warm_c_per_min: 1.0,
+            tempco: 0.03,
+            ..unit()
+        };
+        // A 5-minute still warm-up, then the paper's test.
+        let mut segs = vec![(10.0, 0.0, 0.0), (300.0, 0.0, 0.0)];
+        segs.extend(paper_test(4, 2.0).into_iter().skip(1));
+        let f = fit(&[record(&u, &segs, 11, true)], &paper_opts()).unwrap();
+        let b = f.bias_tempco.expect("bias_tempco fitted");
+        // Temperature is read in whole degrees: allow for the quantisation.
+        assert!((b.value - 0.03).abs() < 0.005, "{b:?}");
+        // With the still slope taken out, the motion bias is the unit's.
+        assert!((f.k0_dps.value - u.k0).abs() < 0.03, "{:?}", f.k0_dps);
+        let cal = f.calibration();
+        let tempco = cal.bias_tempco_dps_per_c.unwrap();
+        assert!((tempco - b.value / f.scale_z.value).abs() < 1e-12);
+    }
+
+    #[test]
+    fn vibration_dependence_is_fitted_when_vibration_varies() {
+        let u = Unit { kv: 0.1, ..unit() };
+        let mut segs = paper_test(4, 0.5);
+        segs.extend(paper_test(4, 3.0).into_iter().skip(1));
+        let input = record(&u, &segs, 2, true);
+        let f = fit(&[input], &paper_opts()).unwrap();
+        let kv = f.k_vibration.expect("k_vibration fitted");
+        let se = kv.std_err.unwrap();
+        assert!(
+            (kv.value - 0.1).abs() < 4.0 * se + 0.01,
+            "{} +- {se}",
+            kv.value
+        );
+        let k0 = f.k0_dps;
+        assert!(
+            (k0.value - 0.37).abs() < 4.0 * k0.std_err.unwrap() + 0.02,
+            "{k0:?}"
+        );
+    }
+
+    #[test]
+    fn a_recording_without_turns_is_refused_naming_the_parameter() {
+        let segs = [(10.0, 0.0, 0.0), (60.0, 0.0, 2.0)];
+        let input = record(&unit(), &segs, 3, true);
+        let e = fit(&[input], &paper_opts()).unwrap_err();
+        assert!(e.is_bad_input());
+        let msg = e.to_string();
+        assert!(msg.contains("tilt_xz") && msg.contains("turn"), "{msg}");
+    }
+
+    #[test]
+    fn no_turns_with_scale_and_tilt_fixed_fits_the_motion_bias_alone() {
+        let segs = [(10.0, 0.0, 0.0), (60.0, 0.0, 2.0)];
+        let input = record(&unit(), &segs, 4, true);
+        let mut opts = paper_opts();
+        for f in ["scale_z=1", "tilt_xz=0", "tilt_yz=0"] {
+            opts.fixed.set(f).unwrap();
+        }
+        let f = fit(&[input], &opts).unwrap();
+        let se = f.k0_dps.std_err.unwrap();
+        assert!((f.k0_dps.value - 0.37).abs() < 4.0 * se, "{:?}", f.k0_dps);
+        assert!(f.scale_z.fixed);
+    }
+
+    #[test]
+    fn a_still_recording_is_refused_for_lack_of_motion() {
+        let input = record(&unit(), &[(30.0, 0.0, 0.0)], 5, true);
+        let e = fit(&[input], &paper_opts()).unwrap_err();
+        assert!(e.is_bad_input());
+        assert!(e.to_string().contains("k0"), "{e}");
+    }
+
+    #[test]
+    fn net_rotation_in_one_direction_confounds_scale_with_motion_bias() {
+        let segs = [(10.0, 0.0, 0.0), (8.0, 90.0, 1.0), (1.0, 0.0, 0.0)];
+        let input = record(&unit(), &segs, 6, false);
+        assert_eq!(input.expected_net_rotation_deg.map(f64::round), Some(720.0));
+        let e = fit(&[input], &paper_opts()).unwrap_err();
+        let msg = e.to_string();
+        assert!(e.is_bad_input());
+        assert!(
+            msg.contains("scale_z") && msg.contains("confounded"),
+            "{msg}"
+        );
+    }
+
+    #[test]
+    fn net_rotation_with_scale_fixed_gives_the_motion_bias() {
+        let u = unit();
+        let segs = [(10.0, 0.0, 0.0), (8.0, 90.0, 1.0), (1.0, 0.0, 0.0)];
+        let input = record(&u, &segs, 7, false);
+        let mut opts = paper_opts();
+        opts.fixed.set("scale_z=1.01").unwrap();
+        let f = fit(&[input], &opts).unwrap();
+        // One row: no residual to estimate the error, but the value is exact
+        // up to noise (0.3 dps white over 8 s: a few mdps).
+        assert!(f.k0_dps.std_err.is_none());
+        assert!((f.k0_dps.value - 0.37).abs() < 0.02, "{:?}", f.k0_dps);
+    }
+
+    #[test]
+    fn a_recording_without_truth_or_net_rotation_is_refused_naming_the_file() {
+        let mut input = record(&unit(), &paper_test(2, 1.0), 8, false);
+        input.expected_net_rotation_deg = None;
+        let e = fit(&[input], &paper_opts()).unwrap_err();
+        assert!(e.is_bad_input());
+        assert!(e.to_string().contains("synthetic-8"), "{e}");
+    }
+
+    #[test]
+    fn a_start_that_is_not_still_is_refused() {
+        let segs = [(5.0, 30.0, 1.0), (20.0, -30.0, 1.0)];
+        let input = record(&unit(), &segs, 9, false);
+        let e = fit(&[input], &paper_opts()).unwrap_err();
+        assert!(e.is_bad_input());
+        let msg = e.to_string();
+        assert!(
+            msg.contains("not start still") || msg.contains("not still"),
+            "{msg}"
+        );
+    }
+
+    #[test]
+    fn the_survey_sees_the_tilt_as_the_slope_of_each_silent_axis_on_z() {
+        let u = unit();
+        let input = record(&u, &paper_test(4, 0.0), 51, true);
+        let opts = paper_opts();
+        let recs = segment_all(std::slice::from_ref(&input), &opts).unwrap();
+        let s = survey(&recs);
+        assert!(s.turned_deg > 4.0 * 2.0 * 360.0 * 0.95, "{}", s.turned_deg);
+        assert!(
+            s.motion_s > 30.0 && s.still_s < 5.0,
+            "{} {}",
+            s.motion_s,
+            s.still_s
+        );
+        let tilt = fit_tilt(&s, &Fixed::default()).unwrap();
+        // The sensor sees x = a_xz r and z = scale r: the slope is a / scale.
+        assert!(
+            (tilt[0].value - u.tilt[0] / u.scale).abs() < 1e-3,
+            "{:?}",
+            tilt[0]
+        );
+        assert!(
+            (tilt[1].value - u.tilt[1] / u.scale).abs() < 1e-3,
+            "{:?}",
+            tilt[1]
+        );
+    }
+
+    #[test]
+    fn a_fixed_tilt_is_held_even_without_turns() {
+        let s = Survey::default();
+        let fixed = Fixed {
+            tilt_xz: Some(0.01),
+            tilt_yz: Some(-0.02),
+            ..Fixed::default()
+        };
+        let tilt = fit_tilt(&s, &fixed).unwrap();
+        assert_eq!(tilt, [Estimate::fixed(0.01), Estimate::fixed(-0.02)]);
+        let e = fit_tilt(&s, &Fixed::default()).unwrap_err();
+        assert!(matches!(
+            e,
+            CalibError::TooFewTurnsForTilt {
+                param: "tilt_xz",
+                ..
+            }
+        ));
+    }
+
+    #[test]
+    fn the_still_slope_needs_two_degrees_and_a_minute_of_still_data() {
+        let mut s = Survey {
+            still_t_min: 0.0,
+            still_t_max: 3.0,
+            still_s: 30.0,
+            ..Survey::default()
+        };
+        for k in 0..100 {
+            let t = f64::from(k) * 0.03;
+            s.still.push(t, 0.02 * t);
+        }
+        assert!(still_bias_tempco(&s, &Fixed::default()).is_none(), "30 s");
+        s.still_s = 60.0;
+        let e = still_bias_tempco(&s, &Fixed::default()).unwrap();
+        assert!((e.value - 0.02).abs() < 1e-12 && !e.fixed);
+        s.still_t_max = 1.0;
+        assert!(still_bias_tempco(&s, &Fixed::default()).is_none(), "1 degC");
+        let fixed = Fixed {
+            bias_tempco: Some(0.5),
+            ..Fixed::default()
+        };
+        assert_eq!(still_bias_tempco(&s, &fixed), Some(Estimate::fixed(0.5)));
+    }
+
+    #[test]
+    fn a_fixed_parameter_is_no_column_of_the_regression() {
+        let input = record(&unit(), &paper_test(4, 2.0), 52, true);
+        let mut opts = paper_opts();
+        let recs = segment_all(std::slice::from_ref(&input), &opts).unwrap();
+        let chunks = chunk::cut(&recs, [0.0, 0.0], &opts);
+        let rows = Rows::new(&chunks, &opts.fixed, None);
+        let (cols, notes) = choose_columns(&rows.normal, &chunks, &opts.fixed).unwrap();
+        assert_eq!(cols, [K0, SCALE]);
+        assert_eq!(notes.len(), 2, "{notes:?}");
+        opts.fixed.set("scale_z=1").unwrap();
+        opts.fixed.set("k_vibration=0").unwrap();
+        opts.fixed.set("k_temperature=0").unwrap();
+        let (cols, notes) = choose_columns(&rows.normal, &chunks, &opts.fixed).unwrap();
+        assert_eq!(cols, [K0]);
+        assert!(notes.is_empty());
+    }
+
+    #[test]
+    fn a_fixed_scale_moves_to_the_left_hand_side_of_each_row() {
+        let c = chunk::Chunks {
+            rows: vec![chunk::Chunk {
+                meas: 101.0,
+                truth: 100.0,
+                t: 2.0,
+                vib: 0.0,
+                temp: 0.0,
+            }],
+            ..chunk::Chunks::default()
+        };
+        let fixed = Fixed {
+            scale_z: Some(1.01),
+            ..Fixed::default()
+        };
+        let rows = Rows::new(&c, &fixed, None);
+        // y = 1 - 0.01 * 100 = 0, weight 1/2.
+        assert!(rows.normal.b[K0].abs() < 1e-12, "{}", rows.normal.b[K0]);
+        assert_eq!(rows.normal.a[K0][K0], 2.0);
+        assert_eq!(rows.vibration, [0.0]);
+    }
+
+    #[test]
+    fn percentiles_of_nothing_are_zero_and_of_many_the_5th_and_95th() {
+        assert_eq!(percentile_range(Vec::new()), (0.0, 0.0));
+        let v: Vec<f64> = (0..=100).rev().map(f64::from).collect();
+        assert_eq!(percentile_range(v), (5.0, 95.0));
+    }
+}

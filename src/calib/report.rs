@@ -1,0 +1,222 @@
+//! What the fit found: the estimates with their errors, the calibration file
+//! they give, and the summary `calibrate` prints (as a value with `Display`,
+//! so that the command decides where it goes).
+
+use std::fmt;
+
+use super::fit::{MIN_STILL_S, MIN_TEMP_SPAN_C};
+use crate::pipeline::calibration::{Calibration, MotionBiasPoint};
+
+/// A fitted value with its standard error (`None`: held fixed, or no
+/// residual degrees of freedom to estimate it).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Estimate {
+    pub value: f64,
+    pub std_err: Option<f64>,
+    pub fixed: bool,
+}
+
+impl Estimate {
+    pub(super) fn fixed(value: f64) -> Self {
+        Estimate {
+            value,
+            std_err: None,
+            fixed: true,
+        }
+    }
+
+    pub(super) fn fitted(value: f64, std_err: Option<f64>) -> Self {
+        Estimate {
+            value,
+            std_err,
+            fixed: false,
+        }
+    }
+
+    fn describe(&self, unit: &str, digits: usize) -> String {
+        let unit = if unit.is_empty() {
+            String::new()
+        } else {
+            format!(" {unit}")
+        };
+        match (self.fixed, self.std_err) {
+            (true, _) => format!("{:.*}{unit} (fixed)", digits, self.value),
+            (false, Some(se)) => format!("{:.*} +- {:.*}{unit}", digits, self.value, digits, se),
+            (false, None) => format!(
+                "{:.*}{unit} (no residual to estimate its error)",
+                digits, self.value
+            ),
+        }
+    }
+}
+
+/// What `calibrate` fitted.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Fitted {
+    pub scale_z: Estimate,
+    pub tilt_xz: Estimate,
+    pub tilt_yz: Estimate,
+    /// Motion bias relative to the start-up mean, deg/s.
+    pub k0_dps: Estimate,
+    /// deg/s per (deg/s)^2 of vibration; `None` when not determined (0).
+    pub k_vibration: Option<Estimate>,
+    /// deg/s per degC of the motion bias itself; `None` when not determined (0).
+    pub k_temperature: Option<Estimate>,
+    /// deg/s per degC of the still (zero-rate) bias, from the still samples
+    /// after start-up; `None` when the still data span too little temperature.
+    pub bias_tempco: Option<Estimate>,
+    /// Regression rows (motion chunks) and their weighted residual rms, deg.
+    pub rows: usize,
+    pub residual_rms_deg: f64,
+    /// Mean vibration over the motion samples, (deg/s)^2.
+    pub mean_vibration: f64,
+    /// 5th and 95th percentile of the chunks' mean vibration, (deg/s)^2.
+    pub vibration_range: (f64, f64),
+    /// Parameters left out and why.
+    pub notes: Vec<String>,
+}
+
+impl Fitted {
+    /// The calibration file's contents. The file's conventions differ from
+    /// the fit's: its scale is true/measured (the inverse of `scale_z`), the
+    /// motion bias is in scaled (true) units and a table over vibration (two points spanning the
+    /// calibration data when `k_vibration` is fitted: the pipeline clamps
+    /// outside them rather than extrapolate), and the temperature term is the
+    /// z bias slope `bias_tempco_dps_per_c`: the still bias slope plus any
+    /// motion-bias slope (both relative to the start-up bias).
+    pub fn calibration(&self) -> Calibration {
+        // The pipeline subtracts the offset after applying the scale.
+        let point = |v: f64| MotionBiasPoint {
+            vibration: v,
+            temperature_c: 0.0,
+            offset_dps: (self.k0_dps.value + self.k_vibration.map_or(0.0, |e| e.value) * v)
+                / self.scale_z.value,
+        };
+        let (lo, hi) = self.vibration_range;
+        let motion_bias = if self.k_vibration.is_some() && hi > lo {
+            vec![point(lo), point(hi)]
+        } else {
+            vec![point(self.mean_vibration)]
+        };
+        Calibration {
+            scale: [1.0, 1.0, 1.0 / self.scale_z.value],
+            tilt: Some([self.tilt_xz.value, self.tilt_yz.value]),
+            bias_tempco_dps_per_c: match (self.bias_tempco, self.k_temperature) {
+                (None, None) => None,
+                (b, k) => Some(
+                    (b.map_or(0.0, |e| e.value) + k.map_or(0.0, |e| e.value)) / self.scale_z.value,
+                ),
+            },
+            motion_bias,
+            ..Calibration::default()
+        }
+    }
+
+    /// A human summary, one parameter a line (each line ends in a newline).
+    pub fn report(&self) -> Report<'_> {
+        Report(self)
+    }
+}
+
+/// The summary of a fit, one parameter a line.
+#[derive(Clone, Copy, Debug)]
+pub struct Report<'a>(&'a Fitted);
+
+impl fmt::Display for Report<'_> {
+    fn fmt(&self, s: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let f = self.0;
+        writeln!(s, "scale_z        = {}", f.scale_z.describe("", 5))?;
+        writeln!(s, "tilt_xz        = {}", f.tilt_xz.describe("", 5))?;
+        writeln!(s, "tilt_yz        = {}", f.tilt_yz.describe("", 5))?;
+        writeln!(s, "k0             = {}", f.k0_dps.describe("dps", 4))?;
+        match &f.k_vibration {
+            Some(e) => writeln!(s, "k_vibration    = {}", e.describe("dps/dps^2", 4))?,
+            None => writeln!(s, "k_vibration    = not fitted (0)")?,
+        }
+        match &f.k_temperature {
+            Some(e) => writeln!(s, "k_temperature  = {}", e.describe("dps/degC", 4))?,
+            None => writeln!(s, "k_temperature  = not fitted (0)")?,
+        }
+        match &f.bias_tempco {
+            Some(e) => writeln!(s, "bias_tempco    = {}", e.describe("dps/degC", 4))?,
+            None => writeln!(
+                s,
+                "bias_tempco    = not fitted (still data span under {MIN_TEMP_SPAN_C} degC or {MIN_STILL_S} s)"
+            )?,
+        }
+        writeln!(
+            s,
+            "{} motion chunks, residual rms {:.3} deg, mean vibration {:.4} dps^2",
+            f.rows, f.residual_rms_deg, f.mean_vibration
+        )?;
+        for n in &f.notes {
+            writeln!(s, "note: {n}")?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fitted() -> Fitted {
+        Fitted {
+            scale_z: Estimate::fitted(1.01, Some(0.0002)),
+            tilt_xz: Estimate::fitted(0.014, Some(0.0001)),
+            tilt_yz: Estimate::fixed(0.0),
+            k0_dps: Estimate::fitted(0.3, None),
+            k_vibration: Some(Estimate::fitted(0.1, Some(0.01))),
+            k_temperature: None,
+            bias_tempco: None,
+            rows: 42,
+            residual_rms_deg: 0.1234,
+            mean_vibration: 1.5,
+            vibration_range: (0.5, 2.5),
+            notes: vec!["something".into()],
+        }
+    }
+
+    #[test]
+    fn the_report_says_each_parameter_and_how_well_it_is_known() {
+        let text = fitted().report().to_string();
+        let want = "\
+scale_z        = 1.01000 +- 0.00020
+tilt_xz        = 0.01400 +- 0.00010
+tilt_yz        = 0.00000 (fixed)
+k0             = 0.3000 dps (no residual to estimate its error)
+k_vibration    = 0.1000 +- 0.0100 dps/dps^2
+k_temperature  = not fitted (0)
+bias_tempco    = not fitted (still data span under 2 degC or 60 s)
+42 motion chunks, residual rms 0.123 deg, mean vibration 1.5000 dps^2
+note: something
+";
+        assert_eq!(text, want);
+    }
+
+    #[test]
+    fn a_fitted_vibration_term_gives_a_two_point_table_in_true_units() {
+        let f = fitted();
+        let c = f.calibration();
+        assert_eq!(c.scale, [1.0, 1.0, 1.0 / 1.01]);
+        assert_eq!(c.tilt, Some([0.014, 0.0]));
+        assert_eq!(c.bias_tempco_dps_per_c, None);
+        assert_eq!(c.motion_bias.len(), 2);
+        assert_eq!(c.motion_bias[0].vibration, 0.5);
+        assert!((c.motion_bias[1].offset_dps - (0.3 + 0.1 * 2.5) / 1.01).abs() < 1e-15);
+    }
+
+    #[test]
+    fn without_a_vibration_term_the_table_is_one_point_at_the_mean() {
+        let f = Fitted {
+            k_vibration: None,
+            bias_tempco: Some(Estimate::fitted(0.02, Some(0.001))),
+            k_temperature: Some(Estimate::fixed(0.01)),
+            ..fitted()
+        };
+        let c = f.calibration();
+        assert_eq!(c.motion_bias.len(), 1);
+        assert_eq!(c.motion_bias[0].vibration, 1.5);
+        assert!((c.bias_tempco_dps_per_c.unwrap() - 0.03 / 1.01).abs() < 1e-15);
+    }
+}

@@ -1,0 +1,4 @@
+//! The command layer: one file per subcommand with its arguments, its I/O
+//! and its exit status.
+
+pub mod calibrate;
