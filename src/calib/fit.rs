@@ -283,14 +283,14 @@ fn regress(rows: &Rows, cols: &[usize], opts: &FitOptions) -> Result<Regression,
     let normal = &rows.normal;
     let fx = &opts.fixed;
     let sol = normal.solve(cols).ok_or(CalibError::DegenerateRows)?;
-    let rss = normal.residual(cols, &sol.beta);
+    let rss = normal.residual(cols, sol.beta.as_slice());
     let dof = normal.rows as f64 - cols.len() as f64;
     let sigma2 = (dof > 0.0).then(|| rss / dof);
     let est = |col: usize| -> Option<Estimate> {
         let k = cols.iter().position(|&c| c == col)?;
         Some(Estimate::fitted(
             sol.beta[k],
-            sigma2.map(|s2| (s2 * sol.inv[k][k]).max(0.0).sqrt()),
+            sigma2.map(|s2| (s2 * sol.cov[(k, k)]).max(0.0).sqrt()),
         ))
     };
     let scale_z = match fx.scale_z {

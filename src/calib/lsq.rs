@@ -1,39 +1,30 @@
 //! The least-squares kit of the fit: a slope with intercept, and weighted
-//! normal equations whose columns can be chosen per solve.
+//! normal equations whose columns can be chosen per solve, solved with
+//! nalgebra.
 
-/// Least-squares slope with intercept.
-#[derive(Clone, Copy, Debug, Default)]
-pub(super) struct SlopeFit {
-    n: f64,
-    sx: f64,
-    sy: f64,
-    sxx: f64,
-    sxy: f64,
-    syy: f64,
-}
+use nalgebra::{DMatrix, DVector};
+
+/// Least-squares slope with intercept: the normal equations of the columns
+/// (1, x).
+#[derive(Clone, Debug, Default)]
+pub(super) struct SlopeFit(Normal<2>);
 
 impl SlopeFit {
     pub fn push(&mut self, x: f64, y: f64) {
-        self.n += 1.0;
-        self.sx += x;
-        self.sy += y;
-        self.sxx += x * x;
-        self.sxy += x * y;
-        self.syy += y * y;
+        self.0.push([1.0, x], y, 1.0);
     }
 
     /// (slope, standard error); `None` below three points or when x does
     /// not vary.
     pub fn solve(&self) -> Option<(f64, Option<f64>)> {
-        let vxx = self.sxx - self.sx * self.sx / self.n;
-        if self.n < 3.0 || vxx <= 0.0 {
+        let n = self.0.rows;
+        if n < 3 {
             return None;
         }
-        let vxy = self.sxy - self.sx * self.sy / self.n;
-        let vyy = self.syy - self.sy * self.sy / self.n;
-        let b = vxy / vxx;
-        let rss = (vyy - b * vxy).max(0.0);
-        Some((b, Some((rss / (self.n - 2.0) / vxx).sqrt())))
+        let s = self.0.solve(&[0, 1])?;
+        let rss = self.0.residual(&[0, 1], s.beta.as_slice());
+        let se = (rss / (n - 2) as f64 * s.cov[(1, 1)]).max(0.0).sqrt();
+        Some((s.beta[1], Some(se)))
     }
 }
 
@@ -53,10 +44,10 @@ pub(super) struct Normal<const N: usize> {
 #[derive(Clone, Debug, PartialEq)]
 pub(super) struct Solution {
     /// Coefficients, in the order of the columns asked for.
-    pub beta: Vec<f64>,
-    /// Inverse of the sub-system's matrix (the coefficients' covariance over
-    /// the residual variance).
-    pub inv: Vec<Vec<f64>>,
+    pub beta: DVector<f64>,
+    /// Inverse of the sub-system's matrix: the coefficients' covariance over
+    /// the residual variance.
+    pub cov: DMatrix<f64>,
 }
 
 impl<const N: usize> Default for Normal<N> {
@@ -82,43 +73,17 @@ impl<const N: usize> Normal<N> {
         self.rows += 1;
     }
 
-    /// Solves the sub-system of columns `cols`; `None` when it is singular.
+    /// Solves the sub-system of columns `cols` by Cholesky; `None` when it
+    /// is not positive definite (a column the others determine).
     pub fn solve(&self, cols: &[usize]) -> Option<Solution> {
         let n = cols.len();
-        let mut m: Vec<Vec<f64>> = cols
-            .iter()
-            .map(|&i| {
-                let mut row: Vec<f64> = cols.iter().map(|&j| self.a[i][j]).collect();
-                row.extend((0..n).map(|k| if cols[k] == i { 1.0 } else { 0.0 }));
-                row
-            })
-            .collect();
-        // Gauss-Jordan on [A | I]; the systems are at most 4x4.
-        for c in 0..n {
-            let p = (c..n).max_by(|&x, &y| m[x][c].abs().total_cmp(&m[y][c].abs()))?;
-            if m[p][c].abs() < 1e-300 {
-                return None;
-            }
-            m.swap(c, p);
-            let d = m[c][c];
-            for v in m[c].iter_mut() {
-                *v /= d;
-            }
-            let pivot = m[c].clone();
-            for (r, row) in m.iter_mut().enumerate() {
-                let f = row[c];
-                if r != c && f != 0.0 {
-                    for (v, p) in row.iter_mut().zip(&pivot) {
-                        *v -= f * p;
-                    }
-                }
-            }
-        }
-        let inv: Vec<Vec<f64>> = m.iter().map(|row| row[n..].to_vec()).collect();
-        let beta = (0..n)
-            .map(|i| (0..n).map(|j| inv[i][j] * self.b[cols[j]]).sum())
-            .collect();
-        Some(Solution { beta, inv })
+        let a = DMatrix::from_fn(n, n, |i, j| self.a[cols[i]][cols[j]]);
+        let b = DVector::from_fn(n, |i, _| self.b[cols[i]]);
+        let chol = a.cholesky()?;
+        Some(Solution {
+            beta: chol.solve(&b),
+            cov: chol.inverse(),
+        })
     }
 
     /// The weighted residual sum of squares of a solution over `cols`.
@@ -142,7 +107,8 @@ impl<const N: usize> Normal<N> {
         match self.solve(&cols) {
             // The last diagonal of the inverse is 1 / Schur complement.
             Some(s) => {
-                let d = s.inv[cols.len() - 1][cols.len() - 1];
+                let last = cols.len() - 1;
+                let d = s.cov[(last, last)];
                 if d > 0.0 {
                     (1.0 / d / ajj).min(1.0)
                 } else {
@@ -218,7 +184,7 @@ mod tests {
         for (got, want) in s.beta.iter().zip([2.0, 3.0, -1.0]) {
             assert!(close(*got, want, 1e-12), "{got} vs {want}");
         }
-        assert!(n.residual(&[0, 1, 2], &s.beta) < 1e-9);
+        assert!(n.residual(&[0, 1, 2], s.beta.as_slice()) < 1e-9);
         assert_eq!(n.rows, 5);
     }
 
@@ -228,7 +194,7 @@ mod tests {
         let s = n.solve(&[0, 1, 2]).unwrap();
         for i in 0..3 {
             for j in 0..3 {
-                let p: f64 = (0..3).map(|k| s.inv[i][k] * n.a[k][j]).sum();
+                let p: f64 = (0..3).map(|k| s.cov[(i, k)] * n.a[k][j]).sum();
                 let want = if i == j { 1.0 } else { 0.0 };
                 assert!((p - want).abs() < 1e-12, "({i},{j}) {p}");
             }
