@@ -1,12 +1,11 @@
 //! `l3gd20d calibrate` end to end: simulated recordings on disk through the
-//! binary, the written TOML back through `Calibration::load`, and refusals.
+//! binary, the written TOML back through `calib::file::load`, and refusals.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use l3gd20d::calib::{FitOptions, fit};
+use l3gd20d::calib::{FitOptions, file, fit};
 use l3gd20d::cmd::calibrate::read_input;
-use l3gd20d::pipeline::Calibration;
 use l3gd20d::recording::RecordingWriter;
 use l3gd20d::sim::{ProfileKind, SimSpec, UnitParams, simulate_records};
 
@@ -93,7 +92,7 @@ fn calibrate_writes_a_file_that_loads_and_prints_uncertainties() {
     assert!(o.status.success(), "{}", stderr(&o));
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(stdout.contains("k0") && stdout.contains("+-"), "{stdout}");
-    let cal = Calibration::load(&out).unwrap();
+    let cal = file::load(&out).unwrap();
     assert!(cal.tilt.is_some());
     assert_eq!(cal.motion_bias.len(), 1, "one vibration level: k0 alone");
     assert!(stdout.contains("k_vibration not fitted"), "{stdout}");

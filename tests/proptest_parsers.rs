@@ -4,7 +4,7 @@
 //!
 //! Covered: the recording reader (beyond the two arbitrary-bytes properties
 //! in `tests/recording.rs`: writer -> reader round trips, mutated valid
-//! files), `Config::parse`, `Calibration::parse`, `StateStore::load` of the
+//! files), `Config::parse`, `calib::file::parse`, `StateStore::load` of the
 //! bias table, and the driver's register decoding (FIFO_SRC, STATUS, sample
 //! bytes, the FIFO drain through a scripted bus).
 //!
@@ -14,6 +14,7 @@
 
 use std::path::Path;
 
+use l3gd20d::calib::{self, file::CalibFileError};
 use l3gd20d::config::Config;
 use l3gd20d::driver::registers::{FIFO_DEPTH, FifoSrcReg, Register, StatusReg};
 use l3gd20d::driver::{
@@ -347,17 +348,17 @@ const VALID_CALIBRATION: &str = "scale = [1.0, 0.99, 1.01]\nscale_tempco_per_c =
     [[motion_bias]]\nvibration = 0.5\ntemperature_c = 0.0\noffset_dps = -0.63\n\n\
     [[motion_bias]]\nvibration = 2.0\ntemperature_c = 5.0\noffset_dps = -0.4\n";
 
-fn check_calibration(result: anyhow::Result<Calibration>) -> Result<(), TestCaseError> {
+fn check_calibration(result: Result<Calibration, CalibFileError>) -> Result<(), TestCaseError> {
     match result {
         Ok(c) => {
             prop_assert!(c.validate().is_ok(), "parsed but invalid: {c:?}");
             let again = toml::to_string(&c).unwrap();
-            let back = Calibration::parse(&again, Path::new("again.toml"))
+            let back = calib::file::parse(&again, Path::new("again.toml"))
                 .map_err(|e| TestCaseError::fail(format!("{e:#}\n{again}")))?;
             prop_assert_eq!(back, c);
         }
         Err(e) => {
-            prop_assert!(l3gd20d::cli::is_usage_error(&e), "not a usage error: {e:#}");
+            prop_assert!(e.is_bad_input(), "not a usage error: {e:#}");
             let msg = format!("{e:#}");
             prop_assert!(msg.starts_with("unit.toml: "), "{msg}");
         }
@@ -384,7 +385,7 @@ proptest! {
 
     #[test]
     fn arbitrary_text_is_a_calibration_or_a_usage_error(text in "[ -~\n\u{e9}]{0,200}") {
-        check_calibration(Calibration::parse(&text, Path::new("unit.toml")))?;
+        check_calibration(calib::file::parse(&text, Path::new("unit.toml")))?;
     }
 
     #[test]
@@ -393,7 +394,7 @@ proptest! {
     ) {
         let bytes = mutated(VALID_CALIBRATION, &muts);
         if let Ok(text) = std::str::from_utf8(&bytes) {
-            check_calibration(Calibration::parse(text, Path::new("unit.toml")))?;
+            check_calibration(calib::file::parse(text, Path::new("unit.toml")))?;
         }
     }
 
@@ -420,7 +421,7 @@ proptest! {
                 .collect(),
         };
         let text = toml::to_string(&c).unwrap();
-        let parsed = Calibration::parse(&text, Path::new("unit.toml"));
+        let parsed = calib::file::parse(&text, Path::new("unit.toml"));
         prop_assert_eq!(parsed.is_ok(), c.validate().is_ok(), "{}", text);
         check_calibration(parsed)?;
     }

@@ -1,12 +1,72 @@
-//! The calibration file: the TOML that `calibrate` writes.
+//! The calibration file: the TOML that `calibrate` writes and `run`,
+//! `replay`, `evaluate` and `check-config` read. The one calib file that
+//! touches the file system, since the file is its job.
 
 use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
 
 use super::Fitted;
+use crate::pipeline::Calibration;
+use crate::pipeline::calibration::CalibrationValueError;
+
+/// A calibration file that cannot be read or used; each names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum CalibFileError {
+    #[error("{}: {error}", path.display())]
+    Read {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    #[error("{}: {error}", path.display())]
+    Parse {
+        path: PathBuf,
+        error: toml::de::Error,
+    },
+    #[error("{}: {error}", path.display())]
+    Invalid {
+        path: PathBuf,
+        error: CalibrationValueError,
+    },
+    /// A calibration that TOML cannot represent (not expected: every field
+    /// is a number or a table of numbers).
+    #[error(transparent)]
+    Write(#[from] toml::ser::Error),
+}
+
+impl CalibFileError {
+    /// True when the file given is at fault (exit 2): any file that cannot be
+    /// read, parsed or used, as the daemon has always treated it.
+    pub fn is_bad_input(&self) -> bool {
+        !matches!(self, CalibFileError::Write(_))
+    }
+}
+
+/// Reads and parses a calibration file.
+pub fn load(path: &Path) -> Result<Calibration, CalibFileError> {
+    let text = std::fs::read_to_string(path).map_err(|error| CalibFileError::Read {
+        path: path.to_path_buf(),
+        error,
+    })?;
+    parse(&text, path)
+}
+
+/// Parses a calibration file's text and checks its values; `origin` names
+/// it in errors.
+pub fn parse(text: &str, origin: &Path) -> Result<Calibration, CalibFileError> {
+    let cal: Calibration = toml::from_str(text).map_err(|error| CalibFileError::Parse {
+        path: origin.to_path_buf(),
+        error,
+    })?;
+    cal.validate().map_err(|error| CalibFileError::Invalid {
+        path: origin.to_path_buf(),
+        error,
+    })?;
+    Ok(cal)
+}
 
 /// The calibration file for a fit: the calibration as TOML, with the fit's
 /// report (and so the uncertainties) as comments above it.
-pub fn to_toml(fitted: &Fitted) -> Result<String, toml::ser::Error> {
+pub fn to_toml(fitted: &Fitted) -> Result<String, CalibFileError> {
     let body = toml::to_string(&fitted.calibration())?;
     let mut s = String::from("# written by l3gd20d calibrate\n");
     for line in fitted.report().to_string().lines() {
@@ -21,16 +81,77 @@ mod tests {
     use super::super::fit;
     use super::super::testing::{paper_opts, paper_test, record, unit};
     use super::*;
-    use crate::pipeline::Calibration;
-    use std::path::Path;
+    use crate::pipeline::MotionBiasPoint;
 
     #[test]
     fn written_toml_round_trips_through_calibration_parse() {
         let input = record(&unit(), &paper_test(3, 2.0), 10, true);
         let f = fit(&[input], &paper_opts()).unwrap();
         let text = to_toml(&f).unwrap();
-        let back = Calibration::parse(&text, Path::new("cal.toml")).unwrap();
+        let back = parse(&text, Path::new("cal.toml")).unwrap();
         assert_eq!(back, f.calibration());
         assert!(text.contains("+-"), "{text}");
+    }
+
+    #[test]
+    fn an_empty_file_is_the_identity_calibration() {
+        let c = parse("", Path::new("cal.toml")).unwrap();
+        assert_eq!(c, Calibration::default());
+        assert_eq!(c.scale, [1.0; 3]);
+    }
+
+    #[test]
+    fn a_full_file_round_trips() {
+        let c = Calibration {
+            scale: [1.0, 0.99, 1.01],
+            scale_tempco_per_c: 1e-4,
+            tilt: Some([0.01, -0.02]),
+            bias_tempco_dps_per_c: Some(0.03),
+            motion_bias: vec![MotionBiasPoint {
+                vibration: 0.5,
+                temperature_c: 1.0,
+                offset_dps: -0.6,
+            }],
+        };
+        let text = toml::to_string(&c).unwrap();
+        assert_eq!(parse(&text, Path::new("x")).unwrap(), c);
+    }
+
+    #[test]
+    fn an_unknown_key_is_an_error_naming_the_file_and_key() {
+        let e = parse("scael = [1.0, 1.0, 1.0]", Path::new("unit7.toml")).unwrap_err();
+        assert!(e.is_bad_input());
+        let msg = e.to_string();
+        assert!(msg.contains("unit7.toml") && msg.contains("scael"), "{msg}");
+    }
+
+    #[test]
+    fn a_negative_scale_is_refused() {
+        let e = parse("scale = [1.0, -1.0, 1.0]", Path::new("c.toml")).unwrap_err();
+        assert!(e.is_bad_input());
+        assert_eq!(
+            e.to_string(),
+            "c.toml: scale[1] = -1: must be a positive number"
+        );
+    }
+
+    #[test]
+    fn a_missing_file_is_bad_input_naming_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("nowhere.toml");
+        let e = load(&path).unwrap_err();
+        assert!(e.is_bad_input());
+        assert!(
+            e.to_string().starts_with(&format!("{}: ", path.display())),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn a_file_on_disk_loads() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("unit.toml");
+        std::fs::write(&path, "tilt = [0.01, 0.02]\n").unwrap();
+        assert_eq!(load(&path).unwrap().tilt, Some([0.01, 0.02]));
     }
 }

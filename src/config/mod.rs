@@ -427,7 +427,7 @@ impl Config {
 pub fn cmd_check_config(args: CheckConfigArgs) -> anyhow::Result<ExitCode> {
     let config = Config::load(&args.file)?;
     if let Some(file) = &config.calibration.file {
-        crate::pipeline::Calibration::load(file).map_err(|e| {
+        crate::calib::file::load(file).map_err(|e| {
             crate::cli::usage(anyhow::anyhow!(
                 "{}: calibration.file: {e:#}",
                 args.file.display()

@@ -110,7 +110,7 @@ pub fn load_calibration(cfg: &Config) -> anyhow::Result<Option<Calibration>> {
     cfg.calibration
         .file
         .as_deref()
-        .map(Calibration::load)
+        .map(|p| crate::calib::file::load(p).map_err(crate::cli::usage))
         .transpose()
 }
 

@@ -1,6 +1,8 @@
-//! A unit's calibration: the TOML file that `calibrate` writes and `run`,
-//! `replay` and `evaluate` take with `--calibration`. Every field is
-//! optional; a missing field is "not calibrated" and changes nothing.
+//! A unit's calibration as the pipeline takes it: the values of the TOML
+//! file that `calibrate` writes and `run`, `replay` and `evaluate` take with
+//! `--calibration` (reading and writing the file is `crate::calib::file`'s).
+//! Every field is optional; a missing field is "not calibrated" and changes
+//! nothing.
 //!
 //! ```toml
 //! scale = [1.0, 1.0, 1.0]        # true rate = measured rate x scale, per axis
@@ -13,8 +15,6 @@
 //! temperature_c = 0.0            # relative temperature, degC
 //! offset_dps = -0.63
 //! ```
-
-use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
@@ -66,50 +66,47 @@ impl Default for Calibration {
     }
 }
 
+/// A calibration value the pipeline cannot use.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum CalibrationValueError {
+    #[error("scale[{index}] = {value}: must be a positive number")]
+    Scale { index: usize, value: f64 },
+    #[error("scale_tempco_per_c must be finite")]
+    ScaleTempco,
+    #[error("tilt = {0:?}: each must be finite and within 0.5")]
+    Tilt([f64; 2]),
+    #[error("bias_tempco_dps_per_c must be finite")]
+    BiasTempco,
+    #[error("motion_bias[{0}]: vibration must be >= 0 and all values finite")]
+    MotionBias(usize),
+}
+
 impl Calibration {
-    /// Parses a calibration file's text; `origin` names it in errors.
-    pub fn parse(text: &str, origin: &Path) -> anyhow::Result<Self> {
-        let cal: Calibration = toml::from_str(text)
-            .map_err(|e| crate::cli::usage(anyhow::anyhow!("{}: {e}", origin.display())))?;
-        cal.validate()
-            .map_err(|e| crate::cli::usage(anyhow::anyhow!("{}: {e}", origin.display())))?;
-        Ok(cal)
-    }
-
-    /// Reads and parses a calibration file (errors exit 2 and name the file).
-    pub fn load(path: &Path) -> anyhow::Result<Self> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| crate::cli::usage(anyhow::anyhow!("{}: {e}", path.display())))?;
-        Self::parse(&text, path)
-    }
-
     /// Checks that every value is usable (finite, scale positive).
-    pub fn validate(&self) -> Result<(), String> {
-        for (i, s) in self.scale.iter().enumerate() {
-            if !s.is_finite() || *s <= 0.0 {
-                return Err(format!("scale[{i}] = {s}: must be a positive number"));
+    pub fn validate(&self) -> Result<(), CalibrationValueError> {
+        for (index, &value) in self.scale.iter().enumerate() {
+            if !value.is_finite() || value <= 0.0 {
+                return Err(CalibrationValueError::Scale { index, value });
             }
         }
         if !self.scale_tempco_per_c.is_finite() {
-            return Err("scale_tempco_per_c must be finite".into());
+            return Err(CalibrationValueError::ScaleTempco);
         }
         if let Some(t) = self.tilt
             && t.iter().any(|v| !v.is_finite() || v.abs() > 0.5)
         {
-            return Err(format!("tilt = {t:?}: each must be finite and within 0.5"));
+            return Err(CalibrationValueError::Tilt(t));
         }
         if let Some(b) = self.bias_tempco_dps_per_c
             && !b.is_finite()
         {
-            return Err("bias_tempco_dps_per_c must be finite".into());
+            return Err(CalibrationValueError::BiasTempco);
         }
         for (i, p) in self.motion_bias.iter().enumerate() {
             if !(p.vibration.is_finite() && p.temperature_c.is_finite() && p.offset_dps.is_finite())
                 || p.vibration < 0.0
             {
-                return Err(format!(
-                    "motion_bias[{i}]: vibration must be >= 0 and all values finite"
-                ));
+                return Err(CalibrationValueError::MotionBias(i));
             }
         }
         Ok(())
@@ -121,39 +118,45 @@ mod tests {
     use super::*;
 
     #[test]
-    fn an_empty_file_is_the_identity_calibration() {
-        let c = Calibration::parse("", Path::new("cal.toml")).unwrap();
-        assert_eq!(c, Calibration::default());
+    fn the_default_is_the_identity_calibration_and_valid() {
+        let c = Calibration::default();
         assert_eq!(c.scale, [1.0; 3]);
+        assert!(c.tilt.is_none() && c.motion_bias.is_empty());
+        assert_eq!(c.validate(), Ok(()));
     }
 
     #[test]
-    fn a_full_file_round_trips() {
+    fn a_negative_scale_is_refused_naming_its_axis() {
         let c = Calibration {
-            scale: [1.0, 0.99, 1.01],
-            scale_tempco_per_c: 1e-4,
-            tilt: Some([0.01, -0.02]),
-            bias_tempco_dps_per_c: Some(0.03),
-            motion_bias: vec![MotionBiasPoint {
-                vibration: 0.5,
-                temperature_c: 1.0,
-                offset_dps: -0.6,
-            }],
+            scale: [1.0, -1.0, 1.0],
+            ..Calibration::default()
         };
-        let text = toml::to_string(&c).unwrap();
-        assert_eq!(Calibration::parse(&text, Path::new("x")).unwrap(), c);
+        assert_eq!(
+            c.validate().unwrap_err().to_string(),
+            "scale[1] = -1: must be a positive number"
+        );
     }
 
     #[test]
-    fn an_unknown_key_is_an_error_naming_the_file_and_key() {
-        let e = Calibration::parse("scael = [1.0, 1.0, 1.0]", Path::new("unit7.toml")).unwrap_err();
-        let msg = format!("{e:#}");
-        assert!(msg.contains("unit7.toml") && msg.contains("scael"), "{msg}");
-    }
-
-    #[test]
-    fn a_negative_scale_is_refused() {
-        let e = Calibration::parse("scale = [1.0, -1.0, 1.0]", Path::new("c.toml")).unwrap_err();
-        assert!(format!("{e:#}").contains("scale[1]"));
+    fn a_tilt_beyond_half_and_a_negative_vibration_are_refused() {
+        let tilted = Calibration {
+            tilt: Some([0.6, 0.0]),
+            ..Calibration::default()
+        };
+        assert_eq!(
+            tilted.validate(),
+            Err(CalibrationValueError::Tilt([0.6, 0.0]))
+        );
+        let table = Calibration {
+            motion_bias: vec![
+                MotionBiasPoint::default(),
+                MotionBiasPoint {
+                    vibration: -1.0,
+                    ..MotionBiasPoint::default()
+                },
+            ],
+            ..Calibration::default()
+        };
+        assert_eq!(table.validate(), Err(CalibrationValueError::MotionBias(1)));
     }
 }

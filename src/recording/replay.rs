@@ -148,7 +148,7 @@ pub fn load_settings(
     let config = Config::load_or_default(config)?;
     let calibration = calibration
         .or(config.calibration.file.as_deref())
-        .map(Calibration::load)
+        .map(|p| crate::calib::file::load(p).map_err(crate::cli::usage))
         .transpose()?;
     Ok((config, calibration))
 }
