@@ -17,7 +17,7 @@
 use l3gd20d::calib::{FitInput, FitOptions, Fitted, fit};
 use l3gd20d::pipeline::{Calibration, DeviceInfo, Pipeline, PipelineConfig};
 use l3gd20d::recording::Record;
-use l3gd20d::sample::Sample;
+use l3gd20d::recording::replay::record_to_sample;
 use l3gd20d::sim::noise::TURNTABLE_VIBRATION_DPS;
 use l3gd20d::sim::{ProfileKind, SimSpec, UnitParams, simulate_records};
 
@@ -49,14 +49,7 @@ fn final_err(recs: &[Record], d: &DeviceInfo, cal: Option<&Calibration>) -> f64 
     };
     let mut last = 0.0;
     for r in recs {
-        last = p
-            .push(&Sample {
-                t_s: r.t_s,
-                raw: r.raw,
-                temp_raw: r.temp_raw,
-                flags: 0,
-            })
-            .heading_deg;
+        last = p.push(&record_to_sample(r)).heading_deg;
     }
     last - recs.last().unwrap().truth_heading_deg.unwrap()
 }
@@ -286,12 +279,7 @@ pub fn variants(turntable: bool, seeds: u64) {
                 let (mut still, mut n) = (0usize, 0usize);
                 let mut last = 0.0;
                 for (i, rec) in r.iter().enumerate() {
-                    let o = p.push(&Sample {
-                        t_s: rec.t_s,
-                        raw: rec.raw,
-                        temp_raw: rec.temp_raw,
-                        flags: 0,
-                    });
+                    let o = p.push(&record_to_sample(rec));
                     last = o.heading_deg;
                     // Truth not moving after start-up: a pause.
                     if i > 0
@@ -379,17 +367,7 @@ fn room(seeds: u64) {
             };
             let recs: Vec<Record> = rows.collect();
             let mut p = Pipeline::new(PipelineConfig::default(), d);
-            let outs: Vec<_> = recs
-                .iter()
-                .map(|r| {
-                    p.push(&Sample {
-                        t_s: r.t_s,
-                        raw: r.raw,
-                        temp_raw: r.temp_raw,
-                        flags: 0,
-                    })
-                })
-                .collect();
+            let outs: Vec<_> = recs.iter().map(|r| p.push(&record_to_sample(r))).collect();
             let mut ends = Vec::new();
             for seg in &profile.segments {
                 if !matches!(seg.kind, SegmentKind::Straight { .. }) {
