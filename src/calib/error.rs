@@ -85,3 +85,40 @@ impl CalibError {
         true
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn refusals_keep_their_text_with_the_limits_written_out() {
+        assert_eq!(
+            CalibError::TooLittleMotion { motion_s: 1.25 }.to_string(),
+            "motion bias k0: the recordings hold only 1.2 s of motion (at least 5 s needed)"
+        );
+        assert_eq!(
+            CalibError::TooFewTurnsForTilt {
+                param: "tilt_yz",
+                turned_deg: 90.4
+            }
+            .to_string(),
+            "tilt_yz: the recordings turn only 90 deg in all (at least 180 deg of turns \
+             needed); give turns or --fix tilt_yz=VALUE"
+        );
+        assert_eq!(
+            CalibError::ScaleConfounded {
+                independent_pct: 1.26
+            }
+            .to_string(),
+            "scale_z: confounded with the motion bias k0 (only 1.3 % of the turn signal is \
+             independent of the motion time: net rotations only, all in one direction); give \
+             recordings with truth_heading_deg, turns both ways, or --fix scale_z=VALUE"
+        );
+    }
+
+    #[test]
+    fn every_refusal_is_bad_input() {
+        assert!(CalibError::NoRecordings.is_bad_input());
+        assert!(CalibError::DegenerateRows.is_bad_input());
+    }
+}
