@@ -52,6 +52,15 @@ pub(super) struct Chunks {
 }
 
 impl Chunks {
+    /// Mean vibration over the motion samples, (deg/s)^2 (0 without motion).
+    pub fn mean_vibration(&self) -> f64 {
+        if self.vib_t > 0.0 {
+            self.vib_sum / self.vib_t
+        } else {
+            0.0
+        }
+    }
+
     fn push(&mut self, c: &Chunk) {
         if c.t > 0.0 {
             self.rows.push(*c);

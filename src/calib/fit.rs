@@ -36,11 +36,7 @@ pub fn fit(inputs: &[FitInput], opts: &FitOptions) -> Result<Fitted, CalibError>
     let recordings = segment_all(inputs, opts)?;
     let survey = survey(&recordings);
     let bias_tempco = still_bias_tempco(&survey, &opts.fixed);
-    if survey.motion_s < MIN_MOTION_S {
-        return Err(CalibError::TooLittleMotion {
-            motion_s: survey.motion_s,
-        });
-    }
+    require_motion(&survey)?;
     let tilt = fit_tilt(&survey, &opts.fixed)?;
     let chunks = chunk::cut(&recordings, [tilt[0].value, tilt[1].value], opts);
     let rows = Rows::new(&chunks, &opts.fixed, bias_tempco.as_ref());
@@ -56,11 +52,7 @@ pub fn fit(inputs: &[FitInput], opts: &FitOptions) -> Result<Fitted, CalibError>
         bias_tempco,
         rows: rows.normal.rows,
         residual_rms_deg: r.residual_rms_deg,
-        mean_vibration: if chunks.vib_t > 0.0 {
-            chunks.vib_sum / chunks.vib_t
-        } else {
-            0.0
-        },
+        mean_vibration: chunks.mean_vibration(),
         vibration_range: percentile_range(rows.vibration),
         notes,
     };
@@ -148,6 +140,16 @@ fn still_bias_tempco(survey: &Survey, fixed: &Fixed) -> Option<Estimate> {
         }
         None => None,
     }
+}
+
+/// The motion bias needs motion to be seen in.
+fn require_motion(survey: &Survey) -> Result<(), CalibError> {
+    if survey.motion_s < MIN_MOTION_S {
+        return Err(CalibError::TooLittleMotion {
+            motion_s: survey.motion_s,
+        });
+    }
+    Ok(())
 }
 
 /// Step 4: the tilt (a_xz, a_yz), fitted unless fixed.
