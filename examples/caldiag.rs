@@ -14,10 +14,10 @@
 //! ... -- robot SEEDS room                    uncalibrated room: the worst straight-run ends
 //! ```
 
-use l3gd20d::pipeline::calibrate::{FitInput, FitOptions, Fitted, fit};
+use l3gd20d::calib::{FitInput, FitOptions, Fitted, fit};
 use l3gd20d::pipeline::{Calibration, DeviceInfo, Pipeline, PipelineConfig, PipelineInit};
 use l3gd20d::recording::Record;
-use l3gd20d::sample::Sample;
+use l3gd20d::recording::replay::record_to_sample;
 use l3gd20d::sim::noise::TURNTABLE_VIBRATION_DPS;
 use l3gd20d::sim::{ProfileKind, SimSpec, UnitParams, simulate_records};
 
@@ -49,14 +49,7 @@ fn final_err(recs: &[Record], d: &DeviceInfo, cal: Option<&Calibration>) -> f64 
     let mut p = Pipeline::new(PipelineConfig::default(), d.clone(), init);
     let mut last = 0.0;
     for r in recs {
-        last = p
-            .push(&Sample {
-                t_s: r.t_s,
-                raw: r.raw,
-                temp_raw: r.temp_raw,
-                flags: 0,
-            })
-            .heading_deg;
+        last = p.push(&record_to_sample(r)).heading_deg;
     }
     last - recs.last().unwrap().truth_heading_deg.unwrap()
 }
@@ -150,7 +143,7 @@ fn main() {
                     format!("{:.4}±{:.4}", e.value, e.std_err.unwrap_or(f64::NAN))
                 })
             };
-            use l3gd20d::pipeline::calibrate::Estimate;
+            use l3gd20d::calib::Estimate;
             let mut no_scale = cal.clone();
             no_scale.scale = [1.0; 3];
             let mut no_tilt = cal.clone();
@@ -286,12 +279,7 @@ pub fn variants(turntable: bool, seeds: u64) {
                 let (mut still, mut n) = (0usize, 0usize);
                 let mut last = 0.0;
                 for (i, rec) in r.iter().enumerate() {
-                    let o = p.push(&Sample {
-                        t_s: rec.t_s,
-                        raw: rec.raw,
-                        temp_raw: rec.temp_raw,
-                        flags: 0,
-                    });
+                    let o = p.push(&record_to_sample(rec));
                     last = o.heading_deg;
                     // Truth not moving after start-up: a pause.
                     if i > 0
@@ -338,7 +326,7 @@ pub fn k0_spread(turntable: bool, unit: u64, seeds: &[u64]) {
         let g = fit(
             &[run, still.clone()],
             &FitOptions {
-                classifier: l3gd20d::pipeline::calibrate::Classifier::Pipeline(Box::new({
+                classifier: l3gd20d::calib::Classifier::Pipeline(Box::new({
                     let mut c = PipelineConfig::default();
                     c.motion_bias.enabled = false;
                     c
@@ -379,17 +367,7 @@ fn room(seeds: u64) {
             };
             let recs: Vec<Record> = rows.collect();
             let mut p = Pipeline::new(PipelineConfig::default(), d, PipelineInit::default());
-            let outs: Vec<_> = recs
-                .iter()
-                .map(|r| {
-                    p.push(&Sample {
-                        t_s: r.t_s,
-                        raw: r.raw,
-                        temp_raw: r.temp_raw,
-                        flags: 0,
-                    })
-                })
-                .collect();
+            let outs: Vec<_> = recs.iter().map(|r| p.push(&record_to_sample(r))).collect();
             let mut ends = Vec::new();
             for seg in &profile.segments {
                 if !matches!(seg.kind, SegmentKind::Straight { .. }) {

@@ -30,7 +30,6 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod bias;
-pub mod calibrate;
 pub mod calibration;
 pub mod decode;
 pub mod degraded;
