@@ -46,7 +46,7 @@ fn write_recording(path: &Path) {
 fn replay<W: Write>(path: &Path, out: W) -> u64 {
     let config = Config::default();
     let mut reader = RecordingReader::open(path).unwrap();
-    let mut pipeline = pipeline_for(&reader, &config, None);
+    let mut pipeline = pipeline_for(&reader, &config.pipeline, None);
     let mut csv = HeadingCsvWriter::new(out).unwrap();
     let n = replay_records(&mut reader, &mut pipeline, |_, h| csv.write(h)).unwrap();
     csv.finish().unwrap();

@@ -13,12 +13,12 @@
 //! device); [`acquire`] drains the FIFO and stamps samples; [`pipeline`] turns
 //! samples into a corrected heading with no I/O and no clock; [`publish`]
 //! carries it over iceoryx2; [`daemon`] wires the threads; [`config`],
-//! [`recording`], [`sim`] and [`cli`] are the edges.
+//! [`recording`], [`sim`] and [`cmd`] (the command line) are the edges.
 
 pub mod acquire;
 pub mod backend;
-pub mod cli;
 pub mod clock;
+pub mod cmd;
 pub mod config;
 pub mod daemon;
 pub mod driver;
@@ -28,8 +28,8 @@ pub mod pipeline;
 pub mod publish;
 pub mod recording;
 pub mod sample;
+pub mod shutdown;
 pub mod signal;
-pub mod signals;
 pub mod sim;
 pub mod state;
 

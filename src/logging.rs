@@ -20,9 +20,28 @@ use tracing_subscriber::{EnvFilter, Layer, Registry, reload};
 
 use crate::config::{LogConfig, LogFormat};
 
+/// Why logging could not be set up or changed.
+#[derive(Debug, thiserror::Error)]
+pub enum LogError {
+    /// `[log] level` is not a filter.
+    #[error("log.level: {level:?}: {reason}")]
+    Level { level: String, reason: String },
+    #[error("cannot change the log filter: {0}")]
+    Reload(String),
+    #[error("cannot install the logger: {0}")]
+    Install(String),
+}
+
+impl LogError {
+    /// True when the configuration was at fault.
+    pub fn is_bad_input(&self) -> bool {
+        matches!(self, LogError::Level { .. })
+    }
+}
+
 /// Where records go once [`init`] has run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Sink {
+pub enum LogTarget {
     /// Native journald records.
     Journald,
     /// Text on stderr; `timestamps` is false when stderr is itself the journal
@@ -34,30 +53,30 @@ pub enum Sink {
 #[derive(Clone)]
 pub struct LogHandle {
     filter: reload::Handle<EnvFilter, Registry>,
-    sink: Sink,
+    target: LogTarget,
 }
 
 impl std::fmt::Debug for LogHandle {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("LogHandle")
-            .field("sink", &self.sink)
+            .field("target", &self.target)
             .field("filter", &self.current_filter())
             .finish()
     }
 }
 
 impl LogHandle {
-    pub fn sink(&self) -> Sink {
-        self.sink
+    pub fn target(&self) -> LogTarget {
+        self.target
     }
 
     /// Applies `config.level` (unless `RUST_LOG` is set, which keeps winning).
-    /// The sink (`format`) cannot change after [`init`].
-    pub fn set_filter(&self, config: &LogConfig) -> anyhow::Result<()> {
+    /// The target (`format`) cannot change after [`init`].
+    pub fn set_filter(&self, config: &LogConfig) -> Result<(), LogError> {
         let (filter, warning) = build_filter(env_rust_log().as_deref(), &config.level)?;
         self.filter
             .reload(filter)
-            .map_err(|e| anyhow::anyhow!("cannot change the log filter: {e}"))?;
+            .map_err(|e| LogError::Reload(e.to_string()))?;
         sync_iceoryx2_level();
         if let Some(w) = warning {
             tracing::warn!("{w}");
@@ -120,7 +139,7 @@ fn sync_iceoryx2_level() {
 /// it applies the new filter to the installed one and returns its handle.
 /// Fails (without panicking) only when some other global subscriber was
 /// installed first, or the filter does not parse.
-pub fn init(config: &LogConfig) -> anyhow::Result<LogHandle> {
+pub fn init(config: &LogConfig) -> Result<LogHandle, LogError> {
     let mut installed = INSTALLED.lock().unwrap_or_else(|p| p.into_inner());
     if let Some(handle) = installed.as_ref() {
         handle.set_filter(config)?;
@@ -128,19 +147,19 @@ pub fn init(config: &LogConfig) -> anyhow::Result<LogHandle> {
     }
     let (filter, filter_warning) = build_filter(env_rust_log().as_deref(), &config.level)?;
     let journal_stream = std::env::var("JOURNAL_STREAM").ok();
-    let wanted = choose_sink(config.format, journal_stream.as_deref(), stderr_id());
+    let wanted = choose_target(config.format, journal_stream.as_deref(), stderr_id());
 
     let mut warnings: Vec<String> = filter_warning.into_iter().collect();
     let (filter_layer, filter_handle) = reload::Layer::new(filter);
-    let (journald, sink) = match wanted {
-        Sink::Journald => match tracing_journald::layer() {
+    let (journald, target) = match wanted {
+        LogTarget::Journald => match tracing_journald::layer() {
             Ok(layer) => (
                 Some(
                     layer
                         .with_syslog_identifier("l3gd20d".to_string())
                         .with_field_prefix(None),
                 ),
-                Sink::Journald,
+                LogTarget::Journald,
             ),
             Err(e) => {
                 warnings.push(format!(
@@ -148,7 +167,7 @@ pub fn init(config: &LogConfig) -> anyhow::Result<LogHandle> {
                 ));
                 (
                     None,
-                    Sink::Stderr {
+                    LogTarget::Stderr {
                         timestamps: journal_stream.is_none(),
                     },
                 )
@@ -156,9 +175,9 @@ pub fn init(config: &LogConfig) -> anyhow::Result<LogHandle> {
         },
         stderr => (None, stderr),
     };
-    let text = match sink {
-        Sink::Journald => None,
-        Sink::Stderr { timestamps } => {
+    let text = match target {
+        LogTarget::Journald => None,
+        LogTarget::Stderr { timestamps } => {
             let layer = tracing_subscriber::fmt::layer()
                 .compact()
                 .with_writer(std::io::stderr)
@@ -175,7 +194,7 @@ pub fn init(config: &LogConfig) -> anyhow::Result<LogHandle> {
         .with(journald)
         .with(text);
     tracing::subscriber::set_global_default(subscriber)
-        .map_err(|e| anyhow::anyhow!("cannot install the logger: {e}"))?;
+        .map_err(|e| LogError::Install(e.to_string()))?;
     if !iceoryx2_log::set_logger(&ICEORYX2_TO_TRACING) {
         warnings.push(
             "iceoryx2 had logged before logging was set up; its log stays on the console".into(),
@@ -187,7 +206,7 @@ pub fn init(config: &LogConfig) -> anyhow::Result<LogHandle> {
     }
     let handle = LogHandle {
         filter: filter_handle,
-        sink,
+        target,
     };
     *installed = Some(handle.clone());
     Ok(handle)
@@ -205,12 +224,14 @@ fn env_rust_log() -> Option<String> {
 fn build_filter(
     rust_log: Option<&str>,
     level: &str,
-) -> anyhow::Result<(EnvFilter, Option<String>)> {
+) -> Result<(EnvFilter, Option<String>), LogError> {
     let parse = |s: &str| EnvFilter::builder().parse(s);
     // The config level is checked even when RUST_LOG overrides it, so a bad
     // config fails the same way with and without the variable.
-    let from_config = parse(level)
-        .map_err(|e| crate::cli::usage(anyhow::anyhow!("log.level: {level:?}: {e}")))?;
+    let from_config = parse(level).map_err(|e| LogError::Level {
+        level: level.to_string(),
+        reason: e.to_string(),
+    })?;
     match rust_log.map(|env| (env, parse(env))) {
         None => Ok((from_config, None)),
         Some((_, Ok(f))) => Ok((f, None)),
@@ -251,17 +272,17 @@ fn stderr_is_journal(journal_stream: Option<&str>, stderr: Option<(u64, u64)>) -
     parsed.is_some() && parsed == stderr
 }
 
-/// The sink for a configured format, given `JOURNAL_STREAM` and stderr's identity.
-pub fn choose_sink(
+/// The target for a configured format, given `JOURNAL_STREAM` and stderr's identity.
+pub fn choose_target(
     format: LogFormat,
     journal_stream: Option<&str>,
     stderr: Option<(u64, u64)>,
-) -> Sink {
+) -> LogTarget {
     let under_journal = stderr_is_journal(journal_stream, stderr);
     match format {
-        LogFormat::Journald => Sink::Journald,
-        LogFormat::Auto if under_journal => Sink::Journald,
-        LogFormat::Auto | LogFormat::Stderr => Sink::Stderr {
+        LogFormat::Journald => LogTarget::Journald,
+        LogFormat::Auto if under_journal => LogTarget::Journald,
+        LogFormat::Auto | LogFormat::Stderr => LogTarget::Stderr {
             timestamps: !under_journal,
         },
     }
@@ -275,30 +296,33 @@ mod tests {
     fn auto_picks_journald_only_when_stderr_is_the_journal_stream() {
         let id = Some((64769, 12345));
         assert_eq!(
-            choose_sink(LogFormat::Auto, Some("64769:12345"), id),
-            Sink::Journald
+            choose_target(LogFormat::Auto, Some("64769:12345"), id),
+            LogTarget::Journald
         );
         assert_eq!(
-            choose_sink(LogFormat::Auto, Some("64769:999"), id),
-            Sink::Stderr { timestamps: true }
+            choose_target(LogFormat::Auto, Some("64769:999"), id),
+            LogTarget::Stderr { timestamps: true }
         );
         assert_eq!(
-            choose_sink(LogFormat::Auto, None, id),
-            Sink::Stderr { timestamps: true }
+            choose_target(LogFormat::Auto, None, id),
+            LogTarget::Stderr { timestamps: true }
         );
         assert_eq!(
-            choose_sink(LogFormat::Auto, Some("garbage"), id),
-            Sink::Stderr { timestamps: true }
+            choose_target(LogFormat::Auto, Some("garbage"), id),
+            LogTarget::Stderr { timestamps: true }
         );
     }
 
     #[test]
     fn explicit_formats_are_obeyed() {
         let id = Some((1, 2));
-        assert_eq!(choose_sink(LogFormat::Journald, None, id), Sink::Journald);
         assert_eq!(
-            choose_sink(LogFormat::Stderr, Some("1:2"), id),
-            Sink::Stderr { timestamps: false }
+            choose_target(LogFormat::Journald, None, id),
+            LogTarget::Journald
+        );
+        assert_eq!(
+            choose_target(LogFormat::Stderr, Some("1:2"), id),
+            LogTarget::Stderr { timestamps: false }
         );
     }
 

@@ -1,5 +1,5 @@
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
-    l3gd20d::cli::main()
+    l3gd20d::cmd::main()
 }

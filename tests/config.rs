@@ -5,19 +5,19 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use l3gd20d::config::{
-    AcquireConfig, Bus, CalibrationConfig, Config, DeviceConfig, GpioLine, LogConfig, LogFormat,
-    PublishConfig, StateConfig,
+    AcquireConfig, Bus, CalibrationConfig, Config, ConfigError, DeviceConfig, GpioLine, LogConfig,
+    LogFormat, PublishConfig, StateConfig,
 };
 
 const SHIPPED: &str = include_str!("../config/l3gd20d.toml");
 
-fn parse(text: &str) -> anyhow::Result<Config> {
+fn parse(text: &str) -> Result<Config, ConfigError> {
     Config::parse(text, Path::new("l3gd20d.toml"))
 }
 
 fn error_of(text: &str) -> String {
     let e = parse(text).expect_err("config should be refused");
-    assert!(l3gd20d::cli::is_usage_error(&e), "not a usage error: {e:#}");
+    assert!(e.is_bad_input(), "not a usage error: {e:#}");
     format!("{e:#}")
 }
 
@@ -387,7 +387,7 @@ fn load_rebases_relative_paths_on_the_config_directory() {
 #[test]
 fn a_missing_file_is_a_usage_error_naming_it() {
     let e = Config::load(Path::new("/nonexistent/l3gd20d.toml")).unwrap_err();
-    assert!(l3gd20d::cli::is_usage_error(&e));
+    assert!(e.is_bad_input());
     assert!(
         format!("{e:#}").starts_with("/nonexistent/l3gd20d.toml:"),
         "{e:#}"

@@ -409,7 +409,7 @@ fn deb_installs_the_files_conffiles_and_maintainer_scripts() {
 #[test]
 fn every_option_and_subcommand_has_help_text() {
     use clap::CommandFactory;
-    let cli = l3gd20d::cli::Cli::command();
+    let cli = l3gd20d::cmd::Cli::command();
     for sub in cli.get_subcommands() {
         assert!(sub.get_about().is_some(), "{} has no about", sub.get_name());
         for arg in sub.get_arguments() {
@@ -441,7 +441,7 @@ fn readme_command_lines_match_the_cli() {
         .nth(1)
         .expect("a code block in the Command line section");
     // Built: with the generated --help/--version, as a user sees them.
-    let mut cli = l3gd20d::cli::Cli::command();
+    let mut cli = l3gd20d::cmd::Cli::command();
     cli.build();
     let mut seen = BTreeSet::new();
     for line in block.lines().filter(|l| l.starts_with("l3gd20d ")) {

@@ -14,7 +14,7 @@
 
 use std::path::Path;
 
-use l3gd20d::config::Config;
+use l3gd20d::config::{Config, ConfigError};
 use l3gd20d::driver::registers::{FIFO_DEPTH, FifoSrcReg, Register, StatusReg};
 use l3gd20d::driver::{
     Chip, FifoMode, FifoStatus, FullScale, Interface, L3gd20, OdrCode, Status, decode_fifo,
@@ -290,14 +290,14 @@ proptest! {
 
 // ------------------------------------------------------------ config
 
-fn parse_config(bytes: &[u8]) -> Option<anyhow::Result<Config>> {
+fn parse_config(bytes: &[u8]) -> Option<Result<Config, ConfigError>> {
     let text = std::str::from_utf8(bytes).ok()?;
     Some(Config::parse(text, Path::new("l3gd20d.toml")))
 }
 
 /// Ok: valid, and its own serialisation parses back to it. Err: a usage
 /// error (exit 2) naming the file.
-fn check_config(result: anyhow::Result<Config>) -> Result<(), TestCaseError> {
+fn check_config(result: Result<Config, ConfigError>) -> Result<(), TestCaseError> {
     match result {
         Ok(c) => {
             prop_assert!(c.validate().is_ok(), "parsed but invalid: {c:?}");
@@ -307,7 +307,7 @@ fn check_config(result: anyhow::Result<Config>) -> Result<(), TestCaseError> {
             prop_assert_eq!(back, c);
         }
         Err(e) => {
-            prop_assert!(l3gd20d::cli::is_usage_error(&e), "not a usage error: {e:#}");
+            prop_assert!(e.is_bad_input(), "not a usage error: {e:#}");
             let msg = format!("{e:#}");
             prop_assert!(msg.starts_with("l3gd20d.toml:"), "{msg}");
         }
@@ -357,7 +357,7 @@ fn check_calibration(result: anyhow::Result<Calibration>) -> Result<(), TestCase
             prop_assert_eq!(back, c);
         }
         Err(e) => {
-            prop_assert!(l3gd20d::cli::is_usage_error(&e), "not a usage error: {e:#}");
+            prop_assert!(l3gd20d::cmd::is_usage_error(&e), "not a usage error: {e:#}");
             let msg = format!("{e:#}");
             prop_assert!(msg.starts_with("unit.toml: "), "{msg}");
         }

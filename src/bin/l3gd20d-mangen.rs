@@ -1,5 +1,5 @@
 //! Writes the man pages of `l3gd20d` from its clap definition
-//! (`l3gd20d::cli::Cli`): `l3gd20d.1` and one `l3gd20d-<subcommand>.1` per
+//! (`l3gd20d::cmd::Cli`): `l3gd20d.1` and one `l3gd20d-<subcommand>.1` per
 //! subcommand, uncompressed, into the directory given.
 //!
 //! A separate binary rather than a subcommand so that the daemon's command
@@ -67,7 +67,7 @@ fn render(cmd: clap::Command, extra: &str, w: &mut dyn Write) -> std::io::Result
 }
 
 fn write_pages(out: &Path) -> std::io::Result<Vec<String>> {
-    let mut cmd = l3gd20d::cli::Cli::command().disable_help_subcommand(true);
+    let mut cmd = l3gd20d::cmd::Cli::command().disable_help_subcommand(true);
     cmd.build();
     let mut written = Vec::new();
     let mut page = |cmd: clap::Command, extra: &str| -> std::io::Result<()> {

@@ -11,18 +11,35 @@ mod locate;
 mod validate;
 
 use std::path::{Path, PathBuf};
-use std::process::ExitCode;
 
 use serde::{Deserialize, Serialize};
 
 pub use crate::pipeline::PipelineConfig;
 pub use validate::{Problem, validate_service_prefix};
 
-/// `l3gd20d check-config FILE`
-#[derive(Debug, clap::Args)]
-pub struct CheckConfigArgs {
-    /// The configuration file to check.
-    pub file: PathBuf,
+/// Why a configuration was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("{}: {error}", path.display())]
+    Read {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    /// The text or the values are wrong: one problem per line, each naming
+    /// the file and line (or, for overrides, the key or flag) at fault.
+    #[error("{0}")]
+    Invalid(String),
+    /// The settings could not be written out as TOML.
+    #[error(transparent)]
+    Render(#[from] toml::ser::Error),
+}
+
+impl ConfigError {
+    /// True when what the user gave was wrong (exit 2), not the machine.
+    pub fn is_bad_input(&self) -> bool {
+        !matches!(self, ConfigError::Render(_))
+    }
 }
 
 /// The whole configuration: one field per TOML table.
@@ -214,6 +231,19 @@ impl Default for PublishConfig {
     }
 }
 
+impl PublishConfig {
+    /// The publisher's and clients' settings from this table, with the
+    /// service prefix replaced by `prefix_override` (a `--service-prefix`
+    /// flag) when given.
+    pub fn settings(&self, prefix_override: Option<&str>) -> crate::publish::PublishSettings {
+        crate::publish::PublishSettings {
+            service_prefix: prefix_override.unwrap_or(&self.service_prefix).to_string(),
+            root_path: self.iceoryx2_root_path.clone(),
+            iceoryx2_prefix: self.iceoryx2_prefix.clone(),
+        }
+    }
+}
+
 /// `[state]`: the persisted bias/temperature table and learned calibration.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -276,13 +306,13 @@ pub enum LogFormat {
 impl Config {
     /// Parses and validates a config file's text; `origin` names it in errors.
     /// Relative paths are kept as written (see [`Config::load`]).
-    pub fn parse(text: &str, origin: &Path) -> anyhow::Result<Self> {
+    pub fn parse(text: &str, origin: &Path) -> Result<Self, ConfigError> {
         let located = |problems: &[Problem], doc: Option<&locate::Document>| {
             let lines: Vec<String> = problems
                 .iter()
                 .map(|p| locate::format_problem(origin, text, doc, p))
                 .collect();
-            crate::cli::usage(anyhow::anyhow!("{}", lines.join("\n")))
+            ConfigError::Invalid(lines.join("\n"))
         };
         let doc = locate::Document::parse(text).map_err(|p| located(&[p], None))?;
         let config: Config = toml::from_str(text).map_err(|e| {
@@ -299,7 +329,7 @@ impl Config {
     /// Checks ranges and combinations again, e.g. after command-line
     /// overrides (`--mock`, `--service-prefix`); the errors name the keys
     /// (no lines: the values may not come from a file).
-    pub fn validate(&self) -> anyhow::Result<()> {
+    pub fn validate(&self) -> Result<(), ConfigError> {
         let problems = validate::validate(self);
         if problems.is_empty() {
             return Ok(());
@@ -308,15 +338,16 @@ impl Config {
             .iter()
             .map(|p| format!("{}: {}", p.key, p.message))
             .collect();
-        Err(crate::cli::usage(anyhow::anyhow!("{}", lines.join("\n"))))
+        Err(ConfigError::Invalid(lines.join("\n")))
     }
 
-    /// Reads, parses and validates a config file (errors exit 2 and name the
-    /// file). Relative paths in it (`[state] directory`, `[calibration] file`,
+    /// Reads, parses and validates a config file (errors name the file). Relative paths in it (`[state] directory`, `[calibration] file`,
     /// `[device] path`, `drdy_gpio.chip`) are taken relative to the file's directory.
-    pub fn load(path: &Path) -> anyhow::Result<Self> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| crate::cli::usage(anyhow::anyhow!("{}: {e}", path.display())))?;
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|error| ConfigError::Read {
+            path: path.to_path_buf(),
+            error,
+        })?;
         let mut config = Self::parse(&text, path)?;
         if let Some(base) = path.parent() {
             config.rebase_paths(base);
@@ -325,7 +356,7 @@ impl Config {
     }
 
     /// `load` when a path is given, the defaults otherwise.
-    pub fn load_or_default(path: Option<&Path>) -> anyhow::Result<Self> {
+    pub fn load_or_default(path: Option<&Path>) -> Result<Self, ConfigError> {
         path.map_or_else(|| Ok(Config::default()), Self::load)
     }
 
@@ -357,7 +388,7 @@ impl Config {
 
     /// The effective settings as TOML text, with a comment for each optional
     /// key left unset (what applies instead) and the I2C address in hex.
-    pub fn to_toml(&self) -> anyhow::Result<String> {
+    pub fn to_toml(&self) -> Result<String, ConfigError> {
         let eff = self.effective();
         let iox = iceoryx2::config::Config::default();
         let mut notes: Vec<(&str, String)> = Vec::new();
@@ -420,41 +451,11 @@ impl Config {
     }
 }
 
-/// `l3gd20d check-config FILE`: prints the effective settings and exits 0,
-/// or exits 2 with the errors (each naming the file, line and key).
-/// The calibration file it names must load too; a device node missing on
-/// this machine is only a note (configs are often checked off the robot).
-pub fn cmd_check_config(args: CheckConfigArgs) -> anyhow::Result<ExitCode> {
-    let config = Config::load(&args.file)?;
-    if let Some(file) = &config.calibration.file {
-        crate::pipeline::Calibration::load(file).map_err(|e| {
-            crate::cli::usage(anyhow::anyhow!(
-                "{}: calibration.file: {e:#}",
-                args.file.display()
-            ))
-        })?;
-    }
-    if let Some(dev) = config.device.effective_path()
-        && !dev.exists()
-    {
-        eprintln!(
-            "l3gd20d: note: device.path {} does not exist on this machine",
-            dev.display()
-        );
-    }
-    print!(
-        "# {}: ok; effective settings (defaults filled in)\n{}",
-        args.file.display(),
-        config.to_toml()?
-    );
-    Ok(ExitCode::SUCCESS)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn parse(text: &str) -> anyhow::Result<Config> {
+    fn parse(text: &str) -> Result<Config, ConfigError> {
         Config::parse(text, Path::new("t.toml"))
     }
 
@@ -500,23 +501,47 @@ mod tests {
     #[test]
     fn iceoryx2_settings_default_to_iceoryx2_s_own() {
         let own = iceoryx2::config::Config::default();
-        let ours = crate::publish::PublishSettings::from_config(&PublishConfig::default(), None)
+        let ours = PublishConfig::default()
+            .settings(None)
             .iceoryx2_config()
             .unwrap();
         assert_eq!(ours, own);
         assert_eq!(ours.global.root_path().to_string(), "/tmp/iceoryx2/");
-        let set = crate::publish::PublishSettings::from_config(
-            &PublishConfig {
-                iceoryx2_root_path: Some("/run/robot/iox/".into()),
-                iceoryx2_prefix: Some("robot_".into()),
-                ..PublishConfig::default()
-            },
-            None,
-        )
+        let set = PublishConfig {
+            iceoryx2_root_path: Some("/run/robot/iox/".into()),
+            iceoryx2_prefix: Some("robot_".into()),
+            ..PublishConfig::default()
+        }
+        .settings(None)
         .iceoryx2_config()
         .unwrap();
         assert_eq!(set.global.root_path().to_string(), "/run/robot/iox/");
         assert_eq!(set.global.prefix.to_string(), "robot_");
+    }
+
+    #[test]
+    fn settings_come_from_the_publish_table_and_the_flag_wins() {
+        let publish = PublishConfig {
+            service_prefix: "robot".into(),
+            iceoryx2_root_path: Some("/run/l3/iox2".into()),
+            iceoryx2_prefix: Some("l3_".into()),
+            ..Default::default()
+        };
+        let s = publish.settings(None);
+        assert_eq!(
+            s,
+            crate::publish::PublishSettings {
+                service_prefix: "robot".into(),
+                root_path: Some("/run/l3/iox2".into()),
+                iceoryx2_prefix: Some("l3_".into()),
+            }
+        );
+        let s = publish.settings(Some("other"));
+        assert_eq!(s.service_prefix, "other");
+        assert_eq!(
+            PublishConfig::default().settings(None),
+            crate::publish::PublishSettings::default()
+        );
     }
 
     #[test]
@@ -532,6 +557,6 @@ mod tests {
     #[test]
     fn config_errors_are_usage_errors() {
         let e = parse("[device]\nbus = \"can\"\n").unwrap_err();
-        assert!(crate::cli::is_usage_error(&e));
+        assert!(e.is_bad_input());
     }
 }

@@ -34,9 +34,12 @@ pub struct Context {
     pub publish: crate::publish::PublishSettings,
     pub status_interval: Duration,
     pub nominal_rate_hz: f64,
-    /// Print one heading line per second to stdout.
-    pub watch: bool,
+    /// Shown one heading a second.
+    pub watch: Option<Watch>,
 }
+
+/// What `run --watch` does with a heading.
+pub type Watch = Box<dyn FnMut(&HeadingV1) + Send>;
 
 /// How long the thread waits for a sample before it looks at control
 /// requests, commands and the stop flag.
@@ -125,7 +128,7 @@ pub fn run(
     let mut gaps = 0u64;
     let mut restarts = 0u32;
     let mut publish_failures = 0u64;
-    let mut line = String::new();
+    let mut watch = ctx.watch;
 
     while !shared.stop.load(Ordering::Relaxed) {
         shared.heartbeat.fetch_add(1, Ordering::Relaxed);
@@ -155,17 +158,14 @@ pub fn run(
                         }
                     }
                 }
-                if ctx.watch && Instant::now() >= next_watch {
-                    line.clear();
-                    crate::publish::echo::format_line(
-                        &HeadingV1::from_output(
-                            &out,
-                            st.t_ns,
-                            publisher.next_sequence().saturating_sub(1),
-                        ),
-                        &mut line,
-                    );
-                    println!("{line}");
+                if let Some(show) = watch.as_mut()
+                    && Instant::now() >= next_watch
+                {
+                    show(&HeadingV1::from_output(
+                        &out,
+                        st.t_ns,
+                        publisher.next_sequence().saturating_sub(1),
+                    ));
                     next_watch += Duration::from_secs(1);
                 }
                 last = Some(out);

@@ -7,8 +7,6 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
-use anyhow::Context;
-
 use crate::acquire::{AcquireConfig, Acquirer, Counters, Producer, WakeupSource};
 use crate::backend::linux;
 use crate::backend::mock::{Faults, MockConfig, MockHandle, MockL3gd20};
@@ -18,17 +16,52 @@ use crate::driver::{self, Chip, FullScale, Interface, L3gd20, OdrCode, SlaveAddr
 use crate::pipeline::DeviceInfo;
 use crate::sim::{ProfileKind, SimSource, SimSpec};
 
+/// Why the gyro could not be opened, probed or kept running.
+#[derive(Debug, thiserror::Error)]
+pub enum GyroError {
+    /// A `[device]` setting the chip cannot take; the text names the key.
+    #[error("{0}")]
+    Setting(String),
+    /// The device node could not be opened or set up.
+    #[error(transparent)]
+    Open(#[from] linux::DeviceError),
+    /// WHO_AM_I names no supported chip.
+    #[error("WHO_AM_I read {0:#04x}: not an L3GD20 (0xd4), L3GD20H (0xd7) or L3G4200D (0xd3)")]
+    WrongDeviceId(u8),
+    /// The bus did not answer the probe.
+    #[error("cannot probe the gyro: {0}")]
+    Probe(String),
+    /// The data-ready line could not be opened.
+    #[error("{0}")]
+    Wakeup(linux::DeviceError),
+    /// The acquisition loop ended on a fatal error.
+    #[error("acquisition stopped: {0}")]
+    Stopped(String),
+}
+
+impl GyroError {
+    /// True when the configuration or the hardware found is wrong (a bad
+    /// setting, a missing device, a chip that is not an L3GD20), not a
+    /// failure that a restart may cure.
+    pub fn is_bad_input(&self) -> bool {
+        matches!(
+            self,
+            GyroError::Setting(_) | GyroError::Open(_) | GyroError::WrongDeviceId(_)
+        )
+    }
+}
+
 /// An acquisition loop over some bus, ready to move into its thread.
 pub trait AcquireLoop: Send {
     /// Probes and configures the chip.
-    fn init(&mut self) -> anyhow::Result<Chip>;
+    fn init(&mut self) -> Result<Chip, GyroError>;
     /// Runs until `stop` is set (retrying bus errors itself).
     fn run(
         &mut self,
         stop: &AtomicBool,
         sink: &mut Producer,
         wakeup: WakeupSource,
-    ) -> anyhow::Result<()>;
+    ) -> Result<(), GyroError>;
     fn counters(&self) -> Arc<Counters>;
 }
 
@@ -37,7 +70,7 @@ where
     IFACE: Interface + Send,
     IFACE::Error: Debug,
 {
-    fn init(&mut self) -> anyhow::Result<Chip> {
+    fn init(&mut self) -> Result<Chip, GyroError> {
         Acquirer::init(self).map_err(probe_error)
     }
 
@@ -46,10 +79,9 @@ where
         stop: &AtomicBool,
         sink: &mut Producer,
         wakeup: WakeupSource,
-    ) -> anyhow::Result<()> {
-        let mut wakeup = wakeup.open().map_err(|e| anyhow::anyhow!("{e}"))?;
-        Acquirer::run(self, stop, sink, &mut wakeup)
-            .map_err(|e| anyhow::anyhow!("acquisition stopped: {e}"))
+    ) -> Result<(), GyroError> {
+        let mut wakeup = wakeup.open().map_err(GyroError::Wakeup)?;
+        Acquirer::run(self, stop, sink, &mut wakeup).map_err(|e| GyroError::Stopped(e.to_string()))
     }
 
     fn counters(&self) -> Arc<Counters> {
@@ -57,14 +89,12 @@ where
     }
 }
 
-/// A wrong WHO_AM_I at start is bad input (exit 2, naming the value); a bus
-/// that does not answer is a failure (exit 1, systemd restarts us).
-fn probe_error<E: Debug>(e: driver::Error<E>) -> anyhow::Error {
+/// A wrong WHO_AM_I at start is bad input (naming the value); a bus that
+/// does not answer is a failure (systemd restarts us).
+fn probe_error<E: Debug>(e: driver::Error<E>) -> GyroError {
     match e {
-        driver::Error::WrongDeviceId(v) => crate::cli::usage(anyhow::anyhow!(
-            "WHO_AM_I read {v:#04x}: not an L3GD20 (0xd4), L3GD20H (0xd7) or L3G4200D (0xd3)"
-        )),
-        other => anyhow::anyhow!("cannot probe the gyro: {other}"),
+        driver::Error::WrongDeviceId(v) => GyroError::WrongDeviceId(v),
+        other => GyroError::Probe(other.to_string()),
     }
 }
 
@@ -81,26 +111,20 @@ pub struct OpenedDevice {
 
 /// The chip settings the config asks for. The ODR table is the L3GD20's for
 /// 95/190/380/760 and the L3GD20H's for 100/200/400/800.
-pub fn chip_settings(cfg: &Config) -> anyhow::Result<driver::Settings> {
+pub fn chip_settings(cfg: &Config) -> Result<driver::Settings, GyroError> {
     let d = &cfg.device;
-    let odr = Chip::L3gd20
-        .odr_code_for_hz(f64::from(d.odr_hz))
-        .or_else(|| Chip::L3gd20h.odr_code_for_hz(f64::from(d.odr_hz)))
-        .with_context(|| {
-            format!(
-                "device.odr_hz: {} is not an ODR of the L3GD20 or L3GD20H",
-                d.odr_hz
-            )
-        })
-        .map_err(crate::cli::usage)?;
-    let full_scale = FullScale::from_dps(d.full_scale_dps)
-        .with_context(|| {
-            format!(
-                "device.full_scale_dps: {} is not 250, 500 or 2000",
-                d.full_scale_dps
-            )
-        })
-        .map_err(crate::cli::usage)?;
+    let odr = odr_code(d.odr_hz).ok_or_else(|| {
+        GyroError::Setting(format!(
+            "device.odr_hz: {} is not an ODR of the L3GD20 or L3GD20H",
+            d.odr_hz
+        ))
+    })?;
+    let full_scale = FullScale::from_dps(d.full_scale_dps).ok_or_else(|| {
+        GyroError::Setting(format!(
+            "device.full_scale_dps: {} is not 250, 500 or 2000",
+            d.full_scale_dps
+        ))
+    })?;
     Ok(driver::Settings {
         odr,
         bandwidth: d.bandwidth,
@@ -123,7 +147,7 @@ fn nominal_odr(settings: &driver::Settings, cfg: &Config) -> f64 {
 }
 
 /// Opens the configured device. `mock_seed` seeds the simulated robot.
-pub fn open(cfg: &Config, mock_seed: u64) -> anyhow::Result<OpenedDevice> {
+pub fn open(cfg: &Config, mock_seed: u64) -> Result<OpenedDevice, GyroError> {
     let settings = chip_settings(cfg)?;
     let acfg = AcquireConfig {
         settings,
@@ -148,8 +172,7 @@ pub fn open(cfg: &Config, mock_seed: u64) -> anyhow::Result<OpenedDevice> {
         match cfg.device.bus {
             Bus::Spi => {
                 let p = path();
-                let spi =
-                    linux::open_spi(&p, cfg.device.spi_speed_hz).map_err(crate::cli::usage)?;
+                let spi = linux::open_spi(&p, cfg.device.spi_speed_hz)?;
                 let drv = L3gd20::new_with_spi(spi);
                 (
                     Box::new(Acquirer::new(drv, MonotonicClock, acfg)),
@@ -159,7 +182,7 @@ pub fn open(cfg: &Config, mock_seed: u64) -> anyhow::Result<OpenedDevice> {
             }
             Bus::I2c => {
                 let p = path();
-                let i2c = linux::open_i2c(&p, cfg.device.i2c_address).map_err(crate::cli::usage)?;
+                let i2c = linux::open_i2c(&p, cfg.device.i2c_address)?;
                 let drv = L3gd20::new_with_i2c(i2c, SlaveAddr::from(cfg.device.i2c_address));
                 (
                     Box::new(Acquirer::new(drv, MonotonicClock, acfg)),
@@ -168,9 +191,10 @@ pub fn open(cfg: &Config, mock_seed: u64) -> anyhow::Result<OpenedDevice> {
                 )
             }
             Bus::Mock => {
-                let kind: ProfileKind = cfg.device.mock_profile.parse().map_err(|e: String| {
-                    crate::cli::usage(anyhow::anyhow!("device.mock_profile: {e}"))
-                })?;
+                let kind: ProfileKind =
+                    cfg.device.mock_profile.parse().map_err(|e: String| {
+                        GyroError::Setting(format!("device.mock_profile: {e}"))
+                    })?;
                 let mut spec = SimSpec::new(kind, mock_seed);
                 spec.odr_hz = device_info.odr_hz;
                 spec.fs_dps = settings.full_scale.dps();
@@ -222,7 +246,7 @@ mod tests {
         cfg.device.bus = Bus::Spi;
         cfg.device.path = Some("/dev/spidev9.9".into());
         let err = open(&cfg, 1).err().expect("no such device here");
-        assert!(crate::cli::is_usage_error(&err));
+        assert!(err.is_bad_input());
         assert_eq!(
             format!("{err:#}"),
             "/dev/spidev9.9: No such file or directory (os error 2)"
@@ -255,7 +279,7 @@ mod tests {
         let mut dev = open(&cfg, 1).unwrap();
         dev.mock.as_ref().unwrap().set_who_am_i(0x33);
         let err = dev.acquire.init().unwrap_err();
-        assert!(crate::cli::is_usage_error(&err));
+        assert!(err.is_bad_input());
         assert!(format!("{err:#}").contains("0x33"), "{err:#}");
     }
 }

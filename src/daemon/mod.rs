@@ -1,5 +1,6 @@
-//! `l3gd20d run` and `l3gd20d record`: the acquisition thread, the correction
-//! thread and the control plane, wired together (DESIGN.md section 1).
+//! The daemon's parts for `l3gd20d run` and `l3gd20d record`: the
+//! acquisition thread, the correction thread and the control plane
+//! (DESIGN.md section 1).
 //!
 //! ```text
 //! acquire thread ──SPSC ring──> correction thread ──> iceoryx2 (heading, status, control)
@@ -15,11 +16,9 @@ pub mod control;
 pub mod correction;
 pub mod device;
 pub mod faults;
-pub mod record;
 pub mod rt;
 
 use std::path::PathBuf;
-use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, mpsc};
 use std::time::Duration;
@@ -27,54 +26,10 @@ use std::time::Duration;
 use anyhow::Context;
 
 use crate::acquire::{self, Counters};
-use crate::config::{Bus, Config};
+use crate::config::{Bus, Config, ConfigError};
 use crate::pipeline::{BiasTable, Calibration, Pipeline};
 use crate::publish::{PublishSettings, StatusV1};
 use crate::state::{LoadOutcome, StateStore};
-
-/// `l3gd20d run [--config FILE] [--mock[=PROFILE]] [--service-prefix P]`
-#[derive(Debug, clap::Args)]
-pub struct RunArgs {
-    /// Configuration file (TOML); defaults apply where it is silent.
-    #[arg(long, value_name = "FILE")]
-    pub config: Option<PathBuf>,
-    /// Use the register-level mock device with a simulated robot instead of
-    /// the configured bus; PROFILE is a `simulate` profile (default: room).
-    #[arg(long, value_name = "PROFILE", num_args = 0..=1, default_missing_value = "room", require_equals = true)]
-    pub mock: Option<String>,
-    /// Prefix of the iceoryx2 service names (default from the config: l3gd20d).
-    #[arg(long, value_name = "P")]
-    pub service_prefix: Option<String>,
-    /// Also print the heading to stdout, one line per second.
-    #[arg(long)]
-    pub watch: bool,
-    /// Seed of the mock device's simulated robot.
-    #[arg(long, value_name = "N", default_value_t = 1)]
-    pub mock_seed: u64,
-    /// Stop after this many seconds (default: until SIGTERM/SIGINT).
-    #[arg(long, value_name = "S")]
-    pub duration: Option<f64>,
-}
-
-/// `l3gd20d record --output FILE [--config FILE] [--mock[=PROFILE]] [--duration S]`
-#[derive(Debug, clap::Args)]
-pub struct RecordArgs {
-    /// The recording to write (format v1).
-    #[arg(long, short, value_name = "FILE")]
-    pub output: PathBuf,
-    /// Configuration file (TOML): its `[device]` settings say what to record from.
-    #[arg(long, value_name = "FILE")]
-    pub config: Option<PathBuf>,
-    /// Record from the mock device with a simulated robot (default profile: room).
-    #[arg(long, value_name = "PROFILE", num_args = 0..=1, default_missing_value = "room", require_equals = true)]
-    pub mock: Option<String>,
-    /// Seed of the mock device's simulated robot.
-    #[arg(long, value_name = "N", default_value_t = 1)]
-    pub mock_seed: u64,
-    /// Stop after this many seconds (default: until SIGINT/SIGTERM).
-    #[arg(long, value_name = "S")]
-    pub duration: Option<f64>,
-}
 
 /// The command line's overrides of the config (`--mock`, `--service-prefix`).
 #[derive(Clone, Debug, Default)]
@@ -84,14 +39,14 @@ pub struct Overrides {
 }
 
 impl Overrides {
-    pub fn apply(&self, cfg: &mut Config) -> anyhow::Result<()> {
+    pub fn apply(&self, cfg: &mut Config) -> Result<(), ConfigError> {
         if let Some(profile) = &self.mock {
             cfg.device.bus = Bus::Mock;
             cfg.device.mock_profile = profile.clone();
         }
         if let Some(p) = &self.service_prefix {
             crate::config::validate_service_prefix(p)
-                .map_err(|e| crate::cli::usage(anyhow::anyhow!("--service-prefix: {e}")))?;
+                .map_err(|e| ConfigError::Invalid(format!("--service-prefix: {e}")))?;
             cfg.publish.service_prefix = p.clone();
         }
         Ok(())
@@ -99,7 +54,10 @@ impl Overrides {
 }
 
 /// Loads the config and applies the command-line overrides.
-pub fn settings(config: Option<&std::path::Path>, overrides: &Overrides) -> anyhow::Result<Config> {
+pub fn settings(
+    config: Option<&std::path::Path>,
+    overrides: &Overrides,
+) -> Result<Config, ConfigError> {
     let mut cfg = Config::load_or_default(config)?;
     overrides.apply(&mut cfg)?;
     Ok(cfg)
@@ -112,17 +70,6 @@ pub fn load_calibration(cfg: &Config) -> anyhow::Result<Option<Calibration>> {
         .as_deref()
         .map(Calibration::load)
         .transpose()
-}
-
-/// Duration flag to a deadline check.
-fn duration_ns(d: Option<f64>, flag: &str) -> anyhow::Result<Option<u64>> {
-    match d {
-        None => Ok(None),
-        Some(s) if s.is_finite() && s > 0.0 => Ok(Some((s * 1e9) as u64)),
-        Some(s) => Err(crate::cli::usage(anyhow::anyhow!(
-            "{flag}: {s} is not a positive number of seconds"
-        ))),
-    }
 }
 
 /// State shared between the threads and the control plane.
@@ -243,16 +190,16 @@ fn apply_realtime(cfg: &Config) {
 
 /// Probes at start, retrying transient bus errors a few times (a glitch at
 /// power-up must not cost a restart); a wrong WHO_AM_I is final at once.
-pub(crate) fn probe_with_retries(
+pub fn probe_with_retries(
     acq: &mut dyn device::AcquireLoop,
-) -> anyhow::Result<crate::driver::Chip> {
+) -> Result<crate::driver::Chip, device::GyroError> {
     const ATTEMPTS: u32 = 5;
     let mut delay = Duration::from_millis(10);
     let mut attempt = 1;
     loop {
         match acq.init() {
             Ok(chip) => return Ok(chip),
-            Err(e) if crate::cli::is_usage_error(&e) || attempt >= ATTEMPTS => return Err(e),
+            Err(e) if e.is_bad_input() || attempt >= ATTEMPTS => return Err(e),
             Err(e) => {
                 tracing::warn!("probe attempt {attempt} of {ATTEMPTS} failed: {e:#}; retrying");
                 std::thread::sleep(delay);
@@ -264,7 +211,7 @@ pub(crate) fn probe_with_retries(
 }
 
 /// The threads started for an opened device.
-type Started = (
+pub type Started = (
     Option<std::thread::JoinHandle<()>>,
     std::thread::JoinHandle<anyhow::Result<()>>,
 );
@@ -272,7 +219,7 @@ type Started = (
 /// Starts the mock device's fault schedule (mock bus only) and the
 /// acquisition thread, which runs with the configured real-time settings and
 /// sets the stop flag when it ends.
-pub(crate) fn start_acquisition(
+pub fn start_acquisition(
     mut acq: Box<dyn device::AcquireLoop>,
     mock: Option<&crate::backend::mock::MockHandle>,
     wakeup: acquire::WakeupSource,
@@ -301,23 +248,45 @@ pub(crate) fn start_acquisition(
             // Returns only when stopped or on a fatal error: either way the
             // other threads stop too.
             shared.stop.store(true, Ordering::Relaxed);
-            r
+            r.map_err(anyhow::Error::from)
         })
         .context("cannot start the acquisition thread")?;
     Ok((fault_schedule, acquisition))
 }
 
-pub fn cmd_run(args: RunArgs) -> anyhow::Result<ExitCode> {
-    let overrides = Overrides {
-        mock: args.mock.clone(),
-        service_prefix: args.service_prefix.clone(),
-    };
-    let cfg = settings(args.config.as_deref(), &overrides)?;
-    let log = crate::logging::init(&cfg.log)?;
-    let deadline = duration_ns(args.duration, "--duration")?;
-    let calibration = load_calibration(&cfg)?;
-    let publish = PublishSettings::from_config(&cfg.publish, None);
-    publish.validate().map_err(crate::cli::usage)?;
+/// Everything `run` needs, checked and loaded by the command line.
+pub struct RunJob {
+    pub config: Config,
+    /// The file to re-read on SIGHUP.
+    pub config_path: Option<PathBuf>,
+    /// The command line's overrides, kept in force across reloads.
+    pub overrides: Overrides,
+    pub log: crate::logging::LogHandle,
+    pub calibration: Option<Calibration>,
+    pub publish: PublishSettings,
+    /// Stop after this long, nanoseconds.
+    pub deadline_ns: Option<u64>,
+    /// Seed of the mock device's simulated robot.
+    pub mock_seed: u64,
+    /// Called with about one heading a second (`run --watch`).
+    pub watch: Option<correction::Watch>,
+}
+
+/// Runs the daemon until a stop signal, the deadline or a fatal error: opens
+/// and probes the gyro, starts the threads, serves the control plane, and
+/// saves the state at the end.
+pub fn run(job: RunJob) -> anyhow::Result<()> {
+    let RunJob {
+        config: cfg,
+        config_path,
+        overrides,
+        log,
+        calibration,
+        publish,
+        deadline_ns,
+        mock_seed,
+        watch,
+    } = job;
 
     if cfg.acquire.mlockall
         && let Err(e) = rt::lock_memory()
@@ -325,7 +294,7 @@ pub fn cmd_run(args: RunArgs) -> anyhow::Result<ExitCode> {
         tracing::warn!("acquire.mlockall: cannot lock memory ({e}); going on without");
     }
 
-    let mut dev = device::open(&cfg, args.mock_seed)?;
+    let mut dev = device::open(&cfg, mock_seed)?;
     let opened = std::time::Instant::now();
     let chip = probe_with_retries(dev.acquire.as_mut()).with_context(|| dev.name.clone())?;
     tracing::info!(device = %dev.name, chip = %chip, odr_hz = dev.device_info.odr_hz, "gyro found");
@@ -351,7 +320,7 @@ pub fn cmd_run(args: RunArgs) -> anyhow::Result<ExitCode> {
             publish,
             status_interval: Duration::from_secs_f64(cfg.publish.status_interval_s),
             nominal_rate_hz: dev.device_info.odr_hz,
-            watch: args.watch,
+            watch,
         };
         std::thread::Builder::new()
             .name("l3gd20d-correct".into())
@@ -380,12 +349,12 @@ pub fn cmd_run(args: RunArgs) -> anyhow::Result<ExitCode> {
 
     let control = control::ControlPlane {
         shared: shared.clone(),
-        config_path: args.config.clone(),
+        config_path,
         overrides,
         config: cfg,
         commands: cmd_tx,
         log,
-        deadline_ns: deadline,
+        deadline_ns,
         store: store.clone(),
     };
     let outcome = control.run();
@@ -412,9 +381,5 @@ pub fn cmd_run(args: RunArgs) -> anyhow::Result<ExitCode> {
         dropped = st.dropped,
         "stopped"
     );
-    Ok(ExitCode::SUCCESS)
-}
-
-pub fn cmd_record(args: RecordArgs) -> anyhow::Result<ExitCode> {
-    record::cmd_record(args)
+    Ok(())
 }

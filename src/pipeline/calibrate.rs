@@ -41,7 +41,7 @@ use anyhow::anyhow;
 use super::calibration::{Calibration, MotionBiasPoint};
 use super::paper::{SlidingVariance, paper_threshold_dps};
 use super::{DeviceInfo, Pipeline, PipelineConfig};
-use crate::cli::usage;
+use crate::cmd::usage;
 use crate::recording::Record;
 use crate::sample::{MotionState, Sample};
 
@@ -1449,7 +1449,7 @@ mod tests {
         let segs = [(10.0, 0.0, 0.0), (60.0, 0.0, 2.0)];
         let input = record(&unit(), &segs, 3, true);
         let e = fit(&[input], &paper_opts()).unwrap_err();
-        assert!(crate::cli::is_usage_error(&e));
+        assert!(crate::cmd::is_usage_error(&e));
         let msg = format!("{e:#}");
         assert!(msg.contains("tilt_xz") && msg.contains("turn"), "{msg}");
     }
@@ -1472,7 +1472,7 @@ mod tests {
     fn a_still_recording_is_refused_for_lack_of_motion() {
         let input = record(&unit(), &[(30.0, 0.0, 0.0)], 5, true);
         let e = fit(&[input], &paper_opts()).unwrap_err();
-        assert!(crate::cli::is_usage_error(&e));
+        assert!(crate::cmd::is_usage_error(&e));
         assert!(format!("{e:#}").contains("k0"), "{e:#}");
     }
 
@@ -1483,7 +1483,7 @@ mod tests {
         assert_eq!(input.expected_net_rotation_deg.map(f64::round), Some(720.0));
         let e = fit(&[input], &paper_opts()).unwrap_err();
         let msg = format!("{e:#}");
-        assert!(crate::cli::is_usage_error(&e));
+        assert!(crate::cmd::is_usage_error(&e));
         assert!(
             msg.contains("scale_z") && msg.contains("confounded"),
             "{msg}"
@@ -1509,7 +1509,7 @@ mod tests {
         let mut input = record(&unit(), &paper_test(2, 1.0), 8, false);
         input.expected_net_rotation_deg = None;
         let e = fit(&[input], &paper_opts()).unwrap_err();
-        assert!(crate::cli::is_usage_error(&e));
+        assert!(crate::cmd::is_usage_error(&e));
         assert!(format!("{e:#}").contains("synthetic-8"), "{e:#}");
     }
 
@@ -1518,7 +1518,7 @@ mod tests {
         let segs = [(5.0, 30.0, 1.0), (20.0, -30.0, 1.0)];
         let input = record(&unit(), &segs, 9, false);
         let e = fit(&[input], &paper_opts()).unwrap_err();
-        assert!(crate::cli::is_usage_error(&e));
+        assert!(crate::cmd::is_usage_error(&e));
         let msg = format!("{e:#}");
         assert!(
             msg.contains("not start still") || msg.contains("not still"),
@@ -1564,11 +1564,11 @@ mod tests {
     #[test]
     fn fix_rejects_unknown_names_and_bad_numbers() {
         let mut f = Fixed::default();
-        assert!(crate::cli::is_usage_error(&f.set("scale=1").unwrap_err()));
-        assert!(crate::cli::is_usage_error(
+        assert!(crate::cmd::is_usage_error(&f.set("scale=1").unwrap_err()));
+        assert!(crate::cmd::is_usage_error(
             &f.set("scale_z=abc").unwrap_err()
         ));
-        assert!(crate::cli::is_usage_error(&f.set("scale_z").unwrap_err()));
+        assert!(crate::cmd::is_usage_error(&f.set("scale_z").unwrap_err()));
         f.set("k_vibration=0.5").unwrap();
         assert_eq!(f.k_vibration, Some(0.5));
     }

@@ -70,16 +70,16 @@ impl Calibration {
     /// Parses a calibration file's text; `origin` names it in errors.
     pub fn parse(text: &str, origin: &Path) -> anyhow::Result<Self> {
         let cal: Calibration = toml::from_str(text)
-            .map_err(|e| crate::cli::usage(anyhow::anyhow!("{}: {e}", origin.display())))?;
+            .map_err(|e| crate::cmd::usage(anyhow::anyhow!("{}: {e}", origin.display())))?;
         cal.validate()
-            .map_err(|e| crate::cli::usage(anyhow::anyhow!("{}: {e}", origin.display())))?;
+            .map_err(|e| crate::cmd::usage(anyhow::anyhow!("{}: {e}", origin.display())))?;
         Ok(cal)
     }
 
     /// Reads and parses a calibration file (errors exit 2 and name the file).
     pub fn load(path: &Path) -> anyhow::Result<Self> {
         let text = std::fs::read_to_string(path)
-            .map_err(|e| crate::cli::usage(anyhow::anyhow!("{}: {e}", path.display())))?;
+            .map_err(|e| crate::cmd::usage(anyhow::anyhow!("{}: {e}", path.display())))?;
         Self::parse(&text, path)
     }
 

@@ -19,7 +19,7 @@
 //! use l3gd20d::publish::{ControlRequest, ControlResponse, PublishSettings, Publisher, StatusV1};
 //! # fn batches() -> Vec<Vec<(l3gd20d::HeadingOutput, u64)>> { vec![] }
 //! # fn main() -> anyhow::Result<()> {
-//! let settings = PublishSettings::from_config(&Default::default(), Some("l3gd20d"));
+//! let settings = PublishSettings::with_prefix("l3gd20d");
 //! let mut publisher = Publisher::new(&settings)?;
 //! let mut status = StatusV1::default();
 //! for batch in batches() {
@@ -39,11 +39,11 @@
 //! ```
 
 pub mod control;
-pub mod echo;
 pub mod message;
 pub mod publisher;
 pub mod services;
 pub mod subscriber;
+pub mod text;
 
 pub use control::{ControlClient, ControlRequest, ControlResponse};
 pub use message::{

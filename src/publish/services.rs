@@ -57,21 +57,6 @@ impl PublishSettings {
         }
     }
 
-    /// The settings of a config's `[publish]` table, with the service prefix
-    /// replaced by `prefix_override` (a `--service-prefix` flag) when given.
-    pub fn from_config(
-        publish: &crate::config::PublishConfig,
-        prefix_override: Option<&str>,
-    ) -> Self {
-        PublishSettings {
-            service_prefix: prefix_override
-                .unwrap_or(&publish.service_prefix)
-                .to_string(),
-            root_path: publish.iceoryx2_root_path.clone(),
-            iceoryx2_prefix: publish.iceoryx2_prefix.clone(),
-        }
-    }
-
     /// Checks every setting; the message names the one at fault.
     pub fn validate(&self) -> anyhow::Result<()> {
         self.names()?;
@@ -194,31 +179,6 @@ mod tests {
         // Everything else stays at iceoryx2's defaults.
         let d = PublishSettings::default().iceoryx2_config().unwrap();
         assert_eq!(d, Config::default());
-    }
-
-    #[test]
-    fn settings_come_from_the_publish_table_and_the_flag_wins() {
-        let publish = crate::config::PublishConfig {
-            service_prefix: "robot".into(),
-            iceoryx2_root_path: Some("/run/l3/iox2".into()),
-            iceoryx2_prefix: Some("l3_".into()),
-            ..Default::default()
-        };
-        let s = PublishSettings::from_config(&publish, None);
-        assert_eq!(
-            s,
-            PublishSettings {
-                service_prefix: "robot".into(),
-                root_path: Some("/run/l3/iox2".into()),
-                iceoryx2_prefix: Some("l3_".into()),
-            }
-        );
-        let s = PublishSettings::from_config(&publish, Some("other"));
-        assert_eq!(s.service_prefix, "other");
-        assert_eq!(
-            PublishSettings::from_config(&Default::default(), None),
-            PublishSettings::default()
-        );
     }
 
     #[test]

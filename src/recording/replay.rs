@@ -1,45 +1,14 @@
-//! `l3gd20d replay`: a recording through exactly the daemon's pipeline.
+//! A recording through exactly the daemon's pipeline.
 //!
-//! [`replay_records`] is the core that the CLI, `evaluate`, the tests and the
-//! benchmark share: rows in, one [`HeadingOutput`] per row out to a sink.
+//! [`replay_records`] is the core that `replay`, `evaluate`, the tests and
+//! the benchmark share: rows in, one [`HeadingOutput`] per row out to a sink.
 
-use std::fs::File;
-use std::io::{self, BufRead, BufWriter, Write};
-use std::path::{Path, PathBuf};
-use std::process::ExitCode;
+use std::io::{self, BufRead};
 
-use anyhow::Context as _;
-
-use super::{HeadingCsvWriter, Record, RecordingError, RecordingReader};
-use crate::clock::{Clock, MonotonicClock};
-use crate::config::Config;
-use crate::pipeline::{Calibration, DeviceInfo, Pipeline};
+use super::{Record, RecordingError, RecordingReader};
+use crate::clock::Clock;
+use crate::pipeline::{Calibration, DeviceInfo, Pipeline, PipelineConfig};
 use crate::sample::{HeadingOutput, Sample};
-
-/// `l3gd20d replay FILE [--config FILE] [--calibration FILE] [--output FILE] [--realtime] [--publish] [--service-prefix P]`
-#[derive(Debug, clap::Args)]
-pub struct ReplayArgs {
-    /// A recording in format v1.
-    pub file: PathBuf,
-    /// Configuration file (TOML): its `[pipeline]`, `[calibration]` and `[publish]` settings apply.
-    #[arg(long, value_name = "FILE")]
-    pub config: Option<PathBuf>,
-    /// The unit's calibration (from `l3gd20d calibrate`); overrides the config's `[calibration] file`.
-    #[arg(long, value_name = "FILE")]
-    pub calibration: Option<PathBuf>,
-    /// Heading output CSV (default: stdout).
-    #[arg(long, short, value_name = "FILE")]
-    pub output: Option<PathBuf>,
-    /// Pace the samples by their `t_s` instead of as fast as possible.
-    #[arg(long)]
-    pub realtime: bool,
-    /// Also publish the heading over iceoryx2.
-    #[arg(long)]
-    pub publish: bool,
-    /// Prefix of the iceoryx2 service names, with --publish (default from the config: l3gd20d).
-    #[arg(long, value_name = "P")]
-    pub service_prefix: Option<String>,
-}
 
 /// Why a replay stopped early.
 #[derive(Debug, thiserror::Error)]
@@ -50,6 +19,13 @@ pub enum ReplayError {
     /// The sink failed.
     #[error("writing the output: {0}")]
     Output(#[source] io::Error),
+}
+
+impl ReplayError {
+    /// True when the recording was at fault (exit 2), not the machine.
+    pub fn is_bad_input(&self) -> bool {
+        matches!(self, ReplayError::Input(e) if e.is_bad_input())
+    }
 }
 
 /// A recording row as the pipeline's input sample (no flags: a recording
@@ -74,10 +50,10 @@ pub fn device_info<R: BufRead>(reader: &RecordingReader<R>) -> DeviceInfo {
 /// The daemon's pipeline, set up for a recording.
 pub fn pipeline_for<R: BufRead>(
     reader: &RecordingReader<R>,
-    config: &Config,
+    config: &PipelineConfig,
     calibration: Option<&Calibration>,
 ) -> Pipeline {
-    let p = Pipeline::new(config.pipeline.clone(), device_info(reader));
+    let p = Pipeline::new(config.clone(), device_info(reader));
     match calibration {
         Some(c) => p.with_calibration(c.clone()),
         None => p,
@@ -125,106 +101,10 @@ impl<C: Clock> Pacer<C> {
     }
 }
 
-/// Opens a recording; a bad file is a usage error (exit 2).
-pub fn open_recording(path: &Path) -> anyhow::Result<RecordingReader<io::BufReader<File>>> {
-    RecordingReader::open(path).map_err(input_error)
-}
-
-/// Maps a recording error to the CLI's exit status: bad input exits 2.
-pub fn input_error(e: RecordingError) -> anyhow::Error {
-    if e.is_bad_input() {
-        crate::cli::usage(e)
-    } else {
-        anyhow::Error::new(e)
-    }
-}
-
-/// Loads `--config` and the calibration: `--calibration`, else the config's
-/// `[calibration] file` (errors exit 2 and name the file).
-pub fn load_settings(
-    config: Option<&Path>,
-    calibration: Option<&Path>,
-) -> anyhow::Result<(Config, Option<Calibration>)> {
-    let config = Config::load_or_default(config)?;
-    let calibration = calibration
-        .or(config.calibration.file.as_deref())
-        .map(Calibration::load)
-        .transpose()?;
-    Ok((config, calibration))
-}
-
-pub fn cmd_replay(args: ReplayArgs) -> anyhow::Result<ExitCode> {
-    let (config, calibration) = load_settings(args.config.as_deref(), args.calibration.as_deref())?;
-    // Created here, in the thread that uses it (iceoryx2 ports are not Send).
-    let mut publisher = if args.publish {
-        let settings = crate::publish::PublishSettings::from_config(
-            &config.publish,
-            args.service_prefix.as_deref(),
-        );
-        settings.validate().map_err(crate::cli::usage)?;
-        Some(crate::publish::Publisher::new(&settings)?)
-    } else {
-        None
-    };
-    let start_ns = MonotonicClock::now();
-    let mut reader = open_recording(&args.file)?;
-    let mut pipeline = pipeline_for(&reader, &config, calibration.as_ref());
-
-    let out: Box<dyn Write> = match &args.output {
-        Some(p) => {
-            let f = File::create(p)
-                .map_err(|e| crate::cli::usage(anyhow::anyhow!("{}: {e}", p.display())))?;
-            Box::new(BufWriter::with_capacity(1 << 18, f))
-        }
-        None => Box::new(BufWriter::with_capacity(1 << 16, io::stdout().lock())),
-    };
-    let out_name = args
-        .output
-        .as_ref()
-        .map_or_else(|| "stdout".to_string(), |p| p.display().to_string());
-
-    let result = (|| -> Result<(), ReplayError> {
-        let mut csv = HeadingCsvWriter::new(out).map_err(ReplayError::Output)?;
-        let mut pacer = args.realtime.then(|| Pacer::new(MonotonicClock));
-        let replayed = replay_records(&mut reader, &mut pipeline, |rec, h| {
-            if let Some(p) = pacer.as_mut() {
-                p.wait(rec.t_s);
-            }
-            if let Some(publ) = publisher.as_mut() {
-                // The sample's time on this host's monotonic clock.
-                let ts = start_ns + (rec.t_s.max(0.0) * 1e9) as u64;
-                publ.publish(h, ts).map_err(io::Error::other)?;
-                publ.notify().map_err(io::Error::other)?;
-            }
-            if pacer.is_some() {
-                csv.write(h)?;
-                // At recorded pace a consumer wants each row as it comes.
-                csv.flush()
-            } else {
-                csv.write(h)
-            }
-        });
-        // Whatever happened, the rows written so far reach the output.
-        let flushed = csv.finish().map(drop).map_err(ReplayError::Output);
-        replayed?;
-        flushed
-    })();
-    match result {
-        Ok(()) => Ok(ExitCode::SUCCESS),
-        // A closed pipe (`replay f | head`) is the reader's choice, not a failure.
-        Err(ReplayError::Output(e)) if e.kind() == io::ErrorKind::BrokenPipe => {
-            Ok(ExitCode::SUCCESS)
-        }
-        Err(ReplayError::Input(e)) => Err(input_error(e)),
-        Err(ReplayError::Output(e)) => Err(e).with_context(|| format!("writing {out_name}")),
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::clock::VirtualClock;
-    use crate::pipeline::PipelineConfig;
 
     const FILE: &str = "# l3gd20 recording v1\n# odr_hz=100 fs_dps=250\n\
         t_s,gx_raw,gy_raw,gz_raw,temp_raw\n\

@@ -4,6 +4,7 @@
 
 use std::fs::File;
 use std::io::{BufWriter, IsTerminal, Write};
+use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
@@ -11,24 +12,46 @@ use std::time::Duration;
 
 use anyhow::Context;
 
-use super::{RecordArgs, Shared, device, duration_ns};
+use super::{duration_ns, usage};
 use crate::acquire;
 use crate::clock::MonotonicClock;
+use crate::daemon::{Overrides, Shared, device};
 use crate::recording::{Metadata, RecordingWriter};
 
-pub fn cmd_record(args: RecordArgs) -> anyhow::Result<ExitCode> {
-    let overrides = super::Overrides {
+/// `l3gd20d record --output FILE [--config FILE] [--mock[=PROFILE]] [--duration S]`
+#[derive(Debug, clap::Args)]
+pub struct RecordArgs {
+    /// The recording to write (format v1).
+    #[arg(long, short, value_name = "FILE")]
+    pub output: PathBuf,
+    /// Configuration file (TOML): its `[device]` settings say what to record from.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Record from the mock device with a simulated robot (default profile: room).
+    #[arg(long, value_name = "PROFILE", num_args = 0..=1, default_missing_value = "room", require_equals = true)]
+    pub mock: Option<String>,
+    /// Seed of the mock device's simulated robot.
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    pub mock_seed: u64,
+    /// Stop after this many seconds (default: until SIGINT/SIGTERM).
+    #[arg(long, value_name = "S")]
+    pub duration: Option<f64>,
+}
+
+pub fn run(args: RecordArgs) -> anyhow::Result<ExitCode> {
+    let overrides = Overrides {
         mock: args.mock.clone(),
         service_prefix: None,
     };
-    let cfg = super::settings(args.config.as_deref(), &overrides)?;
+    let cfg = crate::daemon::settings(args.config.as_deref(), &overrides)?;
     let _log = crate::logging::init(&cfg.log)?;
     let deadline = duration_ns(args.duration, "--duration")?;
-    crate::signals::install_stop_handlers()?;
+    crate::shutdown::install_stop_handlers()?;
 
     let mut dev = device::open(&cfg, args.mock_seed)?;
     let opened = std::time::Instant::now();
-    let chip = super::probe_with_retries(dev.acquire.as_mut()).with_context(|| dev.name.clone())?;
+    let chip = crate::daemon::probe_with_retries(dev.acquire.as_mut())
+        .with_context(|| dev.name.clone())?;
 
     let mut meta = Metadata::default();
     meta.set("odr_hz", dev.device_info.odr_hz);
@@ -51,13 +74,13 @@ pub fn cmd_record(args: RecordArgs) -> anyhow::Result<ExitCode> {
 
     let file = File::create(&args.output)
         .with_context(|| format!("{}: cannot create", args.output.display()))
-        .map_err(crate::cli::usage)?;
+        .map_err(usage)?;
     let mut writer = RecordingWriter::new(BufWriter::with_capacity(1 << 16, file), &meta, false)
         .with_context(|| format!("{}: cannot write", args.output.display()))?;
 
     let shared = Arc::new(Shared::new(dev.acquire.counters()));
     let (producer, mut consumer) = acquire::ring(cfg.acquire.ring_capacity);
-    let (fault_schedule, acquisition) = super::start_acquisition(
+    let (fault_schedule, acquisition) = crate::daemon::start_acquisition(
         dev.acquire,
         dev.mock.as_ref(),
         dev.wakeup.clone(),
@@ -77,7 +100,7 @@ pub fn cmd_record(args: RecordArgs) -> anyhow::Result<ExitCode> {
     let result: anyhow::Result<()> = (|| {
         loop {
             let now = MonotonicClock::now();
-            let done = crate::signals::stop_requested()
+            let done = crate::shutdown::stop_requested()
                 || shared.stop.load(Ordering::Relaxed)
                 || deadline.is_some_and(|d| now.saturating_sub(started) >= d);
             if done {

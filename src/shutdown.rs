@@ -3,8 +3,6 @@
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use anyhow::Context;
-
 static STOP: AtomicBool = AtomicBool::new(false);
 
 extern "C" fn on_signal(_: libc::c_int) {
@@ -13,7 +11,7 @@ extern "C" fn on_signal(_: libc::c_int) {
 
 /// Installs handlers for SIGINT and SIGTERM that set the stop flag. No
 /// SA_RESTART, so a blocking wait returns at once with EINTR.
-pub fn install_stop_handlers() -> anyhow::Result<()> {
+pub fn install_stop_handlers() -> std::io::Result<()> {
     for sig in [libc::SIGINT, libc::SIGTERM] {
         // SAFETY: the handler only stores to an atomic (async-signal-safe);
         // the sigaction struct is fully initialised before use.
@@ -24,7 +22,11 @@ pub fn install_stop_handlers() -> anyhow::Result<()> {
             libc::sigaction(sig, &sa, std::ptr::null_mut())
         };
         if rc != 0 {
-            return Err(std::io::Error::last_os_error()).context("cannot install a signal handler");
+            let e = std::io::Error::last_os_error();
+            return Err(std::io::Error::new(
+                e.kind(),
+                format!("cannot install a signal handler: {e}"),
+            ));
         }
     }
     Ok(())

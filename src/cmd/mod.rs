@@ -1,7 +1,16 @@
-//! The command line (DESIGN.md section 5 is the contract). Each subcommand's
-//! arguments live beside the code that runs it; this module only dispatches
-//! and maps errors to exit codes: 0 success, 2 bad usage / config / input
-//! file, 1 anything else.
+//! The command line (DESIGN.md section 5 is the contract): one module per
+//! subcommand, each holding its flags, its files and terminal output, and
+//! the mapping of the domain's errors to exit codes: 0 success, 2 bad usage /
+//! config / input file, 1 anything else. The library below never sees a flag.
+
+pub mod calibrate;
+pub mod check_config;
+pub mod echo;
+pub mod evaluate;
+pub mod record;
+pub mod replay;
+pub mod run;
+pub mod simulate;
 
 use std::process::ExitCode;
 
@@ -19,9 +28,21 @@ pub fn usage(e: impl Into<anyhow::Error>) -> anyhow::Error {
     anyhow::Error::new(UsageError(e.into()))
 }
 
-/// True when any error in the chain is a [`UsageError`].
+/// True when the error is the user's: a [`UsageError`] anywhere in the
+/// chain, or a domain error that says its input was bad.
 pub fn is_usage_error(e: &anyhow::Error) -> bool {
-    e.chain().any(|c| c.is::<UsageError>())
+    e.chain().any(|c| {
+        c.is::<UsageError>()
+            || c.downcast_ref::<crate::config::ConfigError>()
+                .is_some_and(|e| e.is_bad_input())
+            || c.downcast_ref::<crate::recording::RecordingError>()
+                .is_some_and(|e| e.is_bad_input())
+            || c.downcast_ref::<crate::daemon::device::GyroError>()
+                .is_some_and(|e| e.is_bad_input())
+            || c.downcast_ref::<crate::logging::LogError>()
+                .is_some_and(|e| e.is_bad_input())
+            || c.is::<crate::evaluate::TruthError>()
+    })
 }
 
 #[derive(Debug, Parser)]
@@ -42,40 +63,35 @@ pub struct Cli {
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Run the daemon: read the gyro, correct it, publish the heading over iceoryx2.
-    Run(crate::daemon::RunArgs),
+    Run(run::RunArgs),
     /// Feed a recording through the pipeline and write the heading CSV.
-    Replay(crate::recording::replay::ReplayArgs),
+    Replay(replay::ReplayArgs),
     /// Record raw samples from a device (real or mock) in recording format v1.
-    Record(crate::daemon::RecordArgs),
+    Record(record::RecordArgs),
     /// Write a simulated recording of an L3GD20 on a robot.
-    Simulate(crate::sim::SimulateArgs),
+    Simulate(simulate::SimulateArgs),
     /// Fit a unit's calibration from recordings with known heading or rotation.
-    Calibrate(crate::pipeline::calibrate::CalibrateArgs),
+    Calibrate(calibrate::CalibrateArgs),
     /// Replay a recording with truth and report the heading error.
-    Evaluate(crate::evaluate::EvaluateArgs),
+    Evaluate(evaluate::EvaluateArgs),
     /// Print the published heading, one line per sample (like gpspipe).
-    Echo(crate::publish::echo::EchoArgs),
+    Echo(echo::EchoArgs),
     /// Check a configuration file and print the settings it gives.
-    CheckConfig(crate::config::CheckConfigArgs),
+    CheckConfig(check_config::CheckConfigArgs),
 }
 
 /// Runs the parsed command.
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
-        Command::Run(a) => crate::daemon::cmd_run(a),
-        Command::Replay(a) => crate::recording::replay::cmd_replay(a),
-        Command::Record(a) => crate::daemon::cmd_record(a),
-        Command::Simulate(a) => crate::sim::cmd_simulate(a),
-        Command::Calibrate(a) => crate::pipeline::calibrate::cmd_calibrate(a),
-        Command::Evaluate(a) => crate::evaluate::cmd_evaluate(a),
-        Command::Echo(a) => crate::publish::echo::cmd_echo(a),
-        Command::CheckConfig(a) => crate::config::cmd_check_config(a),
+        Command::Run(a) => run::run(a),
+        Command::Replay(a) => replay::run(a),
+        Command::Record(a) => record::run(a),
+        Command::Simulate(a) => simulate::run(a),
+        Command::Calibrate(a) => calibrate::run(a),
+        Command::Evaluate(a) => evaluate::run(a),
+        Command::Echo(a) => echo::run(a),
+        Command::CheckConfig(a) => check_config::run(a),
     }
-}
-
-/// Says that a subcommand is not built yet and fails (exit 1): no stub pretends.
-pub fn not_implemented(what: &str) -> anyhow::Result<ExitCode> {
-    anyhow::bail!("{what}: not implemented yet")
 }
 
 /// The binary's entry point: parse, run, print the error chain, exit.
@@ -94,6 +110,18 @@ pub fn main() -> ExitCode {
             eprintln!("l3gd20d: error: {e:#}");
             ExitCode::from(if is_usage_error(&e) { 2 } else { 1 })
         }
+    }
+}
+
+/// A `--duration`-style flag as nanoseconds; anything but a positive number
+/// of seconds is bad usage.
+pub(crate) fn duration_ns(d: Option<f64>, flag: &str) -> anyhow::Result<Option<u64>> {
+    match d {
+        None => Ok(None),
+        Some(s) if s.is_finite() && s > 0.0 => Ok(Some((s * 1e9) as u64)),
+        Some(s) => Err(usage(anyhow::anyhow!(
+            "{flag}: {s} is not a positive number of seconds"
+        ))),
     }
 }
 

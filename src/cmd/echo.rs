@@ -1,0 +1,154 @@
+//! `l3gd20d echo`: print the published heading, like gpspipe. Samples go to
+//! stdout (one line or one JSON object each); notes about waiting, gaps and
+//! restarts go to stderr, so stdout stays machine-readable.
+
+use std::io::Write as _;
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+
+use crate::publish::text::{format_json, format_line};
+use crate::publish::{PublishSettings, SequenceEvent, Subscriber};
+
+/// `l3gd20d echo [--service-prefix P] [--count N] [--json] [--config FILE]`
+#[derive(Debug, clap::Args)]
+pub struct EchoArgs {
+    /// Prefix of the iceoryx2 service names (default: the config's, l3gd20d).
+    #[arg(long, value_name = "P")]
+    pub service_prefix: Option<String>,
+    /// The daemon's configuration, for its `[publish]` iceoryx2 root path and
+    /// prefix (needed only when it changes them).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<std::path::PathBuf>,
+    /// Stop after N samples.
+    #[arg(long, value_name = "N")]
+    pub count: Option<u64>,
+    /// One JSON object per line.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// How long one wait lasts before the loop looks at signals and the daemon.
+const POLL: Duration = Duration::from_millis(100);
+/// Silence after which echo looks for a dead daemon.
+const QUIET: Duration = Duration::from_secs(1);
+
+fn stopped() -> bool {
+    crate::shutdown::stop_requested()
+}
+
+pub fn run(args: EchoArgs) -> anyhow::Result<ExitCode> {
+    let config = crate::config::Config::load_or_default(args.config.as_deref())?;
+    let settings = config.publish.settings(args.service_prefix.as_deref());
+    let origin = match (&args.service_prefix, &args.config) {
+        (Some(_), _) => "--service-prefix".to_string(),
+        (None, Some(file)) => format!("{}: [publish]", file.display()),
+        (None, None) => "default settings".to_string(),
+    };
+    settings
+        .validate()
+        .map_err(|e| super::usage(e.context(origin)))?;
+    // iceoryx2 warns at length when it removes a dead daemon's resources; echo
+    // says so in one line itself (IOX2_LOG_LEVEL overrides).
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+    crate::shutdown::install_stop_handlers()?;
+    match echo(&settings, args.count, args.json) {
+        Err(e) if is_broken_pipe(&e) => Ok(ExitCode::SUCCESS),
+        other => other.map(|()| ExitCode::SUCCESS),
+    }
+}
+
+fn is_broken_pipe(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        c.downcast_ref::<std::io::Error>()
+            .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+    })
+}
+
+fn note(text: impl std::fmt::Display) {
+    eprintln!("l3gd20d echo: {text}");
+}
+
+fn echo(settings: &PublishSettings, count: Option<u64>, json: bool) -> anyhow::Result<()> {
+    let heading_name = format!("{}/heading", settings.service_prefix);
+    let mut printed = 0u64;
+    if count == Some(0) {
+        return Ok(());
+    }
+    let mut said_waiting = false;
+    let mut sub = loop {
+        if stopped() {
+            return Ok(());
+        }
+        if let Some(sub) = Subscriber::try_open(settings)? {
+            break sub;
+        }
+        if !said_waiting {
+            note(format_args!(
+                "no daemon publishes {heading_name} yet; waiting"
+            ));
+            said_waiting = true;
+        }
+        std::thread::sleep(POLL);
+    };
+
+    let stdout = std::io::stdout();
+    let mut out = std::io::BufWriter::new(stdout.lock());
+    let mut said_gone = false;
+    let mut last_activity = Instant::now();
+    let mut last_sequence = None;
+    let mut line = String::new();
+    loop {
+        if stopped() {
+            return Ok(());
+        }
+        while let Some(r) = sub.try_receive()? {
+            last_activity = Instant::now();
+            let seq = r.heading.sequence;
+            match r.event {
+                SequenceEvent::Gap { missed } => note(format_args!(
+                    "{missed} samples missed before sequence {seq}"
+                )),
+                SequenceEvent::Restart => note(format_args!(
+                    "daemon restarted (sequence {seq} after {})",
+                    last_sequence.unwrap_or(0)
+                )),
+                SequenceEvent::First | SequenceEvent::Next => {}
+            }
+            last_sequence = Some(seq);
+            line.clear();
+            if json {
+                format_json(&r.heading, &mut line);
+            } else {
+                format_line(&r.heading, &mut line);
+            }
+            writeln!(out, "{line}").context("cannot write to stdout")?;
+            printed += 1;
+            if count.is_some_and(|n| printed >= n) {
+                out.flush().context("cannot write to stdout")?;
+                return Ok(());
+            }
+        }
+        out.flush().context("cannot write to stdout")?;
+        // A daemon killed with SIGKILL still counts as a publisher until
+        // someone removes its resources: do so when it has been quiet a while.
+        if last_activity.elapsed() >= QUIET {
+            sub.cleanup_dead_nodes();
+            last_activity = Instant::now();
+        }
+        // The subscriber keeps the services alive, so a restarted daemon
+        // reconnects to it: only say that we wait.
+        if sub.publisher_count() == 0 {
+            if !said_gone {
+                note(format_args!(
+                    "no daemon publishes {heading_name}; waiting for it to come back"
+                ));
+                said_gone = true;
+            }
+        } else {
+            said_gone = false;
+        }
+        sub.wait(POLL)?;
+    }
+}

@@ -1,0 +1,136 @@
+//! `l3gd20d replay`: a recording through exactly the daemon's pipeline, the
+//! heading CSV to a file or stdout.
+
+use std::fs::File;
+use std::io::{self, BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::Context as _;
+
+use crate::clock::MonotonicClock;
+use crate::config::Config;
+use crate::pipeline::Calibration;
+use crate::recording::replay::{Pacer, ReplayError, pipeline_for, replay_records};
+use crate::recording::{HeadingCsvWriter, RecordingError, RecordingReader};
+
+/// `l3gd20d replay FILE [--config FILE] [--calibration FILE] [--output FILE] [--realtime] [--publish] [--service-prefix P]`
+#[derive(Debug, clap::Args)]
+pub struct ReplayArgs {
+    /// A recording in format v1.
+    pub file: PathBuf,
+    /// Configuration file (TOML): its `[pipeline]`, `[calibration]` and `[publish]` settings apply.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// The unit's calibration (from `l3gd20d calibrate`); overrides the config's `[calibration] file`.
+    #[arg(long, value_name = "FILE")]
+    pub calibration: Option<PathBuf>,
+    /// Heading output CSV (default: stdout).
+    #[arg(long, short, value_name = "FILE")]
+    pub output: Option<PathBuf>,
+    /// Pace the samples by their `t_s` instead of as fast as possible.
+    #[arg(long)]
+    pub realtime: bool,
+    /// Also publish the heading over iceoryx2.
+    #[arg(long)]
+    pub publish: bool,
+    /// Prefix of the iceoryx2 service names, with --publish (default from the config: l3gd20d).
+    #[arg(long, value_name = "P")]
+    pub service_prefix: Option<String>,
+}
+
+/// Opens a recording; a bad file exits 2.
+pub(crate) fn open_recording(path: &Path) -> anyhow::Result<RecordingReader<io::BufReader<File>>> {
+    Ok(RecordingReader::open(path)?)
+}
+
+/// A replay's error as the command reports it: a bad recording exits 2.
+pub(crate) fn replay_error(e: ReplayError) -> anyhow::Error {
+    match e {
+        ReplayError::Input(e) => input_error(e),
+        e @ ReplayError::Output(_) => e.into(),
+    }
+}
+
+fn input_error(e: RecordingError) -> anyhow::Error {
+    anyhow::Error::new(e)
+}
+
+/// Creates an output file; one that cannot be created is bad usage.
+pub(crate) fn create_output(path: &Path) -> anyhow::Result<File> {
+    File::create(path).map_err(|e| super::usage(anyhow::anyhow!("{}: {e}", path.display())))
+}
+
+/// Loads `--config` and the calibration: `--calibration`, else the config's
+/// `[calibration] file` (errors exit 2 and name the file).
+pub(crate) fn load_settings(
+    config: Option<&Path>,
+    calibration: Option<&Path>,
+) -> anyhow::Result<(Config, Option<Calibration>)> {
+    let config = Config::load_or_default(config)?;
+    let calibration = calibration
+        .or(config.calibration.file.as_deref())
+        .map(Calibration::load)
+        .transpose()?;
+    Ok((config, calibration))
+}
+
+pub fn run(args: ReplayArgs) -> anyhow::Result<ExitCode> {
+    let (config, calibration) = load_settings(args.config.as_deref(), args.calibration.as_deref())?;
+    // Created here, in the thread that uses it (iceoryx2 ports are not Send).
+    let mut publisher = if args.publish {
+        let settings = config.publish.settings(args.service_prefix.as_deref());
+        settings.validate().map_err(super::usage)?;
+        Some(crate::publish::Publisher::new(&settings)?)
+    } else {
+        None
+    };
+    let start_ns = MonotonicClock::now();
+    let mut reader = open_recording(&args.file)?;
+    let mut pipeline = pipeline_for(&reader, &config.pipeline, calibration.as_ref());
+
+    let out: Box<dyn Write> = match &args.output {
+        Some(p) => Box::new(BufWriter::with_capacity(1 << 18, create_output(p)?)),
+        None => Box::new(BufWriter::with_capacity(1 << 16, io::stdout().lock())),
+    };
+    let out_name = args
+        .output
+        .as_ref()
+        .map_or_else(|| "stdout".to_string(), |p| p.display().to_string());
+
+    let result = (|| -> Result<(), ReplayError> {
+        let mut csv = HeadingCsvWriter::new(out).map_err(ReplayError::Output)?;
+        let mut pacer = args.realtime.then(|| Pacer::new(MonotonicClock));
+        let replayed = replay_records(&mut reader, &mut pipeline, |rec, h| {
+            if let Some(p) = pacer.as_mut() {
+                p.wait(rec.t_s);
+            }
+            if let Some(publ) = publisher.as_mut() {
+                // The sample's time on this host's monotonic clock.
+                let ts = start_ns + (rec.t_s.max(0.0) * 1e9) as u64;
+                publ.publish(h, ts).map_err(io::Error::other)?;
+                publ.notify().map_err(io::Error::other)?;
+            }
+            if pacer.is_some() {
+                csv.write(h)?;
+                // At recorded pace a consumer wants each row as it comes.
+                csv.flush()
+            } else {
+                csv.write(h)
+            }
+        });
+        // Whatever happened, the rows written so far reach the output.
+        let flushed = csv.finish().map(drop).map_err(ReplayError::Output);
+        replayed?;
+        flushed
+    })();
+    match result {
+        Ok(()) => Ok(ExitCode::SUCCESS),
+        // A closed pipe (`replay f | head`) is the reader's choice, not a failure.
+        Err(ReplayError::Output(e)) if e.kind() == io::ErrorKind::BrokenPipe => {
+            Ok(ExitCode::SUCCESS)
+        }
+        Err(ReplayError::Input(e)) => Err(input_error(e)),
+        Err(ReplayError::Output(e)) => Err(e).with_context(|| format!("writing {out_name}")),
+    }
+}
