@@ -48,7 +48,7 @@ pub fn run(args: EchoArgs) -> anyhow::Result<ExitCode> {
     };
     settings
         .validate()
-        .map_err(|e| super::usage(e.context(origin)))?;
+        .map_err(|e| super::usage(anyhow::Error::new(e).context(origin)))?;
     // iceoryx2 warns at length when it removes a dead daemon's resources; echo
     // says so in one line itself (IOX2_LOG_LEVEL overrides).
     iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);

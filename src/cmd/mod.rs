@@ -41,6 +41,8 @@ pub fn is_usage_error(e: &anyhow::Error) -> bool {
                 .is_some_and(|e| e.is_bad_input())
             || c.downcast_ref::<crate::logging::LogError>()
                 .is_some_and(|e| e.is_bad_input())
+            || c.downcast_ref::<crate::publish::PublishError>()
+                .is_some_and(|e| e.is_bad_input())
             || c.is::<crate::evaluate::TruthError>()
     })
 }

@@ -106,7 +106,7 @@ pub fn run(
     let mut publisher = match Publisher::new(&ctx.publish) {
         Ok(p) => p,
         Err(e) => {
-            let _ = ready.send(Err(e));
+            let _ = ready.send(Err(e.into()));
             return Ok(());
         }
     };
@@ -153,7 +153,8 @@ pub fn run(
                         if publish_failures.is_power_of_two() {
                             tracing::warn!(
                                 failures = publish_failures,
-                                "publishing the heading failed: {e:#}"
+                                "publishing the heading failed: {:#}",
+                                anyhow::Error::from(e)
                             );
                         }
                     }
@@ -172,7 +173,7 @@ pub fn run(
                 next = consumer.pop();
             }
             if let Err(e) = publisher.notify() {
-                tracing::debug!("notify failed: {e:#}");
+                tracing::debug!("notify failed: {:#}", anyhow::Error::from(e));
             }
         }
 
@@ -223,7 +224,7 @@ pub fn run(
             ControlResponse::ok(status())
         });
         if let Err(e) = answered {
-            tracing::debug!("control: {e:#}");
+            tracing::debug!("control: {:#}", anyhow::Error::from(e));
         }
         if let Some(deg) = set_heading {
             tracing::info!(heading_deg = deg, "heading set by a control request");
@@ -249,7 +250,7 @@ pub fn run(
                 restarts,
             );
             if let Err(e) = publisher.publish_status(&st) {
-                tracing::debug!("status: {e:#}");
+                tracing::debug!("status: {:#}", anyhow::Error::from(e));
             }
             *shared.status.lock().unwrap_or_else(|p| p.into_inner()) = st;
             *shared.bias_table.lock().unwrap_or_else(|p| p.into_inner()) =

@@ -3,7 +3,7 @@
 
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, bail};
+use super::error::{IpcContext, PublishError};
 use iceoryx2::prelude::*;
 
 use super::message::{ControlCode, ControlRequestV1, ControlResponseV1, StatusV1, request_kind};
@@ -102,18 +102,18 @@ pub struct ControlClient {
 }
 
 impl ControlClient {
-    pub fn open(settings: &PublishSettings) -> anyhow::Result<Self> {
+    pub fn open(settings: &PublishSettings) -> Result<Self, PublishError> {
         let names = settings.names()?;
         let node = settings.node("l3gd20d-control")?;
         let service = node
             .service_builder(&names.control)
             .request_response::<ControlRequestV1, ControlResponseV1>()
             .open()
-            .with_context(|| format!("cannot open {}", names.control.as_str()))?;
+            .ipc(|| format!("cannot open {}", names.control.as_str()))?;
         let client = service
             .client_builder()
             .create()
-            .with_context(|| format!("cannot create a client on {}", names.control.as_str()))?;
+            .ipc(|| format!("cannot create a client on {}", names.control.as_str()))?;
         Ok(ControlClient {
             _node: node,
             _service: service,
@@ -127,7 +127,7 @@ impl ControlClient {
         &self,
         request: ControlRequest,
         timeout: Duration,
-    ) -> anyhow::Result<ControlResponse> {
+    ) -> Result<ControlResponse, PublishError> {
         let response = self.request_wire(request.to_wire(), timeout)?;
         Ok(ControlResponse::from_wire(&response))
     }
@@ -137,21 +137,21 @@ impl ControlClient {
         &self,
         request: ControlRequestV1,
         timeout: Duration,
-    ) -> anyhow::Result<ControlResponseV1> {
+    ) -> Result<ControlResponseV1, PublishError> {
         let pending = self
             .client
             .send_copy(request)
-            .context("cannot send the control request")?;
+            .ipc(|| "cannot send the control request".to_string())?;
         let deadline = Instant::now() + timeout;
         loop {
             if let Some(response) = pending
                 .receive()
-                .context("cannot receive the control response")?
+                .ipc(|| "cannot receive the control response".to_string())?
             {
                 return Ok(*response.payload());
             }
             if Instant::now() >= deadline {
-                bail!("no control response within {timeout:?} (is the daemon running?)");
+                return Err(PublishError::NoResponse(timeout));
             }
             std::thread::sleep(Duration::from_millis(1));
         }

@@ -39,6 +39,7 @@
 //! ```
 
 pub mod control;
+pub mod error;
 pub mod message;
 pub mod publisher;
 pub mod services;
@@ -46,6 +47,7 @@ pub mod subscriber;
 pub mod text;
 
 pub use control::{ControlClient, ControlRequest, ControlResponse};
+pub use error::PublishError;
 pub use message::{
     CalibrationState, ControlCode, ControlRequestV1, ControlResponseV1, DaemonState, HeadingV1,
     StatusV1,

@@ -1,6 +1,6 @@
 //! The daemon's side: creates the services and publishes on them.
 
-use anyhow::Context;
+use super::error::{IpcContext, PublishError};
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 
@@ -49,7 +49,7 @@ impl Publisher {
     /// Creates (or opens, after an unclean stop) every service of
     /// `settings.service_prefix`, after removing what dead nodes (a daemon
     /// killed with SIGKILL) left behind.
-    pub fn new(settings: &PublishSettings) -> anyhow::Result<Publisher> {
+    pub fn new(settings: &PublishSettings) -> Result<Publisher, PublishError> {
         let names = settings.names()?;
         let node = settings.node("l3gd20d")?;
         let cleanup = node.try_cleanup_dead_nodes();
@@ -70,12 +70,12 @@ impl Publisher {
             .max_nodes(MAX_NODES)
             .enable_safe_overflow(true)
             .open_or_create()
-            .with_context(|| service_error("publish-subscribe", &names.heading))?;
+            .ipc(|| service_error("publish-subscribe", &names.heading))?;
         let heading = heading_service
             .publisher_builder()
             .backpressure_strategy(BackpressureStrategy::DiscardData)
             .create()
-            .with_context(|| {
+            .ipc(|| {
                 format!(
                     "cannot create the publisher of {} (is another daemon running with this prefix?)",
                     names.heading.as_str()
@@ -89,11 +89,11 @@ impl Publisher {
             .max_notifiers(2)
             .max_nodes(MAX_NODES)
             .open_or_create()
-            .with_context(|| service_error("event", &names.heading))?;
+            .ipc(|| service_error("event", &names.heading))?;
         let notifier = event_service
             .notifier_builder()
             .create()
-            .with_context(|| format!("cannot create the notifier of {}", names.heading.as_str()))?;
+            .ipc(|| format!("cannot create the notifier of {}", names.heading.as_str()))?;
 
         let status_service = node
             .service_builder(&names.status)
@@ -105,12 +105,12 @@ impl Publisher {
             .max_nodes(MAX_NODES)
             .enable_safe_overflow(true)
             .open_or_create()
-            .with_context(|| service_error("publish-subscribe", &names.status))?;
+            .ipc(|| service_error("publish-subscribe", &names.status))?;
         let status = status_service
             .publisher_builder()
             .backpressure_strategy(BackpressureStrategy::DiscardData)
             .create()
-            .with_context(|| format!("cannot create the publisher of {}", names.status.as_str()))?;
+            .ipc(|| format!("cannot create the publisher of {}", names.status.as_str()))?;
 
         let control_service = node
             .service_builder(&names.control)
@@ -121,12 +121,12 @@ impl Publisher {
             .enable_safe_overflow_for_requests(true)
             .enable_safe_overflow_for_responses(true)
             .open_or_create()
-            .with_context(|| service_error("request-response", &names.control))?;
+            .ipc(|| service_error("request-response", &names.control))?;
         let server = control_service
             .server_builder()
             .backpressure_strategy(BackpressureStrategy::DiscardData)
             .create()
-            .with_context(|| format!("cannot create the server of {}", names.control.as_str()))?;
+            .ipc(|| format!("cannot create the server of {}", names.control.as_str()))?;
 
         Ok(Publisher {
             names,
@@ -148,34 +148,34 @@ impl Publisher {
     /// Publishes one heading sample and returns its sequence number. The
     /// sequence advances even when sending fails, so subscribers see the loss
     /// as a gap. Subscribers are woken by [`Publisher::notify`], once per batch.
-    pub fn publish(&mut self, out: &HeadingOutput, timestamp_ns: u64) -> anyhow::Result<u64> {
+    pub fn publish(&mut self, out: &HeadingOutput, timestamp_ns: u64) -> Result<u64, PublishError> {
         let sequence = self.next_sequence;
         self.next_sequence += 1;
         let sample = self
             .heading
             .loan_uninit()
-            .with_context(|| format!("cannot loan a sample on {}", self.names.heading.as_str()))?;
+            .ipc(|| format!("cannot loan a sample on {}", self.names.heading.as_str()))?;
         sample
             .write_payload(HeadingV1::from_output(out, timestamp_ns, sequence))
             .send()
-            .with_context(|| format!("cannot send on {}", self.names.heading.as_str()))?;
+            .ipc(|| format!("cannot send on {}", self.names.heading.as_str()))?;
         Ok(sequence)
     }
 
     /// Wakes the subscribers waiting on the `{prefix}/heading` event.
-    pub fn notify(&self) -> anyhow::Result<()> {
+    pub fn notify(&self) -> Result<(), PublishError> {
         self.notifier
             .notify()
-            .with_context(|| format!("cannot notify on {}", self.names.heading.as_str()))?;
+            .ipc(|| format!("cannot notify on {}", self.names.heading.as_str()))?;
         Ok(())
     }
 
     /// Publishes the status (also kept as the answer to undecodable requests).
-    pub fn publish_status(&mut self, status: &StatusV1) -> anyhow::Result<()> {
+    pub fn publish_status(&mut self, status: &StatusV1) -> Result<(), PublishError> {
         self.last_status = *status;
         self.status
             .send_copy(*status)
-            .with_context(|| format!("cannot send on {}", self.names.status.as_str()))?;
+            .ipc(|| format!("cannot send on {}", self.names.status.as_str()))?;
         Ok(())
     }
 
@@ -187,14 +187,14 @@ impl Publisher {
     pub fn poll_control(
         &mut self,
         mut handler: impl FnMut(ControlRequest) -> ControlResponse,
-    ) -> anyhow::Result<usize> {
+    ) -> Result<usize, PublishError> {
         let _ = self.heading.update_connections();
         let _ = self.status.update_connections();
         let mut answered = 0;
         while let Some(active) = self
             .server
             .receive()
-            .with_context(|| format!("cannot receive on {}", self.names.control.as_str()))?
+            .ipc(|| format!("cannot receive on {}", self.names.control.as_str()))?
         {
             let response = match ControlRequest::from_wire(active.payload()) {
                 Ok(request) => handler(request),

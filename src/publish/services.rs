@@ -4,9 +4,14 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, bail};
 use iceoryx2::config::Config;
 use iceoryx2::prelude::*;
+
+use super::error::{IpcContext, PublishError};
+
+fn bad(text: String) -> PublishError {
+    PublishError::Setting(text)
+}
 
 /// The default `[publish] service_prefix`.
 pub const DEFAULT_SERVICE_PREFIX: &str = "l3gd20d";
@@ -58,27 +63,31 @@ impl PublishSettings {
     }
 
     /// Checks every setting; the message names the one at fault.
-    pub fn validate(&self) -> anyhow::Result<()> {
+    pub fn validate(&self) -> Result<(), PublishError> {
         self.names()?;
         self.iceoryx2_config()?;
         Ok(())
     }
 
     /// The three service names.
-    pub fn names(&self) -> anyhow::Result<ServiceNames> {
+    pub fn names(&self) -> Result<ServiceNames, PublishError> {
         let p = &self.service_prefix;
         if p.is_empty() {
-            bail!("service prefix is empty");
+            return Err(bad("service prefix is empty".into()));
         }
         if p.starts_with('/') || p.ends_with('/') || p.contains("//") {
-            bail!("service prefix {p:?}: must not start or end with '/' nor contain '//'");
+            return Err(bad(format!(
+                "service prefix {p:?}: must not start or end with '/' nor contain '//'"
+            )));
         }
         if p.chars().any(|c| c.is_control()) {
-            bail!("service prefix {p:?}: contains a control character");
+            return Err(bad(format!(
+                "service prefix {p:?}: contains a control character"
+            )));
         }
         let name = |suffix: &str| {
             let full = format!("{p}/{suffix}");
-            ServiceName::new(&full).map_err(|e| anyhow::anyhow!("service name {full:?}: {e:?}"))
+            ServiceName::new(&full).map_err(|e| bad(format!("service name {full:?}: {e:?}")))
         };
         Ok(ServiceNames {
             heading: name("heading")?,
@@ -90,38 +99,40 @@ impl PublishSettings {
     /// iceoryx2's configuration, built in code from its defaults plus ours:
     /// never from an `iceoryx2.toml` looked up in the working directory or
     /// the user's home, so the daemon's behaviour depends on our config only.
-    pub fn iceoryx2_config(&self) -> anyhow::Result<Config> {
+    pub fn iceoryx2_config(&self) -> Result<Config, PublishError> {
         let mut config = Config::default();
         if let Some(root) = &self.root_path {
             let text = root
                 .to_str()
-                .with_context(|| format!("iceoryx2 root path {}: not UTF-8", root.display()))?;
+                .ok_or_else(|| bad(format!("iceoryx2 root path {}: not UTF-8", root.display())))?;
             if !root.is_absolute() {
-                bail!("iceoryx2 root path {text:?}: must be absolute");
+                return Err(bad(format!(
+                    "iceoryx2 root path {text:?}: must be absolute"
+                )));
             }
             let path = iceoryx2::prelude::Path::new(text.as_bytes())
-                .map_err(|e| anyhow::anyhow!("iceoryx2 root path {text:?}: {e:?}"))?;
+                .map_err(|e| bad(format!("iceoryx2 root path {text:?}: {e:?}")))?;
             config.global.set_root_path(&path);
         }
         if let Some(prefix) = &self.iceoryx2_prefix {
             config.global.prefix = FileName::new(prefix.as_bytes())
-                .map_err(|e| anyhow::anyhow!("iceoryx2 prefix {prefix:?}: {e:?}"))?;
+                .map_err(|e| bad(format!("iceoryx2 prefix {prefix:?}: {e:?}")))?;
         }
         Ok(config)
     }
 
     /// A node with this configuration that installs no signal handlers: the
     /// daemon's control plane (tokio) and echo handle signals themselves.
-    pub fn node(&self, name: &str) -> anyhow::Result<Node<ipc::Service>> {
+    pub fn node(&self, name: &str) -> Result<Node<ipc::Service>, PublishError> {
         let config = self.iceoryx2_config()?;
         let node_name =
-            NodeName::new(name).map_err(|e| anyhow::anyhow!("node name {name:?}: {e:?}"))?;
+            NodeName::new(name).map_err(|e| bad(format!("node name {name:?}: {e:?}")))?;
         NodeBuilder::new()
             .name(&node_name)
             .config(&config)
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
-            .with_context(|| {
+            .ipc(|| {
                 format!(
                     "cannot create iceoryx2 node {name:?} (root path {})",
                     config.global.root_path()

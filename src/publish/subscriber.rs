@@ -3,7 +3,7 @@
 
 use std::time::{Duration, Instant};
 
-use anyhow::Context;
+use super::error::{IpcContext, PublishError};
 use iceoryx2::identifiers::UniquePublisherId;
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::prelude::*;
@@ -107,7 +107,7 @@ pub struct Subscriber {
 
 impl Subscriber {
     /// Opens the services; `Ok(None)` while they do not exist (no daemon yet).
-    pub fn try_open(settings: &PublishSettings) -> anyhow::Result<Option<Subscriber>> {
+    pub fn try_open(settings: &PublishSettings) -> Result<Option<Subscriber>, PublishError> {
         let names = settings.names()?;
         let node = settings.node("l3gd20d-subscriber")?;
         let heading_service = match node
@@ -121,7 +121,7 @@ impl Subscriber {
                 | PublishSubscribeOpenError::IsMarkedForDestruction,
             ) => return Ok(None),
             Err(e) => {
-                return Err(e).with_context(|| format!("cannot open {}", names.heading.as_str()));
+                return Err(e).ipc(|| format!("cannot open {}", names.heading.as_str()));
             }
         };
         // The daemon creates the event service just after the pub/sub one.
@@ -131,19 +131,18 @@ impl Subscriber {
                 return Ok(None);
             }
             Err(e) => {
-                return Err(e)
-                    .with_context(|| format!("cannot open the event {}", names.heading.as_str()));
+                return Err(e).ipc(|| format!("cannot open the event {}", names.heading.as_str()));
             }
         };
         let heading = heading_service
             .subscriber_builder()
             .buffer_size(HEADING_SUBSCRIBER_BUFFER)
             .create()
-            .with_context(|| format!("cannot subscribe to {}", names.heading.as_str()))?;
+            .ipc(|| format!("cannot subscribe to {}", names.heading.as_str()))?;
         let listener = event_service
             .listener_builder()
             .create()
-            .with_context(|| format!("cannot listen on {}", names.heading.as_str()))?;
+            .ipc(|| format!("cannot listen on {}", names.heading.as_str()))?;
         Ok(Some(Subscriber {
             names,
             heading_service,
@@ -158,21 +157,17 @@ impl Subscriber {
     }
 
     /// Opens the services; an error when they do not exist.
-    pub fn open(settings: &PublishSettings) -> anyhow::Result<Subscriber> {
-        Self::try_open(settings)?.with_context(|| {
-            format!(
-                "no l3gd20d services under prefix {:?} (is the daemon running?)",
-                settings.service_prefix
-            )
-        })
+    pub fn open(settings: &PublishSettings) -> Result<Subscriber, PublishError> {
+        Self::try_open(settings)?
+            .ok_or_else(|| PublishError::NoDaemon(settings.service_prefix.clone()))
     }
 
     /// The next received heading, without waiting.
-    pub fn try_receive(&mut self) -> anyhow::Result<Option<Received>> {
+    pub fn try_receive(&mut self) -> Result<Option<Received>, PublishError> {
         let Some(sample) = self
             .heading
             .receive()
-            .with_context(|| format!("cannot receive from {}", self.names.heading.as_str()))?
+            .ipc(|| format!("cannot receive from {}", self.names.heading.as_str()))?
         else {
             return Ok(None);
         };
@@ -187,17 +182,17 @@ impl Subscriber {
 
     /// Waits until the publisher notifies or `timeout` passes (a signal also
     /// ends the wait early). Samples may be there without a notification.
-    pub fn wait(&self, timeout: Duration) -> anyhow::Result<()> {
+    pub fn wait(&self, timeout: Duration) -> Result<(), PublishError> {
         match self.listener.timed_wait(|_| {}, timeout) {
             Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
-            Err(e) => Err(e).with_context(|| {
-                format!("cannot wait on the event {}", self.names.heading.as_str())
-            }),
+            Err(e) => {
+                Err(e).ipc(|| format!("cannot wait on the event {}", self.names.heading.as_str()))
+            }
         }
     }
 
     /// The next heading, waiting for it up to `timeout`; `None` on timeout.
-    pub fn receive_timeout(&mut self, timeout: Duration) -> anyhow::Result<Option<Received>> {
+    pub fn receive_timeout(&mut self, timeout: Duration) -> Result<Option<Received>, PublishError> {
         let deadline = Instant::now() + timeout;
         loop {
             if let Some(r) = self.try_receive()? {
@@ -232,18 +227,18 @@ impl Subscriber {
 
     /// The newest status, waiting up to `timeout` for one (opens
     /// `{prefix}/status` on first use; history 1 gives the last one at once).
-    pub fn latest_status(&mut self, timeout: Duration) -> anyhow::Result<Option<StatusV1>> {
+    pub fn latest_status(&mut self, timeout: Duration) -> Result<Option<StatusV1>, PublishError> {
         if self.status.is_none() {
             let service = self
                 .node
                 .service_builder(&self.names.status)
                 .publish_subscribe::<StatusV1>()
                 .open()
-                .with_context(|| format!("cannot open {}", self.names.status.as_str()))?;
+                .ipc(|| format!("cannot open {}", self.names.status.as_str()))?;
             let sub = service
                 .subscriber_builder()
                 .create()
-                .with_context(|| format!("cannot subscribe to {}", self.names.status.as_str()))?;
+                .ipc(|| format!("cannot subscribe to {}", self.names.status.as_str()))?;
             self.status = Some((service, sub));
         }
         let (_, sub) = self.status.as_ref().expect("opened above");
@@ -252,7 +247,7 @@ impl Subscriber {
             let mut latest = None;
             while let Some(s) = sub
                 .receive()
-                .with_context(|| format!("cannot receive from {}", self.names.status.as_str()))?
+                .ipc(|| format!("cannot receive from {}", self.names.status.as_str()))?
             {
                 latest = Some(*s.payload());
             }
