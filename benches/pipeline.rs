@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use l3gd20d::config::Config;
 use l3gd20d::pipeline::{DeviceInfo, Pipeline, PipelineConfig};
-use l3gd20d::recording::replay::record_to_sample;
+use l3gd20d::replay::record_to_sample;
 use l3gd20d::sample::Sample;
 use l3gd20d::sim::{ProfileKind, SimSpec, simulate_records};
 

@@ -10,8 +10,8 @@ use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use l3gd20d::config::Config;
-use l3gd20d::recording::replay::{pipeline_for, replay_records};
 use l3gd20d::recording::{HeadingCsvWriter, Metadata, RecordingReader, RecordingWriter};
+use l3gd20d::replay::{pipeline_for, replay_records};
 use rand::{Rng, SeedableRng};
 
 const ODR_HZ: f64 = 760.0;

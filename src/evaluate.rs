@@ -8,8 +8,8 @@
 
 use std::io::{self, BufRead};
 
-use crate::recording::replay::{ReplayError, record_to_sample};
 use crate::recording::{RecordingReader, reader::TRUTH_COLUMN};
+use crate::replay::{ReplayError, record_to_sample};
 
 /// Heading error statistics over a run: push (heading, truth) pairs in
 /// order. Pure: no I/O.
@@ -376,7 +376,7 @@ mod tests {
                 startup_s: 0.095,
                 ..Default::default()
             },
-            crate::recording::replay::device_info(&r),
+            crate::replay::device_info(&r),
         );
         let e = evaluate_records(&mut r, &mut p, truth, |_, _, _| Ok(())).unwrap();
         assert_eq!(e.samples, 20);

@@ -12,8 +12,11 @@
 //! Linux; [`backend`] provides the buses (Linux and the register-level mock
 //! device); [`acquire`] drains the FIFO and stamps samples; [`pipeline`] turns
 //! samples into a corrected heading with no I/O and no clock; [`publish`]
-//! carries it over iceoryx2; [`daemon`] wires the threads; [`config`],
-//! [`recording`], [`sim`] and [`cmd`] (the command line) are the edges.
+//! carries it over iceoryx2; [`daemon`] wires the threads; [`replay`] and
+//! [`evaluate`] drive the pipeline from a [`recording`]; [`config`], [`sim`]
+//! and [`logging`] are the edges; [`cmd`] is the command line, the only
+//! module that knows flags, exit codes and the terminal, and nothing below
+//! it imports it.
 
 pub mod acquire;
 pub mod backend;
@@ -27,6 +30,7 @@ pub mod logging;
 pub mod pipeline;
 pub mod publish;
 pub mod recording;
+pub mod replay;
 pub mod sample;
 pub mod shutdown;
 pub mod signal;

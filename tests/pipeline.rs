@@ -6,7 +6,7 @@ mod common;
 
 use l3gd20d::pipeline::{DeviceInfo, Pipeline, PipelineConfig};
 use l3gd20d::recording::RecordingReader;
-use l3gd20d::recording::replay::record_to_sample;
+use l3gd20d::replay::record_to_sample;
 use l3gd20d::sample::{HeadingOutput, flags};
 use l3gd20d::sim::profile::ProfileKind;
 use l3gd20d::sim::{SimSpec, simulate_records};

@@ -11,7 +11,7 @@ use anyhow::Context as _;
 use super::replay::{create_output, load_settings, open_recording, replay_error};
 use crate::evaluate::{Decimator, PlotPoint, Truth, evaluate_records, truth_of};
 use crate::recording::HeadingCsvWriter;
-use crate::recording::replay::pipeline_for;
+use crate::replay::pipeline_for;
 
 /// `l3gd20d evaluate FILE [--config FILE] [--calibration FILE] [--plot FILE.svg] [--output FILE]`
 #[derive(Debug, clap::Args)]

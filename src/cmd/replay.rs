@@ -11,8 +11,8 @@ use anyhow::Context as _;
 use crate::clock::MonotonicClock;
 use crate::config::Config;
 use crate::pipeline::Calibration;
-use crate::recording::replay::{Pacer, ReplayError, pipeline_for, replay_records};
 use crate::recording::{HeadingCsvWriter, RecordingError, RecordingReader};
+use crate::replay::{Pacer, ReplayError, pipeline_for, replay_records};
 
 /// `l3gd20d replay FILE [--config FILE] [--calibration FILE] [--output FILE] [--realtime] [--publish] [--service-prefix P]`
 #[derive(Debug, clap::Args)]

@@ -9,12 +9,11 @@
 //!
 //! [`RecordingReader`] streams a file row by row (its module documents what
 //! it accepts beyond the letter of the format); [`RecordingWriter`] writes
-//! one; [`heading_csv`] is the heading output CSV that `replay` writes, and
-//! [`replay`] the core that feeds a recording through the pipeline.
+//! one; [`heading_csv`] is the heading output CSV that `replay` writes.
+//! Feeding a recording through the pipeline is [`crate::replay`]'s job.
 
 pub mod heading_csv;
 pub mod reader;
-pub mod replay;
 
 pub use heading_csv::{HEADING_CSV_HEADER, HeadingCsvWriter, write_heading_row};
 pub use reader::{ErrorKind, RecordingError, RecordingReader};

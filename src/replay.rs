@@ -5,9 +5,9 @@
 
 use std::io::{self, BufRead};
 
-use super::{Record, RecordingError, RecordingReader};
 use crate::clock::Clock;
 use crate::pipeline::{Calibration, DeviceInfo, Pipeline, PipelineConfig};
+use crate::recording::{Record, RecordingError, RecordingReader};
 use crate::sample::{HeadingOutput, Sample};
 
 /// Why a replay stopped early.
