@@ -9,9 +9,10 @@ use std::process::ExitCode;
 use anyhow::Context;
 
 use super::usage;
+use crate::recording::sensitivity_dps;
 use crate::sim::noise::{self, UnitParams};
 use crate::sim::profile::{self, ProfileKind};
-use crate::sim::{ODR_BANDWIDTHS, SimSpec, default_bandwidth, sensitivity_dps, write_recording};
+use crate::sim::{ODR_BANDWIDTHS, SimSpec, default_bandwidth, write_recording};
 
 /// `l3gd20d simulate PROFILE --output FILE [--seed N] [--minutes M] [--odr HZ] ...`
 ///

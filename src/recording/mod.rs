@@ -12,11 +12,15 @@
 //! one; [`heading_csv`] is the heading output CSV that `replay` writes.
 //! Feeding a recording through the pipeline is [`crate::replay`]'s job.
 
+mod error;
 pub mod heading_csv;
+mod metadata;
 pub mod reader;
 
+pub use error::{ErrorKind, RecordingError};
 pub use heading_csv::{HEADING_CSV_HEADER, HeadingCsvWriter, write_heading_row};
-pub use reader::{ErrorKind, RecordingError, RecordingReader};
+pub use metadata::{parse_metadata_line, sensitivity_dps};
+pub use reader::RecordingReader;
 
 use std::io::{self, Write};
 

@@ -20,12 +20,12 @@
 //! - An empty or `NaN` `truth_heading_deg` is "no truth for this row"
 //!   (`None`), which is what [`super::RecordingWriter`] writes for it.
 
-use std::fmt;
 use std::fs::File;
-use std::io::{self, BufRead, BufReader, Read};
+use std::io::{BufRead, BufReader, Read};
 use std::path::Path;
 
-use super::{MAGIC, Metadata, Record};
+use super::metadata::{parse_metadata_line, sensitivity_dps};
+use super::{ErrorKind, MAGIC, Metadata, Record, RecordingError};
 
 /// The longest line accepted (a guard against reading a whole binary file
 /// without newlines into memory).
@@ -38,204 +38,6 @@ const OPEN_BUFFER_BYTES: usize = 1 << 18;
 pub const REQUIRED_COLUMNS: [&str; 5] = ["t_s", "gx_raw", "gy_raw", "gz_raw", "temp_raw"];
 /// The optional truth column.
 pub const TRUTH_COLUMN: &str = "truth_heading_deg";
-
-/// What went wrong, without the place (that is in [`RecordingError`]).
-#[derive(Debug)]
-pub enum ErrorKind {
-    /// The file could not be opened.
-    Open(io::Error),
-    /// Reading failed part-way (not the file's fault).
-    Read(io::Error),
-    Empty,
-    BadMagic {
-        found: String,
-    },
-    MissingMetadata {
-        key: &'static str,
-    },
-    BadMetadata {
-        key: &'static str,
-        expected: &'static str,
-        found: String,
-    },
-    NoHeader,
-    MissingColumn {
-        name: &'static str,
-    },
-    DuplicateColumn {
-        name: String,
-    },
-    FieldCount {
-        expected: usize,
-        found: usize,
-    },
-    BadValue {
-        expected: &'static str,
-        found: String,
-    },
-    Decreasing {
-        previous: f64,
-        found: f64,
-    },
-    /// The last line has no newline.
-    Truncated,
-    InvalidUtf8 {
-        byte: usize,
-    },
-    LineTooLong,
-}
-
-/// An error in a recording, naming the file, line and column at fault.
-#[derive(Debug)]
-pub struct RecordingError {
-    /// The file as the user named it.
-    pub file: String,
-    /// 1-based line number, when the error is at a line.
-    pub line: Option<u64>,
-    /// The column's name, when the error is in one field.
-    pub column: Option<String>,
-    pub kind: ErrorKind,
-}
-
-impl RecordingError {
-    /// True when the input is at fault (exit 2), false for a read failure.
-    pub fn is_bad_input(&self) -> bool {
-        !matches!(self.kind, ErrorKind::Read(_))
-    }
-}
-
-impl fmt::Display for RecordingError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}", self.file)?;
-        if let Some(l) = self.line {
-            write!(f, ":{l}")?;
-        }
-        write!(f, ": ")?;
-        if let Some(c) = &self.column {
-            write!(f, "column {c}: ")?;
-        }
-        match &self.kind {
-            ErrorKind::Open(e) => write!(f, "cannot open: {e}"),
-            ErrorKind::Read(e) => write!(f, "read failed: {e}"),
-            ErrorKind::Empty => write!(f, "empty file, expected the first line {MAGIC:?}"),
-            ErrorKind::BadMagic { found } => {
-                write!(f, "expected the first line {MAGIC:?}, found {found:?}")
-            }
-            ErrorKind::MissingMetadata { key } => write!(
-                f,
-                "missing metadata {key}: expected a line \"# {key}=...\" before the header"
-            ),
-            ErrorKind::BadMetadata {
-                key,
-                expected,
-                found,
-            } => write!(f, "metadata {key}: expected {expected}, found {found:?}"),
-            ErrorKind::NoHeader => write!(
-                f,
-                "expected the header line (t_s,gx_raw,...), found the end of the file"
-            ),
-            ErrorKind::MissingColumn { name } => {
-                write!(f, "header: missing required column {name}")
-            }
-            ErrorKind::DuplicateColumn { name } => write!(f, "header: duplicate column {name}"),
-            ErrorKind::FieldCount { expected, found } => {
-                write!(f, "expected {expected} fields, found {found}")
-            }
-            ErrorKind::BadValue { expected, found } => {
-                write!(f, "expected {expected}, found {found:?}")
-            }
-            ErrorKind::Decreasing { previous, found } => write!(
-                f,
-                "t_s goes backwards: expected at least {previous} (the previous row), found {found}"
-            ),
-            ErrorKind::Truncated => write!(
-                f,
-                "truncated last line: no newline at the end of the file (an interrupted write?)"
-            ),
-            ErrorKind::InvalidUtf8 { byte } => {
-                write!(f, "invalid UTF-8 at byte {byte} of the line")
-            }
-            ErrorKind::LineTooLong => write!(f, "line longer than {MAX_LINE_BYTES} bytes"),
-        }
-    }
-}
-
-impl std::error::Error for RecordingError {
-    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
-        match &self.kind {
-            ErrorKind::Open(e) | ErrorKind::Read(e) => Some(e),
-            _ => None,
-        }
-    }
-}
-
-/// The typed metadata every recording must carry.
-impl Metadata {
-    /// `odr_hz`: the nominal output data rate, a positive finite number.
-    pub fn odr_hz(&self) -> Result<f64, ErrorKind> {
-        let v = self
-            .get("odr_hz")
-            .ok_or(ErrorKind::MissingMetadata { key: "odr_hz" })?;
-        match v.trim().parse::<f64>() {
-            Ok(x) if x.is_finite() && x > 0.0 => Ok(x),
-            _ => Err(ErrorKind::BadMetadata {
-                key: "odr_hz",
-                expected: "a positive number of Hz",
-                found: v.to_string(),
-            }),
-        }
-    }
-
-    /// `fs_dps`: the full scale, 250, 500 or 2000.
-    pub fn fs_dps(&self) -> Result<u32, ErrorKind> {
-        let v = self
-            .get("fs_dps")
-            .ok_or(ErrorKind::MissingMetadata { key: "fs_dps" })?;
-        match v.trim().parse::<u32>() {
-            Ok(x @ (250 | 500 | 2000)) => Ok(x),
-            _ => Err(ErrorKind::BadMetadata {
-                key: "fs_dps",
-                expected: "250, 500 or 2000",
-                found: v.to_string(),
-            }),
-        }
-    }
-}
-
-/// The L3GD20 sensitivity of a full scale, deg/s per count (DESIGN.md 2).
-pub fn sensitivity_dps(fs_dps: u32) -> Option<f64> {
-    match fs_dps {
-        250 => Some(8.75e-3),
-        500 => Some(17.5e-3),
-        2000 => Some(70e-3),
-        _ => None,
-    }
-}
-
-/// Parses the text of a `#` line (after the `#`) into metadata pairs, or
-/// `None` when it is a comment.
-pub fn parse_metadata_line(text: &str) -> Option<Vec<(String, String)>> {
-    let valid_key = |k: &str| !k.is_empty() && !k.contains(char::is_whitespace);
-    let words: Vec<&str> = text.split_whitespace().collect();
-    if words.is_empty() {
-        return None;
-    }
-    if words.iter().all(|w| w.contains('=')) {
-        let pairs: Option<Vec<_>> = words
-            .iter()
-            .map(|w| {
-                let (k, v) = w.split_once('=')?;
-                valid_key(k).then(|| (k.to_string(), v.to_string()))
-            })
-            .collect();
-        if pairs.is_some() {
-            return pairs;
-        }
-    }
-    let (k, v) = text.split_once('=')?;
-    let k = k.trim();
-    valid_key(k).then(|| vec![(k.to_string(), v.trim().to_string())])
-}
 
 /// What a column of the file is to the reader.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -478,11 +280,6 @@ impl<R: BufRead> RecordingReader<R> {
     /// The file's name as given.
     pub fn file(&self) -> &str {
         &self.file
-    }
-
-    /// The 1-based number of the last line read.
-    pub fn line_number(&self) -> u64 {
-        self.line_no
     }
 
     /// Bytes consumed so far (for progress against the file's length).

@@ -32,7 +32,7 @@ pub use noise::UnitParams;
 pub use profile::{Profile, ProfileKind, ProfileOptions, ProfilePoint};
 pub use source::SimSource;
 
-use crate::recording::{Metadata, Record, RecordingWriter};
+use crate::recording::{Metadata, Record, RecordingWriter, sensitivity_dps};
 use crate::signal::{SignalSource, rate_to_counts, temp_to_raw};
 
 /// Everything one simulated run depends on.
@@ -64,16 +64,6 @@ pub const ODR_BANDWIDTHS: [(u32, [f64; 4]); 4] = [
     (380, [20.0, 25.0, 50.0, 100.0]),
     (760, [30.0, 35.0, 50.0, 100.0]),
 ];
-
-/// Sensitivity at a full scale, dps per count.
-pub fn sensitivity_dps(fs_dps: u32) -> Option<f64> {
-    match fs_dps {
-        250 => Some(8.75e-3),
-        500 => Some(17.5e-3),
-        2000 => Some(70e-3),
-        _ => None,
-    }
-}
 
 /// The low-pass cut-off a run uses when none is asked for.
 pub fn default_bandwidth(odr: u32) -> f64 {

@@ -1,0 +1,138 @@
+//! The reader's errors: what went wrong ([`ErrorKind`]) and where
+//! ([`RecordingError`]: file, line, column).
+
+use std::fmt;
+use std::io;
+
+use super::MAGIC;
+use super::reader::MAX_LINE_BYTES;
+
+/// What went wrong, without the place (that is in [`RecordingError`]).
+#[derive(Debug)]
+pub enum ErrorKind {
+    /// The file could not be opened.
+    Open(io::Error),
+    /// Reading failed part-way (not the file's fault).
+    Read(io::Error),
+    Empty,
+    BadMagic {
+        found: String,
+    },
+    MissingMetadata {
+        key: &'static str,
+    },
+    BadMetadata {
+        key: &'static str,
+        expected: &'static str,
+        found: String,
+    },
+    NoHeader,
+    MissingColumn {
+        name: &'static str,
+    },
+    DuplicateColumn {
+        name: String,
+    },
+    FieldCount {
+        expected: usize,
+        found: usize,
+    },
+    BadValue {
+        expected: &'static str,
+        found: String,
+    },
+    Decreasing {
+        previous: f64,
+        found: f64,
+    },
+    /// The last line has no newline.
+    Truncated,
+    InvalidUtf8 {
+        byte: usize,
+    },
+    LineTooLong,
+}
+
+/// An error in a recording, naming the file, line and column at fault.
+#[derive(Debug)]
+pub struct RecordingError {
+    /// The file as the user named it.
+    pub file: String,
+    /// 1-based line number, when the error is at a line.
+    pub line: Option<u64>,
+    /// The column's name, when the error is in one field.
+    pub column: Option<String>,
+    pub kind: ErrorKind,
+}
+
+impl RecordingError {
+    /// True when the input is at fault (exit 2), false for a read failure.
+    pub fn is_bad_input(&self) -> bool {
+        !matches!(self.kind, ErrorKind::Read(_))
+    }
+}
+
+impl fmt::Display for RecordingError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}", self.file)?;
+        if let Some(l) = self.line {
+            write!(f, ":{l}")?;
+        }
+        write!(f, ": ")?;
+        if let Some(c) = &self.column {
+            write!(f, "column {c}: ")?;
+        }
+        match &self.kind {
+            ErrorKind::Open(e) => write!(f, "cannot open: {e}"),
+            ErrorKind::Read(e) => write!(f, "read failed: {e}"),
+            ErrorKind::Empty => write!(f, "empty file, expected the first line {MAGIC:?}"),
+            ErrorKind::BadMagic { found } => {
+                write!(f, "expected the first line {MAGIC:?}, found {found:?}")
+            }
+            ErrorKind::MissingMetadata { key } => write!(
+                f,
+                "missing metadata {key}: expected a line \"# {key}=...\" before the header"
+            ),
+            ErrorKind::BadMetadata {
+                key,
+                expected,
+                found,
+            } => write!(f, "metadata {key}: expected {expected}, found {found:?}"),
+            ErrorKind::NoHeader => write!(
+                f,
+                "expected the header line (t_s,gx_raw,...), found the end of the file"
+            ),
+            ErrorKind::MissingColumn { name } => {
+                write!(f, "header: missing required column {name}")
+            }
+            ErrorKind::DuplicateColumn { name } => write!(f, "header: duplicate column {name}"),
+            ErrorKind::FieldCount { expected, found } => {
+                write!(f, "expected {expected} fields, found {found}")
+            }
+            ErrorKind::BadValue { expected, found } => {
+                write!(f, "expected {expected}, found {found:?}")
+            }
+            ErrorKind::Decreasing { previous, found } => write!(
+                f,
+                "t_s goes backwards: expected at least {previous} (the previous row), found {found}"
+            ),
+            ErrorKind::Truncated => write!(
+                f,
+                "truncated last line: no newline at the end of the file (an interrupted write?)"
+            ),
+            ErrorKind::InvalidUtf8 { byte } => {
+                write!(f, "invalid UTF-8 at byte {byte} of the line")
+            }
+            ErrorKind::LineTooLong => write!(f, "line longer than {MAX_LINE_BYTES} bytes"),
+        }
+    }
+}
+
+impl std::error::Error for RecordingError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match &self.kind {
+            ErrorKind::Open(e) | ErrorKind::Read(e) => Some(e),
+            _ => None,
+        }
+    }
+}

@@ -1,0 +1,73 @@
+//! The metadata lines of a recording: their syntax and the typed keys every
+//! recording must carry.
+
+use super::{ErrorKind, Metadata};
+
+/// The typed metadata every recording must carry.
+impl Metadata {
+    /// `odr_hz`: the nominal output data rate, a positive finite number.
+    pub fn odr_hz(&self) -> Result<f64, ErrorKind> {
+        let v = self
+            .get("odr_hz")
+            .ok_or(ErrorKind::MissingMetadata { key: "odr_hz" })?;
+        match v.trim().parse::<f64>() {
+            Ok(x) if x.is_finite() && x > 0.0 => Ok(x),
+            _ => Err(ErrorKind::BadMetadata {
+                key: "odr_hz",
+                expected: "a positive number of Hz",
+                found: v.to_string(),
+            }),
+        }
+    }
+
+    /// `fs_dps`: the full scale, 250, 500 or 2000.
+    pub fn fs_dps(&self) -> Result<u32, ErrorKind> {
+        let v = self
+            .get("fs_dps")
+            .ok_or(ErrorKind::MissingMetadata { key: "fs_dps" })?;
+        match v.trim().parse::<u32>() {
+            Ok(x @ (250 | 500 | 2000)) => Ok(x),
+            _ => Err(ErrorKind::BadMetadata {
+                key: "fs_dps",
+                expected: "250, 500 or 2000",
+                found: v.to_string(),
+            }),
+        }
+    }
+}
+
+/// The L3GD20 sensitivity of a full scale, deg/s per count (DESIGN.md 2):
+/// the one table the reader and the simulator share.
+pub fn sensitivity_dps(fs_dps: u32) -> Option<f64> {
+    match fs_dps {
+        250 => Some(8.75e-3),
+        500 => Some(17.5e-3),
+        2000 => Some(70e-3),
+        _ => None,
+    }
+}
+
+/// Parses the text of a `#` line (after the `#`) into metadata pairs, or
+/// `None` when it is a comment.
+pub fn parse_metadata_line(text: &str) -> Option<Vec<(String, String)>> {
+    let valid_key = |k: &str| !k.is_empty() && !k.contains(char::is_whitespace);
+    let words: Vec<&str> = text.split_whitespace().collect();
+    if words.is_empty() {
+        return None;
+    }
+    if words.iter().all(|w| w.contains('=')) {
+        let pairs: Option<Vec<_>> = words
+            .iter()
+            .map(|w| {
+                let (k, v) = w.split_once('=')?;
+                valid_key(k).then(|| (k.to_string(), v.to_string()))
+            })
+            .collect();
+        if pairs.is_some() {
+            return pairs;
+        }
+    }
+    let (k, v) = text.split_once('=')?;
+    let k = k.trim();
+    valid_key(k).then(|| vec![(k.to_string(), v.trim().to_string())])
+}
