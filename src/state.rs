@@ -100,16 +100,6 @@ pub enum LoadOutcome<T> {
     Unreadable(io::Error),
 }
 
-impl<T> LoadOutcome<T> {
-    /// The loaded value, if any.
-    pub fn into_option(self) -> Option<T> {
-        match self {
-            LoadOutcome::Loaded(v) => Some(v),
-            _ => None,
-        }
-    }
-}
-
 #[derive(Serialize)]
 struct EnvelopeOut<'a, T> {
     format: &'a str,

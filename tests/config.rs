@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use l3gd20d::config::{
-    AcquireConfig, Bus, CalibrationConfig, Config, ConfigError, DeviceConfig, GpioLine, LogConfig,
-    LogFormat, PublishConfig, StateConfig,
+    AcquireThreadConfig, Bus, CalibrationConfig, Config, ConfigError, DeviceConfig, GpioLine,
+    LogConfig, LogFormat, PublishConfig, StateConfig,
 };
 
 const SHIPPED: &str = include_str!("../config/l3gd20d.toml");
@@ -162,7 +162,7 @@ format = "journald"
             mock_profile: "room".into(),
             mock_faults: Default::default(),
         },
-        acquire: AcquireConfig {
+        acquire: AcquireThreadConfig {
             ring_capacity: 1024,
             rt_priority: 40,
             cpu_affinity: vec![2, 3],

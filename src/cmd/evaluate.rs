@@ -33,20 +33,20 @@ pub struct EvaluateArgs {
     pub output: Option<PathBuf>,
 }
 
-/// Progress on stderr, at most twice a second, only when it is a terminal.
-struct Progress {
+/// A progress line on stderr, at most twice a second, only when it is a terminal.
+struct ProgressLine {
     total_bytes: u64,
     last: Instant,
     shown: bool,
 }
 
-impl Progress {
+impl ProgressLine {
     fn new(path: &Path) -> Option<Self> {
         if !io::stderr().is_terminal() {
             return None;
         }
         let total_bytes = std::fs::metadata(path).ok()?.len();
-        Some(Progress {
+        Some(ProgressLine {
             total_bytes,
             last: Instant::now(),
             shown: false,
@@ -84,7 +84,7 @@ pub fn run(args: EvaluateArgs) -> anyhow::Result<ExitCode> {
         None => None,
     };
     let mut plot = args.plot.as_ref().map(|_| Decimator::new(4000));
-    let mut progress = Progress::new(&args.file);
+    let mut progress = ProgressLine::new(&args.file);
     let mut rows = 0u64;
     let result = evaluate_records(&mut reader, &mut pipeline, truth, |h, point, bytes| {
         rows += 1;

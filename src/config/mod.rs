@@ -47,7 +47,7 @@ impl ConfigError {
 #[serde(default, deny_unknown_fields)]
 pub struct Config {
     pub device: DeviceConfig,
-    pub acquire: AcquireConfig,
+    pub acquire: AcquireThreadConfig,
     pub pipeline: PipelineConfig,
     pub publish: PublishConfig,
     pub state: StateConfig,
@@ -183,7 +183,7 @@ pub struct GpioLine {
 /// `[acquire]`: the acquisition thread.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
-pub struct AcquireConfig {
+pub struct AcquireThreadConfig {
     /// Capacity of the SPSC ring between the acquisition and correction threads, samples.
     pub ring_capacity: usize,
     /// SCHED_FIFO priority of the acquisition thread, 1..=99; 0 leaves it SCHED_OTHER.
@@ -194,9 +194,9 @@ pub struct AcquireConfig {
     pub mlockall: bool,
 }
 
-impl Default for AcquireConfig {
+impl Default for AcquireThreadConfig {
     fn default() -> Self {
-        AcquireConfig {
+        AcquireThreadConfig {
             ring_capacity: 4096,
             rt_priority: 0,
             cpu_affinity: Vec::new(),

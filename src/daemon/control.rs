@@ -34,15 +34,15 @@ const TICK: Duration = Duration::from_millis(250);
 
 /// Progress seen since the last watchdog feed: the correction thread loops,
 /// and the acquisition thread either delivers samples or keeps retrying.
-struct Progress {
+struct Liveness {
     heartbeat: u64,
     acquire: u64,
 }
 
-impl Progress {
+impl Liveness {
     fn now(shared: &Shared) -> Self {
         let c = &shared.counters;
-        Progress {
+        Liveness {
             heartbeat: shared.heartbeat.load(Ordering::Relaxed),
             acquire: c.samples.load(Ordering::Relaxed)
                 + c.bus_errors.load(Ordering::Relaxed)
@@ -88,7 +88,7 @@ impl ControlPlane {
         let mut tick = tokio::time::interval(TICK);
         let started = MonotonicClock::now();
         let watchdog = sd_notify::watchdog_enabled();
-        let mut last_feed = Progress::now(&self.shared);
+        let mut last_feed = Liveness::now(&self.shared);
         let mut fed_at = started;
         let mut ready = false;
         let mut last_status = String::new();
@@ -117,7 +117,7 @@ impl ControlPlane {
                     if let Some(period) = watchdog {
                         // Feed at half the period, and only on real progress:
                         // a hung thread must let systemd restart us.
-                        let p = Progress::now(&self.shared);
+                        let p = Liveness::now(&self.shared);
                         let half = period.as_nanos() as u64 / 2;
                         if now.saturating_sub(fed_at) >= half
                             && p.heartbeat != last_feed.heartbeat

@@ -29,7 +29,7 @@ type ControlService = iceoryx2::service::port_factory::request_response::PortFac
 /// whose buffer is full loses its oldest sample (and sees a sequence gap).
 pub struct Publisher {
     names: ServiceNames,
-    heading_service: PubSubService<HeadingV1>,
+    _heading_service: PubSubService<HeadingV1>,
     heading: iceoryx2::port::publisher::Publisher<ipc::Service, HeadingV1, ()>,
     _event_service: EventService,
     notifier: iceoryx2::port::notifier::Notifier<ipc::Service>,
@@ -130,7 +130,7 @@ impl Publisher {
 
         Ok(Publisher {
             names,
-            heading_service,
+            _heading_service: heading_service,
             heading,
             _event_service: event_service,
             notifier,
@@ -214,20 +214,9 @@ impl Publisher {
         self.next_sequence
     }
 
-    /// Heading subscribers connected now.
-    pub fn subscriber_count(&self) -> usize {
-        self.heading_service
-            .dynamic_config()
-            .number_of_subscribers()
-    }
-
     /// Dead nodes whose resources were removed at start.
     pub fn stale_nodes_removed(&self) -> u64 {
         self.stale_nodes_removed
-    }
-
-    pub fn service_names(&self) -> &ServiceNames {
-        &self.names
     }
 }
 
