@@ -19,6 +19,7 @@
 //! it imports it.
 
 pub mod acquire;
+pub mod atomic;
 pub mod backend;
 pub mod clock;
 pub mod cmd;

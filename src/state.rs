@@ -3,23 +3,22 @@
 //!
 //! Each value lives in `{directory}/{name}.toml` inside a versioned envelope
 //! (`format = "l3gd20d-state"`, `version = 1`, `name`, `saved_unix_s`,
-//! `[data]`), so a foreign or future file is recognised. Saving is atomic:
-//! temp file in the same directory, write, fsync, rename over the old file,
-//! fsync the directory — a crash at any point leaves either the old or the new
-//! file, never a torn one. Loading never fails the daemon: a corrupt or
+//! `[data]`), so a foreign or future file is recognised. Saving is atomic
+//! ([`crate::atomic`]): a crash at any point leaves either the old or the
+//! new file, never a torn one. Loading never fails the daemon: a corrupt or
 //! foreign file is logged, moved aside to `{name}.toml.corrupt-{UTC time}` and
 //! ignored.
 
-use std::fs::{self, File, OpenOptions};
-use std::io::{self, Write};
-use std::os::unix::fs::OpenOptionsExt;
+use std::fs;
+use std::io;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
+
+use crate::atomic::Step;
 
 /// The `format` of every state file.
 pub const FORMAT: &str = "l3gd20d-state";
@@ -68,16 +67,38 @@ impl SaveStep {
     ];
 }
 
+impl SaveStep {
+    /// The step of the atomic write this is, if any.
+    fn write_step(self) -> Option<Step> {
+        match self {
+            SaveStep::CreateDirectory => None,
+            SaveStep::CreateTemp => Some(Step::CreateTemp),
+            SaveStep::Write => Some(Step::Write),
+            SaveStep::SyncFile => Some(Step::SyncFile),
+            SaveStep::Rename => Some(Step::Rename),
+            SaveStep::SyncDirectory => Some(Step::SyncDirectory),
+        }
+    }
+}
+
+impl From<Step> for SaveStep {
+    fn from(step: Step) -> Self {
+        match step {
+            Step::CreateTemp => SaveStep::CreateTemp,
+            Step::Write => SaveStep::Write,
+            Step::SyncFile => SaveStep::SyncFile,
+            Step::Rename => SaveStep::Rename,
+            Step::SyncDirectory => SaveStep::SyncDirectory,
+        }
+    }
+}
+
 impl std::fmt::Display for SaveStep {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            SaveStep::CreateDirectory => "creating the directory",
-            SaveStep::CreateTemp => "creating the temporary file",
-            SaveStep::Write => "writing",
-            SaveStep::SyncFile => "syncing the file",
-            SaveStep::Rename => "renaming into place",
-            SaveStep::SyncDirectory => "syncing the directory",
-        })
+        match self.write_step() {
+            Some(step) => step.fmt(f),
+            None => f.write_str("creating the directory"),
+        }
     }
 }
 
@@ -139,8 +160,6 @@ pub struct StateStore {
     saving: Arc<Mutex<()>>,
 }
 
-static TEMP_COUNTER: AtomicU64 = AtomicU64::new(0);
-
 fn valid_name(name: &str) -> bool {
     !name.is_empty()
         && name
@@ -190,76 +209,24 @@ impl StateStore {
             return Err(StateError::InvalidName(name.to_string()));
         }
         let _turn = self.saving.lock().unwrap_or_else(|p| p.into_inner());
-        let target = self.path_of(name);
-        let io_err = |path: &Path, step, source| StateError::Io {
-            path: path.to_path_buf(),
-            step,
+        fs::create_dir_all(&self.dir).map_err(|source| StateError::Io {
+            path: self.dir.clone(),
+            step: SaveStep::CreateDirectory,
             source,
+        })?;
+        let Some(last) = last.write_step() else {
+            return Ok(());
         };
-        fs::create_dir_all(&self.dir)
-            .map_err(|e| io_err(&self.dir, SaveStep::CreateDirectory, e))?;
-        if last == SaveStep::CreateDirectory {
-            return Ok(());
-        }
-        self.remove_stale_temps(name);
-        let tmp = self.dir.join(format!(
-            ".{name}.toml.tmp-{}-{}",
-            std::process::id(),
-            TEMP_COUNTER.fetch_add(1, Ordering::Relaxed)
-        ));
-        let mut file = OpenOptions::new()
-            .write(true)
-            .create_new(true)
-            .mode(0o600)
-            .open(&tmp)
-            .map_err(|e| io_err(&tmp, SaveStep::CreateTemp, e))?;
-        if last == SaveStep::CreateTemp {
-            return Ok(());
-        }
-        let result = (|| {
-            file.write_all(bytes)
-                .map_err(|e| io_err(&tmp, SaveStep::Write, e))?;
-            if last == SaveStep::Write {
-                return Ok(false);
-            }
-            file.sync_all()
-                .map_err(|e| io_err(&tmp, SaveStep::SyncFile, e))?;
-            if last == SaveStep::SyncFile {
-                return Ok(false);
-            }
-            fs::rename(&tmp, &target).map_err(|e| io_err(&target, SaveStep::Rename, e))?;
-            Ok(true)
-        })();
-        match result {
-            Ok(false) => return Ok(()),
-            Ok(true) => {}
-            Err(e) => {
-                // Best effort: a leftover is also removed by the next save.
-                let _ = fs::remove_file(&tmp);
-                return Err(e);
-            }
-        }
-        drop(file);
-        if last == SaveStep::Rename {
-            return Ok(());
-        }
-        // The rename is durable only once the directory entry is on disk.
-        File::open(&self.dir)
-            .and_then(|d| d.sync_all())
-            .map_err(|e| io_err(&self.dir, SaveStep::SyncDirectory, e))
-    }
-
-    /// Temp files left by a crash mid-save (any process id: the daemon restarts).
-    fn remove_stale_temps(&self, name: &str) {
-        let prefix = format!(".{name}.toml.tmp-");
-        let Ok(entries) = fs::read_dir(&self.dir) else {
-            return;
-        };
-        for entry in entries.flatten() {
-            if entry.file_name().to_string_lossy().starts_with(&prefix) {
-                let _ = fs::remove_file(entry.path());
-            }
-        }
+        let target = self.path_of(name);
+        // A crash mid-save left these (any process id: the daemon restarts).
+        crate::atomic::remove_stale_temps(&target);
+        crate::atomic::write_file_until(&target, last, |w| w.write_all(bytes))
+            .map(drop)
+            .map_err(|e| StateError::Io {
+                path: e.path,
+                step: e.step.into(),
+                source: e.source,
+            })
     }
 
     /// Reads `name`; never fails the caller. A corrupt or foreign file is

@@ -142,6 +142,33 @@ pub fn write_plot(
     title: &str,
     expected_final: Option<f64>,
 ) -> anyhow::Result<()> {
+    let svg = draw_plot(points, title, expected_final)?;
+    crate::atomic::write_file(path, |w| w.write_all(svg.as_bytes()))?;
+    Ok(())
+}
+
+/// The plot of [`write_plot`] as SVG text.
+fn draw_plot(
+    points: &[PlotPoint],
+    title: &str,
+    expected_final: Option<f64>,
+) -> anyhow::Result<String> {
+    let mut svg = String::new();
+    draw(
+        plotters::prelude::SVGBackend::with_string(&mut svg, (1000, 700)),
+        points,
+        title,
+        expected_final,
+    )?;
+    Ok(svg)
+}
+
+fn draw(
+    backend: plotters::prelude::SVGBackend<'_>,
+    points: &[PlotPoint],
+    title: &str,
+    expected_final: Option<f64>,
+) -> anyhow::Result<()> {
     use plotters::prelude::*;
 
     let range = |f: &dyn Fn(&PlotPoint) -> f64| {
@@ -175,7 +202,7 @@ pub fn write_plot(
     };
     let (e0, e1) = range(&|p| p.error_deg);
 
-    let root = SVGBackend::new(path, (1000, 700)).into_drawing_area();
+    let root = backend.into_drawing_area();
     let err = |e: DrawingAreaErrorKind<_>| anyhow::anyhow!("{e}");
     root.fill(&WHITE).map_err(err)?;
     let (top, bottom) = root.split_vertically(400);

@@ -1,9 +1,8 @@
 //! `l3gd20d simulate`: the flags of a simulated run, checked into a
 //! [`SimSpec`], and the recording written to a file or stdout.
 
-use std::fs::File;
-use std::io::{self, BufWriter, IsTerminal, Write};
-use std::path::{Path, PathBuf};
+use std::io::{self, BufWriter, IsTerminal};
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Context;
@@ -416,7 +415,8 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<ExitCode> {
         )
         .context("simulate: writing to stdout")?
     } else {
-        write_atomically(&args.output, |f| write_recording(&spec, f, show))?
+        crate::atomic::write_file(&args.output, |w| write_recording(&spec, w, show))
+            .context("simulate")?
     };
     if tty {
         eprintln!();
@@ -430,33 +430,6 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<ExitCode> {
         args.output.display()
     );
     Ok(ExitCode::SUCCESS)
-}
-
-/// Writes `path` through `path.tmp` and renames it into place, so an error
-/// never leaves a partial file under the requested name.
-fn write_atomically<T>(
-    path: &Path,
-    body: impl FnOnce(&mut BufWriter<File>) -> io::Result<T>,
-) -> anyhow::Result<T> {
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".tmp");
-    let tmp = PathBuf::from(tmp);
-    let file =
-        File::create(&tmp).with_context(|| format!("simulate: creating {}", tmp.display()))?;
-    let mut w = BufWriter::with_capacity(1 << 16, file);
-    let result = body(&mut w).and_then(|v| w.flush().map(|_| v));
-    let v = match result {
-        Ok(v) => v,
-        Err(e) => {
-            drop(w);
-            let _ = std::fs::remove_file(&tmp);
-            return Err(e).with_context(|| format!("simulate: writing {}", tmp.display()));
-        }
-    };
-    drop(w);
-    std::fs::rename(&tmp, path)
-        .with_context(|| format!("simulate: renaming {} to {}", tmp.display(), path.display()))?;
-    Ok(v)
 }
 
 #[cfg(test)]
