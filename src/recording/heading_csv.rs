@@ -100,18 +100,8 @@ fn push_digits(line: &mut Vec<u8>, mut n: u64, width: usize) {
     line.extend_from_slice(&digits[..width]);
 }
 
-fn push_u64(line: &mut Vec<u8>, mut n: u64) {
-    let mut buf = [0u8; 20];
-    let mut i = buf.len();
-    loop {
-        i -= 1;
-        buf[i] = b'0' + (n % 10) as u8;
-        n /= 10;
-        if n == 0 {
-            break;
-        }
-    }
-    line.extend_from_slice(&buf[i..]);
+fn push_u64(line: &mut Vec<u8>, n: u64) {
+    line.extend_from_slice(itoa::Buffer::new().format(n).as_bytes());
 }
 
 /// Writes the heading output CSV: the header on creation, then one row per
