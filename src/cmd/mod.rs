@@ -37,6 +37,8 @@ pub fn is_usage_error(e: &anyhow::Error) -> bool {
                 .is_some_and(|e| e.is_bad_input())
             || c.downcast_ref::<crate::recording::RecordingError>()
                 .is_some_and(|e| e.is_bad_input())
+            || c.downcast_ref::<crate::daemon::DaemonError>()
+                .is_some_and(|e| e.is_bad_input())
             || c.downcast_ref::<crate::daemon::device::GyroError>()
                 .is_some_and(|e| e.is_bad_input())
             || c.downcast_ref::<crate::logging::LogError>()

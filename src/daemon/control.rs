@@ -11,8 +11,8 @@ use std::time::Duration;
 use sd_notify::NotifyState;
 use tokio::signal::unix::{SignalKind, signal};
 
-use super::Shared;
 use super::correction::Command;
+use super::{DaemonError, Shared};
 use crate::clock::MonotonicClock;
 use crate::config::Config;
 use crate::logging::LogHandle;
@@ -73,15 +73,15 @@ fn save_interval_ns(cfg: &Config) -> u64 {
 
 impl ControlPlane {
     /// Runs until a stop signal, the deadline, or a thread failure.
-    pub fn run(mut self) -> anyhow::Result<()> {
+    pub fn run(mut self) -> Result<(), DaemonError> {
         let rt = tokio::runtime::Builder::new_current_thread()
             .enable_all()
             .build()
-            .map_err(|e| anyhow::anyhow!("cannot start the control plane: {e}"))?;
+            .map_err(DaemonError::ControlPlane)?;
         rt.block_on(self.serve())
     }
 
-    async fn serve(&mut self) -> anyhow::Result<()> {
+    async fn serve(&mut self) -> Result<(), DaemonError> {
         let mut sigterm = signal(SignalKind::terminate())?;
         let mut sigint = signal(SignalKind::interrupt())?;
         let mut sighup = signal(SignalKind::hangup())?;
@@ -101,7 +101,7 @@ impl ControlPlane {
                 _ = sighup.recv() => self.reload(),
                 _ = tick.tick() => {
                     if self.shared.stop.load(Ordering::Relaxed) {
-                        anyhow::bail!("a worker thread stopped; see the log above");
+                        return Err(DaemonError::WorkerStopped);
                     }
                     let now = MonotonicClock::now();
                     if !ready && self.shared.published.load(Ordering::Relaxed) > 0 {

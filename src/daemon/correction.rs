@@ -11,7 +11,8 @@ use crate::acquire::Consumer;
 use crate::clock::MonotonicClock;
 use crate::pipeline::{Calibration, Pipeline, PipelineConfig};
 use crate::publish::{
-    CalibrationState, ControlRequest, ControlResponse, DaemonState, HeadingV1, Publisher, StatusV1,
+    CalibrationState, ControlRequest, ControlResponse, DaemonState, HeadingV1, PublishError,
+    Publisher, StatusV1,
 };
 use crate::sample::{HeadingOutput, flags};
 
@@ -101,13 +102,13 @@ pub fn run(
     mut consumer: Consumer,
     mut pipeline: Pipeline,
     commands: Receiver<Command>,
-    ready: SyncSender<anyhow::Result<()>>,
-) -> anyhow::Result<()> {
+    ready: SyncSender<Result<(), PublishError>>,
+) {
     let mut publisher = match Publisher::new(&ctx.publish) {
         Ok(p) => p,
         Err(e) => {
-            let _ = ready.send(Err(e.into()));
-            return Ok(());
+            let _ = ready.send(Err(e));
+            return;
         }
     };
     if publisher.stale_nodes_removed() > 0 {
@@ -153,8 +154,8 @@ pub fn run(
                         if publish_failures.is_power_of_two() {
                             tracing::warn!(
                                 failures = publish_failures,
-                                "publishing the heading failed: {:#}",
-                                anyhow::Error::from(e)
+                                "publishing the heading failed: {}",
+                                e.report()
                             );
                         }
                     }
@@ -173,7 +174,7 @@ pub fn run(
                 next = consumer.pop();
             }
             if let Err(e) = publisher.notify() {
-                tracing::debug!("notify failed: {:#}", anyhow::Error::from(e));
+                tracing::debug!("notify failed: {}", e.report());
             }
         }
 
@@ -224,7 +225,7 @@ pub fn run(
             ControlResponse::ok(status())
         });
         if let Err(e) = answered {
-            tracing::debug!("control: {:#}", anyhow::Error::from(e));
+            tracing::debug!("control: {}", e.report());
         }
         if let Some(deg) = set_heading {
             tracing::info!(heading_deg = deg, "heading set by a control request");
@@ -250,7 +251,7 @@ pub fn run(
                 restarts,
             );
             if let Err(e) = publisher.publish_status(&st) {
-                tracing::debug!("status: {:#}", anyhow::Error::from(e));
+                tracing::debug!("status: {}", e.report());
             }
             *shared.status.lock().unwrap_or_else(|p| p.into_inner()) = st;
             *shared.bias_table.lock().unwrap_or_else(|p| p.into_inner()) =
@@ -272,5 +273,4 @@ pub fn run(
         Some(pipeline.bias_table().clone());
     let _ = publisher.publish_status(&st);
     *shared.status.lock().unwrap_or_else(|p| p.into_inner()) = st;
-    Ok(())
 }

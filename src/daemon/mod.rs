@@ -23,13 +23,12 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, mpsc};
 use std::time::Duration;
 
-use anyhow::Context;
-
 use crate::acquire::{self, Counters};
 use crate::config::{Bus, Config, ConfigError};
 use crate::pipeline::{BiasTable, Calibration, Pipeline};
-use crate::publish::{PublishSettings, StatusV1};
+use crate::publish::{PublishError, PublishSettings, StatusV1};
 use crate::state::{LoadOutcome, StateStore};
+use device::GyroError;
 
 /// The command line's overrides of the config (`--mock`, `--service-prefix`).
 #[derive(Clone, Debug, Default)]
@@ -210,10 +209,57 @@ pub fn probe_with_retries(
     }
 }
 
+/// Why the daemon stopped on its own.
+#[derive(Debug, thiserror::Error)]
+pub enum DaemonError {
+    /// The gyro could not be opened or stopped delivering.
+    #[error(transparent)]
+    Gyro(#[from] GyroError),
+    /// The gyro (named as in messages: `/dev/spidev0.0`, `mock:room`) did
+    /// not probe.
+    #[error("{device}")]
+    Probe {
+        device: String,
+        #[source]
+        source: GyroError,
+    },
+    /// The services could not be created.
+    #[error(transparent)]
+    Publish(#[from] PublishError),
+    #[error("cannot start the {what}")]
+    Spawn {
+        what: &'static str,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("the {0} thread panicked")]
+    Panicked(&'static str),
+    #[error("the correction thread ended before it could publish")]
+    NoPublisher,
+    #[error("cannot start the control plane: {0}")]
+    ControlPlane(std::io::Error),
+    /// A signal handler could not be installed.
+    #[error(transparent)]
+    Signal(#[from] std::io::Error),
+    #[error("a worker thread stopped; see the log above")]
+    WorkerStopped,
+}
+
+impl DaemonError {
+    /// True when the configuration or the hardware found is wrong.
+    pub fn is_bad_input(&self) -> bool {
+        match self {
+            DaemonError::Gyro(e) | DaemonError::Probe { source: e, .. } => e.is_bad_input(),
+            DaemonError::Publish(e) => e.is_bad_input(),
+            _ => false,
+        }
+    }
+}
+
 /// The threads started for an opened device.
 pub type Started = (
     Option<std::thread::JoinHandle<()>>,
-    std::thread::JoinHandle<anyhow::Result<()>>,
+    std::thread::JoinHandle<Result<(), GyroError>>,
 );
 
 /// Starts the mock device's fault schedule (mock bus only) and the
@@ -227,7 +273,7 @@ pub fn start_acquisition(
     opened: std::time::Instant,
     shared: &Arc<Shared>,
     mut producer: acquire::Producer,
-) -> anyhow::Result<Started> {
+) -> Result<Started, DaemonError> {
     let fault_schedule = match mock {
         Some(handle) => faults::spawn(
             handle.clone(),
@@ -235,7 +281,10 @@ pub fn start_acquisition(
             opened,
             shared.clone(),
         )
-        .context("cannot start the mock fault schedule")?,
+        .map_err(|source| DaemonError::Spawn {
+            what: "mock fault schedule",
+            source,
+        })?,
         None => None,
     };
     let shared = shared.clone();
@@ -248,9 +297,12 @@ pub fn start_acquisition(
             // Returns only when stopped or on a fatal error: either way the
             // other threads stop too.
             shared.stop.store(true, Ordering::Relaxed);
-            r.map_err(anyhow::Error::from)
+            r
         })
-        .context("cannot start the acquisition thread")?;
+        .map_err(|source| DaemonError::Spawn {
+            what: "acquisition thread",
+            source,
+        })?;
     Ok((fault_schedule, acquisition))
 }
 
@@ -275,7 +327,7 @@ pub struct RunJob {
 /// Runs the daemon until a stop signal, the deadline or a fatal error: opens
 /// and probes the gyro, starts the threads, serves the control plane, and
 /// saves the state at the end.
-pub fn run(job: RunJob) -> anyhow::Result<()> {
+pub fn run(job: RunJob) -> Result<(), DaemonError> {
     let RunJob {
         config: cfg,
         config_path,
@@ -296,7 +348,10 @@ pub fn run(job: RunJob) -> anyhow::Result<()> {
 
     let mut dev = device::open(&cfg, mock_seed)?;
     let opened = std::time::Instant::now();
-    let chip = probe_with_retries(dev.acquire.as_mut()).with_context(|| dev.name.clone())?;
+    let chip = probe_with_retries(dev.acquire.as_mut()).map_err(|source| DaemonError::Probe {
+        device: dev.name.clone(),
+        source,
+    })?;
     tracing::info!(device = %dev.name, chip = %chip, odr_hz = dev.device_info.odr_hz, "gyro found");
 
     let shared = Arc::new(Shared::new(dev.acquire.counters()));
@@ -325,16 +380,19 @@ pub fn run(job: RunJob) -> anyhow::Result<()> {
         std::thread::Builder::new()
             .name("l3gd20d-correct".into())
             .spawn(move || correction::run(ctx, consumer, pipeline, cmd_rx, ready_tx))
-            .context("cannot start the correction thread")?
+            .map_err(|source| DaemonError::Spawn {
+                what: "correction thread",
+                source,
+            })?
     };
     // The publisher is created in the correction thread; fail early if it cannot be.
     match ready_rx.recv() {
         Ok(Ok(())) => {}
         Ok(Err(e)) => {
             let _ = correction.join();
-            return Err(e);
+            return Err(e.into());
         }
-        Err(_) => anyhow::bail!("the correction thread ended before it could publish"),
+        Err(_) => return Err(DaemonError::NoPublisher),
     }
 
     let (fault_schedule, acquisition) = start_acquisition(
@@ -362,10 +420,10 @@ pub fn run(job: RunJob) -> anyhow::Result<()> {
     shared.stop.store(true, Ordering::Relaxed);
     let acq_result = acquisition
         .join()
-        .map_err(|_| anyhow::anyhow!("the acquisition thread panicked"))?;
-    let corr_result = correction
+        .map_err(|_| DaemonError::Panicked("acquisition"))?;
+    correction
         .join()
-        .map_err(|_| anyhow::anyhow!("the correction thread panicked"))?;
+        .map_err(|_| DaemonError::Panicked("correction"))?;
     if let Some(t) = fault_schedule {
         let _ = t.join();
     }
@@ -373,7 +431,6 @@ pub fn run(job: RunJob) -> anyhow::Result<()> {
     shared.save_state(&store);
     outcome?;
     acq_result?;
-    corr_result?;
     let st = shared.status();
     tracing::info!(
         published = shared.published.load(Ordering::Relaxed),

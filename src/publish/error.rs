@@ -29,6 +29,18 @@ impl PublishError {
     pub fn is_bad_input(&self) -> bool {
         matches!(self, PublishError::Setting(_))
     }
+
+    /// The message followed by its causes (`what: why: why`), for a log line.
+    pub fn report(&self) -> String {
+        let mut text = self.to_string();
+        let mut cause = std::error::Error::source(self);
+        while let Some(c) = cause {
+            text.push_str(": ");
+            text.push_str(&c.to_string());
+            cause = c.source();
+        }
+        text
+    }
 }
 
 /// `with_context` for iceoryx2 results: the failed operation, described
@@ -46,5 +58,20 @@ where
             what: what(),
             source: Box::new(e),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_report_names_the_operation_then_iceoryx2_s_reason() {
+        let e: Result<(), _> = Err(std::io::Error::other("no space"));
+        let e = e
+            .ipc(|| "cannot send on l3gd20d/heading".into())
+            .unwrap_err();
+        assert_eq!(e.to_string(), "cannot send on l3gd20d/heading");
+        assert_eq!(e.report(), "cannot send on l3gd20d/heading: no space");
     }
 }
