@@ -3,10 +3,12 @@
 //! point leaves the old file or the new one under the name, never a part.
 //!
 //! The temporary file is `.{file name}.tmp-XXXXXX` in the same directory
-//! (a rename does not cross file systems), created with mode 0600.
+//! (a rename does not cross file systems), created with the final file's
+//! mode (less the umask, as `File::create`).
 
 use std::fs::File;
 use std::io::{self, BufWriter, Write};
+use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
 
 /// The steps of an atomic write, in order.
@@ -41,22 +43,25 @@ pub struct WriteError {
     pub source: io::Error,
 }
 
+/// The mode `File::create` gives a new file (before the umask).
+pub const DEFAULT_MODE: u32 = 0o666;
+
 /// Writes `path` atomically with what `body` writes (buffered), and returns
-/// what `body` returns.
+/// what `body` returns. The file gets [`DEFAULT_MODE`] less the umask.
 pub fn write_file<T>(
     path: &Path,
     body: impl FnOnce(&mut dyn Write) -> io::Result<T>,
 ) -> Result<T, WriteError> {
-    let v = write_file_until(path, Step::SyncDirectory, body)?;
+    let v = write_file_until(path, DEFAULT_MODE, Step::SyncDirectory, body)?;
     Ok(v.expect("a write that runs to its last step returns the value"))
 }
 
-/// [`write_file`] that stops after `last` as a crash would, leaving the
-/// temporary file behind (`None` unless it ran to the end): for the
-/// crash-consistency tests of its callers.
-#[doc(hidden)]
+/// [`write_file`] with the file's `mode` (less the umask), stopping after
+/// `last` as a crash would: the temporary file stays behind and the result
+/// is `None` unless it ran to the end (for crash-consistency tests).
 pub fn write_file_until<T>(
     path: &Path,
+    mode: u32,
     last: Step,
     body: impl FnOnce(&mut dyn Write) -> io::Result<T>,
 ) -> Result<Option<T>, WriteError> {
@@ -68,6 +73,7 @@ pub fn write_file_until<T>(
     let dir = directory_of(path);
     let mut tmp = tempfile::Builder::new()
         .prefix(&temp_prefix(path))
+        .permissions(std::fs::Permissions::from_mode(mode))
         .tempfile_in(dir)
         .map_err(|e| err(path, Step::CreateTemp, e))?;
     let tmp_path = tmp.path().to_path_buf();
@@ -149,6 +155,20 @@ mod tests {
     }
 
     #[test]
+    fn a_file_gets_its_mode_less_the_umask_as_file_create_gives() {
+        let dir = tempfile::tempdir().unwrap();
+        let created = dir.path().join("created");
+        std::fs::File::create(&created).unwrap();
+        let written = dir.path().join("written");
+        write_file(&written, |_| Ok(())).unwrap();
+        let mode = |p: &Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
+        assert_eq!(mode(&written), mode(&created));
+        let private = dir.path().join("private");
+        write_file_until(&private, 0o600, Step::SyncDirectory, |_| Ok(())).unwrap();
+        assert_eq!(mode(&private), 0o600);
+    }
+
+    #[test]
     fn a_failed_body_keeps_the_old_file_and_removes_the_temp() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("out.csv");
@@ -168,7 +188,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("out.csv");
         assert!(
-            write_file_until(&path, Step::SyncFile, |w| w.write_all(b"x"))
+            write_file_until(&path, 0o600, Step::SyncFile, |w| w.write_all(b"x"))
                 .unwrap()
                 .is_none()
         );

@@ -220,7 +220,7 @@ impl StateStore {
         let target = self.path_of(name);
         // A crash mid-save left these (any process id: the daemon restarts).
         crate::atomic::remove_stale_temps(&target);
-        crate::atomic::write_file_until(&target, last, |w| w.write_all(bytes))
+        crate::atomic::write_file_until(&target, 0o600, last, |w| w.write_all(bytes))
             .map(drop)
             .map_err(|e| StateError::Io {
                 path: e.path,
