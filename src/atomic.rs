@@ -75,7 +75,11 @@ pub fn write_file_until<T>(
         .prefix(&temp_prefix(path))
         .permissions(std::fs::Permissions::from_mode(mode))
         .tempfile_in(dir)
-        .map_err(|e| err(path, Step::CreateTemp, e))?;
+        // tempfile names its random file in the message; the target says more.
+        .map_err(|e| {
+            let e = e.raw_os_error().map_or(e, io::Error::from_raw_os_error);
+            err(path, Step::CreateTemp, e)
+        })?;
     let tmp_path = tmp.path().to_path_buf();
     let crash = |tmp: tempfile::NamedTempFile| {
         // Kept on disk, as a process killed at this point would leave it.
