@@ -22,7 +22,7 @@ pub enum ReplayError {
 }
 
 impl ReplayError {
-    /// True when the recording was at fault (exit 2), not the machine.
+    /// True when the recording was at fault, not the machine.
     pub fn is_bad_input(&self) -> bool {
         matches!(self, ReplayError::Input(e) if e.is_bad_input())
     }

@@ -140,6 +140,35 @@ mod tests {
     }
 
     #[test]
+    fn domain_errors_that_blame_the_input_exit_2_under_any_wrapping() {
+        use crate::daemon::DaemonError;
+        use crate::daemon::device::GyroError;
+        let bad = |e: anyhow::Error| is_usage_error(&e.context("opening the gyro"));
+        assert!(bad(GyroError::WrongDeviceId(0x33).into()));
+        // Transparent wrappers hide the inner error from the chain: the
+        // wrapper must say it too.
+        assert!(bad(DaemonError::Gyro(GyroError::Setting(
+            "device.odr_hz".into()
+        ))
+        .into()));
+        assert!(!bad(
+            DaemonError::Gyro(GyroError::Probe("bus".into())).into()
+        ));
+        assert!(bad(crate::config::ConfigError::Invalid(
+            "t.toml:1: x".into()
+        )
+        .into()));
+        assert!(!bad(crate::publish::PublishError::NoDaemon(
+            "l3gd20d".into()
+        )
+        .into()));
+        assert!(bad(crate::evaluate::TruthError::Missing {
+            file: "f".into()
+        }
+        .into()));
+    }
+
+    #[test]
     fn usage_errors_are_found_under_context() {
         let e = usage(anyhow::anyhow!("bad key")).context("reading config.toml");
         assert!(is_usage_error(&e));

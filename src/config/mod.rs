@@ -4,7 +4,7 @@
 //! files ([`Config::load`]). Every table denies unknown keys; defaults live in
 //! the `Default` impls; [`validate`] checks ranges and combinations and
 //! [`locate`] turns a key path into the line of the file that set it, so every
-//! error reads `FILE:LINE: table.key: what is wrong` and exits with status 2.
+//! error reads `FILE:LINE: table.key: what is wrong` (a [`ConfigError`]).
 
 mod live;
 mod locate;
@@ -36,7 +36,7 @@ pub enum ConfigError {
 }
 
 impl ConfigError {
-    /// True when what the user gave was wrong (exit 2), not the machine.
+    /// True when what the user gave was wrong, not the machine.
     pub fn is_bad_input(&self) -> bool {
         !matches!(self, ConfigError::Render(_))
     }

@@ -66,7 +66,7 @@ pub struct RecordingError {
 }
 
 impl RecordingError {
-    /// True when the input is at fault (exit 2), false for a read failure.
+    /// True when the input is at fault, false for a read failure.
     pub fn is_bad_input(&self) -> bool {
         !matches!(self.kind, ErrorKind::Read(_))
     }
