@@ -2,8 +2,8 @@
 //!
 //! Parsing (`&str -> Config`, [`Config::parse`]) is separate from reading
 //! files ([`Config::load`]). Every table denies unknown keys; defaults live in
-//! the `Default` impls; [`validate`] checks ranges and combinations and
-//! [`locate`] turns a key path into the line of the file that set it, so every
+//! the `Default` impls; `validate` checks ranges and combinations and
+//! `locate` turns a key path into the line of the file that set it, so every
 //! error reads `FILE:LINE: table.key: what is wrong` (a [`ConfigError`]).
 
 mod live;
