@@ -75,11 +75,7 @@ pub fn write_file_until<T>(
         .prefix(&temp_prefix(path))
         .permissions(std::fs::Permissions::from_mode(mode))
         .tempfile_in(dir)
-        // tempfile names its random file in the message; the target says more.
-        .map_err(|e| {
-            let e = e.raw_os_error().map_or(e, io::Error::from_raw_os_error);
-            err(path, Step::CreateTemp, e)
-        })?;
+        .map_err(|e| err(path, Step::CreateTemp, without_temp_name(e)))?;
     let tmp_path = tmp.path().to_path_buf();
     let crash = |tmp: tempfile::NamedTempFile| {
         // Kept on disk, as a process killed at this point would leave it.
@@ -128,6 +124,16 @@ pub fn remove_stale_temps(path: &Path) {
         if entry.file_name().to_string_lossy().starts_with(&prefix) {
             let _ = std::fs::remove_file(entry.path());
         }
+    }
+}
+
+/// tempfile appends ` at path "{random name}"` to its errors; the target's
+/// name, which the caller reports, says more.
+fn without_temp_name(e: io::Error) -> io::Error {
+    let text = e.to_string();
+    match text.rfind(" at path \"") {
+        Some(at) => io::Error::new(e.kind(), &text[..at]),
+        None => e,
     }
 }
 
