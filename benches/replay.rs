@@ -10,8 +10,8 @@ use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use l3gd20d::config::Config;
-use l3gd20d::recording::replay::{pipeline_for, replay_records};
 use l3gd20d::recording::{HeadingCsvWriter, Metadata, RecordingReader, RecordingWriter};
+use l3gd20d::replay::{pipeline_for, replay_records};
 use rand::{Rng, SeedableRng};
 
 const ODR_HZ: f64 = 760.0;
@@ -46,7 +46,7 @@ fn write_recording(path: &Path) {
 fn replay<W: Write>(path: &Path, out: W) -> u64 {
     let config = Config::default();
     let mut reader = RecordingReader::open(path).unwrap();
-    let mut pipeline = pipeline_for(&reader, &config, None);
+    let mut pipeline = pipeline_for(&reader, &config.pipeline, None);
     let mut csv = HeadingCsvWriter::new(out).unwrap();
     let n = replay_records(&mut reader, &mut pipeline, |_, h| csv.write(h)).unwrap();
     csv.finish().unwrap();

@@ -17,7 +17,7 @@
 use l3gd20d::calib::{FitInput, FitOptions, Fitted, fit};
 use l3gd20d::pipeline::{Calibration, DeviceInfo, Pipeline, PipelineConfig, PipelineInit};
 use l3gd20d::recording::Record;
-use l3gd20d::recording::replay::record_to_sample;
+use l3gd20d::replay::record_to_sample;
 use l3gd20d::sim::noise::TURNTABLE_VIBRATION_DPS;
 use l3gd20d::sim::{ProfileKind, SimSpec, UnitParams, simulate_records};
 

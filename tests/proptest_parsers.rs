@@ -20,7 +20,7 @@ use l3gd20::{
     decode_sample,
 };
 use l3gd20d::calib::{self, file::CalibFileError};
-use l3gd20d::config::Config;
+use l3gd20d::config::{Config, ConfigError};
 use l3gd20d::pipeline::{BiasBin, BiasTable, Calibration, MotionBiasPoint};
 use l3gd20d::recording::{Metadata, Record, RecordingError, RecordingReader, RecordingWriter};
 use l3gd20d::state::{LoadOutcome, StateStore};
@@ -291,14 +291,14 @@ proptest! {
 
 // ------------------------------------------------------------ config
 
-fn parse_config(bytes: &[u8]) -> Option<anyhow::Result<Config>> {
+fn parse_config(bytes: &[u8]) -> Option<Result<Config, ConfigError>> {
     let text = std::str::from_utf8(bytes).ok()?;
     Some(Config::parse(text, Path::new("l3gd20d.toml")))
 }
 
 /// Ok: valid, and its own serialisation parses back to it. Err: a usage
 /// error (exit 2) naming the file.
-fn check_config(result: anyhow::Result<Config>) -> Result<(), TestCaseError> {
+fn check_config(result: Result<Config, ConfigError>) -> Result<(), TestCaseError> {
     match result {
         Ok(c) => {
             prop_assert!(c.validate().is_ok(), "parsed but invalid: {c:?}");
@@ -308,7 +308,7 @@ fn check_config(result: anyhow::Result<Config>) -> Result<(), TestCaseError> {
             prop_assert_eq!(back, c);
         }
         Err(e) => {
-            prop_assert!(l3gd20d::cli::is_usage_error(&e), "not a usage error: {e:#}");
+            prop_assert!(e.is_bad_input(), "not a usage error: {e:#}");
             let msg = format!("{e:#}");
             prop_assert!(msg.starts_with("l3gd20d.toml:"), "{msg}");
         }

@@ -16,7 +16,7 @@ use super::segment::SegmentedRecording;
 use super::shrink::shrinkage;
 use crate::pipeline::{Calibration, DeviceInfo, Pipeline, PipelineConfig, PipelineInit};
 use crate::recording::Record;
-use crate::recording::replay::record_to_sample;
+use crate::replay::record_to_sample;
 
 /// Size of the motion-bias probe, deg/s.
 const LOOP_PROBE_DPS: f64 = 0.01;

@@ -5,7 +5,7 @@
 use super::{CalibError, Classifier, FitInput, FitOptions};
 use crate::pipeline::paper::paper_threshold_dps;
 use crate::pipeline::{Pipeline, PipelineInit};
-use crate::recording::replay::record_to_sample;
+use crate::replay::record_to_sample;
 use crate::sample::MotionState;
 
 /// A recording split at its start-up window, with its motion classified.

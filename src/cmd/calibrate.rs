@@ -5,12 +5,11 @@ use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use anyhow::anyhow;
+use anyhow::{Context as _, anyhow};
 
+use super::usage;
 use crate::calib::{self, CalibError, FitInput, FitOptions};
-use crate::cli::usage;
 use crate::recording::RecordingReader;
-use crate::recording::replay::input_error;
 
 /// `l3gd20d calibrate FILE... --output FILE`
 #[derive(Debug, clap::Args)]
@@ -42,7 +41,7 @@ fn fit_error(e: CalibError) -> anyhow::Error {
 /// Reads a recording for the fit (bad input exits 2 and names the file,
 /// line and column).
 pub fn read_input(path: &Path) -> anyhow::Result<FitInput> {
-    let mut reader = RecordingReader::open(path).map_err(input_error)?;
+    let mut reader = RecordingReader::open(path)?;
     let expected_net_rotation_deg = match reader.metadata().get("expected_net_rotation_deg") {
         None => None,
         Some(v) => Some(
@@ -60,7 +59,7 @@ pub fn read_input(path: &Path) -> anyhow::Result<FitInput> {
     };
     let sensitivity_dps = reader.sensitivity_dps();
     let mut records = Vec::new();
-    while let Some(r) = reader.next_record().map_err(input_error)? {
+    while let Some(r) = reader.next_record()? {
         records.push(r);
     }
     Ok(FitInput {
@@ -93,8 +92,8 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<ExitCode> {
         .collect::<anyhow::Result<Vec<_>>>()?;
     let fitted = calib::fit(&inputs, &opts).map_err(fit_error)?;
     let text = calib::file::to_toml(&fitted)?;
-    std::fs::write(&args.output, text)
-        .map_err(|e| anyhow!("{}: cannot write: {e}", args.output.display()))?;
+    crate::atomic::write_file(&args.output, |w| w.write_all(text.as_bytes()))
+        .context("calibrate")?;
     // A closed stdout (`| head`) is no reason to fail: the file is written.
     let mut out = std::io::stdout().lock();
     let _ = writeln!(out, "{}wrote {}", fitted.report(), args.output.display());

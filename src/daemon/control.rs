@@ -11,8 +11,8 @@ use std::time::Duration;
 use sd_notify::NotifyState;
 use tokio::signal::unix::{SignalKind, signal};
 
-use super::Shared;
 use super::correction::Command;
+use super::{DaemonError, Shared};
 use crate::clock::MonotonicClock;
 use crate::config::Config;
 use crate::logging::LogHandle;
@@ -34,15 +34,15 @@ const TICK: Duration = Duration::from_millis(250);
 
 /// Progress seen since the last watchdog feed: the correction thread loops,
 /// and the acquisition thread either delivers samples or keeps retrying.
-struct Progress {
+struct Liveness {
     heartbeat: u64,
     acquire: u64,
 }
 
-impl Progress {
+impl Liveness {
     fn now(shared: &Shared) -> Self {
         let c = &shared.counters;
-        Progress {
+        Liveness {
             heartbeat: shared.heartbeat.load(Ordering::Relaxed),
             acquire: c.samples.load(Ordering::Relaxed)
                 + c.bus_errors.load(Ordering::Relaxed)
@@ -73,22 +73,22 @@ fn save_interval_ns(cfg: &Config) -> u64 {
 
 impl ControlPlane {
     /// Runs until a stop signal, the deadline, or a thread failure.
-    pub fn run(mut self) -> anyhow::Result<()> {
+    pub fn run(mut self) -> Result<(), DaemonError> {
         let rt = tokio::runtime::Builder::new_current_thread()
             .enable_all()
             .build()
-            .map_err(|e| anyhow::anyhow!("cannot start the control plane: {e}"))?;
+            .map_err(DaemonError::ControlPlane)?;
         rt.block_on(self.serve())
     }
 
-    async fn serve(&mut self) -> anyhow::Result<()> {
+    async fn serve(&mut self) -> Result<(), DaemonError> {
         let mut sigterm = signal(SignalKind::terminate())?;
         let mut sigint = signal(SignalKind::interrupt())?;
         let mut sighup = signal(SignalKind::hangup())?;
         let mut tick = tokio::time::interval(TICK);
         let started = MonotonicClock::now();
         let watchdog = sd_notify::watchdog_enabled();
-        let mut last_feed = Progress::now(&self.shared);
+        let mut last_feed = Liveness::now(&self.shared);
         let mut fed_at = started;
         let mut ready = false;
         let mut last_status = String::new();
@@ -101,7 +101,7 @@ impl ControlPlane {
                 _ = sighup.recv() => self.reload(),
                 _ = tick.tick() => {
                     if self.shared.stop.load(Ordering::Relaxed) {
-                        anyhow::bail!("a worker thread stopped; see the log above");
+                        return Err(DaemonError::WorkerStopped);
                     }
                     let now = MonotonicClock::now();
                     if !ready && self.shared.published.load(Ordering::Relaxed) > 0 {
@@ -117,7 +117,7 @@ impl ControlPlane {
                     if let Some(period) = watchdog {
                         // Feed at half the period, and only on real progress:
                         // a hung thread must let systemd restart us.
-                        let p = Progress::now(&self.shared);
+                        let p = Liveness::now(&self.shared);
                         let half = period.as_nanos() as u64 / 2;
                         if now.saturating_sub(fed_at) >= half
                             && p.heartbeat != last_feed.heartbeat

@@ -11,7 +11,8 @@ use crate::acquire::Consumer;
 use crate::clock::MonotonicClock;
 use crate::pipeline::{Calibration, Pipeline, PipelineConfig, PipelineInit};
 use crate::publish::{
-    CalibrationState, ControlRequest, ControlResponse, DaemonState, HeadingV1, Publisher, StatusV1,
+    CalibrationState, ControlRequest, ControlResponse, DaemonState, HeadingV1, PublishError,
+    Publisher, StatusV1,
 };
 use crate::sample::{HeadingOutput, flags};
 
@@ -34,9 +35,12 @@ pub struct Context {
     pub publish: crate::publish::PublishSettings,
     pub status_interval: Duration,
     pub nominal_rate_hz: f64,
-    /// Print one heading line per second to stdout.
-    pub watch: bool,
+    /// Shown one heading a second.
+    pub watch: Option<Watch>,
 }
+
+/// What `run --watch` does with a heading.
+pub type Watch = Box<dyn FnMut(&HeadingV1) + Send>;
 
 /// How long the thread waits for a sample before it looks at control
 /// requests, commands and the stop flag.
@@ -98,13 +102,13 @@ pub fn run(
     mut consumer: Consumer,
     mut pipeline: Pipeline,
     commands: Receiver<Command>,
-    ready: SyncSender<anyhow::Result<()>>,
-) -> anyhow::Result<()> {
+    ready: SyncSender<Result<(), PublishError>>,
+) {
     let mut publisher = match Publisher::new(&ctx.publish) {
         Ok(p) => p,
         Err(e) => {
             let _ = ready.send(Err(e));
-            return Ok(());
+            return;
         }
     };
     if publisher.stale_nodes_removed() > 0 {
@@ -125,7 +129,7 @@ pub fn run(
     let mut gaps = 0u64;
     let mut restarts = 0u32;
     let mut publish_failures = 0u64;
-    let mut line = String::new();
+    let mut watch = ctx.watch;
 
     while !shared.stop.load(Ordering::Relaxed) {
         shared.heartbeat.fetch_add(1, Ordering::Relaxed);
@@ -150,29 +154,27 @@ pub fn run(
                         if publish_failures.is_power_of_two() {
                             tracing::warn!(
                                 failures = publish_failures,
-                                "publishing the heading failed: {e:#}"
+                                "publishing the heading failed: {}",
+                                e.report()
                             );
                         }
                     }
                 }
-                if ctx.watch && Instant::now() >= next_watch {
-                    line.clear();
-                    crate::publish::echo::format_line(
-                        &HeadingV1::from_output(
-                            &out,
-                            st.t_ns,
-                            publisher.next_sequence().saturating_sub(1),
-                        ),
-                        &mut line,
-                    );
-                    println!("{line}");
+                if let Some(show) = watch.as_mut()
+                    && Instant::now() >= next_watch
+                {
+                    show(&HeadingV1::from_output(
+                        &out,
+                        st.t_ns,
+                        publisher.next_sequence().saturating_sub(1),
+                    ));
                     next_watch += Duration::from_secs(1);
                 }
                 last = Some(out);
                 next = consumer.pop();
             }
             if let Err(e) = publisher.notify() {
-                tracing::debug!("notify failed: {e:#}");
+                tracing::debug!("notify failed: {}", e.report());
             }
         }
 
@@ -224,7 +226,7 @@ pub fn run(
             ControlResponse::ok(status())
         });
         if let Err(e) = answered {
-            tracing::debug!("control: {e:#}");
+            tracing::debug!("control: {}", e.report());
         }
         if let Some(deg) = set_heading {
             tracing::info!(heading_deg = deg, "heading set by a control request");
@@ -250,7 +252,7 @@ pub fn run(
                 restarts,
             );
             if let Err(e) = publisher.publish_status(&st) {
-                tracing::debug!("status: {e:#}");
+                tracing::debug!("status: {}", e.report());
             }
             *shared.status.lock().unwrap_or_else(|p| p.into_inner()) = st;
             *shared.bias_table.lock().unwrap_or_else(|p| p.into_inner()) =
@@ -272,5 +274,4 @@ pub fn run(
         Some(pipeline.bias_table().clone());
     let _ = publisher.publish_status(&st);
     *shared.status.lock().unwrap_or_else(|p| p.into_inner()) = st;
-    Ok(())
 }

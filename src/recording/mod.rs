@@ -9,15 +9,18 @@
 //!
 //! [`RecordingReader`] streams a file row by row (its module documents what
 //! it accepts beyond the letter of the format); [`RecordingWriter`] writes
-//! one; [`heading_csv`] is the heading output CSV that `replay` writes, and
-//! [`replay`] the core that feeds a recording through the pipeline.
+//! one; [`heading_csv`] is the heading output CSV that `replay` writes.
+//! Feeding a recording through the pipeline is [`crate::replay`]'s job.
 
+mod error;
 pub mod heading_csv;
+mod metadata;
 pub mod reader;
-pub mod replay;
 
+pub use error::{ErrorKind, RecordingError};
 pub use heading_csv::{HEADING_CSV_HEADER, HeadingCsvWriter, write_heading_row};
-pub use reader::{ErrorKind, RecordingError, RecordingReader};
+pub use metadata::{parse_metadata_line, sensitivity_dps};
+pub use reader::RecordingReader;
 
 use std::io::{self, Write};
 
