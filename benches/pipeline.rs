@@ -37,7 +37,7 @@ fn run(config: &PipelineConfig, device: &DeviceInfo, samples: &[Sample]) -> f64 
     let mut acc = 0.0;
     for s in samples {
         let out = p.push(black_box(s));
-        acc += out.heading_deg + f64::from(out.flags);
+        acc += out.heading_deg + f64::from(out.flags.bits());
     }
     acc
 }

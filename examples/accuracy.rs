@@ -16,7 +16,8 @@ use l3gd20d::calib::{Classifier, FitInput, FitOptions, Fixed, fit};
 use l3gd20d::pipeline::paper::{PaperConfig, PaperPipeline};
 use l3gd20d::pipeline::{Calibration, DeviceInfo, Pipeline, PipelineConfig, PipelineInit};
 use l3gd20d::recording::{Record, RecordingReader};
-use l3gd20d::sample::{HeadingOutput, Sample, flags};
+use l3gd20d::replay::record_to_sample;
+use l3gd20d::sample::{Flags, HeadingOutput, Sample};
 use l3gd20d::sim::noise::TURNTABLE_VIBRATION_DPS;
 use l3gd20d::sim::profile::SegmentKind;
 use l3gd20d::sim::{Profile, ProfileKind, SimSpec, UnitParams, simulate_records};
@@ -229,7 +230,9 @@ fn score(recs: &[Record], outs: &[HeadingOutput], metric: &Metric) -> Score {
                 // A wrong snap: drift elimination pulled during this run and
                 // the run ended more than 3 deg further off than it began
                 // (drift within one calibrated run is well under that).
-                let pulled = outs[a..b].iter().any(|o| o.flags & flags::HDE_APPLIED != 0);
+                let pulled = outs[a..b]
+                    .iter()
+                    .any(|o| o.flags.contains(Flags::HDE_APPLIED));
                 let e0 = if a > 0 { err(a - 1).abs() } else { 0.0 };
                 if pulled && e > e0 + 3.0 {
                     snaps += 1;
@@ -267,16 +270,7 @@ fn score(recs: &[Record], outs: &[HeadingOutput], metric: &Metric) -> Score {
 }
 
 fn replay(h: &mut dyn Heading, recs: &[Record]) -> Vec<HeadingOutput> {
-    recs.iter()
-        .map(|r| {
-            h.push(&Sample {
-                t_s: r.t_s,
-                raw: r.raw,
-                temp_raw: r.temp_raw,
-                flags: 0,
-            })
-        })
-        .collect()
+    recs.iter().map(|r| h.push(&record_to_sample(r))).collect()
 }
 
 /// A simulated case.

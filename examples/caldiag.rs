@@ -353,7 +353,7 @@ pub fn k0_spread(turntable: bool, unit: u64, seeds: &[u64]) {
 /// Uncalibrated room runs: the straight runs whose end error is the largest,
 /// with their length, heading and whether drift elimination pulled in them.
 fn room(seeds: u64) {
-    use l3gd20d::sample::flags;
+    use l3gd20d::sample::Flags;
     use l3gd20d::sim::profile::SegmentKind;
     println!("seed unit | worst straight-run ends: t_end dur heading err pulled");
     for unit in [101u64, 202] {
@@ -379,7 +379,9 @@ fn room(seeds: u64) {
                     continue;
                 }
                 let e = outs[b - 1].heading_deg - recs[b - 1].truth_heading_deg.unwrap();
-                let pulled = outs[a..b].iter().any(|o| o.flags & flags::HDE_APPLIED != 0);
+                let pulled = outs[a..b]
+                    .iter()
+                    .any(|o| o.flags.contains(Flags::HDE_APPLIED));
                 ends.push((
                     e,
                     seg.start_s + seg.duration_s,

@@ -8,7 +8,7 @@ use std::io::{self, BufRead};
 use crate::clock::Clock;
 use crate::pipeline::{Calibration, DeviceInfo, Pipeline, PipelineConfig, PipelineInit};
 use crate::recording::{Record, RecordingError, RecordingReader};
-use crate::sample::{HeadingOutput, Sample};
+use crate::sample::{Flags, HeadingOutput, Sample};
 
 /// Why a replay stopped early.
 #[derive(Debug, thiserror::Error)]
@@ -35,7 +35,7 @@ pub fn record_to_sample(r: &Record) -> Sample {
         t_s: r.t_s,
         raw: r.raw,
         temp_raw: r.temp_raw,
-        flags: 0,
+        flags: Flags::empty(),
     }
 }
 

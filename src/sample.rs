@@ -1,20 +1,24 @@
 //! The two values that cross module boundaries: a raw sample going into the
 //! pipeline, and a heading coming out of it.
 
-/// Output flag bits (DESIGN.md section 4, `HeadingV1::flags`).
-pub mod flags {
-    /// Start-up calibration still running; the heading is not yet trustworthy.
-    pub const CALIBRATING: u32 = 1 << 0;
-    /// The output is usable but worse than normal (fallback bias, re-convergence).
-    pub const DEGRADED: u32 = 1 << 1;
-    /// At least one axis was at full scale.
-    pub const SATURATED: u32 = 1 << 2;
-    /// Samples were lost before this one (FIFO overrun, ring drop, time gap).
-    pub const GAP: u32 = 1 << 3;
-    /// Heading drift elimination pulled the heading on this sample.
-    pub const HDE_APPLIED: u32 = 1 << 4;
-    /// The sensor is faulty or absent (bus errors, stuck output).
-    pub const SENSOR_FAULT: u32 = 1 << 5;
+bitflags::bitflags! {
+    /// What is known about one sample's heading (docs/architecture.md
+    /// section 4: the bits of `HeadingV1::flags`).
+    #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+    pub struct Flags: u32 {
+        /// Start-up calibration still running; the heading is not yet trustworthy.
+        const CALIBRATING = 1 << 0;
+        /// The output is usable but worse than normal (fallback bias, re-convergence).
+        const DEGRADED = 1 << 1;
+        /// At least one axis was at full scale.
+        const SATURATED = 1 << 2;
+        /// Samples were lost before this one (FIFO overrun, ring drop, time gap).
+        const GAP = 1 << 3;
+        /// Heading drift elimination pulled the heading on this sample.
+        const HDE_APPLIED = 1 << 4;
+        /// The sensor is faulty or absent (bus errors, stuck output).
+        const SENSOR_FAULT = 1 << 5;
+    }
 }
 
 /// One gyro sample as it enters the pipeline: raw counts, exactly what the
@@ -29,9 +33,9 @@ pub struct Sample {
     pub raw: [i16; 3],
     /// OUT_TEMP as a signed byte (about -1 digit per degC, uncalibrated offset).
     pub temp_raw: i8,
-    /// Flags known before the pipeline sees the sample: [`flags::GAP`] when
-    /// acquisition lost samples before this one, [`flags::SENSOR_FAULT`].
-    pub flags: u32,
+    /// Flags known before the pipeline sees the sample: [`Flags::GAP`] when
+    /// acquisition lost samples before this one, [`Flags::SENSOR_FAULT`].
+    pub flags: Flags,
 }
 
 /// What the robot is doing, as the pipeline judges it.
@@ -75,15 +79,7 @@ pub struct HeadingOutput {
     /// Silent-axis vibration measure, (deg/s)^2.
     pub vibration: f64,
     pub motion_state: MotionState,
-    /// Bits of [`flags`].
-    pub flags: u32,
-}
-
-impl HeadingOutput {
-    /// The heading wrapped to [-180, 180).
-    pub fn heading_wrapped_deg(&self) -> f64 {
-        wrap_deg(self.heading_deg)
-    }
+    pub flags: Flags,
 }
 
 /// Wraps an angle in degrees to [-180, 180).

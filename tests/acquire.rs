@@ -6,7 +6,7 @@ use embedded_hal_mock::eh1::i2c::{Mock, Transaction as T};
 use l3gd20::{L3gd20, SlaveAddr};
 use l3gd20d::acquire::{Acquirer, AcquirerSettings, Stamped, ring};
 use l3gd20d::clock::{Clock, VirtualClock};
-use l3gd20d::sample::flags;
+use l3gd20d::sample::Flags;
 
 const ADDR: u8 = 0x6B;
 const AUTO_INC: u8 = 0x80;
@@ -73,7 +73,7 @@ fn a_cycle_is_fifo_src_one_burst_and_a_temperature_read_per_second() {
         let v = 100 + i as i16;
         assert_eq!(s.raw, [v, -v, 2 * v]);
         assert_eq!(s.temp_raw, 20);
-        assert_eq!(s.flags, 0);
+        assert!(s.flags.is_empty());
     }
     assert_eq!(got[15].t_ns, 1_000_000_000);
     assert_eq!(got[31].t_ns, clock.now_ns());
@@ -103,8 +103,12 @@ fn overrun_over_the_bus_flags_gap_and_counts() {
     let mut out = Vec::new();
     let r = a.step(&mut out).unwrap();
     assert_eq!((r.count, r.overrun), (32, true));
-    assert_eq!(out[0].flags, flags::GAP);
-    assert!(out[1..].iter().all(|s| s.flags == 0 && s.temp_raw == -2));
+    assert_eq!(out[0].flags, Flags::GAP);
+    assert!(
+        out[1..]
+            .iter()
+            .all(|s| s.flags.is_empty() && s.temp_raw == -2)
+    );
     // An L3GD20H: 100 Hz nominal, so the batch spans 31 periods of 10 ms.
     assert_eq!(a.nominal_odr_hz(), 100.0);
     assert_eq!(out[31].t_ns, 1_000_000_000);

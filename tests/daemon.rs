@@ -15,7 +15,7 @@ use l3gd20d::pipeline::{DeviceInfo, Pipeline, PipelineConfig};
 use l3gd20d::publish::{PublishSettings, Subscriber};
 use l3gd20d::recording::reader::RecordingReader;
 use l3gd20d::recording::{Metadata, RecordingWriter};
-use l3gd20d::sample::flags;
+use l3gd20d::sample::Flags;
 use l3gd20d::sim::{ProfileKind, SimSource, SimSpec};
 
 const BIN: &str = env!("CARGO_BIN_EXE_l3gd20d");
@@ -102,7 +102,7 @@ fn daemon_on_the_mock_publishes_a_heading_that_follows_the_simulated_truth() {
         let h = r.heading;
         let (t0, seq0) = *first.get_or_insert((h.timestamp_ns, h.sequence));
         assert!(h.sequence >= seq0);
-        if h.flags & flags::CALIBRATING != 0 {
+        if h.flags & Flags::CALIBRATING.bits() != 0 {
             calibrating_seen = true;
             assert_eq!(
                 h.heading_unwrapped_rad, 0.0,
@@ -340,13 +340,7 @@ fn a_recording_of_a_mock_run_replays_bit_identically_to_the_live_pipeline() {
     );
     let mut i = 0;
     while let Some(r) = reader.next_record().unwrap() {
-        let s = l3gd20d::Sample {
-            t_s: r.t_s,
-            raw: r.raw,
-            temp_raw: r.temp_raw,
-            flags: 0,
-        };
-        let o = replay.push(&s);
+        let o = replay.push(&l3gd20d::replay::record_to_sample(&r));
         let l = &live_out[i];
         assert_eq!(o.t_s.to_bits(), l.t_s.to_bits(), "t_s of row {i}");
         assert_eq!(

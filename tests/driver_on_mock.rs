@@ -305,7 +305,7 @@ fn out_temp_reads_through_the_driver() {
 #[test]
 fn acquirer_on_the_mock_gets_every_sample_then_flags_gap_after_an_overrun() {
     use l3gd20d::acquire::{Acquirer, AcquirerSettings, Stamped};
-    use l3gd20d::sample::flags;
+    use l3gd20d::sample::Flags;
 
     let clock = VirtualClock::new(0);
     let mock = MockL3gd20::new(MockConfig::default(), clock.clone(), Ramp { n: 0 });
@@ -330,7 +330,7 @@ fn acquirer_on_the_mock_gets_every_sample_then_flags_gap_after_an_overrun() {
     assert!(
         out.iter()
             .enumerate()
-            .all(|(i, s)| s.raw == ramp(i + 1) && s.flags == 0)
+            .all(|(i, s)| s.raw == ramp(i + 1) && s.flags.is_empty())
     );
     assert_eq!(
         out.last().unwrap().t_ns,
@@ -344,8 +344,8 @@ fn acquirer_on_the_mock_gets_every_sample_then_flags_gap_after_an_overrun() {
     assert!(r.overrun);
     assert_eq!(r.count, 32);
     let batch = &out[950..];
-    assert_eq!(batch[0].flags & flags::GAP, flags::GAP);
-    assert!(batch[1..].iter().all(|s| s.flags & flags::GAP == 0));
+    assert_eq!(batch[0].flags & Flags::GAP, Flags::GAP);
+    assert!(batch[1..].iter().all(|s| !s.flags.contains(Flags::GAP)));
     assert!(batch.iter().zip(1014..=1045).all(|(s, n)| s.raw == ramp(n)));
     assert_eq!(h.counters().fifo_lost, 1045 - 950 - 32);
     assert_eq!(acq.counters().snapshot().overruns, 1);
@@ -353,6 +353,6 @@ fn acquirer_on_the_mock_gets_every_sample_then_flags_gap_after_an_overrun() {
     clock.set_ns(RUN_NS + 1_000_000_000 + period_ns);
     let r = acq.step(&mut out).unwrap();
     assert!(!r.overrun);
-    assert!(out[982..].iter().all(|s| s.flags & flags::GAP == 0));
+    assert!(out[982..].iter().all(|s| !s.flags.contains(Flags::GAP)));
     assert_eq!(out[982].raw, ramp(1046));
 }

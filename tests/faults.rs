@@ -13,7 +13,7 @@ use std::process::{Command, Stdio};
 
 use common::*;
 use l3gd20d::publish::DaemonState;
-use l3gd20d::sample::flags;
+use l3gd20d::sample::Flags;
 
 // ------------------------------------------------------------------ rows
 
@@ -51,7 +51,7 @@ fn bus_error_bursts_are_retried_and_no_sample_is_invented_or_lost_unflagged() {
         let dt = (w[1].timestamp_ns - w[0].timestamp_ns) as f64 * 1e-9;
         if dt > 3.0 * period {
             assert_ne!(
-                w[1].flags & flags::GAP,
+                w[1].flags & Flags::GAP.bits(),
                 0,
                 "a {:.0} ms hole before sequence {} is not flagged GAP",
                 dt * 1e3,
@@ -85,7 +85,7 @@ fn a_device_gone_and_back_is_a_sensor_fault_then_resumes_flagged_gap_and_degrade
                     .iter()
                     .rev()
                     .take(50)
-                    .filter(|h| h.flags & flags::DEGRADED == 0)
+                    .filter(|h| h.flags & Flags::DEGRADED.bits() == 0)
                     .count()
                     == 50
             })
@@ -106,17 +106,17 @@ fn a_device_gone_and_back_is_a_sensor_fault_then_resumes_flagged_gap_and_degrade
     assert!(
         before
             .iter()
-            .any(|h| h.flags & (flags::CALIBRATING | flags::DEGRADED) == 0),
+            .any(|h| h.flags & (Flags::CALIBRATING.bits() | Flags::DEGRADED.bits()) == 0),
         "the daemon was not running cleanly before the disconnect"
     );
     let first_after = seen.headings[i];
     assert_ne!(
-        first_after.flags & flags::GAP,
+        first_after.flags & Flags::GAP.bits(),
         0,
         "no GAP after the disconnect"
     );
     assert_ne!(
-        first_after.flags & flags::DEGRADED,
+        first_after.flags & Flags::DEGRADED.bits(),
         0,
         "the heading after a 2 s gap must be degraded"
     );
@@ -145,9 +145,13 @@ fn a_stalled_acquisition_overruns_the_fifo_and_the_loss_is_counted_and_flagged()
         "the lost samples are hidden: largest hole {jump:.3} s"
     );
     let h = seen.headings[i];
-    assert_ne!(h.flags & flags::GAP, 0, "the overrun is not flagged GAP");
     assert_ne!(
-        h.flags & flags::DEGRADED,
+        h.flags & Flags::GAP.bits(),
+        0,
+        "the overrun is not flagged GAP"
+    );
+    assert_ne!(
+        h.flags & Flags::DEGRADED.bits(),
         0,
         "a long gap must degrade the output"
     );
@@ -164,22 +168,22 @@ fn a_stuck_sensor_is_flagged_sensor_fault_until_it_moves_again() {
     let mut sub = open_subscriber(&env.settings());
     let mut faulted = false;
     let seen = collect(&mut sub, "a stuck sensor flagged, then cleared", |s| {
-        faulted |= s.any_flag(flags::SENSOR_FAULT);
+        faulted |= s.any_flag(Flags::SENSOR_FAULT.bits());
         faulted
             && s.headings
                 .last()
-                .is_some_and(|h| h.flags & flags::SENSOR_FAULT == 0)
+                .is_some_and(|h| h.flags & Flags::SENSOR_FAULT.bits() == 0)
     });
     d.assert_running();
     let first_fault = seen
         .headings
         .iter()
-        .position(|h| h.flags & flags::SENSOR_FAULT != 0)
+        .position(|h| h.flags & Flags::SENSOR_FAULT.bits() != 0)
         .unwrap();
     assert!(
         seen.headings[..first_fault]
             .iter()
-            .any(|h| h.flags & flags::CALIBRATING == 0),
+            .any(|h| h.flags & Flags::CALIBRATING.bits() == 0),
         "flagged before the output froze"
     );
     assert!(
@@ -198,25 +202,25 @@ fn full_scale_output_is_flagged_saturated_while_it_lasts() {
     let mut sub = open_subscriber(&env.settings());
     let mut saturated = false;
     let seen = collect(&mut sub, "saturation flagged, then cleared", |s| {
-        saturated |= s.any_flag(flags::SATURATED);
+        saturated |= s.any_flag(Flags::SATURATED.bits());
         saturated
             && s.headings
                 .iter()
                 .rev()
                 .take(20)
-                .all(|h| h.flags & flags::SATURATED == 0)
+                .all(|h| h.flags & Flags::SATURATED.bits() == 0)
     });
     d.assert_running();
     let first = seen
         .headings
         .iter()
-        .position(|h| h.flags & flags::SATURATED != 0)
+        .position(|h| h.flags & Flags::SATURATED.bits() != 0)
         .unwrap();
     assert!(first > 0, "saturated from the first heading");
     let n = seen
         .headings
         .iter()
-        .filter(|h| h.flags & flags::SATURATED != 0)
+        .filter(|h| h.flags & Flags::SATURATED.bits() != 0)
         .count() as f64;
     // One second at full scale: about 95 samples flagged, not a handful.
     assert!(n > 0.5 * ODR_HZ, "only {n} samples flagged saturated");

@@ -7,7 +7,7 @@ mod common;
 use l3gd20d::pipeline::{DeviceInfo, Pipeline, PipelineConfig, PipelineInit};
 use l3gd20d::recording::RecordingReader;
 use l3gd20d::replay::record_to_sample;
-use l3gd20d::sample::{HeadingOutput, flags};
+use l3gd20d::sample::{Flags, HeadingOutput};
 use l3gd20d::sim::profile::ProfileKind;
 use l3gd20d::sim::{SimSpec, simulate_records};
 
@@ -39,9 +39,8 @@ fn real_static_recordings_hold_the_heading_within_a_hundredth_of_a_degree() {
         let worst = out.iter().map(|o| o.heading_deg.abs()).fold(0.0, f64::max);
         assert!(worst <= 0.01, "{name}: heading moved {worst} deg");
         let last = out.last().unwrap();
-        assert_eq!(
-            last.flags & (flags::CALIBRATING | flags::DEGRADED),
-            0,
+        assert!(
+            !last.flags.intersects(Flags::CALIBRATING | Flags::DEGRADED),
             "{name}"
         );
     }
@@ -54,8 +53,8 @@ fn a_recording_that_never_stands_still_still_gives_a_sensible_heading() {
         return;
     };
     let last = out.last().unwrap();
-    assert_eq!(last.flags & flags::CALIBRATING, 0);
-    assert_eq!(last.flags & flags::DEGRADED, flags::DEGRADED);
+    assert!(!last.flags.contains(Flags::CALIBRATING));
+    assert_eq!(last.flags & Flags::DEGRADED, Flags::DEGRADED);
     assert!(
         (last.heading_deg - 720.0).abs() < 60.0,
         "{}",

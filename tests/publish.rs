@@ -14,7 +14,7 @@ use l3gd20d::publish::{
     CalibrationState, ControlClient, ControlCode, ControlRequest, ControlResponse, DaemonState,
     PublishSettings, Publisher, SequenceEvent, StatusV1, Subscriber,
 };
-use l3gd20d::sample::flags;
+use l3gd20d::sample::Flags;
 use l3gd20d::{HeadingOutput, MotionState};
 
 /// Generous: only reached when something is broken.
@@ -39,7 +39,7 @@ fn output(i: u64) -> HeadingOutput {
         temperature_c: 1.5,
         vibration: 0.0,
         motion_state: MotionState::Turning,
-        flags: flags::HDE_APPLIED,
+        flags: Flags::HDE_APPLIED,
     }
 }
 
@@ -165,7 +165,7 @@ fn late_joiner_gets_the_last_sample_with_its_values() {
     assert!((h.bias_rad_s - (-0.5f64).to_radians() as f32).abs() < 1e-9);
     assert_eq!(h.temperature_c, 1.5);
     assert_eq!(h.motion_state, MotionState::Turning as u32);
-    assert_eq!(h.flags, flags::HDE_APPLIED);
+    assert_eq!(h.flags, Flags::HDE_APPLIED.bits());
     // History is one sample: nothing older follows.
     assert!(sub.try_receive().unwrap().is_none());
 
@@ -469,7 +469,10 @@ fn echo_waits_for_the_daemon_then_prints_count_json_lines() {
         let unwrapped: f64 = json_field(line, "heading_unwrapped_rad").parse().unwrap();
         assert_eq!(unwrapped, (10.0 * seq as f64).to_radians());
         assert_eq!(json_field(line, "motion"), "\"turning\"");
-        assert_eq!(json_field(line, "flags"), flags::HDE_APPLIED.to_string());
+        assert_eq!(
+            json_field(line, "flags"),
+            Flags::HDE_APPLIED.bits().to_string()
+        );
     }
     assert!(echo.wait_exit().success());
 }

@@ -10,7 +10,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use l3gd20d::publish::{DaemonState, PublishSettings, Publisher, StatusV1};
-use l3gd20d::sample::flags;
+use l3gd20d::sample::Flags;
 use l3gd20d::{HeadingOutput, MotionState};
 
 /// Generous: only reached when something is broken.
@@ -56,7 +56,7 @@ fn output(i: u64) -> HeadingOutput {
         temperature_c: -2.5,
         vibration: 0.0,
         motion_state: MotionState::Straight,
-        flags: flags::DEGRADED,
+        flags: Flags::DEGRADED,
     }
 }
 
@@ -222,7 +222,10 @@ fn python_client_prints_the_published_samples() {
         assert_eq!(f("temperature_c"), -2.5);
         assert_eq!(json_field(line, "motion_state"), "2");
         assert_eq!(json_field(line, "motion"), "\"straight\"");
-        assert_eq!(json_field(line, "flags"), flags::DEGRADED.to_string());
+        assert_eq!(
+            json_field(line, "flags"),
+            Flags::DEGRADED.bits().to_string()
+        );
     }
 }
 
@@ -379,7 +382,7 @@ fn python_client_sees_what_a_rust_subscriber_sees_from_the_daemon() {
         if let Some(h) = seen.get(&seq) {
             assert_same(line, h);
             compared += 1;
-            calibrated += usize::from(h.flags & flags::CALIBRATING == 0);
+            calibrated += usize::from(h.flags & Flags::CALIBRATING.bits() == 0);
         }
     }
     // The Rust subscriber joined first and keeps up: it has them all.

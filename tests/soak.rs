@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 
 use common::*;
 use l3gd20d::publish::DaemonState;
-use l3gd20d::sample::flags;
+use l3gd20d::sample::Flags;
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
 
@@ -161,17 +161,17 @@ fn soak_with_random_faults_accounts_for_every_sample_and_leaks_nothing() {
         status.overruns
     );
     assert!(status.bus_errors > 0, "no fault reached the daemon");
-    assert_ne!(flagged & flags::GAP, 0, "no gap was ever flagged");
+    assert_ne!(flagged & Flags::GAP.bits(), 0, "no gap was ever flagged");
     if n_faults[3] > 0 {
         assert_ne!(
-            flagged & flags::SENSOR_FAULT,
+            flagged & Flags::SENSOR_FAULT.bits(),
             0,
             "a stuck output was never flagged"
         );
     }
     if n_faults[4] > 0 {
         assert_ne!(
-            flagged & flags::SATURATED,
+            flagged & Flags::SATURATED.bits(),
             0,
             "saturation was never flagged"
         );

@@ -10,7 +10,7 @@ use l3gd20::{Chip, Error, FIFO_DEPTH, FifoMode, Interface, L3gd20, Settings};
 
 use super::{Counters, RateEstimator, RepeatedOutput, SampleSink, Stamped, Wakeup, lock};
 use crate::clock::Clock;
-use crate::sample::flags;
+use crate::sample::Flags;
 
 /// What the acquirer is set up with: the chip's settings and its own.
 #[derive(Clone, Debug, PartialEq)]
@@ -68,7 +68,7 @@ pub struct Acquirer<IFACE, C> {
     last_temp_ns: Option<u64>,
     last_t_ns: Option<u64>,
     /// Flags for the first sample of the next batch (GAP after an error).
-    pending_flags: u32,
+    pending_flags: Flags,
     buf: [[i16; 3]; FIFO_DEPTH],
 }
 
@@ -95,7 +95,7 @@ where
             temp: 0,
             last_temp_ns: None,
             last_t_ns: None,
-            pending_flags: 0,
+            pending_flags: Flags::empty(),
             buf: [[0; 3]; FIFO_DEPTH],
         }
     }
@@ -203,7 +203,7 @@ where
 
         if overrun {
             self.counters.overruns.fetch_add(1, Ordering::Relaxed);
-            self.pending_flags |= flags::GAP;
+            self.pending_flags |= Flags::GAP;
             // The chip dropped an unknown number of samples: the count no
             // longer tracks its clock.
             self.rate.reset();
@@ -239,12 +239,12 @@ where
             let mut f = if i == 0 {
                 std::mem::take(&mut self.pending_flags)
             } else {
-                0
+                Flags::empty()
             };
             if let Some(sd) = self.repeated.as_mut()
                 && sd.observe(raw)
             {
-                f |= flags::SENSOR_FAULT;
+                f |= Flags::SENSOR_FAULT;
                 stuck_batch = true;
             }
             if sink.push(Stamped {
@@ -322,7 +322,7 @@ where
                     ));
                     self.counters.reprobes.fetch_add(1, Ordering::Relaxed);
                     self.chip = None;
-                    self.pending_flags |= flags::GAP;
+                    self.pending_flags |= Flags::GAP;
                     self.rate.reset();
                     last_data_ns = now;
                     due = now;
@@ -348,7 +348,7 @@ where
                 Err(e) => {
                     failures = failures.saturating_add(1);
                     self.counters.record_error(&e);
-                    self.pending_flags |= flags::GAP;
+                    self.pending_flags |= Flags::GAP;
                     self.rate.reset();
                     if failures >= self.settings.reprobe_after
                         || matches!(e, Error::WrongDeviceId(_))
@@ -466,7 +466,7 @@ mod tests {
             out.iter().map(|s| s.raw[0]).collect::<Vec<_>>(),
             [0, 1, 2, 3]
         );
-        assert!(out.iter().all(|s| s.temp_raw == -16 && s.flags == 0));
+        assert!(out.iter().all(|s| s.temp_raw == -16 && s.flags.is_empty()));
     }
 
     #[test]
@@ -477,8 +477,8 @@ mod tests {
         let mut out = Vec::new();
         let r = a.step(&mut out).unwrap();
         assert_eq!((r.count, r.overrun), (32, true));
-        assert_ne!(out[0].flags & flags::GAP, 0);
-        assert!(out[1..].iter().all(|s| s.flags == 0));
+        assert!(out[0].flags.contains(Flags::GAP));
+        assert!(out[1..].iter().all(|s| s.flags.is_empty()));
         assert_eq!(a.counters().snapshot().overruns, 1);
     }
 
@@ -517,7 +517,7 @@ mod tests {
         impl SampleSink for StopAfter<'_> {
             fn push(&mut self, s: Stamped) -> bool {
                 if self.0 == 0 {
-                    assert_ne!(s.flags & flags::GAP, 0, "first sample after errors");
+                    assert!(s.flags.contains(Flags::GAP), "first sample after errors");
                 }
                 self.0 += 1;
                 if self.0 >= 48 {
@@ -638,7 +638,7 @@ mod tests {
             assert_eq!(r.count, 32);
             assert_eq!(acq.counters().snapshot().overruns, 1);
             let first_after = out[before];
-            assert_ne!(first_after.flags & flags::GAP, 0);
+            assert!(first_after.flags.contains(Flags::GAP));
             // The 32 levels are the last third of a second: the stamps jump
             // across the samples the chip lost.
             assert!(
@@ -677,7 +677,7 @@ mod tests {
                 "acquisition resumed: {} samples in 5 s",
                 sink.len()
             );
-            let gaps = sink.iter().filter(|s| s.flags & flags::GAP != 0).count();
+            let gaps = sink.iter().filter(|s| s.flags.contains(Flags::GAP)).count();
             assert!(gaps >= 1);
         }
     }

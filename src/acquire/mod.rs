@@ -5,7 +5,7 @@
 //!
 //! - [`ring()`] is the queue between the acquire thread and the correction
 //!   thread. On overflow the producer drops the oldest sample; every pushed
-//!   sample carries a sequence number, so the consumer marks [`flags::GAP`](crate::sample::flags::GAP)
+//!   sample carries a sequence number, so the consumer marks [`Flags::GAP`](crate::sample::Flags::GAP)
 //!   on exactly the first sample after a hole.
 //! - [`RateEstimator`] measures the part's real sample period from sample
 //!   counts against read times (the oscillator is off nominal by its
@@ -31,7 +31,7 @@ mod wakeup;
 
 use std::sync::Mutex;
 
-use crate::sample::Sample;
+use crate::sample::{Flags, Sample};
 
 pub use acquirer::{Acquirer, AcquirerSettings, StepReport};
 pub use counters::{Counters, CountersSnapshot};
@@ -49,9 +49,9 @@ pub struct Stamped {
     pub raw: [i16; 3],
     /// The latest OUT_TEMP reading.
     pub temp_raw: i8,
-    /// [`flags::GAP`](crate::sample::flags::GAP),
-    /// [`flags::SENSOR_FAULT`](crate::sample::flags::SENSOR_FAULT).
-    pub flags: u32,
+    /// [`Flags::GAP`](crate::sample::Flags::GAP),
+    /// [`Flags::SENSOR_FAULT`](crate::sample::Flags::SENSOR_FAULT).
+    pub flags: Flags,
 }
 
 impl Stamped {

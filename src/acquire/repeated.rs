@@ -1,6 +1,6 @@
 //! Repeated output: the same raw X, Y, Z triple sample after sample, which
 //! a live gyro's noise never gives. This one flags the samples as they are
-//! acquired (`flags::SENSOR_FAULT`, counted as `stuck`), by a count alone; the
+//! acquired (`Flags::SENSOR_FAULT`, counted as `stuck`), by a count alone; the
 //! pipeline's own stuck check (`pipeline::fault`) is a different judgement,
 //! over a count and a duration of sample time.
 

@@ -1,7 +1,7 @@
 //! The queue between the acquire thread and the correction thread: a
 //! bounded single-producer single-consumer ring that drops its oldest sample
 //! rather than block the producer. Every pushed sample carries a sequence
-//! number, so the consumer marks [`flags::GAP`] on exactly the first sample
+//! number, so the consumer marks [`Flags::GAP`] on exactly the first sample
 //! after a hole.
 
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -12,7 +12,7 @@ use std::time::Duration;
 use crossbeam_queue::ArrayQueue;
 
 use super::{SampleSink, Stamped, lock};
-use crate::sample::flags;
+use crate::sample::Flags;
 
 struct Slot {
     seq: u64,
@@ -86,12 +86,12 @@ impl Producer {
 }
 
 impl Consumer {
-    /// The oldest sample, with [`flags::GAP`] added when samples were
+    /// The oldest sample, with [`Flags::GAP`] added when samples were
     /// dropped just before it.
     pub fn pop(&mut self) -> Option<Stamped> {
         let Slot { seq, mut s } = self.shared.q.pop()?;
         if seq != self.expect_seq {
-            s.flags |= flags::GAP;
+            s.flags |= Flags::GAP;
         }
         self.expect_seq = seq + 1;
         Some(s)
@@ -147,7 +147,7 @@ mod tests {
             t_ns: t,
             raw: [v, 0, 0],
             temp_raw: 0,
-            flags: 0,
+            flags: Flags::empty(),
         }
     }
 
@@ -161,14 +161,14 @@ mod tests {
         assert_eq!(p.dropped(), 2);
         let a = c.pop().unwrap();
         assert_eq!(a.raw[0], 2);
-        assert_ne!(a.flags & flags::GAP, 0);
+        assert!(a.flags.contains(Flags::GAP));
         let b = c.pop().unwrap();
-        assert_eq!((b.raw[0], b.flags), (3, 0));
+        assert_eq!((b.raw[0], b.flags), (3, Flags::empty()));
         let d = c.pop().unwrap();
-        assert_eq!((d.raw[0], d.flags), (4, 0));
+        assert_eq!((d.raw[0], d.flags), (4, Flags::empty()));
         assert!(c.pop().is_none());
         p.push(st(9, 9));
-        assert_eq!(c.pop().unwrap().flags, 0);
+        assert_eq!(c.pop().unwrap().flags, Flags::empty());
     }
 
     #[test]
@@ -200,7 +200,7 @@ mod tests {
         }
         let p = h.join().unwrap();
         // Whatever was dropped shows as a gap; the rest is in order.
-        let gaps = got.iter().filter(|s| s.flags & flags::GAP != 0).count() as u64;
+        let gaps = got.iter().filter(|s| s.flags.contains(Flags::GAP)).count() as u64;
         assert_eq!(got.len() as u64 + p.dropped(), 10_000);
         assert!(gaps <= p.dropped());
         assert_eq!(p.dropped() > 0, gaps > 0);

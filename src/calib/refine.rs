@@ -126,7 +126,7 @@ fn loop_errors(
     let mut last = 0.0;
     for r in recs {
         let o = p.push(&record_to_sample(r));
-        if o.flags & crate::sample::flags::CALIBRATING != 0 {
+        if o.flags.contains(crate::sample::Flags::CALIBRATING) {
             continue;
         }
         last = o.heading_deg;

@@ -14,7 +14,7 @@ use crate::publish::{
     CalibrationState, ControlRequest, ControlResponse, DaemonState, HeadingV1, PublishError,
     Publisher, StatusV1,
 };
-use crate::sample::{HeadingOutput, flags};
+use crate::sample::{Flags, HeadingOutput};
 
 use super::Shared;
 
@@ -70,20 +70,20 @@ pub fn build_status(
         dropped: c.dropped,
         sequence_gaps: gaps,
         calibration_restarts,
-        flags: last.map_or(0, |h| h.flags),
+        flags: last.map_or(0, |h| h.flags.bits()),
         ..StatusV1::default()
     };
     let (state, cal) = match last {
         None => (DaemonState::Starting, CalibrationState::Pending),
-        Some(h) if h.flags & flags::CALIBRATING != 0 => {
+        Some(h) if h.flags.contains(Flags::CALIBRATING) => {
             (DaemonState::Calibrating, CalibrationState::Running)
         }
-        Some(h) if h.flags & flags::DEGRADED != 0 => {
+        Some(h) if h.flags.contains(Flags::DEGRADED) => {
             (DaemonState::Degraded, CalibrationState::Fallback)
         }
         Some(_) => (DaemonState::Running, CalibrationState::Done),
     };
-    st.state = if c.sensor_fault || last.is_some_and(|h| h.flags & flags::SENSOR_FAULT != 0) {
+    st.state = if c.sensor_fault || last.is_some_and(|h| h.flags.contains(Flags::SENSOR_FAULT)) {
         DaemonState::SensorFault as u32
     } else {
         state as u32
@@ -139,10 +139,10 @@ pub fn run(
                 let t0 = *t0_ns.get_or_insert(st.t_ns);
                 let mut sample = st.to_sample(t0);
                 if shared.counters.sensor_fault.load(Ordering::Relaxed) {
-                    sample.flags |= flags::SENSOR_FAULT;
+                    sample.flags |= Flags::SENSOR_FAULT;
                 }
                 let out = pipeline.push(&sample);
-                if out.flags & flags::GAP != 0 {
+                if out.flags.contains(Flags::GAP) {
                     gaps += 1;
                 }
                 match publisher.publish(&out, st.t_ns) {

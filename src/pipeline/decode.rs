@@ -53,13 +53,14 @@ impl Decoder {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sample::Flags;
 
     fn sample(raw: [i16; 3], temp_raw: i8) -> Sample {
         Sample {
             t_s: 0.0,
             raw,
             temp_raw,
-            flags: 0,
+            flags: Flags::empty(),
         }
     }
 

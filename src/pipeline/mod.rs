@@ -60,7 +60,7 @@ pub use temperature::{BiasBin, BiasTable};
 
 use serde::{Deserialize, Serialize};
 
-use crate::sample::{HeadingOutput, MotionState, Sample, flags};
+use crate::sample::{Flags, HeadingOutput, MotionState, Sample};
 use decode::Decoder;
 use degraded::is_long_gap;
 use fault::{FaultConfig, StuckSensor};
@@ -325,7 +325,7 @@ impl Pipeline {
                 match startup.step(&d.w, step.dt, d.temp_abs_c, table_bias) {
                     StartupStep::Collecting { .. } => HeadingOutput {
                         motion_state: MotionState::Calibrating,
-                        flags: out.flags | flags::CALIBRATING,
+                        flags: out.flags | Flags::CALIBRATING,
                         ..out
                     },
                     StartupStep::Done(res) => {
@@ -346,16 +346,16 @@ impl Pipeline {
 
 /// The sample's own flags, and what decoding, the timebase and the stuck
 /// sensor test found.
-fn input_flags(input: u32, saturated: bool, gap: bool, stuck: bool) -> u32 {
+fn input_flags(input: Flags, saturated: bool, gap: bool, stuck: bool) -> Flags {
     let mut f = input;
     if saturated {
-        f |= flags::SATURATED;
+        f |= Flags::SATURATED;
     }
     if gap {
-        f |= flags::GAP;
+        f |= Flags::GAP;
     }
     if stuck {
-        f |= flags::SENSOR_FAULT;
+        f |= Flags::SENSOR_FAULT;
     }
     f
 }
@@ -376,7 +376,7 @@ mod tests {
             t_s: t,
             raw,
             temp_raw: 0,
-            flags: 0,
+            flags: Flags::empty(),
         }
     }
 
@@ -407,7 +407,7 @@ mod tests {
         );
         assert!((last.yaw_rate_dps - 8.75).abs() < 1e-9);
         assert_eq!(last.motion_state, MotionState::Turning);
-        assert_eq!(last.flags, 0);
+        assert_eq!(last.flags, Flags::empty());
     }
 
     #[test]
@@ -489,7 +489,7 @@ mod tests {
     fn output_is_calibrating_with_zero_heading_until_the_window_is_done() {
         let mut p = Pipeline::new(config(2.0), dev(), PipelineInit::default());
         let o = p.push(&sample(0.0, [10, 10, 10]));
-        assert_eq!(o.flags & flags::CALIBRATING, flags::CALIBRATING);
+        assert_eq!(o.flags & Flags::CALIBRATING, Flags::CALIBRATING);
         assert_eq!(o.motion_state, MotionState::Calibrating);
         assert!(matches!(p.status(), PipelineStatus::Calibrating { .. }));
         let mut n = Noise(1);
@@ -498,7 +498,7 @@ mod tests {
             let z = 100.0 + n.counts(20.0);
             last = p.push(&sample(i as f64 * 0.01, [0, 0, z.round() as i16]));
         }
-        assert_eq!(last.flags & flags::CALIBRATING, 0);
+        assert!(!last.flags.contains(Flags::CALIBRATING));
         assert_eq!(last.motion_state, MotionState::Still);
         assert!(matches!(
             p.status(),
@@ -550,7 +550,7 @@ mod tests {
             }
             last = p.push(&sample(i as f64 * 0.01, [0, 0, z]));
         }
-        assert_eq!(last.flags & flags::DEGRADED, flags::DEGRADED);
+        assert_eq!(last.flags & Flags::DEGRADED, Flags::DEGRADED);
         assert!(matches!(
             p.status(),
             PipelineStatus::Running { degraded: true, .. }
@@ -573,11 +573,11 @@ mod tests {
             t_s: 1.5,
             raw: [0, i16::MAX, 0],
             temp_raw: 0,
-            flags: flags::SENSOR_FAULT,
+            flags: Flags::SENSOR_FAULT,
         });
         assert_eq!(
-            o.flags & (flags::SATURATED | flags::GAP | flags::SENSOR_FAULT),
-            flags::SATURATED | flags::GAP | flags::SENSOR_FAULT
+            o.flags & (Flags::SATURATED | Flags::GAP | Flags::SENSOR_FAULT),
+            Flags::SATURATED | Flags::GAP | Flags::SENSOR_FAULT
         );
     }
 
@@ -598,24 +598,24 @@ mod tests {
         for _ in 0..300 {
             let o = push(&mut p, t);
             t += 0.01;
-            assert_eq!(o.flags & flags::DEGRADED, 0, "t {t}");
+            assert!(!o.flags.contains(Flags::DEGRADED), "t {t}");
         }
         // A short gap (a few lost samples) is flagged but does not degrade.
         t += 0.05;
         let o = push(&mut p, t);
-        assert_eq!(o.flags & (flags::GAP | flags::DEGRADED), flags::GAP);
+        assert_eq!(o.flags & (Flags::GAP | Flags::DEGRADED), Flags::GAP);
         // Two seconds lost.
         t += 2.0;
         let o = push(&mut p, t);
         assert_eq!(
-            o.flags & (flags::GAP | flags::DEGRADED),
-            flags::GAP | flags::DEGRADED
+            o.flags & (Flags::GAP | Flags::DEGRADED),
+            Flags::GAP | Flags::DEGRADED
         );
         let mut cleared_at = None;
         for i in 0..600 {
             t += 0.01;
             let o = push(&mut p, t);
-            if o.flags & flags::DEGRADED == 0 {
+            if !o.flags.contains(Flags::DEGRADED) {
                 cleared_at = Some(i);
                 break;
             }
@@ -634,7 +634,7 @@ mod tests {
         for i in 0..500 {
             last = p.push(&sample(i as f64 * 0.01, [3, 4, 5]));
         }
-        assert_eq!(last.flags & flags::SENSOR_FAULT, flags::SENSOR_FAULT);
+        assert_eq!(last.flags & Flags::SENSOR_FAULT, Flags::SENSOR_FAULT);
     }
 
     #[test]

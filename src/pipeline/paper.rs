@@ -20,7 +20,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::DeviceInfo;
-use crate::sample::{HeadingOutput, MotionState, Sample, flags};
+use crate::sample::{Flags, HeadingOutput, MotionState, Sample};
 
 /// The paper's constant in the no-motion threshold `0.15 / sqrt(Ts)`.
 pub const PAPER_THRESHOLD_CONSTANT: f64 = 0.15;
@@ -215,7 +215,7 @@ impl PaperPipeline {
         self.t_prev = Some(s.t_s);
         let mut out_flags = s.flags;
         if s.raw.iter().any(|&c| c == i16::MAX || c == i16::MIN) {
-            out_flags |= flags::SATURATED;
+            out_flags |= Flags::SATURATED;
         }
         let mut out = HeadingOutput {
             t_s: s.t_s,
@@ -231,7 +231,7 @@ impl PaperPipeline {
                     *acc += v;
                 }
                 self.n_cal += 1;
-                out.flags = out_flags | flags::CALIBRATING;
+                out.flags = out_flags | Flags::CALIBRATING;
                 out.motion_state = MotionState::Calibrating;
                 return out;
             }
@@ -316,7 +316,7 @@ mod tests {
                     t_s: t,
                     raw: r.map(counts),
                     temp_raw: 0,
-                    flags: 0,
+                    flags: Flags::empty(),
                 })
             })
             .collect()
@@ -347,7 +347,7 @@ mod tests {
         assert!(
             outs.iter()
                 .all(|o| o.motion_state == MotionState::Calibrating
-                    && o.flags & flags::CALIBRATING != 0
+                    && o.flags.contains(Flags::CALIBRATING)
                     && o.heading_deg == 0.0)
         );
         let m = p.startup_mean_dps();

@@ -15,7 +15,7 @@ use super::startup::{BiasSource, StartupResult};
 use super::still_period::StillPeriod;
 use super::stillness::{Still, Stillness};
 use super::vibration::Vibration;
-use crate::sample::{HeadingOutput, MotionState, flags};
+use crate::sample::{Flags, HeadingOutput, MotionState};
 
 /// What one sample gives the still and moving steps.
 struct Yaw {
@@ -110,7 +110,7 @@ impl Running {
     /// start-up sums: no stage runs on it).
     pub(super) fn first_output(&self, mut out: HeadingOutput) -> HeadingOutput {
         if self.degraded.is_degraded() {
-            out.flags |= flags::DEGRADED;
+            out.flags |= Flags::DEGRADED;
         }
         out.heading_deg = self.kalman.heading();
         out.bias_dps = self.bias.z_startup_dps();
@@ -160,13 +160,13 @@ impl Running {
             self.moving(verdict == Still::Exited, unit, d, &m, &cz)
         };
         if stepped.hde_applied {
-            out.flags |= flags::HDE_APPLIED;
+            out.flags |= Flags::HDE_APPLIED;
         }
         if self
             .degraded
             .step(verdict.is_still().then_some(dt), long_gap)
         {
-            out.flags |= flags::DEGRADED;
+            out.flags |= Flags::DEGRADED;
         }
         out.heading_deg = self.heading();
         out.yaw_rate_dps = stepped.rate;

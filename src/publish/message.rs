@@ -69,7 +69,7 @@ impl HeadingV1 {
             bias_rad_s: out.bias_dps.to_radians() as f32,
             temperature_c: out.temperature_c as f32,
             motion_state: out.motion_state as u32,
-            flags: out.flags,
+            flags: out.flags.bits(),
         }
     }
 
@@ -383,7 +383,7 @@ impl ControlResponseV1 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sample::flags;
+    use crate::sample::Flags;
     use std::mem::{align_of, offset_of, size_of};
 
     #[test]
@@ -460,7 +460,7 @@ mod tests {
             temperature_c: 3.25,
             vibration: 0.1,
             motion_state: MotionState::Turning,
-            flags: flags::GAP | flags::HDE_APPLIED,
+            flags: Flags::GAP | Flags::HDE_APPLIED,
         };
         let h = HeadingV1::from_output(&out, 123, 7);
         assert_eq!(h.timestamp_ns, 123);
@@ -473,7 +473,7 @@ mod tests {
         assert_eq!(h.temperature_c, 3.25);
         assert_eq!(h.motion_state, 3);
         assert_eq!(h.motion(), Some(MotionState::Turning));
-        assert_eq!(h.flags, flags::GAP | flags::HDE_APPLIED);
+        assert_eq!(h.flags, (Flags::GAP | Flags::HDE_APPLIED).bits());
     }
 
     #[test]

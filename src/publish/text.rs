@@ -4,15 +4,15 @@
 use std::fmt::Write as _;
 
 use super::message::HeadingV1;
-use crate::sample::flags;
+use crate::sample::Flags;
 
-const FLAG_NAMES: [(u32, &str); 6] = [
-    (flags::CALIBRATING, "calibrating"),
-    (flags::DEGRADED, "degraded"),
-    (flags::SATURATED, "saturated"),
-    (flags::GAP, "gap"),
-    (flags::HDE_APPLIED, "hde"),
-    (flags::SENSOR_FAULT, "sensor-fault"),
+const FLAG_NAMES: [(Flags, &str); 6] = [
+    (Flags::CALIBRATING, "calibrating"),
+    (Flags::DEGRADED, "degraded"),
+    (Flags::SATURATED, "saturated"),
+    (Flags::GAP, "gap"),
+    (Flags::HDE_APPLIED, "hde"),
+    (Flags::SENSOR_FAULT, "sensor-fault"),
 ];
 
 fn motion_name(h: &HeadingV1) -> &'static str {
@@ -39,7 +39,7 @@ pub fn format_line(h: &HeadingV1, out: &mut String) {
     );
     let names: Vec<&str> = FLAG_NAMES
         .iter()
-        .filter(|(bit, _)| h.flags & bit != 0)
+        .filter(|(bit, _)| Flags::from_bits_retain(h.flags).contains(*bit))
         .map(|(_, n)| *n)
         .collect();
     if !names.is_empty() {
@@ -103,7 +103,7 @@ mod tests {
             bias_rad_s: -0.5,
             temperature_c: 1.5,
             motion_state: 3,
-            flags: flags::HDE_APPLIED | flags::GAP,
+            flags: (Flags::HDE_APPLIED | Flags::GAP).bits(),
         }
     }
 

@@ -34,7 +34,7 @@ pub fn write_heading_row(line: &mut Vec<u8>, h: &HeadingOutput) {
     line.push(b',');
     push_u64(line, h.motion_state as u64);
     line.push(b',');
-    push_u64(line, u64::from(h.flags));
+    push_u64(line, u64::from(h.flags.bits()));
     line.push(b'\n');
 }
 
@@ -143,7 +143,7 @@ impl<W: Write> HeadingCsvWriter<W> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sample::MotionState;
+    use crate::sample::{Flags, MotionState};
     use proptest::prelude::*;
 
     fn fixed6(x: f64) -> String {
@@ -252,7 +252,7 @@ mod tests {
             temperature_c: -2.0,
             vibration: 1e-3,
             motion_state: MotionState::Turning,
-            flags: 9,
+            flags: Flags::from_bits_retain(9),
         };
         let mut line = Vec::new();
         write_heading_row(&mut line, &h);

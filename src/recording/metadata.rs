@@ -36,15 +36,15 @@ impl Metadata {
     }
 }
 
-/// The L3GD20 sensitivity of a full scale, deg/s per count (DESIGN.md 2):
-/// the one table the reader and the simulator share.
+/// The sensitivity of a recording's `fs_dps`, deg/s per count: the
+/// driver's table ([`l3gd20::FullScale`]), for exactly the full scales a
+/// recording may name (250, 500, 2000; the driver's config alias 245 is not
+/// a recording value).
 pub fn sensitivity_dps(fs_dps: u32) -> Option<f64> {
-    match fs_dps {
-        250 => Some(8.75e-3),
-        500 => Some(17.5e-3),
-        2000 => Some(70e-3),
-        _ => None,
-    }
+    l3gd20::FullScale::ALL
+        .into_iter()
+        .find(|f| f.dps() == fs_dps)
+        .map(l3gd20::FullScale::sensitivity_dps)
 }
 
 /// Parses the text of a `#` line (after the `#`) into metadata pairs, or
