@@ -4,7 +4,7 @@
 
 use super::FitOptions;
 use super::segment::SegmentedRecording;
-use crate::pipeline::paper::SlidingVariance;
+use crate::pipeline::window::Window;
 
 /// Change of the true rate between samples below which it is steady, deg/s.
 const STEADY_DPS: f64 = 0.5;
@@ -89,15 +89,14 @@ pub(super) fn cut(recordings: &[SegmentedRecording], a: [f64; 2], opts: &FitOpti
     for d in recordings {
         let recs = &d.input.records;
         let n = n_vib(d);
-        let (mut vx, mut vy) = (SlidingVariance::new(n), SlidingVariance::new(n));
+        let mut vib = Window::<2>::new(n.max(2));
         let with_truth = d.input.has_truth();
         let mut chunk = Chunk::default();
         let mut whole = Chunk::default();
         let mut prev_truth_step: Option<f64> = None;
         for i in d.start..recs.len() {
             let w = d.w(i);
-            vx.push(w[0] - a[0] * w[2]);
-            vy.push(w[1] - a[1] * w[2]);
+            vib.push([w[0] - a[0] * w[2], w[1] - a[1] * w[2]]);
             let dt = (recs[i].t_s - recs[i - 1].t_s).max(0.0);
             let truth_step = match (recs[i].truth_heading_deg, recs[i - 1].truth_heading_deg) {
                 (Some(b), Some(a)) if a.is_finite() && b.is_finite() => Some(b - a),
@@ -112,7 +111,7 @@ pub(super) fn cut(recordings: &[SegmentedRecording], a: [f64; 2], opts: &FitOpti
             }
             let vibr = match &d.pipeline {
                 Some(m) => m[i].1,
-                None => 0.5 * (vx.variance() + vy.variance()),
+                None => 0.5 * (vib.var(0) + vib.var(1)),
             };
             let temp = d.temp(i);
             out.vib_sum += vibr * dt;

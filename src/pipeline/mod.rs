@@ -1,4 +1,4 @@
-//! The correction pipeline (DESIGN.md section 3): pure, deterministic, no I/O
+//! The correction pipeline (docs/architecture.md section 3): pure, deterministic, no I/O
 //! and no clock of its own. One [`HeadingOutput`] per input [`Sample`]; the
 //! same recording gives bit-identical output in replay, in the daemon and in
 //! tests.
@@ -51,7 +51,7 @@ pub mod temperature;
 mod testing;
 pub mod timebase;
 pub mod vibration;
-mod window;
+pub mod window;
 
 pub use calibration::{Calibration, MotionBiasPoint};
 pub use degraded::DEGRADING_GAP_PERIODS;

@@ -20,6 +20,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::DeviceInfo;
+use super::window::Window;
 use crate::sample::{Flags, HeadingOutput, MotionState, Sample};
 
 /// The paper's constant in the no-motion threshold `0.15 / sqrt(Ts)`.
@@ -60,67 +61,6 @@ pub fn paper_threshold_dps(ts_s: f64) -> f64 {
     PAPER_THRESHOLD_CONSTANT / ts_s.sqrt()
 }
 
-/// Running mean and variance over the last `n` values (a ring buffer with
-/// running sums, re-summed once per lap so rounding cannot accumulate).
-/// Kept apart from the pipeline's `Window`: it adds `v - old` in one step
-/// where `Window` subtracts and adds, so the two round differently, and the
-/// paper pipeline's vibration output and the calibration fit depend on
-/// these bits.
-#[derive(Clone, Debug)]
-pub struct SlidingVariance {
-    buf: Vec<f64>,
-    next: usize,
-    full: bool,
-    sum: f64,
-    sum_sq: f64,
-}
-
-impl SlidingVariance {
-    pub fn new(n: usize) -> Self {
-        SlidingVariance {
-            buf: vec![0.0; n.max(2)],
-            next: 0,
-            full: false,
-            sum: 0.0,
-            sum_sq: 0.0,
-        }
-    }
-
-    pub fn push(&mut self, v: f64) {
-        let old = self.buf[self.next];
-        self.buf[self.next] = v;
-        if self.full {
-            self.sum += v - old;
-            self.sum_sq += v * v - old * old;
-        } else {
-            self.sum += v;
-            self.sum_sq += v * v;
-        }
-        self.next += 1;
-        if self.next == self.buf.len() {
-            self.next = 0;
-            self.full = true;
-            self.sum = self.buf.iter().sum();
-            self.sum_sq = self.buf.iter().map(|x| x * x).sum();
-        }
-    }
-
-    fn len(&self) -> usize {
-        if self.full { self.buf.len() } else { self.next }
-    }
-
-    /// Population variance of the values in the window (0 when fewer than 2).
-    pub fn variance(&self) -> f64 {
-        let n = self.len();
-        if n < 2 {
-            return 0.0;
-        }
-        let n = n as f64;
-        let mean = self.sum / n;
-        (self.sum_sq / n - mean * mean).max(0.0)
-    }
-}
-
 /// Regression through the origin of one silent axis on w_z (the means are
 /// already removed by the start-up calibration).
 #[derive(Clone, Copy, Debug, Default)]
@@ -159,8 +99,8 @@ pub struct PaperPipeline {
     threshold_dps: f64,
     reg_x: OriginRegression,
     reg_y: OriginRegression,
-    vib_x: SlidingVariance,
-    vib_y: SlidingVariance,
+    /// The silent-axis residuals over the vibration window.
+    vib: Window<2>,
     heading_deg: f64,
 }
 
@@ -181,8 +121,7 @@ impl PaperPipeline {
             mean: None,
             reg_x: OriginRegression::default(),
             reg_y: OriginRegression::default(),
-            vib_x: SlidingVariance::new(n_vib),
-            vib_y: SlidingVariance::new(n_vib),
+            vib: Window::new(n_vib.max(2)),
             heading_deg: 0.0,
         }
     }
@@ -245,9 +184,8 @@ impl PaperPipeline {
             self.reg_y.push(w[1], w[2]);
         }
         let [a_xz, a_yz] = self.tilt();
-        self.vib_x.push(w[0] - a_xz * w[2]);
-        self.vib_y.push(w[1] - a_yz * w[2]);
-        let vibr = 0.5 * (self.vib_x.variance() + self.vib_y.variance());
+        self.vib.push([w[0] - a_xz * w[2], w[1] - a_yz * w[2]]);
+        let vibr = 0.5 * (self.vib.var(0) + self.vib.var(1));
 
         let rate = if still { 0.0 } else { w[2] + self.config.k_dps };
         self.heading_deg += rate * dt;
@@ -442,18 +380,5 @@ mod tests {
         let v = outs.last().unwrap().vibration;
         // Quantisation to 8.75 mdps counts moves it a little.
         assert!((v - 0.5 * 9.0).abs() < 0.05, "{v}");
-    }
-
-    #[test]
-    fn sliding_variance_forgets_old_values() {
-        let mut v = SlidingVariance::new(4);
-        for x in [100.0, -100.0, 100.0, -100.0] {
-            v.push(x);
-        }
-        assert!((v.variance() - 10_000.0).abs() < 1e-9);
-        for _ in 0..4 {
-            v.push(1.0);
-        }
-        assert_eq!(v.variance(), 0.0);
     }
 }
