@@ -1,4 +1,4 @@
-//! End-to-end latency, CPU and memory of the daemon (DESIGN.md section 6:
+//! End-to-end latency, CPU and memory of the daemon (docs/architecture.md section 6:
 //! p99 <= 50 us, < 2 % of one core, < 16 MiB at 760 Hz), with iceoryx2's own
 //! floor measured in the same run.
 //!

@@ -1,4 +1,4 @@
-//! Pipeline throughput on one core, no I/O (DESIGN.md section 6: >= 10 M
+//! Pipeline throughput on one core, no I/O (docs/architecture.md section 6: >= 16 M
 //! samples/s). The input is a simulated 30-minute cleaning run in a room
 //! (`crate::sim`, profile `room`, 95 Hz, the realistic noise model),
 //! generated before any timing; the default config; then one variant per
@@ -89,7 +89,7 @@ fn bench(c: &mut Criterion) {
     }
     for ((name, _), (wall, cpu)) in variants.iter().zip(&best) {
         println!(
-            "pipeline {name:>15}: {:6.2} M samples/s cpu ({:6.2} M/s wall), {:5.1} ns/sample (target >= 10 M/s)",
+            "pipeline {name:>15}: {:6.2} M samples/s cpu ({:6.2} M/s wall), {:5.1} ns/sample (target >= 16 M/s)",
             n / cpu.as_secs_f64() / 1e6,
             n / wall.as_secs_f64() / 1e6,
             cpu.as_secs_f64() * 1e9 / n,

@@ -1,4 +1,4 @@
-//! Replay throughput, CSV in and CSV out (DESIGN.md section 6: a 10-minute
+//! Replay throughput, CSV in and CSV out (docs/architecture.md section 6: a 10-minute
 //! 760 Hz recording in < 0.3 s). `cargo bench --bench replay`.
 
 mod common;

@@ -1,4 +1,4 @@
-//! Accuracy benchmark (DESIGN.md section 6): simulates each target case over
+//! Accuracy benchmark (docs/architecture.md section 6): simulates each target case over
 //! several seeds and two simulated units, replays it in memory through plain
 //! integration, the paper's method as published, the full pipeline and the
 //! full pipeline with one stage switched off at a time, then replays every

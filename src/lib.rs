@@ -1,6 +1,6 @@
 //! l3gd20d: an ST L3GD20 gyroscope heading daemon for indoor wheeled robots.
 //!
-//! Data flow (DESIGN.md section 1):
+//! Data flow (docs/architecture.md section 1):
 //!
 //! ```text
 //! device (spidev | i2c-dev | mock) -> driver -> acquire thread -> SPSC ring

@@ -1,5 +1,5 @@
 //! The pipeline end to end: real static recordings and short simulated runs.
-//! Bounds are the DESIGN.md section 6 targets where the run is the target's
+//! Bounds are the docs/architecture.md section 6 targets where the run is the target's
 //! own case, looser where the run is shortened to keep the test fast.
 
 mod common;

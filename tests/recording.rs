@@ -1,4 +1,4 @@
-//! Recording format v1 (DESIGN.md section 4): the reader against every
+//! Recording format v1 (docs/architecture.md section 4): the reader against every
 //! malformed case, the writer round trip, and the real recordings.
 
 mod common;

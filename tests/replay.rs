@@ -610,7 +610,7 @@ fn every_real_recording_replays_one_row_per_input_row() {
 /// from the whole-file mean by the bias instability of these hobby parts
 /// (a few mdps: about 0.4 deg over 2 minutes). 1 deg holds that with margin
 /// and still fails on a wrong dt, a wrong sign or a missed bias (the xup
-/// file's 4.5 dps bias gives 540 deg). DESIGN.md's target is 0.01 deg: the
+/// file's 4.5 dps bias gives 540 deg). The target (docs/architecture.md section 6) is 0.01 deg: the
 /// pipeline's stillness detection tightens this bound when it lands.
 const STATIC_BOUND_DEG: f64 = 1.0;
 

@@ -389,7 +389,7 @@ fn plain_integration_of_a_robot_seed_test_is_off_by_several_degrees() {
         q.stamp_jitter_us = 0.0;
         assert!(plain_integration_error(&q).abs() < 0.05);
     }
-    // DESIGN.md section 6: about 4 deg median on the robot; the angle random
+    // docs/architecture.md section 6: about 4 deg median on the robot; the angle random
     // walk alone is about 0.5 deg, so a median of 1.5 deg is already
     // well past noise.
     errors.sort_by(f64::total_cmp);

@@ -3,7 +3,7 @@
 
 Needs only the iceoryx2 Python package of the daemon's release
 (``pip install iceoryx2==0.10.0``). The payload layouts are those of
-DESIGN.md section 4; README.md in this directory lists every offset.
+docs/architecture.md section 4; README.md in this directory lists every offset.
 
     python l3gd20d_client.py [--service-prefix P] [--count N] [--json]
     python l3gd20d_client.py --status

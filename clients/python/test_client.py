@@ -1,5 +1,5 @@
 """Layout tests: iceoryx2 checks only the type name, size and alignment of a
-payload, so every field offset is pinned here against DESIGN.md section 4.
+payload, so every field offset is pinned here against docs/architecture.md section 4.
 
 Run with the project's venv:  .venv/bin/python -m unittest discover clients/python
 """

@@ -56,7 +56,7 @@ pub struct Stamped {
 
 impl Stamped {
     /// The pipeline's sample, with time relative to `t0_ns` (the first
-    /// sample of the run), computed as DESIGN.md and [`Sample::t_s`] say.
+    /// sample of the run), computed as docs/architecture.md section 1 and [`Sample::t_s`] say.
     pub fn to_sample(&self, t0_ns: u64) -> Sample {
         Sample {
             t_s: self.t_ns.saturating_sub(t0_ns) as f64 / 1e9,

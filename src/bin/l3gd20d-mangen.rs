@@ -3,7 +3,7 @@
 //! subcommand, uncompressed, into the directory given.
 //!
 //! A separate binary rather than a subcommand so that the daemon's command
-//! line stays the contract of DESIGN.md section 5; `packaging/build-deb.sh`
+//! line stays the contract of docs/architecture.md section 5; `packaging/build-deb.sh`
 //! runs it and gzips the pages for the .deb.
 //!
 //! Usage: `l3gd20d-mangen OUT_DIR`

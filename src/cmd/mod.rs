@@ -1,4 +1,4 @@
-//! The command line (DESIGN.md section 5 is the contract): one module per
+//! The command line (docs/architecture.md section 5 is the contract): one module per
 //! subcommand, each holding its flags, its files and terminal output, and
 //! the mapping of the domain's errors to exit codes: 0 success, 2 bad usage /
 //! config / input file, 1 anything else. The library below never sees a flag.

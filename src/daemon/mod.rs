@@ -1,6 +1,6 @@
 //! The daemon's parts for `l3gd20d run` and `l3gd20d record`: the
 //! acquisition thread, the correction thread and the control plane
-//! (DESIGN.md section 1).
+//! (docs/architecture.md section 1).
 //!
 //! ```text
 //! acquire thread ──SPSC ring──> correction thread ──> iceoryx2 (heading, status, control)

@@ -11,7 +11,7 @@ use iceoryx2::prelude::ZeroCopySend;
 
 use crate::sample::{HeadingOutput, MotionState, wrap_deg};
 
-/// `l3gd20d::HeadingV1`: one corrected heading sample (DESIGN.md section 4).
+/// `l3gd20d::HeadingV1`: one corrected heading sample (docs/architecture.md section 4).
 ///
 /// | offset | field | type |
 /// |---|---|---|

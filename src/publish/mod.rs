@@ -1,4 +1,4 @@
-//! iceoryx2 services (DESIGN.md section 4): `{prefix}/heading` pub/sub of
+//! iceoryx2 services (docs/architecture.md section 4): `{prefix}/heading` pub/sub of
 //! [`HeadingV1`] plus an event service of the same name that wakes
 //! subscribers, `{prefix}/status` pub/sub of [`StatusV1`] (1 Hz), and
 //! `{prefix}/control` request-response ([`ControlRequestV1`] ->

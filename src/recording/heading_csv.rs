@@ -1,4 +1,4 @@
-//! The heading output CSV (DESIGN.md section 4): what `replay --output`
+//! The heading output CSV (docs/architecture.md section 4): what `replay --output`
 //! writes, and the daemon's optional CSV output. One formatting function,
 //! [`write_heading_row`], so that every writer of this format agrees byte
 //! for byte.

@@ -1,4 +1,4 @@
-//! Recording format v1 (DESIGN.md section 4): streaming reader and writer.
+//! Recording format v1 (docs/architecture.md section 4): streaming reader and writer.
 //!
 //! ```text
 //! # l3gd20 recording v1

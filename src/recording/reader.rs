@@ -1,4 +1,4 @@
-//! The streaming reader of recording format v1 (DESIGN.md section 4).
+//! The streaming reader of recording format v1 (docs/architecture.md section 4).
 //!
 //! The reader holds one line in memory at a time, so a file of any size is
 //! read in constant memory. What it accepts, beyond the letter of the format:

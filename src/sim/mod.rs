@@ -9,7 +9,7 @@
 //!   [`write_recording`].
 //!
 //! Rate noise: the datasheet's density (0.03 dps/sqrt(Hz)) in the gyro
-//! (IEEE 952) convention DESIGN.md section 6 states: the angle random walk
+//! (IEEE 952) convention docs/architecture.md section 6 states: the angle random walk
 //! is density x sqrt(t) (0.03 deg/sqrt(s): about 0.5 deg over the paper's
 //! 270 s test), then through the chip's low-pass at the selected bandwidth
 //! (first order; DC gain 1): about 0.25 dps per sample at 95 Hz / 25 Hz.

@@ -167,7 +167,7 @@ impl UnitParams {
                 u.cross_axis[i][j] = if i == j { 0.0 } else { n(&mut r, 0.005, 0.015) };
             }
         }
-        // Sized to DESIGN.md section 6's scale: on the robot, plain
+        // Sized to docs/architecture.md section 6's scale: on the robot, plain
         // integration after start-up bias removal is off by a few degrees
         // over the paper's test (about 4 deg median), so the z shift in
         // motion is a few hundredths of a dps (0.03 dps over the test's 240 s
@@ -396,7 +396,7 @@ impl LowPass {
 
 /// Per-sample standard deviation, at the filter input, of white rate noise of
 /// density `density` sampled every `dt_s`, in the gyro (IEEE 952) convention
-/// that DESIGN.md section 6 uses: the angle random walk is `density x
+/// that docs/architecture.md section 6 uses: the angle random walk is `density x
 /// sqrt(t)` (0.03 dps/sqrt(Hz): about 0.5 deg over the paper's 270 s test).
 /// (Reading the density as one-sided and flat to Nyquist would give 1/sqrt(2)
 /// of that: a quieter gyro than the targets assume.)
