@@ -14,10 +14,12 @@
 //! device); [`acquire`] drains the FIFO and stamps samples; [`pipeline`] turns
 //! samples into a corrected heading with no I/O and no clock; [`publish`]
 //! carries it over iceoryx2; [`daemon`] wires the threads; [`replay`] and
-//! [`evaluate`] drive the pipeline from a [`recording`]; [`config`], [`sim`]
+//! [`evaluate`] drive the pipeline from a [`recording`], [`calib`] fits a
+//! unit's calibration from recordings; [`config`], [`sim`]
 //! and [`logging`] are the edges; [`cmd`] is the command line, the only
 //! module that knows flags, exit codes and the terminal, and nothing below
-//! it imports it.
+//! it imports it. The rooms and the arrows between them are
+//! docs/architecture.md section 7.
 
 pub mod acquire;
 pub mod atomic;

@@ -49,7 +49,7 @@ pub struct HeadingV1 {
     pub temperature_c: f32,
     /// 0 calibrating, 1 still, 2 straight, 3 turning ([`MotionState`]).
     pub motion_state: u32,
-    /// Bits of [`crate::sample::flags`].
+    /// Bits of [`crate::sample::Flags`].
     pub flags: u32,
 }
 

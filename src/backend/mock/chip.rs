@@ -24,7 +24,7 @@ impl ChipModel {
         }
     }
 
-    /// Nominal ODR in Hz for DR[1:0] = 00, 01, 10, 11. (The L3GD20H's
+    /// Nominal ODR in Hz for DR\[1:0\] = 00, 01, 10, 11. (The L3GD20H's
     /// LOW_ODR register is not emulated: its table is the LOW_ODR = 0 one.)
     /// The driver's `Chip::odr_hz` is the daemon's table; this one is the
     /// test witness's own copy, written from the datasheets, so a wrong rate
@@ -37,7 +37,7 @@ impl ChipModel {
     }
 }
 
-/// Sensitivity in dps/digit for FS[1:0] (00 250, 01 500, 10 and 11 2000 dps).
+/// Sensitivity in dps/digit for FS\[1:0\] (00 250, 01 500, 10 and 11 2000 dps).
 /// The daemon's table is the driver's `FullScale::sensitivity_dps`; this is
 /// the mock's independent copy from the datasheet (table 4), kept on purpose
 /// as a test witness, like the register map in [`super::regs`].

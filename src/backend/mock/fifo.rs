@@ -7,7 +7,7 @@ use super::regs::fifo_src;
 /// Depth of the L3GD20 FIFO, in x/y/z sample sets.
 pub const FIFO_DEPTH: usize = 32;
 
-/// FM[2:0] of FIFO_CTRL_REG.
+/// FM\[2:0\] of FIFO_CTRL_REG.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum FifoMode {
     Bypass,
@@ -18,7 +18,7 @@ pub enum FifoMode {
 }
 
 impl FifoMode {
-    /// Decodes FM[2:0]. Codes 101..111 are not defined by the datasheet; the
+    /// Decodes FM\[2:0\]. Codes 101..111 are not defined by the datasheet; the
     /// mock treats them as bypass.
     pub fn from_bits(fm: u8) -> FifoMode {
         match fm & 0x07 {
@@ -113,7 +113,7 @@ impl Fifo {
         }
     }
 
-    /// FIFO_SRC_REG for a watermark WTM[4:0].
+    /// FIFO_SRC_REG for a watermark WTM\[4:0\].
     ///
     /// - FSS is the number of unread levels (AN4505: "the current number of
     ///   unread samples"). Five bits cannot hold 32: a full FIFO reads FSS =

@@ -5,13 +5,13 @@
 
 /// Device identification; read-only.
 pub const WHO_AM_I: u8 = 0x0F;
-/// PD, axis enables, ODR (DR[7:6]) and bandwidth (BW[5:4]); reset 0x07.
+/// PD, axis enables, ODR (DR\[7:6\]) and bandwidth (BW\[5:4\]); reset 0x07.
 pub const CTRL_REG1: u8 = 0x20;
 /// High-pass filter mode and cut-off; stored only.
 pub const CTRL_REG2: u8 = 0x21;
 /// Interrupt routing (INT1/INT2 enables); stored only.
 pub const CTRL_REG3: u8 = 0x22;
-/// BDU (bit 7), BLE (bit 6), FS[5:4], SIM (bit 0).
+/// BDU (bit 7), BLE (bit 6), FS\[5:4\], SIM (bit 0).
 pub const CTRL_REG4: u8 = 0x23;
 /// BOOT (bit 7), FIFO_EN (bit 6), HPen, INT1_Sel, Out_Sel.
 pub const CTRL_REG5: u8 = 0x24;
@@ -23,9 +23,9 @@ pub const OUT_TEMP: u8 = 0x26;
 pub const STATUS_REG: u8 = 0x27;
 pub const OUT_X_L: u8 = 0x28;
 pub const OUT_Z_H: u8 = 0x2D;
-/// FM[7:5] and WTM[4:0].
+/// FM\[7:5\] and WTM\[4:0\].
 pub const FIFO_CTRL_REG: u8 = 0x2E;
-/// WTM (7), OVRN (6), EMPTY (5), FSS[4:0]; read-only.
+/// WTM (7), OVRN (6), EMPTY (5), FSS\[4:0\]; read-only.
 pub const FIFO_SRC_REG: u8 = 0x2F;
 /// First of the interrupt-generator registers (INT1_CFG).
 pub const INT1_CFG: u8 = 0x30;
@@ -34,11 +34,11 @@ pub const INT1_SRC: u8 = 0x31;
 /// Last of the interrupt-generator registers (INT1_DURATION).
 pub const INT1_DURATION: u8 = 0x38;
 
-/// Registers are 6-bit addressed (SPI AD[5:0]); the map ends at 0x3F.
+/// Registers are 6-bit addressed (SPI AD\[5:0\]); the map ends at 0x3F.
 pub const ADDR_MASK: u8 = 0x3F;
 
 pub mod ctrl1 {
-    /// DR[1:0], ODR selection.
+    /// DR\[1:0\], ODR selection.
     pub const DR_SHIFT: u8 = 6;
     /// PD: 0 = power-down, 1 = normal or sleep.
     pub const PD: u8 = 1 << 3;
