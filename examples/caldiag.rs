@@ -28,7 +28,7 @@ fn spec(kind: ProfileKind, turntable: bool, seed: u64, unit: u64, minutes: f64) 
     s.options.minutes = minutes;
     s.options.still_s = 11.0;
     if turntable {
-        s.vibration_dps = TURNTABLE_VIBRATION_DPS;
+        s.on_turntable();
     }
     s
 }

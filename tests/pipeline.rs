@@ -85,7 +85,7 @@ fn a_short_turntable_seed_test_ends_within_a_few_degrees() {
     for unit in [3, 4] {
         let mut spec = SimSpec::new(ProfileKind::SeedTest, 11);
         spec.unit = l3gd20d::sim::noise::UnitParams::draw(unit);
-        spec.vibration_dps = l3gd20d::sim::noise::TURNTABLE_VIBRATION_DPS;
+        spec.on_turntable();
         spec.options.cycles = 6;
         let (h, truth) = simulate(&spec);
         assert!((h - truth).abs() < 3.0, "unit {unit}: {h} vs {truth}");
@@ -96,7 +96,7 @@ fn a_short_turntable_seed_test_ends_within_a_few_degrees() {
 fn a_bump_during_start_up_does_not_end_in_a_wrong_heading() {
     let mut spec = SimSpec::new(ProfileKind::SeedTest, 12);
     spec.unit = l3gd20d::sim::noise::UnitParams::draw(5);
-    spec.vibration_dps = l3gd20d::sim::noise::TURNTABLE_VIBRATION_DPS;
+    spec.on_turntable();
     spec.options.cycles = 4;
     spec.options.bumps_s = vec![4.0];
     let (h, truth) = simulate(&spec);

@@ -22,6 +22,8 @@ pub(super) struct Chunk {
     pub vib: f64,
     /// sum(temp dt).
     pub temp: f64,
+    /// Index of the recording it comes from.
+    pub file: usize,
 }
 
 impl Chunk {
@@ -61,9 +63,9 @@ impl Chunks {
         }
     }
 
-    fn push(&mut self, c: &Chunk) {
+    fn push(&mut self, c: &Chunk, file: usize) {
         if c.t > 0.0 {
-            self.rows.push(*c);
+            self.rows.push(Chunk { file, ..*c });
         }
     }
 }
@@ -86,7 +88,7 @@ pub(super) fn cut(recordings: &[SegmentedRecording], a: [f64; 2], opts: &FitOpti
     // vertical the tilt gives (the silent axes' motion biases leak into it).
     let norm = (1.0 + a[0] * a[0] + a[1] * a[1]).sqrt();
     let yaw = |w: &[f64; 3]| (a[0] * w[0] + a[1] * w[1] + w[2]) / norm;
-    for d in recordings {
+    for (file, d) in recordings.iter().enumerate() {
         let recs = &d.input.records;
         let n = n_vib(d);
         let mut vib = Window::<2>::new(n.max(2));
@@ -104,7 +106,7 @@ pub(super) fn cut(recordings: &[SegmentedRecording], a: [f64; 2], opts: &FitOpti
             };
             let moving = d.moving(i, &w);
             if !moving || (with_truth && truth_step.is_none()) {
-                out.push(&chunk);
+                out.push(&chunk, file);
                 chunk = Chunk::default();
                 prev_truth_step = None;
                 continue;
@@ -127,6 +129,7 @@ pub(super) fn cut(recordings: &[SegmentedRecording], a: [f64; 2], opts: &FitOpti
                 t: dt,
                 vib: vibr * dt,
                 temp: temp * dt,
+                file,
             };
             if with_truth {
                 chunk.add(&step);
@@ -138,7 +141,7 @@ pub(super) fn cut(recordings: &[SegmentedRecording], a: [f64; 2], opts: &FitOpti
                     (Some(a), Some(b)) if (b - a).abs() <= STEADY_DPS * dt
                 );
                 if chunk.t >= opts.chunk_s && steady {
-                    out.push(&chunk);
+                    out.push(&chunk, file);
                     chunk = Chunk::default();
                 }
                 prev_truth_step = truth_step;
@@ -147,11 +150,11 @@ pub(super) fn cut(recordings: &[SegmentedRecording], a: [f64; 2], opts: &FitOpti
             }
         }
         if with_truth {
-            out.push(&chunk);
+            out.push(&chunk, file);
         } else if let Some(net) = d.input.expected_net_rotation_deg {
             whole.truth = net;
             out.net_turned_deg += net.abs();
-            out.push(&whole);
+            out.push(&whole, file);
         }
     }
     out

@@ -1,13 +1,15 @@
 //! The fit, as its steps in order: segment each recording at its still
 //! start, survey the samples after it (tilt and still bias against
 //! temperature), cut the motion into chunks, regress the chunks' heading
-//! errors on the columns they determine, shrink the optional terms, and
-//! refine k0 by replaying the pipeline.
+//! errors on the columns they determine (standard errors that count the
+//! rows' correlation and each recording's start-up mean), and refine k0 by
+//! replaying the pipeline. Nothing is shrunk towards 0: a term the data
+//! determine is given as fitted, one they cannot separate is left out (or
+//! refused), saying so.
 
 use super::chunk::{self, Chunks};
 use super::lsq::{Normal, SlopeFit};
 use super::segment::{SegmentedRecording, segment};
-use super::shrink::shrink_optional_terms;
 use super::{CalibError, Classifier, Estimate, FitInput, FitOptions, Fitted, Fixed, refine};
 
 /// Below this share a column is taken as determined by the others.
@@ -22,6 +24,11 @@ pub(super) const MIN_MOTION_S: f64 = 5.0;
 pub(super) const MIN_TEMP_SPAN_C: f64 = 2.0;
 /// Still time below which the still bias slope is not fitted, seconds.
 pub(super) const MIN_STILL_S: f64 = 60.0;
+
+/// The rows' errors are correlated over about this long (the still bias
+/// wanders with a time constant of minutes), s: the span of the Bartlett
+/// kernel of the standard errors.
+const CORRELATION_SPAN_S: f64 = 120.0;
 
 /// Parameter columns of the chunk regression: `(scale_z - 1) * truth_change
 /// + k0 * T + k_vibration * sum(vibr dt) + k_temperature * sum(temp dt)`.
@@ -41,7 +48,8 @@ pub fn fit(inputs: &[FitInput], opts: &FitOptions) -> Result<Fitted, CalibError>
     let chunks = chunk::cut(&recordings, [tilt[0].value, tilt[1].value], opts);
     let rows = Rows::new(&chunks, &opts.fixed, bias_tempco.as_ref());
     let (cols, notes) = choose_columns(&rows.normal, &chunks, &opts.fixed)?;
-    let r = regress(&rows, &cols, opts)?;
+    let startup_se: Vec<f64> = recordings.iter().map(|d| d.startup_se_z).collect();
+    let r = regress(&rows, &cols, opts, &startup_se)?;
     let mut fitted = Fitted {
         scale_z: r.scale_z,
         tilt_xz: tilt[0],
@@ -56,7 +64,6 @@ pub fn fit(inputs: &[FitInput], opts: &FitOptions) -> Result<Fitted, CalibError>
         vibration_range: percentile_range(rows.vibration),
         notes,
     };
-    shrink_optional_terms(&mut fitted);
     if let Classifier::Pipeline(cfg) = &opts.classifier {
         refine::refine_in_loop(&recordings, cfg, &mut fitted);
     }
@@ -185,6 +192,18 @@ struct Rows {
     normal: Normal<NPAR>,
     /// Each row's mean vibration, (deg/s)^2.
     vibration: Vec<f64>,
+    /// Each row as regressed: columns, left-hand side, weight, recording,
+    /// duration (for the standard errors).
+    each: Vec<Row>,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Row {
+    x: [f64; NPAR],
+    y: f64,
+    w: f64,
+    file: usize,
+    t: f64,
 }
 
 impl Rows {
@@ -192,6 +211,7 @@ impl Rows {
         let mut rows = Rows {
             normal: Normal::default(),
             vibration: Vec::with_capacity(chunks.rows.len()),
+            each: Vec::with_capacity(chunks.rows.len()),
         };
         let fixed = [
             fx.scale_z.map(|s| s - 1.0),
@@ -214,6 +234,13 @@ impl Rows {
             }
             rows.normal.push(x, y, 1.0 / c.t);
             rows.vibration.push(c.vib / c.t);
+            rows.each.push(Row {
+                x,
+                y,
+                w: 1.0 / c.t,
+                file: c.file,
+                t: c.t,
+            });
         }
         rows
     }
@@ -279,20 +306,25 @@ struct Regression {
     residual_rms_deg: f64,
 }
 
-/// Step 7: the solve over the chosen columns, with standard errors from the
-/// residuals.
-fn regress(rows: &Rows, cols: &[usize], opts: &FitOptions) -> Result<Regression, CalibError> {
+/// Step 7: the solve over the chosen columns, with standard errors that
+/// hold (`covariance`).
+fn regress(
+    rows: &Rows,
+    cols: &[usize],
+    opts: &FitOptions,
+    startup_se: &[f64],
+) -> Result<Regression, CalibError> {
     let normal = &rows.normal;
     let fx = &opts.fixed;
     let sol = normal.solve(cols).ok_or(CalibError::DegenerateRows)?;
     let rss = normal.residual(cols, sol.beta.as_slice());
     let dof = normal.rows as f64 - cols.len() as f64;
-    let sigma2 = (dof > 0.0).then(|| rss / dof);
+    let cov = (dof > 0.0).then(|| covariance(rows, cols, &sol, startup_se));
     let est = |col: usize| -> Option<Estimate> {
         let k = cols.iter().position(|&c| c == col)?;
         Some(Estimate::fitted(
             sol.beta[k],
-            sigma2.map(|s2| (s2 * sol.cov[(k, k)]).max(0.0).sqrt()),
+            cov.as_ref().map(|c| c[(k, k)].max(0.0).sqrt()),
         ))
     };
     let scale_z = match fx.scale_z {
@@ -313,6 +345,75 @@ fn regress(rows: &Rows, cols: &[usize], opts: &FitOptions) -> Result<Regression,
         // Weighted residual per row, scaled back to a 1 s chunk.
         residual_rms_deg: (rss / normal.rows.max(1) as f64 * opts.chunk_s).sqrt(),
     })
+}
+
+/// The covariance of the estimates, from two sources the plain residual
+/// formula misses:
+/// - the rows of one recording are correlated (the still bias wanders over
+///   minutes, so neighbouring chunks err alike): a heteroscedasticity and
+///   autocorrelation consistent (Newey-West, Bartlett kernel over
+///   [`CORRELATION_SPAN_S`]) sandwich within each recording;
+/// - every row of a recording is relative to its start-up mean, whose own
+///   error `startup_se` (deg/s) shifts all of them by se x T: its effect on
+///   the estimates is exact, A^-1 (sum of that recording's w x T) se.
+fn covariance(
+    rows: &Rows,
+    cols: &[usize],
+    sol: &super::lsq::Solution,
+    startup_se: &[f64],
+) -> nalgebra::DMatrix<f64> {
+    use nalgebra::{DMatrix, DVector};
+    let n = cols.len();
+    let ainv = &sol.cov;
+    // Scores g = w x e per row, in order.
+    let mut meat = DMatrix::<f64>::zeros(n, n);
+    let mut shift: Vec<DVector<f64>> = vec![DVector::zeros(n); startup_se.len()];
+    let mut start = 0;
+    let each = &rows.each;
+    while start < each.len() {
+        let file = each[start].file;
+        let end = start + each[start..].iter().take_while(|r| r.file == file).count();
+        let block = &each[start..end];
+        let g: Vec<DVector<f64>> = block
+            .iter()
+            .map(|r| {
+                let fit: f64 = cols
+                    .iter()
+                    .enumerate()
+                    .map(|(k, &c)| sol.beta[k] * r.x[c])
+                    .sum();
+                let e = r.y - fit;
+                DVector::from_fn(n, |k, _| r.w * r.x[cols[k]] * e)
+            })
+            .collect();
+        let mean_t = block.iter().map(|r| r.t).sum::<f64>() / block.len() as f64;
+        let lags = ((CORRELATION_SPAN_S / mean_t.max(1e-3)).round() as usize).min(block.len() - 1);
+        for (i, gi) in g.iter().enumerate() {
+            meat += gi * gi.transpose();
+            for l in 1..=lags.min(i) {
+                let k = 1.0 - l as f64 / (lags as f64 + 1.0);
+                let gj = &g[i - l];
+                meat += (gi * gj.transpose() + gj * gi.transpose()) * k;
+            }
+        }
+        if let Some(s) = shift.get_mut(file) {
+            for r in block {
+                for k in 0..n {
+                    s[k] += r.w * r.x[cols[k]] * r.t;
+                }
+            }
+        }
+        start = end;
+    }
+    let mut cov = ainv * meat * ainv;
+    // Small samples: the residuals understate the errors by dof / rows.
+    let rows_n = each.len() as f64;
+    cov *= rows_n / (rows_n - n as f64).max(1.0);
+    for (s, se) in shift.iter().zip(startup_se) {
+        let d = ainv * s * *se;
+        cov += &d * d.transpose();
+    }
+    cov
 }
 
 /// The 5th and 95th percentiles (0, 0 when empty).
@@ -379,9 +480,10 @@ mod tests {
         );
         assert!(
             (f.k0_dps.value - u.k0).abs() < 4.0 * se,
-            "{} +- {se} vs {}",
+            "{} +- {se} vs {} ({:?})",
             f.k0_dps.value,
-            u.k0
+            u.k0,
+            f.notes
         );
         assert!(
             f.k0_dps.value > 0.3 * u.k0,
@@ -614,6 +716,7 @@ mod tests {
                 t: 2.0,
                 vib: 0.0,
                 temp: 0.0,
+                file: 0,
             }],
             ..chunk::Chunks::default()
         };

@@ -28,13 +28,14 @@
 //!
 //! The motion bias is relative to the start-up mean, the way the paper's `k`
 //! is: in motion the pipeline subtracts `k0 + k_vibration*vibr +
-//! k_temperature*temp` on top of the start-up offset. Standard errors come
-//! from the regression residuals (samples are correlated, so they are a lower
-//! bound). The optional terms are shrunk by their uncertainty (`shrink`)
-//! and k0 is refined by replaying the pipeline (`refine`). A parameter the
-//! recordings cannot determine is refused ([`CalibError`]) naming it, unless
-//! it is optional (vibration, temperature terms), which is then left at 0
-//! and said.
+//! k_temperature*temp` on top of the start-up offset. Standard errors count
+//! what the plain residual formula misses: the rows of one recording are
+//! correlated (a Newey-West sandwich within each recording) and each
+//! recording's start-up mean has its own error, common to all its rows.
+//! k0 is refined by replaying the pipeline (`refine`). Nothing is shrunk
+//! towards 0: a parameter the recordings cannot determine is refused
+//! ([`CalibError`]) naming it, unless it is optional (vibration,
+//! temperature terms), which is then left at 0 and said.
 
 mod chunk;
 mod error;
@@ -45,7 +46,6 @@ mod lsq;
 mod refine;
 mod report;
 mod segment;
-mod shrink;
 #[cfg(test)]
 mod testing;
 

@@ -7,22 +7,32 @@
 //! calibration recording through the pipeline with the fitted calibration,
 //! and once more with the motion bias moved by a probe, gives how the
 //! pipeline's heading error depends on the offset; the least-squares offset
-//! change over all files' error traces is added to k0. Its standard error
-//! comes from the spread of the per-file changes (the files are independent,
-//! unlike the 1 s chunks), and k0 is shrunk by it.
+//! change over all files' error traces is added to k0. The replays run with
+//! the online refinement off: the table is what the pipeline needs before it
+//! learns anything. Its standard error is the larger of the regression's
+//! and the spread of the per-file changes (the files are independent,
+//! unlike the 1 s chunks). Nothing is shrunk.
 
 use super::Fitted;
 use super::segment::SegmentedRecording;
-use super::shrink::shrinkage;
 use crate::pipeline::{Calibration, DeviceInfo, Pipeline, PipelineConfig, PipelineInit};
 use crate::recording::Record;
 use crate::replay::record_to_sample;
 
 /// Size of the motion-bias probe, deg/s.
 const LOOP_PROBE_DPS: f64 = 0.01;
+/// The share of the vibration probe's trace the offset probe's must leave
+/// unexplained for the two to be refined together (1 - correlation^2).
+const MIN_PROBE_INDEPENDENCE: f64 = 0.02;
 
-/// Moves `f`'s k0 by what the pipeline, replayed over the recordings with
-/// the fitted calibration, still sees of it; notes the change.
+/// Moves `f`'s k0 (and, when fitted, k_vibration) by what the pipeline,
+/// replayed over the recordings with the fitted calibration, still sees of
+/// them; notes the change.
+///
+/// One probe per term: the table's offset moved by [`LOOP_PROBE_DPS`]
+/// (k0), and by that much times vibration / mean vibration (k_vibration).
+/// Each file's error trace and its changes under the probes give one least
+/// squares for the term changes over all files.
 pub(super) fn refine_in_loop(
     recordings: &[SegmentedRecording],
     cfg: &PipelineConfig,
@@ -31,13 +41,27 @@ pub(super) fn refine_in_loop(
     if !cfg.motion_bias.enabled {
         return;
     }
+    let mut cfg = cfg.clone();
+    cfg.motion_bias.refine_online = false;
+    let cfg = &cfg;
     let base = f.calibration();
-    let mut probe = base.clone();
-    for p in &mut probe.motion_bias {
+    let vmean = f.mean_vibration.max(1e-9);
+    let with_kv = f.k_vibration.is_some_and(|e| !e.fixed);
+    let mut probes = vec![base.clone()];
+    for p in &mut probes[0].motion_bias {
         p.offset_dps += LOOP_PROBE_DPS;
     }
+    if with_kv {
+        let mut pv = base.clone();
+        for p in &mut pv.motion_bias {
+            p.offset_dps += LOOP_PROBE_DPS * p.vibration / vmean;
+        }
+        probes.push(pv);
+    }
+    let np = probes.len();
+    let mut jtj = [[0.0; 2]; 2];
+    let mut jte = [0.0; 2];
     let mut per_file = Vec::new();
-    let (mut num, mut den) = (0.0, 0.0);
     let mut floor2 = 0.0;
     for d in recordings {
         let recs = &d.input.records;
@@ -47,62 +71,88 @@ pub(super) fn refine_in_loop(
         }
         let device = d.input.device();
         let (e0, startup_se) = loop_errors(recs, &device, cfg, &base, net);
-        let (e1, _) = loop_errors(recs, &device, cfg, &probe, net);
-        let (mut n, mut m) = (0.0, 0.0);
-        for (a, b) in e0.iter().zip(&e1) {
-            let s = (b - a) / LOOP_PROBE_DPS;
-            n += a * s;
-            m += s * s;
-        }
+        let sens: Vec<Vec<f64>> = probes
+            .iter()
+            .map(|p| {
+                let (e1, _) = loop_errors(recs, &device, cfg, p, net);
+                e0.iter()
+                    .zip(&e1)
+                    .map(|(a, b)| (b - a) / LOOP_PROBE_DPS)
+                    .collect()
+            })
+            .collect();
+        let m: f64 = sens[0].iter().map(|s| s * s).sum();
         // A file without motion does not see the offset.
-        if m > 1e-6 {
-            num += n;
-            den += m;
-            per_file.push(-n / m);
-            // The pipeline's start-up standard error counts the samples'
-            // correlation; the segmenter's does not.
-            let se = startup_se.unwrap_or(d.startup_se_z).max(d.startup_se_z);
-            floor2 += se * se;
+        if m <= 1e-6 {
+            continue;
         }
+        let n: f64 = e0.iter().zip(&sens[0]).map(|(a, s)| a * s).sum();
+        per_file.push(-n / m);
+        for (k, e) in e0.iter().enumerate() {
+            for i in 0..np {
+                jte[i] += sens[i][k] * e;
+                for j in 0..np {
+                    jtj[i][j] += sens[i][k] * sens[j][k];
+                }
+            }
+        }
+        // The pipeline's start-up standard error counts the samples'
+        // correlation; the segmenter's does not.
+        let se = startup_se.unwrap_or(d.startup_se_z).max(d.startup_se_z);
+        floor2 += se * se;
     }
-    if den <= 0.0 {
-        return;
-    }
-    let delta = -num / den;
+    let delta = match np {
+        1 if jtj[0][0] > 0.0 => [-jte[0] / jtj[0][0], 0.0],
+        2 => {
+            let det = jtj[0][0] * jtj[1][1] - jtj[0][1] * jtj[1][0];
+            // Two probes the files can hardly tell apart (their traces
+            // correlate beyond 0.99: one vibration level): k0 alone.
+            if det.abs() <= MIN_PROBE_INDEPENDENCE * jtj[0][0] * jtj[1][1] {
+                if jtj[0][0] <= 0.0 {
+                    return;
+                }
+                [-jte[0] / jtj[0][0], 0.0]
+            } else {
+                [
+                    -(jtj[1][1] * jte[0] - jtj[0][1] * jte[1]) / det,
+                    -(jtj[0][0] * jte[1] - jtj[1][0] * jte[0]) / det,
+                ]
+            }
+        }
+        _ => return,
+    };
     let k = per_file.len() as f64;
     // A few files can agree by chance: no file's offset is known better
     // than the start-up mean it is relative to.
     let floor = floor2.sqrt() / k;
-    // One file has no spread to show: its offset is known as well as its
-    // start-up mean (the chunk regression's error, from residuals of
-    // correlated samples, says far less and would shrink k0 away).
-    let se = if k >= 2.0 {
+    // With more files than terms, their spread says how well the offset is
+    // known; the regression's error (correlated rows, start-up means
+    // counted) is the other bound.
+    let spread = if k > np as f64 {
         let mean = per_file.iter().sum::<f64>() / k;
         let var = per_file.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (k - 1.0);
-        (var / k).sqrt().max(floor)
+        (var / k).sqrt()
     } else {
-        floor
+        0.0
     };
+    let se = spread.max(floor);
     // The calibration divides the offset by scale_z (true units).
+    let sz = f.scale_z.value;
     let k0 = &mut f.k0_dps;
-    k0.value += delta * f.scale_z.value;
-    k0.std_err = Some(se * f.scale_z.value);
-    let keep = shrinkage(k0);
-    f.notes.push(format!(
-        "k0 refined by {:+.4} dps replaying the pipeline over {} recordings{}",
-        delta * f.scale_z.value,
+    k0.value += delta[0] * sz;
+    let loop_se = se * sz;
+    k0.std_err = Some(k0.std_err.map_or(loop_se, |s| s.max(loop_se)));
+    let mut note = format!(
+        "k0 refined by {:+.4} dps replaying the pipeline over {} recordings",
+        delta[0] * sz,
         per_file.len(),
-        if keep < 1.0 {
-            format!(", then shrunk to {:.0} % for its uncertainty", keep * 100.0)
-        } else {
-            String::new()
-        }
-    ));
-    k0.value *= keep;
-    // Keep the vibration term's table consistent with the shrunk k0.
-    if let Some(kv) = f.k_vibration.as_mut() {
-        kv.value *= keep;
+    );
+    if let (true, Some(kv)) = (with_kv, f.k_vibration.as_mut()) {
+        let dkv = delta[1] / vmean * sz;
+        kv.value += dkv;
+        note.push_str(&format!(", k_vibration by {dkv:+.5} dps/dps^2"));
     }
+    f.notes.push(note);
 }
 
 /// The pipeline's heading error per sample after start-up (relative to the

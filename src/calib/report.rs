@@ -93,8 +93,12 @@ impl Fitted {
                 / self.scale_z.value,
         };
         let (lo, hi) = self.vibration_range;
+        // The fit is a line in the vibration: the table holds it from the
+        // low end of what the runs saw (below it the 1 s vibration window
+        // lags the motors starting, flat is safer) to twice the high end (a
+        // rougher floor than the calibration runs'), and is flat beyond.
         let motion_bias = if self.k_vibration.is_some() && hi > lo {
-            vec![point(lo), point(hi)]
+            vec![point(lo), point(2.0 * hi)]
         } else {
             vec![point(self.mean_vibration)]
         };
@@ -195,7 +199,7 @@ note: something
     }
 
     #[test]
-    fn a_fitted_vibration_term_gives_a_two_point_table_in_true_units() {
+    fn a_fitted_vibration_term_gives_a_line_from_the_low_end_to_twice_the_high_end() {
         let f = fitted();
         let c = f.calibration();
         assert_eq!(c.scale, [1.0, 1.0, 1.0 / 1.01]);
@@ -203,7 +207,8 @@ note: something
         assert_eq!(c.bias_tempco_dps_per_c, None);
         assert_eq!(c.motion_bias.len(), 2);
         assert_eq!(c.motion_bias[0].vibration, 0.5);
-        assert!((c.motion_bias[1].offset_dps - (0.3 + 0.1 * 2.5) / 1.01).abs() < 1e-15);
+        assert_eq!(c.motion_bias[1].vibration, 5.0);
+        assert!((c.motion_bias[1].offset_dps - (0.3 + 0.1 * 5.0) / 1.01).abs() < 1e-15);
     }
 
     #[test]

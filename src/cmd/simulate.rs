@@ -11,7 +11,7 @@ use super::usage;
 use crate::recording::sensitivity_dps;
 use crate::sim::noise::{self, UnitParams};
 use crate::sim::profile::{self, ProfileKind};
-use crate::sim::{ODR_BANDWIDTHS, SimSpec, default_bandwidth, write_recording};
+use crate::sim::{Mounting, ODR_BANDWIDTHS, SimSpec, default_bandwidth, write_recording};
 
 /// `l3gd20d simulate PROFILE --output FILE [--seed N] [--minutes M] [--odr HZ] ...`
 ///
@@ -71,6 +71,12 @@ pub struct SimulateArgs {
         default_value = "robot"
     )]
     pub vibration: String,
+    /// The fan and brushes run through the pauses and idle stops between the
+    /// first and the last motion (vibration and the motors' part of the
+    /// motion bias go on while the yaw rate is zero): auto = on for the
+    /// robot, off for the turntable.
+    #[arg(long, value_name = "auto|on|off", default_value = "auto")]
+    pub fan: String,
     #[command(flatten)]
     pub model: Box<ModelFlags>,
     /// Host time-stamping error per FIFO batch (1 sigma), microseconds.
@@ -224,6 +230,15 @@ pub fn spec_from_args(a: &SimulateArgs) -> anyhow::Result<SimSpec> {
         return Err(bad("--fs", format!("{} (expected 250, 500 or 2000)", a.fs)));
     }
     s.fs_dps = a.fs;
+    if a.vibration == "turntable" {
+        s.on_turntable();
+    }
+    s.fan_through_pauses = match a.fan.as_str() {
+        "auto" => s.mounting == Mounting::Robot,
+        "on" => true,
+        "off" => false,
+        v => return Err(bad("--fan", format!("{v:?} (expected auto, on or off)"))),
+    };
     s.vibration_dps = match a.vibration.as_str() {
         "robot" => noise::ROBOT_VIBRATION_DPS,
         "turntable" => noise::TURNTABLE_VIBRATION_DPS,
@@ -499,6 +514,8 @@ mod tests {
         assert_eq!(s.unit.offset_dps, drawn.offset_dps);
         assert_eq!((s.odr_hz, s.bandwidth_hz, s.fs_dps), (380.0, 100.0, 2000));
         assert_eq!(s.vibration_dps, noise::TURNTABLE_VIBRATION_DPS);
+        assert_eq!(s.mounting, Mounting::Turntable);
+        assert!(!s.fan_through_pauses);
         assert_eq!(s.options.turns, -3);
         assert_eq!(s.build_profile().net_rotation_deg(), -1080.0);
     }

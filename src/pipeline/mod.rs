@@ -20,7 +20,10 @@
 //! 10. [`motion_bias`]: in motion, the offset of the bias from the still one;
 //! 11. [`kalman`]: heading and bias;
 //! 12. [`settling`]: after a turn, yaw-quiet samples measure the bias;
-//! 13. [`hde`]: heading drift elimination on straight runs, whose
+//! 13. [`zero_rate`]: yaw-quiet periods with the motors running (a pause
+//!     with the fan on, an idle stop, a straight run) measure the motion
+//!     bias;
+//! 14. [`hde`]: heading drift elimination on straight runs, whose
 //!     corrections refine the motion bias ([`pulled_runs`]);
 //!
 //! then the [`degraded`] latch and the output. Every stage has an `enabled`
@@ -52,6 +55,7 @@ mod testing;
 pub mod timebase;
 pub mod vibration;
 pub mod window;
+pub mod zero_rate;
 
 pub use calibration::{Calibration, MotionBiasPoint};
 pub use degraded::DEGRADING_GAP_PERIODS;

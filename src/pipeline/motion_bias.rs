@@ -30,9 +30,10 @@ pub struct MotionBiasConfig {
     /// corrections (learns an uncalibrated robot's motion bias and scale
     /// error in a room). Default true.
     pub refine_online: bool,
-    /// Prior standard deviation of the online motion offset, deg/s: how far
-    /// a unit's offset in motion is from the table (or from 0 without
-    /// one). Default 0.04.
+    /// Prior standard deviation of the online motion offset with a
+    /// calibration, deg/s: how far a unit's offset in motion is from the
+    /// table (the fit's own error, the bias wander, a changed mounting).
+    /// Default 0.1.
     pub refine_prior_dps: f64,
     /// Prior standard deviation of the online scale correction (fraction):
     /// the z scale error of an uncalibrated unit. Default 0.02.
@@ -62,8 +63,42 @@ pub struct MotionBiasConfig {
     /// deviations is ignored (a wrong snap, a run off its wall); 0: no gate.
     /// Default 4.
     pub refine_gate_sigma: f64,
-    /// Largest online offset, deg/s (safety limit). Default 0.5.
+    /// Largest online offset (and vibration slope), deg/s (safety limit).
+    /// Default 2.5: a robot's motion bias reaches 1 deg/s and more.
     pub refine_max_dps: f64,
+    /// Prior standard deviation of the online motion offset without a
+    /// calibration, deg/s: a robot unit's bias in motion is up to about 1
+    /// deg/s from its still bias (the paper's robot: 0.6). Default 0.7.
+    pub uncalibrated_prior_dps: f64,
+    /// Prior standard deviation of the online offset's slope against the
+    /// relative vibration without a calibration, deg/s per unit of relative
+    /// vibration (a bias in motion that is all vibration rectification has
+    /// a slope equal to its value). Default 0.5.
+    pub uncalibrated_vibration_prior_dps: f64,
+    /// Learn the bias in motion from zero-rate periods in motion: the yaw
+    /// quiet while the motors run (a pause with the fan on, an idle stop, a
+    /// straight run) measures the still bias plus the motion bias. Default
+    /// true.
+    pub zero_rate: bool,
+    /// How far the robot's true yaw rate over such a period may be from 0
+    /// (steering weave, a slight curve), deg/s, 1 sigma. Default 0.3.
+    pub zero_rate_path_dps: f64,
+    /// A zero-rate period counts once this long (after its guards), s.
+    /// Default 0.15.
+    pub zero_rate_min_s: f64,
+    /// The first and last this much of each quiet period are left out (the
+    /// ends of the turns around it, the filter's lag), s. Default 0.1.
+    pub zero_rate_guard_s: f64,
+    /// A long zero-rate period (a straight run) is measured in pieces this
+    /// long, so it teaches while it lasts, s. Default 2.
+    pub zero_rate_chunk_s: f64,
+    /// A period counts only if its rates spread at most this many times the
+    /// still noise plus the vibration's own yaw noise (a weave or a slow
+    /// curve spreads more); 0: no such test. Default 3.
+    pub zero_rate_flatness: f64,
+    /// A zero-rate period that implies an online bias in motion beyond this
+    /// is taken for a slow curve and ignored, deg/s. Default 1.5.
+    pub zero_rate_max_dps: f64,
     /// Largest online scale correction (fraction, safety limit). Default 0.05.
     pub refine_max_scale: f64,
 }
@@ -73,7 +108,7 @@ impl Default for MotionBiasConfig {
         MotionBiasConfig {
             enabled: true,
             refine_online: true,
-            refine_prior_dps: 0.04,
+            refine_prior_dps: 0.1,
             refine_prior_scale: 0.02,
             refine_floor_deg: 0.3,
             refine_arw_deg_per_sqrt_s: 0.05,
@@ -82,7 +117,16 @@ impl Default for MotionBiasConfig {
             refine_still_s: 2.0,
             refine_scale_walk: 0.00005,
             refine_gate_sigma: 4.0,
-            refine_max_dps: 0.5,
+            refine_max_dps: 2.5,
+            uncalibrated_prior_dps: 0.7,
+            uncalibrated_vibration_prior_dps: 0.5,
+            zero_rate: true,
+            zero_rate_path_dps: 0.3,
+            zero_rate_min_s: 0.15,
+            zero_rate_guard_s: 0.1,
+            zero_rate_chunk_s: 2.0,
+            zero_rate_flatness: 3.0,
+            zero_rate_max_dps: 1.5,
             refine_max_scale: 0.05,
         }
     }
@@ -125,20 +169,47 @@ fn interp(pts: &[(f64, f64)], x: f64) -> f64 {
 }
 
 /// Online state: motion offset, still-bias drift since the last still
-/// period, scale error.
+/// period, scale error, and the motion offset's slope against the relative
+/// vibration (`vibration / reference - 1`).
 const K: usize = 0;
 const D: usize = 1;
 const S: usize = 2;
+const V: usize = 3;
+const N: usize = 4;
+
+/// The relative-vibration regressor is kept in this range (a vibration far
+/// beyond what was seen is not extrapolated without bound).
+const X_V_RANGE: (f64, f64) = (-1.0, 3.0);
+
+/// A zero-rate period in motion (stage 10's [`super::zero_rate`]): the mean
+/// residual yaw rate over it and what it was measured at.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ZeroRateMeasurement {
+    /// Mean of the corrected yaw rate over the period, deg/s: what is left of
+    /// the bias in motion after the current estimate.
+    pub residual_dps: f64,
+    /// Variance of that mean from the rate noise, (deg/s)^2.
+    pub noise_var: f64,
+    /// Mean vibration over the period, (deg/s)^2.
+    pub vibration: f64,
+    /// Length of the period, s.
+    pub duration_s: f64,
+}
 
 /// The motion-bias model.
 #[derive(Clone, Debug)]
 pub struct MotionBias {
     cfg: MotionBiasConfig,
     curves: Vec<Curve>,
-    /// (motion offset deg/s, drift deg/s, scale fraction).
-    theta: [f64; 3],
-    p: [[f64; 3]; 3],
+    /// (motion offset deg/s, drift deg/s, scale fraction, vibration slope deg/s).
+    theta: [f64; N],
+    p: [[f64; N]; N],
+    /// The vibration the online offset is relative to, (deg/s)^2: the first
+    /// zero-rate period's.
+    vibration_ref: Option<f64>,
     rejected: usize,
+    zero_rate_used: usize,
+    zero_rate_rejected: usize,
 }
 
 impl MotionBias {
@@ -159,25 +230,36 @@ impl MotionBias {
                 }),
             }
         }
-        let mut p = [[0.0; 3]; 3];
-        p[K][K] = nonneg(cfg.refine_prior_dps).powi(2);
+        // Without a calibration the motion bias is anything a robot unit
+        // shows (the paper's: 0.6 deg/s); with one, what the table missed.
+        let (prior_k, prior_v) = if curves.is_empty() {
+            (
+                cfg.uncalibrated_prior_dps,
+                cfg.uncalibrated_vibration_prior_dps,
+            )
+        } else {
+            (cfg.refine_prior_dps, 0.5 * cfg.refine_prior_dps)
+        };
+        let mut p = [[0.0; N]; N];
+        p[K][K] = nonneg(prior_k).powi(2);
         p[S][S] = nonneg(cfg.refine_prior_scale).powi(2);
+        p[V][V] = nonneg(prior_v).powi(2);
         MotionBias {
             cfg,
             curves,
-            theta: [0.0; 3],
+            theta: [0.0; N],
             p,
+            vibration_ref: None,
             rejected: 0,
+            zero_rate_used: 0,
+            zero_rate_rejected: 0,
         }
     }
 
-    /// The offset to subtract from the yaw rate in motion, deg/s.
-    pub fn offset(&self, temperature_c: f64, vibration: f64) -> f64 {
-        if !self.cfg.enabled {
-            return 0.0;
-        }
+    /// The table's offset at a temperature and vibration, deg/s.
+    fn table(&self, temperature_c: f64, vibration: f64) -> f64 {
         let c = &self.curves;
-        let table = match c.len() {
+        match c.len() {
             0 => 0.0,
             1 => c[0].at(vibration),
             _ => {
@@ -192,60 +274,60 @@ impl MotionBias {
                     a.at(vibration) * (1.0 - f) + b.at(vibration) * f
                 }
             }
-        };
-        table + self.online_offset()
+        }
     }
 
-    /// Online refinement: drift elimination removed `correction_deg` of
-    /// heading error accumulated over `moving_s` seconds of motion in which
-    /// the robot turned `turned_deg` (signed).
-    ///
-    /// The error e = -correction is what is left after the current estimate
-    /// (it was applied over the whole interval): e = (d_offset + d_drift) x
-    /// T + d_scale x A, so e itself is the innovation and the update is one
-    /// Kalman step, with measurement noise from the gyro's angle random walk
-    /// over T and a floor for what drift elimination leaves behind.
-    pub fn refine(&mut self, correction_deg: f64, moving_s: f64, turned_deg: f64) {
-        let usable = correction_deg.is_finite() && moving_s.is_finite() && turned_deg.is_finite();
-        if !(self.cfg.enabled && self.cfg.refine_online && usable) {
-            return;
+    /// The offset to subtract from the yaw rate in motion, deg/s.
+    pub fn offset(&self, temperature_c: f64, vibration: f64) -> f64 {
+        if !self.cfg.enabled {
+            return 0.0;
         }
-        let t = moving_s.max(0.0);
-        // Whatever happens to this correction, the truth may have moved.
-        self.p[K][K] += nonneg(self.cfg.refine_offset_walk).powi(2) * t;
-        self.p[D][D] += nonneg(self.cfg.refine_drift_walk).powi(2) * t;
-        self.p[S][S] += nonneg(self.cfg.refine_scale_walk).powi(2) * t;
-        if t < 1.0 {
-            return;
+        self.table(temperature_c, vibration) + self.online_offset_at(vibration)
+    }
+
+    /// The relative-vibration regressor of the online slope: 0 at the
+    /// reference vibration (and before there is one).
+    pub fn vibration_regressor(&self, vibration: f64) -> f64 {
+        match self.vibration_ref {
+            Some(r) if r > 0.0 && vibration.is_finite() => {
+                (vibration / r - 1.0).clamp(X_V_RANGE.0, X_V_RANGE.1)
+            }
+            _ => 0.0,
         }
-        let e = -correction_deg;
-        let x = [t, t, turned_deg];
-        let mut px = [0.0; 3];
+    }
+
+    /// One Kalman step on the online state for a measurement `e = x . d_theta
+    /// + noise(r)`; false when gated out or degenerate.
+    fn update(&mut self, x: [f64; N], e: f64, r: f64) -> bool {
+        let mut px = [0.0; N];
         for (i, v) in px.iter_mut().enumerate() {
-            *v = (0..3).map(|j| self.p[i][j] * x[j]).sum();
+            *v = (0..N).map(|j| self.p[i][j] * x[j]).sum();
         }
-        let r = nonneg(self.cfg.refine_floor_deg).powi(2)
-            + nonneg(self.cfg.refine_arw_deg_per_sqrt_s).powi(2) * t;
-        let s = (0..3).map(|i| x[i] * px[i]).sum::<f64>() + r;
-        if s <= 0.0 {
-            return;
+        let s = (0..N).map(|i| x[i] * px[i]).sum::<f64>() + r;
+        if !(s > 0.0 && s.is_finite()) {
+            return false;
         }
         let gate = self.cfg.refine_gate_sigma;
         if gate > 0.0 && e * e > gate * gate * s {
-            self.rejected += 1;
-            return;
+            return false;
         }
-        for i in 0..3 {
+        for i in 0..N {
             self.theta[i] += px[i] / s * e;
         }
         // P - (P x)(P x)^T / s: symmetric by construction.
-        for i in 0..3 {
-            for j in 0..3 {
+        for i in 0..N {
+            for j in 0..N {
                 self.p[i][j] -= px[i] * px[j] / s;
             }
             // Rounding must not make a variance negative.
             self.p[i][i] = self.p[i][i].max(0.0);
         }
+        self.limit();
+        true
+    }
+
+    /// The safety limits of the online state.
+    fn limit(&mut self) {
         let m = nonneg(self.cfg.refine_max_dps);
         let total = self.theta[K] + self.theta[D];
         if total.abs() > m {
@@ -256,8 +338,88 @@ impl MotionBias {
                 self.theta[D] = 0.0;
             }
         }
+        self.theta[V] = self.theta[V].clamp(-m, m);
         let ms = nonneg(self.cfg.refine_max_scale);
         self.theta[S] = self.theta[S].clamp(-ms, ms);
+    }
+
+    /// The random walks of the online state over `t` s of motion.
+    fn walk(&mut self, t: f64) {
+        self.p[K][K] += nonneg(self.cfg.refine_offset_walk).powi(2) * t;
+        self.p[D][D] += nonneg(self.cfg.refine_drift_walk).powi(2) * t;
+        self.p[S][S] += nonneg(self.cfg.refine_scale_walk).powi(2) * t;
+        self.p[V][V] += nonneg(self.cfg.refine_offset_walk).powi(2) * t;
+    }
+
+    /// Online refinement: drift elimination removed `correction_deg` of
+    /// heading error accumulated over `moving_s` seconds of motion in which
+    /// the robot turned `turned_deg` (signed) and the relative vibration
+    /// regressor summed to `vibration_s` (its integral over the motion, s).
+    ///
+    /// The error e = -correction is what is left after the current estimate
+    /// (it was applied over the whole interval): e = (d_offset + d_drift) x
+    /// T + d_scale x A + d_slope x vibration_s, so e itself is the
+    /// innovation and the update is one Kalman step, with measurement noise
+    /// from the gyro's angle random walk over T and a floor for what drift
+    /// elimination leaves behind.
+    pub fn refine(
+        &mut self,
+        correction_deg: f64,
+        moving_s: f64,
+        turned_deg: f64,
+        vibration_s: f64,
+    ) {
+        let usable = correction_deg.is_finite()
+            && moving_s.is_finite()
+            && turned_deg.is_finite()
+            && vibration_s.is_finite();
+        if !(self.cfg.enabled && self.cfg.refine_online && usable) {
+            return;
+        }
+        let t = moving_s.max(0.0);
+        // Whatever happens to this correction, the truth may have moved.
+        self.walk(t);
+        if t < 1.0 {
+            return;
+        }
+        let r = nonneg(self.cfg.refine_floor_deg).powi(2)
+            + nonneg(self.cfg.refine_arw_deg_per_sqrt_s).powi(2) * t;
+        if !self.update([t, t, turned_deg, vibration_s], -correction_deg, r) {
+            self.rejected += 1;
+        }
+    }
+
+    /// A zero-rate period in motion (motors running, yaw quiet: a pause with
+    /// the fan on, an idle stop, a straight run) measured the bias in motion
+    /// directly: its mean residual rate is what the estimate misses, at the
+    /// period's vibration. Returns the change of the online offset at that
+    /// vibration (deg/s) when the measurement was used.
+    ///
+    /// The measurement noise is the mean's own (from the rate noise) plus
+    /// `zero_rate_path_dps`: how far the robot's true yaw rate over such a
+    /// period is from 0 (steering weave, a slight curve).
+    pub fn zero_rate(&mut self, z: &ZeroRateMeasurement) -> Option<f64> {
+        let usable = z.residual_dps.is_finite()
+            && z.noise_var.is_finite()
+            && z.vibration.is_finite()
+            && z.duration_s.is_finite();
+        if !(self.cfg.enabled && self.cfg.refine_online && self.cfg.zero_rate && usable) {
+            return None;
+        }
+        self.walk(z.duration_s.max(0.0));
+        if self.vibration_ref.is_none() && z.vibration > 0.0 {
+            self.vibration_ref = Some(z.vibration);
+        }
+        let xv = self.vibration_regressor(z.vibration);
+        let before = self.online_offset_at(z.vibration);
+        let r = nonneg(z.noise_var) + nonneg(self.cfg.zero_rate_path_dps).powi(2);
+        if self.update([1.0, 1.0, 0.0, xv], z.residual_dps, r) {
+            self.zero_rate_used += 1;
+            Some(self.online_offset_at(z.vibration) - before)
+        } else {
+            self.zero_rate_rejected += 1;
+            None
+        }
     }
 
     /// A still period of `still_s` seconds ended: if long enough it measured
@@ -265,7 +427,7 @@ impl MotionBias {
     pub fn still_measured(&mut self, still_s: f64) {
         if still_s >= self.cfg.refine_still_s {
             self.theta[D] = 0.0;
-            for i in 0..3 {
+            for i in 0..N {
                 self.p[D][i] = 0.0;
                 self.p[i][D] = 0.0;
             }
@@ -281,9 +443,15 @@ impl MotionBias {
         }
     }
 
-    /// The online part of the offset (motion offset and drift), deg/s.
+    /// The online part of the offset (motion offset and drift) at the
+    /// reference vibration, deg/s.
     pub fn online_offset(&self) -> f64 {
         self.theta[K] + self.theta[D]
+    }
+
+    /// The online part of the offset at a vibration, deg/s.
+    pub fn online_offset_at(&self, vibration: f64) -> f64 {
+        self.online_offset() + self.theta[V] * self.vibration_regressor(vibration)
     }
 
     /// Standard deviations of the online (offset deg/s, scale fraction).
@@ -292,9 +460,26 @@ impl MotionBias {
         (off.max(0.0).sqrt(), self.p[S][S].max(0.0).sqrt())
     }
 
+    /// Standard deviation of the online offset at a vibration, deg/s.
+    pub fn online_std_at(&self, vibration: f64) -> f64 {
+        let x = [1.0, 1.0, 0.0, self.vibration_regressor(vibration)];
+        let mut v = 0.0;
+        for i in 0..N {
+            for j in 0..N {
+                v += x[i] * self.p[i][j] * x[j];
+            }
+        }
+        v.max(0.0).sqrt()
+    }
+
     /// Corrections ignored so far as beyond the innovation gate.
     pub fn rejected(&self) -> usize {
         self.rejected
+    }
+
+    /// Zero-rate periods used, and ignored as beyond the gate.
+    pub fn zero_rate_counts(&self) -> (usize, usize) {
+        (self.zero_rate_used, self.zero_rate_rejected)
     }
 }
 
@@ -355,11 +540,122 @@ mod tests {
     /// heading error left after the current estimate, corrected.
     fn interval(m: &mut MotionBias, k: f64, sc: f64, t: f64, a: f64) {
         let e = (k - m.online_offset()) * t + (sc - (1.0 - m.scale_factor())) * a;
-        m.refine(-e, t, a);
+        m.refine(-e, t, a, 0.0);
     }
 
+    /// A learner with a small prior (what a calibration leaves to learn)
+    /// and no vibration slope: the drift-elimination refinement alone.
     fn learning() -> MotionBias {
-        MotionBias::new(MotionBiasConfig::default(), &[])
+        let cfg = MotionBiasConfig {
+            uncalibrated_prior_dps: 0.04,
+            uncalibrated_vibration_prior_dps: 0.0,
+            ..MotionBiasConfig::default()
+        };
+        MotionBias::new(cfg, &[])
+    }
+
+    fn zr(residual_dps: f64, vibration: f64) -> ZeroRateMeasurement {
+        ZeroRateMeasurement {
+            residual_dps,
+            noise_var: 0.05f64.powi(2),
+            vibration,
+            duration_s: 0.3,
+        }
+    }
+
+    /// Zero-rate periods of a unit whose bias in motion is `k + kv x
+    /// (vibration / 2 - 1)`, each measured against the current estimate.
+    fn zero_rate_periods(m: &mut MotionBias, k: f64, kv: f64, vibs: &[f64]) {
+        for &v in vibs {
+            let truth = k + kv * (v / vibs[0] - 1.0);
+            m.zero_rate(&zr(truth - m.online_offset_at(v), v));
+        }
+    }
+
+    #[test]
+    fn zero_rate_periods_learn_a_motion_bias_of_a_degree_per_second_without_a_calibration() {
+        for k in [-1.0, -0.3, 0.63, 1.0] {
+            let mut m = MotionBias::new(MotionBiasConfig::default(), &[]);
+            // The first period alone takes most of it (the prior is wide) ...
+            zero_rate_periods(&mut m, k, 0.0, &[2.0]);
+            assert!(
+                (m.online_offset() - k).abs() < 0.25 * k.abs(),
+                "{k}: {}",
+                m.online_offset()
+            );
+            // ... and sixty pauses pin it to the noise of their means.
+            zero_rate_periods(&mut m, k, 0.0, &[2.0; 60]);
+            assert!(
+                (m.online_offset() - k).abs() < 0.01,
+                "{k}: {}",
+                m.online_offset()
+            );
+            assert_eq!(m.zero_rate_counts(), (61, 0));
+            // The stated uncertainty is what the path allowance leaves.
+            let sd = m.online_std_at(2.0);
+            assert!(sd > 0.3 / 61f64.sqrt() * 0.9 && sd < 0.1, "{sd}");
+        }
+    }
+
+    #[test]
+    fn zero_rate_periods_at_several_vibrations_separate_the_slope() {
+        let mut m = MotionBias::new(MotionBiasConfig::default(), &[]);
+        let vibs: Vec<f64> = (0..80).map(|i| [2.0, 1.0, 3.5, 2.5][i % 4]).collect();
+        zero_rate_periods(&mut m, 0.8, 0.6, &vibs);
+        for v in [1.0, 2.0, 3.5] {
+            let truth = 0.8 + 0.6 * (v / 2.0 - 1.0);
+            let got = m.online_offset_at(v);
+            assert!((got - truth).abs() < 0.03, "at {v}: {got} vs {truth}");
+        }
+    }
+
+    #[test]
+    fn with_a_calibration_zero_rate_periods_refine_the_table_a_little() {
+        let table = [p(1.0, 0.0, -0.6)];
+        let mut m = MotionBias::new(MotionBiasConfig::default(), &table);
+        // The table is 0.05 deg/s off: one period moves it a little, many
+        // move it most of the way.
+        m.zero_rate(&zr(0.05, 1.0));
+        assert!(
+            m.online_offset() > 0.0 && m.online_offset() < 0.01,
+            "{}",
+            m.online_offset()
+        );
+        for _ in 0..200 {
+            let left = 0.05 - m.online_offset();
+            m.zero_rate(&zr(left, 1.0));
+        }
+        assert!(
+            (m.online_offset() - 0.05).abs() < 0.015,
+            "{}",
+            m.online_offset()
+        );
+        assert!((m.offset(0.0, 1.0) - (-0.6 + m.online_offset())).abs() < 1e-12);
+    }
+
+    #[test]
+    fn zero_rate_periods_switched_off_or_not_finite_teach_nothing() {
+        let cfg = MotionBiasConfig {
+            zero_rate: false,
+            ..MotionBiasConfig::default()
+        };
+        let mut m = MotionBias::new(cfg, &[]);
+        assert_eq!(m.zero_rate(&zr(0.5, 1.0)), None);
+        let mut m = MotionBias::new(MotionBiasConfig::default(), &[]);
+        assert_eq!(m.zero_rate(&zr(f64::NAN, 1.0)), None);
+        assert_eq!(m.zero_rate(&zr(0.5, f64::INFINITY)), None);
+        assert_eq!(m.online_offset(), 0.0);
+    }
+
+    #[test]
+    fn a_zero_rate_period_far_beyond_its_uncertainty_is_ignored() {
+        let mut m = MotionBias::new(MotionBiasConfig::default(), &[]);
+        zero_rate_periods(&mut m, 0.5, 0.0, &[2.0; 30]);
+        let before = m.online_offset();
+        // A slow turn of 5 deg/s taken for a pause.
+        assert_eq!(m.zero_rate(&zr(5.0, 2.0)), None);
+        assert_eq!(m.online_offset(), before);
+        assert_eq!(m.zero_rate_counts().1, 1);
     }
 
     #[test]
@@ -370,7 +666,7 @@ mod tests {
         assert_eq!(m.scale_factor(), 1.0);
         assert_eq!(m.offset(3.0, 2.0), 0.0);
         // Less than a second of motion measures nothing either.
-        m.refine(-5.0, 0.5, 90.0);
+        m.refine(-5.0, 0.5, 90.0, 0.0);
         assert_eq!((m.online_offset(), m.scale_factor()), (0.0, 1.0));
     }
 
@@ -387,8 +683,8 @@ mod tests {
             },
         ] {
             let mut m = MotionBias::new(cfg, &[]);
-            m.refine(-1.0, 20.0, 0.0);
-            m.refine(-3.6, 20.0, 180.0);
+            m.refine(-1.0, 20.0, 0.0, 0.0);
+            m.refine(-3.6, 20.0, 180.0, 0.0);
             assert_eq!(m.online_offset(), 0.0);
             assert_eq!(m.scale_factor(), 1.0);
         }
@@ -399,7 +695,7 @@ mod tests {
         let mut m = learning();
         // The heading drifted +1 deg in 20 s without turning: the rate reads
         // 0.05 deg/s too high, so a positive offset is subtracted.
-        m.refine(-1.0, 20.0, 0.0);
+        m.refine(-1.0, 20.0, 0.0, 0.0);
         assert!(
             m.online_offset() > 0.03 && m.online_offset() < 0.05,
             "{}",
@@ -448,7 +744,7 @@ mod tests {
         let mut m = learning();
         // 1 deg in 2 s implies 0.5 deg/s, far beyond what units are (prior
         // 0.04): a short interval is mostly noise and moves little.
-        m.refine(-1.0, 2.0, 0.0);
+        m.refine(-1.0, 2.0, 0.0, 0.0);
         assert!(
             m.online_offset() > 0.0 && m.online_offset() < 0.08,
             "{}",
@@ -465,7 +761,7 @@ mod tests {
         }
         let before = (m.online_offset(), m.scale_factor());
         // A wrong snap: 7 deg pulled after a straight stretch.
-        m.refine(7.0, 20.0, 0.0);
+        m.refine(7.0, 20.0, 0.0, 0.0);
         assert_eq!((m.online_offset(), m.scale_factor()), before);
         assert_eq!(m.rejected(), 1);
         // Without the gate the same correction is taken.
@@ -479,7 +775,7 @@ mod tests {
             interval(&mut m, 0.01, 0.015, 20.0, a);
         }
         let off = m.online_offset();
-        m.refine(7.0, 20.0, 0.0);
+        m.refine(7.0, 20.0, 0.0, 0.0);
         assert!(m.online_offset() < off - 0.05, "{}", m.online_offset());
         assert_eq!(m.rejected(), 0);
     }

@@ -9,13 +9,19 @@ use super::delay::{DelayLine, delay_samples};
 use super::hde::Hde;
 use super::inclination::Inclination;
 use super::kalman::{Kalman, Motion};
+use super::motion_bias::ZeroRateMeasurement;
 use super::pulled_runs::PulledRuns;
 use super::settling::Settling;
 use super::startup::{BiasSource, StartupResult};
 use super::still_period::StillPeriod;
 use super::stillness::{Still, Stillness};
 use super::vibration::Vibration;
+use super::zero_rate::ZeroRate;
 use crate::sample::{Flags, HeadingOutput, MotionState};
+
+/// Zero-rate periods agree when their implied biases in motion differ by at
+/// most this many standard deviations of the difference (noise only).
+const AGREE_SIGMA: f64 = 2.0;
 
 /// What one sample gives the still and moving steps.
 struct Yaw {
@@ -47,6 +53,13 @@ pub(super) struct Running {
     settling: Settling,
     still_period: StillPeriod,
     pulled_runs: PulledRuns,
+    zero_rate: ZeroRate,
+    /// Seconds of motion since the heading was last corrected for the
+    /// motion bias (a zero-rate update or a drift-elimination pull).
+    since_correction_s: f64,
+    /// The bias in motion the last two zero-rate periods implied (online
+    /// part, deg/s) and its standard deviation.
+    zero_rate_recent: [Option<(f64, f64)>; 2],
     degraded: DegradedLatch,
 }
 
@@ -78,6 +91,9 @@ impl Running {
             settling: Settling::new(cfg.stillness.settle_s, lookback),
             still_period: StillPeriod::default(),
             pulled_runs: PulledRuns::default(),
+            zero_rate: ZeroRate::new(&cfg.motion_bias, period, res.lf_factor_z),
+            since_correction_s: 0.0,
+            zero_rate_recent: [None; 2],
             degraded: DegradedLatch::new(res.source.is_fallback(), cfg.degraded_clear_still_s),
         };
         if res.source == BiasSource::StillWindow {
@@ -223,7 +239,9 @@ impl Running {
         let k = unit.motion_bias.scale_factor();
         let y = m.kb + (m.y - m.kb) * k - motion_offset;
         let rate = self.kalman.moving(y, r_meas, m.dt);
-        self.pulled_runs.moving(m.dt);
+        let xv = unit.motion_bias.vibration_regressor(m.vibr);
+        self.pulled_runs.moving(m.dt, xv);
+        self.since_correction_s += m.dt;
         self.inclination.step(cz, m.dt, !d.saturated);
         let motion = self.kalman.motion();
         let turning = matches!(motion, Motion::Turning | Motion::Accelerating);
@@ -235,8 +253,11 @@ impl Running {
         {
             self.kalman.measure_bias(y, var);
         }
-        // 13. heading drift elimination.
-        let hde_applied = self.eliminate_drift(motion == Motion::Straight, unit, m);
+        // 13. zero-rate periods in motion.
+        let motors = self.motors_running(unit, m.vibr);
+        self.learn_zero_rate(motion == Motion::Straight && motors, unit, m, rate);
+        // 14. heading drift elimination.
+        let hde_applied = self.eliminate_drift(motion == Motion::Straight && motors, unit, m);
         Stepped {
             rate,
             motion_offset,
@@ -262,23 +283,64 @@ impl Running {
             .still_measured(self.still_period.duration_s());
     }
 
+    /// The motors run: the silent axes vibrate well above their still
+    /// noise (always, with the vibration stage off).
+    fn motors_running(&self, unit: &Unit, vibr: f64) -> bool {
+        let cfg = &unit.config;
+        !cfg.vibration.enabled
+            || vibr
+                > cfg.hde.min_vibration_k * 0.5 * (self.noise[0].powi(2) + self.noise[1].powi(2))
+    }
+
+    /// A yaw-quiet period with the motors running measures the motion bias;
+    /// when the estimate moves, the heading is corrected for what the old
+    /// one left in it since the last correction.
+    ///
+    /// A quiet period may also be a slow curve. Two guards: the bias in
+    /// motion it implies must be plausible (`zero_rate_max_dps`), and it
+    /// must agree with one of the two periods before it within their noise
+    /// (a bias is the same from one period to the next; curves come and go).
+    fn learn_zero_rate(&mut self, quiet: bool, unit: &mut Unit, m: &Yaw, rate: f64) {
+        let Some(z) = self.zero_rate.step(quiet, rate, m.vibr, m.noise_z2, m.dt) else {
+            return;
+        };
+        // The still bias the residual is relative to is uncertain too.
+        let z = ZeroRateMeasurement {
+            noise_var: z.noise_var + self.kalman.bias_std().powi(2),
+            ..z
+        };
+        let cfg = &unit.config.motion_bias;
+        let implied = z.residual_dps + unit.motion_bias.online_offset_at(z.vibration);
+        let sd = z.noise_var.sqrt();
+        let agrees = self
+            .zero_rate_recent
+            .iter()
+            .flatten()
+            .any(|&(v, s)| (v - implied).abs() <= AGREE_SIGMA * (sd * sd + s * s).sqrt());
+        self.zero_rate_recent = [self.zero_rate_recent[1], Some((implied, sd))];
+        if implied.abs() > cfg.zero_rate_max_dps || !agrees {
+            return;
+        }
+        if let Some(delta) = unit.motion_bias.zero_rate(&z) {
+            self.kalman
+                .anchor_heading(-delta * self.since_correction_s, 0.0);
+            self.since_correction_s = 0.0;
+        }
+    }
+
     /// On straight runs with the motors on, drift elimination pulls the
     /// heading towards the room's axes; each pulled run refines the motion
     /// bias. Returns whether this sample was pulled.
     fn eliminate_drift(&mut self, straight: bool, unit: &mut Unit, m: &Yaw) -> bool {
-        let cfg = &unit.config;
-        let vib_ok = !cfg.vibration.enabled
-            || m.vibr
-                > cfg.hde.min_vibration_k * 0.5 * (self.noise[0].powi(2) + self.noise[1].powi(2));
-        let h = self
-            .hde
-            .step(straight && vib_ok, self.kalman.heading(), m.dt);
+        let h = self.hde.step(straight, self.kalman.heading(), m.dt);
         if h.applied {
             self.kalman.anchor_heading(h.correction_deg, h.fraction);
+            self.since_correction_s = 0.0;
         }
         if let Some(total) = h.run_total_deg {
             let run = self.pulled_runs.run_ended(total, self.kalman.heading());
-            unit.motion_bias.refine(total, run.moving_s, run.turned_deg);
+            unit.motion_bias
+                .refine(total, run.moving_s, run.turned_deg, run.vibration_s);
         }
         h.applied
     }

@@ -50,11 +50,41 @@ pub struct SimSpec {
     pub bandwidth_hz: f64,
     /// Rocking level while the motors run, dps rms per axis.
     pub vibration_dps: f64,
+    /// What the gyro is mounted on: the robot's motion bias applies only
+    /// on the robot.
+    pub mounting: Mounting,
+    /// The fan and brushes run from the first motion to the last, through
+    /// the pauses and idle stops in between (a cleaning robot): the
+    /// vibration, at [`noise::FAN_VIBRATION_SHARE`] of the driving level, and
+    /// the motors' part of the motion bias do not stop when the yaw rate
+    /// does. Off on the turntable.
+    pub fan_through_pauses: bool,
     pub noise: bool,
     /// Ambient temperature; drawn from the seed when `None`.
     pub ambient_c: Option<f64>,
     pub stamp_jitter_us: f64,
     pub fifo_batch: u32,
+}
+
+/// What the gyro is mounted on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mounting {
+    /// A wheeled robot: vibration from the drive (and the fan), and the
+    /// unit's motion bias while the motors run.
+    Robot,
+    /// A lab turntable: the paper's turntable showed a motion bias close to
+    /// the still bias, so the motors' part of the shift is off there and
+    /// the vibration part is negligible at its low vibration.
+    Turntable,
+}
+
+impl Mounting {
+    pub fn name(self) -> &'static str {
+        match self {
+            Mounting::Robot => "robot",
+            Mounting::Turntable => "turntable",
+        }
+    }
 }
 
 /// Nominal ODRs of the L3GD20 and the datasheet's low-pass cut-offs for each.
@@ -87,11 +117,21 @@ impl SimSpec {
             fs_dps: 250,
             bandwidth_hz: 25.0,
             vibration_dps: noise::ROBOT_VIBRATION_DPS,
+            mounting: Mounting::Robot,
+            fan_through_pauses: true,
             noise: true,
             ambient_c: None,
             stamp_jitter_us: 30.0,
             fifo_batch: 10,
         }
+    }
+
+    /// The gyro on a lab turntable: its low vibration, no motor coupling,
+    /// no fan.
+    pub fn on_turntable(&mut self) {
+        self.vibration_dps = noise::TURNTABLE_VIBRATION_DPS;
+        self.mounting = Mounting::Turntable;
+        self.fan_through_pauses = false;
     }
 
     /// The chip's real output data rate, Hz.
@@ -262,6 +302,15 @@ fn metadata(spec: &SimSpec, src: &SimSource) -> Metadata {
     }
     m.set("sim_real_odr_hz", format!("{:.6}", spec.real_odr_hz()));
     m.set("sim_vibration_dps", spec.vibration_dps);
+    m.set("sim_mounting", spec.mounting.name());
+    m.set("sim_fan_through_pauses", spec.fan_through_pauses);
+    m.set(
+        "sim_motion_bias_shift_dps",
+        noise::g(match spec.mounting {
+            Mounting::Robot => spec.unit.motion_bias_shift_dps(),
+            Mounting::Turntable => 0.0,
+        }),
+    );
     m.set("sim_noise", spec.noise);
     m.set("sim_ambient_c", format!("{:.3}", src.ambient_c()));
     let t = src.turn_on_dps();

@@ -18,6 +18,13 @@ use rand_pcg::Pcg64;
 pub const ROBOT_VIBRATION_DPS: f64 = 4.0;
 /// The vibration level of a lab turntable; `--vibration turntable`.
 pub const TURNTABLE_VIBRATION_DPS: f64 = 0.25;
+/// Range of the magnitude of a drawn unit's z shift in motion on the robot
+/// (both parts of the motion bias together), dps: the paper's robot showed
+/// about 0.6 (section IV); docs/architecture.md section 6 plans for 0.2-1.0.
+pub const MOTION_BIAS_SHIFT_DPS: (f64, f64) = (0.2, 1.0);
+/// The vibration of the fan and brushes alone (drive motors stopped), as a
+/// share of the level while driving.
+pub const FAN_VIBRATION_SHARE: f64 = 1.0;
 /// Share of the vibration power in the broadband part (the rest is in tones).
 pub const BROADBAND_POWER_SHARE: f64 = 0.4;
 
@@ -55,12 +62,14 @@ pub struct UnitParams {
     pub cross_axis: [[f64; 3]; 3],
     /// Vibration rectification: shift of the z output at the robot's
     /// vibration level ([`ROBOT_VIBRATION_DPS`]); it scales with the
-    /// vibration power, dps.
+    /// vibration power, dps. One part of the motion bias.
     pub rectification_z_dps: f64,
     /// The same for the x and y outputs, dps.
     pub rectification_xy_dps: [f64; 2],
-    /// Shift of the z output while the motors run, whatever the vibration
-    /// level (electrical coupling of the motor drive), dps.
+    /// Shift of the z output while the motors run (drive, fan or brushes),
+    /// whatever the vibration level (electrical coupling), dps. The other
+    /// part of the motion bias; only on the robot (a turntable's motor is
+    /// far from the sensor).
     pub rectification_offset_dps: f64,
     /// Vibration-induced noise on z (not a rotation), as a fraction of the
     /// rocking rms.
@@ -167,20 +176,13 @@ impl UnitParams {
                 u.cross_axis[i][j] = if i == j { 0.0 } else { n(&mut r, 0.005, 0.015) };
             }
         }
-        // Sized to docs/architecture.md section 6's scale: on the robot, plain
-        // integration after start-up bias removal is off by a few degrees
-        // over the paper's test (about 4 deg median), so the z shift in
-        // motion is a few hundredths of a dps (0.03 dps over the test's 240 s
-        // of turning is 7 deg). The paper's own robot showed far more (still
-        // mean 1, mean in motion 0.37: -0.63 dps); `--rectification-dps`
-        // reproduces that. Size and sign vary per unit.
+        // Placeholders, redrawn at the end (kept so that the parameters drawn
+        // after them stay those of earlier versions for each unit seed).
         u.rectification_z_dps = sign(&mut r) * r.random_range(0.005..0.04);
         u.rectification_xy_dps = [
             sign(&mut r) * r.random_range(0.0..0.1),
             sign(&mut r) * r.random_range(0.0..0.1),
         ];
-        // Small: the paper's turntable moved with the still bias (k = -1 with a
-        // still mean "close to 1"); 0.005 dps is already 1.3 deg over the test.
         u.rectification_offset_dps = n(&mut r, 0.005, 0.015);
         u.vibration_z_noise_ratio = r.random_range(0.01..0.05);
         u.vibration_tones_hz = [
@@ -199,7 +201,26 @@ impl UnitParams {
         u.warmup_degc = r.random_range(1.5..5.0);
         u.warmup_tau_s = r.random_range(120.0..600.0);
         u.odr_error_pct = r.random_range(-3.0..3.0);
+        // The motion bias on the robot (drawn last so that the other
+        // parameters of a unit seed stay what they were): the paper's robot
+        // (section IV, "big vibrations of the robot") had a z bias in motion
+        // of -0.37 dps against a still mean near 1 dps and -1.0 on the
+        // turntable, a shift of about 0.6 dps. Each unit gets a shift of
+        // 0.2-1.0 dps, either sign, split at random between a part while the
+        // motors run (electrical coupling of the drive, the fan and the
+        // brushes) and a part proportional to the vibration power
+        // (rectification), both at the robot's nominal level.
+        let shift = sign(&mut r) * r.random_range(MOTION_BIAS_SHIFT_DPS.0..MOTION_BIAS_SHIFT_DPS.1);
+        let split: f64 = r.random();
+        u.rectification_z_dps = shift * split;
+        u.rectification_offset_dps = shift * (1.0 - split);
         u
+    }
+
+    /// The z shift in motion at the robot's nominal vibration with the
+    /// motors running: both parts of the motion bias, dps.
+    pub fn motion_bias_shift_dps(&self) -> f64 {
+        self.rectification_z_dps + self.rectification_offset_dps
     }
 
     /// The sensor's z axis (the body vertical as the sensor sees it) and the
@@ -303,7 +324,7 @@ impl UnitParams {
 }
 
 /// A compact, exact-enough rendering of a parameter for metadata.
-fn g(x: f64) -> String {
+pub(crate) fn g(x: f64) -> String {
     let s = format!("{x:.6}");
     let s = s.trim_end_matches('0').trim_end_matches('.');
     if s == "-0" { "0".into() } else { s.into() }
@@ -494,7 +515,11 @@ mod tests {
                 assert!(u.temp_coeff2_dps_per_c2[i].abs() <= 0.001);
             }
             assert!((0.8..2.2).contains(&u.tilt_deg));
-            assert!((0.005..0.04).contains(&u.rectification_z_dps.abs()));
+            let shift = u.motion_bias_shift_dps();
+            assert!((0.2..1.0).contains(&shift.abs()), "{shift}");
+            // Both parts carry the shift's sign.
+            assert!(u.rectification_z_dps * shift >= 0.0);
+            assert!(u.rectification_offset_dps * shift >= 0.0);
             assert!(u.odr_error_pct.abs() <= 3.0);
             assert!((u.vibration_tone_share.iter().sum::<f64>() - 1.0).abs() < 1e-12);
         }

@@ -3,12 +3,15 @@
 //! Per sample, in this order:
 //! 1. the true body rates from the profile, plus the platform's rocking
 //!    about x and y while the motors run (tones and broadband noise; the
-//!    level follows the motors and the floor with a 0.1 s time constant);
+//!    level follows the motors and the floor with a 0.1 s time constant;
+//!    with `fan_through_pauses` the fan keeps [`FAN_VIBRATION_SHARE`] of it
+//!    through the pauses and stops between the first and last motion);
 //! 2. into the sensor frame through the tilt rotation, then per-axis scale
 //!    error (with its temperature coefficient) and cross-axis sensitivity;
 //! 3. plus the zero-rate level (offset at 25 degC, the power-up change, the
 //!    temperature coefficient times the die temperature), the Gauss-Markov
-//!    bias, vibration rectification (x, y, z; scales with vibration power),
+//!    bias, the motion bias (vibration rectification on x, y, z, with the
+//!    vibration power, and on the robot a z shift while any motor runs),
 //!    white rate noise and vibration-induced z noise;
 //! 4. through the chip's low-pass filter.
 //!
@@ -19,9 +22,12 @@
 
 use rand_pcg::Pcg64;
 
-use super::SimSpec;
-use super::noise::{BROADBAND_POWER_SHARE, GaussMarkov, LowPass, Stream, gauss, rng, white_sigma};
-use super::profile::{Profile, ProfilePoint};
+use super::noise::{
+    BROADBAND_POWER_SHARE, FAN_VIBRATION_SHARE, GaussMarkov, LowPass, Stream, gauss, rng,
+    white_sigma,
+};
+use super::profile::{Profile, ProfilePoint, SegmentKind};
+use super::{Mounting, SimSpec};
 use crate::signal::{SignalSource, SourceSample};
 
 /// Time constant of the vibration level following the motors, s.
@@ -40,7 +46,12 @@ pub struct SimSource {
     white: Pcg64,
     walk: Pcg64,
     vib: Pcg64,
+    /// The vibration's share of the driving level (follows the motors).
     motors: f64,
+    /// Whether any motor runs (drive, or the fan), 0-1 (follows them).
+    powered: f64,
+    /// The fan runs over [start, end) s.
+    fan_s: Option<(f64, f64)>,
     floor: f64,
     last_t: Option<f64>,
     /// The most recent true motion, for callers that want more truth.
@@ -76,8 +87,15 @@ impl SimSource {
             }
         };
         let gm = [0, 1, 2].map(|i| GaussMarkov::new(gm_sigma(i), u.bias_tau_s[i], &mut walk));
+        let profile = spec.build_profile();
+        let fan_s = spec
+            .fan_through_pauses
+            .then(|| fan_window(&profile))
+            .flatten();
         SimSource {
-            profile: spec.build_profile(),
+            profile,
+            fan_s,
+            powered: 0.0,
             rot: u.body_to_sensor(),
             ambient_c,
             turn_on_dps,
@@ -139,9 +157,18 @@ impl SignalSource for SimSource {
         self.last_t = Some(t_s);
         let p = self.profile.at(t_s);
         self.last_point = p;
-        let target = if p.motors { 1.0 } else { 0.0 };
+        let fan = self.fan_s.is_some_and(|(a, b)| t_s >= a && t_s < b);
+        let target = if p.motors {
+            1.0
+        } else if fan {
+            FAN_VIBRATION_SHARE
+        } else {
+            0.0
+        };
         let k = 1.0 - (-dt / MOTOR_SPINUP_S).exp();
         self.motors += (target - self.motors) * k;
+        let on = if p.motors || fan { 1.0 } else { 0.0 };
+        self.powered += (on - self.powered) * k;
         self.floor += (p.vibration - self.floor) * k;
         let level = self.spec.vibration_dps * self.motors * self.floor;
 
@@ -157,7 +184,11 @@ impl SignalSource for SimSource {
             *s = (0..3).map(|j| self.rot[i][j] * body[j]).sum();
         }
         let zero = u.zero_rate_dps(temp_c);
-        let rect = u.rectification_dps(level, self.motors);
+        let coupling = match self.spec.mounting {
+            Mounting::Robot => self.powered,
+            Mounting::Turntable => 0.0,
+        };
+        let rect = u.rectification_dps(level, coupling);
         let mut rate = [0.0; 3];
         for i in 0..3 {
             let gain = 1.0 + u.scale_error[i] + u.scale_temp_coeff_per_c[i] * (temp_c - 25.0);
@@ -186,4 +217,13 @@ impl SignalSource for SimSource {
             truth_heading_deg: p.heading_deg,
         }
     }
+}
+
+/// From the start of the first moving segment to the end of the last one:
+/// when a cleaning robot's fan and brushes run.
+fn fan_window(p: &Profile) -> Option<(f64, f64)> {
+    let moving = |s: &&super::profile::Segment| !matches!(s.kind, SegmentKind::Still { .. });
+    let first = p.segments.iter().find(moving)?;
+    let last = p.segments.iter().rev().find(moving)?;
+    Some((first.start_s, last.start_s + last.duration_s))
 }

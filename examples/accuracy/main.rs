@@ -6,7 +6,15 @@
 //!
 //! ```text
 //! cargo run --release --example accuracy [-- --seeds N] [--quick] [--real DIR] [--threads N]
+//! cargo run --release --example accuracy -- --sweep [--seeds N] [--quick] [--threads N]
 //! ```
+//!
+//! `--sweep`: the motion-bias sweep instead (docs/architecture.md section 6:
+//! a robot's bias in motion of 0.2-1.0 dps and beyond): shifts of -1.0 to
+//! +1.0 dps, all in the vibration power or all while the motors run, with
+//! quiet pauses or the fan through them, for the paper's test on the robot
+//! and the room run, each without and after `calibrate` (one spin and one
+//! seed test at half the vibration, as the README's procedure).
 
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
@@ -18,7 +26,6 @@ use l3gd20d::pipeline::{Calibration, DeviceInfo, Pipeline, PipelineConfig, Pipel
 use l3gd20d::recording::{Record, RecordingReader};
 use l3gd20d::replay::record_to_sample;
 use l3gd20d::sample::{Flags, HeadingOutput, Sample};
-use l3gd20d::sim::noise::TURNTABLE_VIBRATION_DPS;
 use l3gd20d::sim::profile::SegmentKind;
 use l3gd20d::sim::{Profile, ProfileKind, SimSpec, UnitParams, simulate_records};
 
@@ -358,7 +365,7 @@ impl Case {
             Case::PaperTurntable
             | Case::PaperTurntableCalibrated
             | Case::BumpedStartup
-            | Case::PaperTurntableWhiteOnly => s.vibration_dps = TURNTABLE_VIBRATION_DPS,
+            | Case::PaperTurntableWhiteOnly => s.on_turntable(),
             _ => {}
         }
         if self == Case::PaperTurntableWhiteOnly {
@@ -617,6 +624,7 @@ struct Args {
     quick: bool,
     real: PathBuf,
     threads: usize,
+    sweep: bool,
 }
 
 fn parse_args() -> Result<Args, String> {
@@ -625,6 +633,7 @@ fn parse_args() -> Result<Args, String> {
         quick: false,
         real: PathBuf::from("/work/shared/data/real"),
         threads: 2,
+        sweep: false,
     };
     let mut it = std::env::args().skip(1);
     while let Some(x) = it.next() {
@@ -637,6 +646,7 @@ fn parse_args() -> Result<Args, String> {
                     .ok_or("--seeds needs a positive integer")?
             }
             "--quick" => a.quick = true,
+            "--sweep" => a.sweep = true,
             "--real" => a.real = it.next().ok_or("--real needs a directory")?.into(),
             "--threads" => {
                 a.threads = it
@@ -656,11 +666,15 @@ fn main() {
         Ok(a) => a,
         Err(e) => {
             eprintln!(
-                "accuracy: {e}\nusage: accuracy [--seeds N] [--quick] [--real DIR] [--threads N]"
+                "accuracy: {e}\nusage: accuracy [--seeds N] [--quick] [--real DIR] [--threads N] [--sweep]"
             );
             std::process::exit(2);
         }
     };
+    if args.sweep {
+        sweep::run(&args);
+        return;
+    }
     let started = Instant::now();
     let methods = Method::all();
     // --quick: 2 seeds and 5-minute long cases, for a fast look.
@@ -792,3 +806,5 @@ fn main() {
         }
     }
 }
+
+mod sweep;

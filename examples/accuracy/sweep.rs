@@ -1,0 +1,284 @@
+//! The motion-bias sweep (`--sweep`): the robot's bias in motion at the
+//! paper's magnitude and beyond, over drawn units and seeds.
+
+use std::sync::Mutex;
+use std::time::Instant;
+
+use super::{
+    Args, CAL_SEED_OFFSET, Heading, Method, Metric, STILL_S, Score, UNIT_SEEDS, cell, records,
+    replay, score, straight_runs,
+};
+use l3gd20d::calib::{FitInput, FitOptions, fit};
+use l3gd20d::pipeline::Calibration;
+use l3gd20d::sim::{ProfileKind, SimSpec, UnitParams};
+
+/// The robot's z shift in motion, deg/s.
+const SHIFTS: [f64; 6] = [-1.0, -0.63, -0.3, 0.3, 0.63, 1.0];
+/// The calibration's second run is at this vibration level, dps rms (half the
+/// robot's: a quarter of its power).
+const CAL_LOW_VIBRATION_DPS: f64 = 2.0;
+
+/// How the shift depends on the vibration.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Kind {
+    /// All of it proportional to the vibration power (rectification).
+    VibrationPower,
+    /// All of it while the motors run, whatever the vibration.
+    Constant,
+}
+
+impl Kind {
+    fn name(self) -> &'static str {
+        match self {
+            Kind::VibrationPower => "vibration power",
+            Kind::Constant => "constant while motors run",
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Case {
+    Robot,
+    RobotCalibrated,
+    Room,
+    RoomCalibrated,
+}
+
+impl Case {
+    const ALL: [Case; 4] = [
+        Case::Robot,
+        Case::RobotCalibrated,
+        Case::Room,
+        Case::RoomCalibrated,
+    ];
+
+    fn name(self) -> &'static str {
+        match self {
+            Case::Robot => "paper test, robot",
+            Case::RobotCalibrated => "paper test, robot, after calibrate",
+            Case::Room => "room, end of straight runs",
+            Case::RoomCalibrated => "room, after calibrate, end of straight runs",
+        }
+    }
+
+    fn target(self, fan: bool) -> &'static str {
+        match (self, fan) {
+            (Case::Robot, true) => "median <= 3",
+            (Case::Robot, false) => "",
+            (Case::RobotCalibrated, _) => "median <= 1, worst <= 2",
+            (Case::Room, _) => "<= 1, no snap",
+            (Case::RoomCalibrated, _) => "<= 0.7",
+        }
+    }
+}
+
+/// One drawn world: a unit with its shift, the pause behaviour.
+#[derive(Clone, Copy, Debug)]
+struct World {
+    unit_seed: u64,
+    shift: f64,
+    kind: Kind,
+    fan: bool,
+}
+
+impl World {
+    fn spec(&self, kind: ProfileKind, seed: u64, minutes: f64) -> SimSpec {
+        let mut s = SimSpec::new(kind, seed);
+        s.unit = UnitParams::draw(self.unit_seed);
+        s.unit_label = self.unit_seed.to_string();
+        s.options.minutes = minutes;
+        s.options.still_s = STILL_S;
+        let u = &mut s.unit;
+        match self.kind {
+            Kind::VibrationPower => {
+                u.rectification_z_dps = self.shift;
+                u.rectification_offset_dps = 0.0;
+            }
+            Kind::Constant => {
+                u.rectification_z_dps = 0.0;
+                u.rectification_offset_dps = self.shift;
+            }
+        }
+        s.fan_through_pauses = self.fan;
+        s
+    }
+
+    /// The README's procedure: one spin at the robot's vibration and one
+    /// paper test at a lower one, other seeds of the same unit.
+    fn calibrate(&self, seed: u64) -> Result<Calibration, String> {
+        let input = |spec: &SimSpec, name: &str| {
+            let (recs, device, _) = records(spec);
+            FitInput {
+                name: name.into(),
+                sensitivity_dps: device.sensitivity_dps,
+                records: recs,
+                expected_net_rotation_deg: None,
+            }
+        };
+        let spin = self.spec(ProfileKind::Spin, seed + CAL_SEED_OFFSET, 0.0);
+        let mut low = self.spec(ProfileKind::SeedTest, seed + 2 * CAL_SEED_OFFSET, 0.0);
+        low.vibration_dps = CAL_LOW_VIBRATION_DPS;
+        let inputs = [input(&spin, "spin"), input(&low, "seed test")];
+        fit(&inputs, &FitOptions::default())
+            .map(|f| f.calibration())
+            .map_err(|e| e.to_string())
+    }
+}
+
+/// One run's score, or the calibration's refusal.
+type Outcome = Result<Score, String>;
+
+fn run_one(case: Case, w: &World, seed: u64, minutes: f64) -> Outcome {
+    let (kind, metric_room) = match case {
+        Case::Robot | Case::RobotCalibrated => (ProfileKind::SeedTest, false),
+        Case::Room | Case::RoomCalibrated => (ProfileKind::Room, true),
+    };
+    let spec = w.spec(kind, seed, minutes);
+    let (recs, device, profile) = records(&spec);
+    let cal = match case {
+        Case::RobotCalibrated | Case::RoomCalibrated => Some(w.calibrate(seed)?),
+        _ => None,
+    };
+    let metric = if metric_room {
+        Metric::StraightRuns(straight_runs(&profile))
+    } else {
+        Metric::Truth
+    };
+    let mut h: Box<dyn Heading> = Method::Full.build(&device, cal.as_ref(), 0.0);
+    let outs = replay(h.as_mut(), &recs);
+    Ok(score(&recs, &outs, &metric))
+}
+
+pub(super) fn run(args: &Args) {
+    let started = Instant::now();
+    let seeds = if args.quick { 1 } else { args.seeds.min(2) };
+    let minutes = if args.quick { 10.0 } else { 30.0 };
+    let mut jobs = Vec::new();
+    for case in Case::ALL {
+        for kind in [Kind::VibrationPower, Kind::Constant] {
+            for fan in [false, true] {
+                for (si, &shift) in SHIFTS.iter().enumerate() {
+                    for &unit_seed in &UNIT_SEEDS {
+                        for seed in 1..=seeds {
+                            let w = World {
+                                unit_seed,
+                                shift,
+                                kind,
+                                fan,
+                            };
+                            jobs.push((case, w, si, seed));
+                        }
+                    }
+                }
+            }
+        }
+    }
+    let results: Mutex<Vec<(usize, Outcome)>> = Mutex::new(Vec::new());
+    let next = Mutex::new(0usize);
+    std::thread::scope(|s| {
+        for _ in 0..args.threads {
+            s.spawn(|| {
+                loop {
+                    let j = {
+                        let mut n = next.lock().unwrap();
+                        let j = *n;
+                        *n += 1;
+                        j
+                    };
+                    let Some((case, w, _, seed)) = jobs.get(j) else {
+                        break;
+                    };
+                    let o = run_one(*case, w, *seed, minutes);
+                    results.lock().unwrap().push((j, o));
+                }
+            });
+        }
+    });
+    let mut results = results.into_inner().unwrap();
+    results.sort_by_key(|(j, _)| *j);
+
+    println!(
+        "`cargo run --release --example accuracy -- --sweep{}` ({} seed(s) x {} units per cell, \
+         room {minutes:.0} min, {:.0} s)\n",
+        if args.quick { " --quick" } else { "" },
+        seeds,
+        UNIT_SEEDS.len(),
+        started.elapsed().as_secs_f64()
+    );
+    println!(
+        "Motion-bias sweep: heading error in degrees, `median / worst` per cell (robot: at the end \
+         of the paper's test; room: the largest error at the end of a straight run). Columns: the \
+         robot's z shift in motion, deg/s. `fan`: the fan and brushes run through the pauses and \
+         idle stops. `failed`: calibrate refused.\n"
+    );
+    let mut header = String::from("| case | shift | pauses | target |");
+    let mut rule = String::from("|---|---|---|---|");
+    for s in SHIFTS {
+        header.push_str(&format!(" {s:+} |"));
+        rule.push_str("---|");
+    }
+    header.push_str(" all | wrong snaps |");
+    rule.push_str("---|---|");
+    println!("{header}\n{rule}");
+    for case in Case::ALL {
+        for kind in [Kind::VibrationPower, Kind::Constant] {
+            for fan in [false, true] {
+                let pick = |si: Option<usize>| -> Vec<&Outcome> {
+                    results
+                        .iter()
+                        .filter(|(j, _)| {
+                            let (c, w, s, _) = &jobs[*j];
+                            *c == case
+                                && w.kind == kind
+                                && w.fan == fan
+                                && si.is_none_or(|si| *s == si)
+                        })
+                        .map(|(_, o)| o)
+                        .collect()
+                };
+                let show = |os: &[&Outcome]| -> String {
+                    let ok: Vec<Score> =
+                        os.iter().filter_map(|o| o.as_ref().ok().copied()).collect();
+                    let failed = os.len() - ok.len();
+                    let mut c = if ok.is_empty() {
+                        "-".to_string()
+                    } else {
+                        cell(&ok, |s| s.final_deg)
+                    };
+                    if failed > 0 {
+                        c.push_str(&format!(" ({failed} failed)"));
+                    }
+                    c
+                };
+                let mut line = format!(
+                    "| {} | {} | {} | {} |",
+                    case.name(),
+                    kind.name(),
+                    if fan { "fan" } else { "quiet" },
+                    case.target(fan)
+                );
+                for si in 0..SHIFTS.len() {
+                    line.push_str(&format!(" {} |", show(&pick(Some(si)))));
+                }
+                let all = pick(None);
+                let snaps: u32 = all
+                    .iter()
+                    .filter_map(|o| o.as_ref().ok())
+                    .map(|s| s.wrong_snaps)
+                    .sum();
+                line.push_str(&format!(" {} | {} |", show(&all), snaps));
+                println!("{line}");
+            }
+        }
+    }
+    let errors: Vec<&String> = results
+        .iter()
+        .filter_map(|(_, o)| o.as_ref().err())
+        .collect();
+    if let Some(e) = errors.first() {
+        println!(
+            "\n{} calibration(s) refused; the first said: {e}",
+            errors.len()
+        );
+    }
+}

@@ -1,0 +1,238 @@
+//! Stage 10b: zero-rate periods in motion. A cleaning robot's fan and
+//! brushes run through the pauses between turns and through idle stops, and
+//! a straight run holds its heading: the yaw is quiet while the motors run.
+//! Such a period is not stillness (the vibration is on, so the bias it shows
+//! is the still bias plus the motion bias at that vibration), and it is not
+//! nothing: its mean corrected yaw rate is what the motion-bias estimate
+//! misses ([`super::motion_bias::MotionBias::zero_rate`]).
+//!
+//! A period is the run of moving samples the caller calls quiet (the Kalman
+//! filter classifies them straight, the motors run). Its first `guard_s` and
+//! its last `guard_s` are left out: the tail of the turn before it and the
+//! onset of the turn after it, which the classification sees late. A long
+//! period is measured in chunks of `chunk_s`, so that a straight run
+//! teaches while it lasts; what is left at its end counts if it is at least
+//! `min_s` long. A period whose rates spread beyond the noise (a steering
+//! weave, a slow curve: the robot turning a little) is not a zero-rate
+//! period and measures nothing.
+
+use super::delay::{DelayLine, delay_samples};
+
+/// A period's mean and spread need this many samples (at a low output rate
+/// a short period says too little to tell a pause from a curve).
+const MIN_SAMPLES: f64 = 12.0;
+
+/// The yaw noise the vibration itself causes (not a rotation), as a ratio of
+/// the silent axes' rocking: a few percent.
+const VIBRATION_YAW_NOISE_RATIO: f64 = 0.1;
+use super::motion_bias::{MotionBiasConfig, ZeroRateMeasurement};
+
+/// The accumulating period (the samples past the guards).
+#[derive(Clone, Debug, Default)]
+struct Sums {
+    n: f64,
+    t: f64,
+    w_dt: f64,
+    w: f64,
+    w2: f64,
+    vib_dt: f64,
+}
+
+impl Sums {
+    fn add(&mut self, w: f64, vib: f64, dt: f64) {
+        self.n += 1.0;
+        self.t += dt;
+        self.w_dt += w * dt;
+        self.w += w;
+        self.w2 += w * w;
+        self.vib_dt += vib * dt;
+    }
+
+    /// The period as a measurement; `lf` widens the mean's variance for the
+    /// samples' correlation. `None` when its rates spread more than
+    /// `max_var` (the robot was turning a little, not standing or holding a
+    /// heading: a steering weave, a curve).
+    fn measurement(
+        &self,
+        lf: f64,
+        noise_floor_var: f64,
+        max_var: f64,
+    ) -> Option<ZeroRateMeasurement> {
+        if self.n < MIN_SAMPLES || self.t <= 0.0 {
+            return None;
+        }
+        let mean = self.w / self.n;
+        let spread = (self.w2 - self.n * mean * mean) / (self.n - 1.0);
+        if !(spread <= max_var) {
+            return None;
+        }
+        let var = spread.max(noise_floor_var);
+        Some(ZeroRateMeasurement {
+            residual_dps: self.w_dt / self.t,
+            noise_var: var * lf.max(1.0) / self.n,
+            vibration: self.vib_dt / self.t,
+            duration_s: self.t,
+        })
+    }
+}
+
+/// The zero-rate stage: the quiet period in progress.
+#[derive(Clone, Debug)]
+pub struct ZeroRate {
+    min_s: f64,
+    guard_s: f64,
+    chunk_s: f64,
+    flatness: f64,
+    lf: f64,
+    quiet_s: f64,
+    /// Samples past the lead-in guard, waiting out the trailing guard.
+    held: DelayLine<(f64, f64, f64)>,
+    sums: Sums,
+}
+
+impl ZeroRate {
+    /// `period`: the sample period, s; `lf`: the still noise's correlation
+    /// factor (the variance of a mean is `lf` times the white one).
+    pub fn new(cfg: &MotionBiasConfig, period: f64, lf: f64) -> Self {
+        let guard_s = cfg.zero_rate_guard_s.max(0.0);
+        ZeroRate {
+            min_s: cfg.zero_rate_min_s.max(0.0),
+            guard_s,
+            chunk_s: cfg.zero_rate_chunk_s.max(0.0),
+            flatness: cfg.zero_rate_flatness,
+            lf,
+            quiet_s: 0.0,
+            held: DelayLine::new(delay_samples(guard_s, period).max(1)),
+            sums: Sums::default(),
+        }
+    }
+
+    /// One moving sample: `quiet` whether it belongs to a zero-rate period,
+    /// `w` the corrected yaw rate (deg/s), `vibration` the last second's,
+    /// `noise_var` the still noise variance of the yaw (a floor for the
+    /// period's own spread). Returns a finished period or chunk.
+    pub fn step(
+        &mut self,
+        quiet: bool,
+        w: f64,
+        vibration: f64,
+        noise_var: f64,
+        dt: f64,
+    ) -> Option<ZeroRateMeasurement> {
+        if !quiet {
+            // The held samples were the onset of what ended the period.
+            self.held.clear();
+            self.quiet_s = 0.0;
+            let done = std::mem::take(&mut self.sums);
+            let max_var = self.max_var(noise_var, vibration);
+            return (done.t >= self.min_s)
+                .then(|| done.measurement(self.lf, noise_var, max_var))
+                .flatten();
+        }
+        self.quiet_s += dt;
+        if self.quiet_s <= self.guard_s {
+            return None;
+        }
+        let (w, vib, dt) = self.held.push((w, vibration, dt))?;
+        self.sums.add(w, vib, dt);
+        if self.chunk_s > 0.0 && self.sums.t >= self.chunk_s {
+            let done = std::mem::take(&mut self.sums);
+            return done.measurement(self.lf, noise_var, self.max_var(noise_var, vibration));
+        }
+        None
+    }
+
+    /// The largest spread of the rates a zero-rate period may show: the
+    /// still noise and the vibration's own noise on the yaw axis, times the
+    /// flatness allowance.
+    fn max_var(&self, noise_var: f64, vibration: f64) -> f64 {
+        if self.flatness <= 0.0 {
+            return f64::INFINITY;
+        }
+        self.flatness * (noise_var + VIBRATION_YAW_NOISE_RATIO.powi(2) * vibration.max(0.0))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn stage() -> ZeroRate {
+        ZeroRate::new(&MotionBiasConfig::default(), 0.01, 1.0)
+    }
+
+    /// Feeds `secs` of samples at 100 Hz; returns what came out.
+    fn feed(z: &mut ZeroRate, quiet: bool, w: f64, secs: f64) -> Vec<ZeroRateMeasurement> {
+        (0..(secs * 100.0).round() as usize)
+            .filter_map(|_| z.step(quiet, w, 2.0, 0.01, 0.01))
+            .collect()
+    }
+
+    #[test]
+    fn a_pause_between_turns_measures_its_mean_without_its_ends() {
+        let mut z = stage();
+        assert!(feed(&mut z, false, 90.0, 1.0).is_empty());
+        // The turn's tail (first 0.1 s) and the next turn's onset (last
+        // 0.1 s) are left out: only the 0.5 deg/s plateau counts.
+        assert!(feed(&mut z, true, 3.0, 0.1).is_empty());
+        assert!(feed(&mut z, true, 0.5, 0.3).is_empty());
+        assert!(feed(&mut z, true, 2.5, 0.1).is_empty());
+        let out = feed(&mut z, false, 90.0, 0.01);
+        assert_eq!(out.len(), 1, "{out:?}");
+        let m = out[0];
+        assert!((m.residual_dps - 0.5).abs() < 1e-9, "{m:?}");
+        assert!((m.duration_s - 0.3).abs() < 0.015, "{m:?}");
+        assert_eq!(m.vibration, 2.0);
+        // A constant rate has no spread: the noise floor's variance, over n.
+        assert!((m.noise_var - 0.01 / 30.0).abs() < 0.001, "{m:?}");
+    }
+
+    #[test]
+    fn a_period_shorter_than_the_minimum_measures_nothing() {
+        let mut z = stage();
+        assert!(feed(&mut z, true, 0.5, 0.3).is_empty());
+        assert!(feed(&mut z, false, 90.0, 0.1).is_empty());
+    }
+
+    #[test]
+    fn a_straight_run_is_measured_in_chunks_while_it_lasts() {
+        let mut z = stage();
+        let out = feed(&mut z, true, -0.4, 7.0);
+        // 7 s less the guard: three 2 s chunks, the rest at the end.
+        assert_eq!(out.len(), 3, "{out:?}");
+        assert!(out.iter().all(|m| (m.residual_dps + 0.4).abs() < 1e-9));
+        let rest = feed(&mut z, false, 0.0, 0.01);
+        assert_eq!(rest.len(), 1);
+        assert!(
+            rest[0].duration_s > 0.6 && rest[0].duration_s < 0.9,
+            "{rest:?}"
+        );
+    }
+
+    #[test]
+    fn a_weaving_or_curving_period_is_not_a_zero_rate_period() {
+        let mut z = stage();
+        // A weave of +-1.5 deg/s over a quarter period: spread far beyond the
+        // still noise (0.01) and the vibration's.
+        for i in 0..100 {
+            let w = 1.5 * (i as f64 * 0.0157).sin();
+            assert_eq!(z.step(true, w, 2.0, 0.01, 0.01), None);
+        }
+        assert_eq!(z.step(false, 0.0, 2.0, 0.01, 0.01), None);
+    }
+
+    #[test]
+    fn the_spread_of_the_rates_sets_the_noise_of_the_mean() {
+        let mut z = stage();
+        for i in 0..100 {
+            let w = if i % 2 == 0 { 1.0 } else { -1.0 };
+            z.step(true, w, 2.0, 0.5, 0.01);
+        }
+        let m = z.step(false, 0.0, 2.0, 0.5, 0.01).unwrap();
+        // About 80 samples of variance 1.
+        assert!(
+            m.noise_var > 1.0 / 90.0 && m.noise_var < 1.0 / 70.0,
+            "{m:?}"
+        );
+    }
+}
