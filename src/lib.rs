@@ -24,6 +24,7 @@
 pub mod acquire;
 pub mod atomic;
 pub mod backend;
+pub mod bounded;
 pub mod calib;
 pub mod clock;
 pub mod cmd;

@@ -232,6 +232,19 @@ impl StateStore {
     /// Reads `name`; never fails the caller. A corrupt or foreign file is
     /// logged (warn), moved aside and reported as [`LoadOutcome::Corrupt`].
     pub fn load<T: DeserializeOwned>(&self, name: &str) -> LoadOutcome<T> {
+        self.load_valid(name, |_| Ok(()))
+    }
+
+    /// [`load`](Self::load), and a value that parses but fails `check` (a
+    /// NaN, a bias of 1e300: valid TOML, not a state) is treated as corrupt:
+    /// logged, moved aside, ignored. The file must be a regular file of at
+    /// most [`crate::bounded::SMALL_FILE_MAX_BYTES`] (a FIFO or a symlink
+    /// to a device is unreadable, never waited on or read without end).
+    pub fn load_valid<T: DeserializeOwned>(
+        &self,
+        name: &str,
+        check: impl FnOnce(&T) -> Result<(), String>,
+    ) -> LoadOutcome<T> {
         if !valid_name(name) {
             return LoadOutcome::Unreadable(io::Error::new(
                 io::ErrorKind::InvalidInput,
@@ -239,7 +252,7 @@ impl StateStore {
             ));
         }
         let path = self.path_of(name);
-        let bytes = match fs::read(&path) {
+        let bytes = match crate::bounded::read_capped(&path, crate::bounded::SMALL_FILE_MAX_BYTES) {
             Ok(b) => b,
             Err(e) if e.kind() == io::ErrorKind::NotFound => return LoadOutcome::Missing,
             Err(e) => {
@@ -247,7 +260,7 @@ impl StateStore {
                 return LoadOutcome::Unreadable(e);
             }
         };
-        match decode(name, &bytes) {
+        match decode(name, &bytes).and_then(|v: T| check(&v).map(|()| v)) {
             Ok(v) => LoadOutcome::Loaded(v),
             Err(reason) => {
                 let moved_to = move_aside(&path);

@@ -69,6 +69,9 @@ pub struct Acquirer<IFACE, C> {
     last_t_ns: Option<u64>,
     /// Flags for the first sample of the next batch (GAP after an error).
     pending_flags: Flags,
+    /// The hole before the next batch follows an overrun (else a bus
+    /// error, a re-probe or silence): where its lost samples are counted.
+    pending_overrun: bool,
     buf: [[i16; 3]; FIFO_DEPTH],
 }
 
@@ -96,6 +99,7 @@ where
             last_temp_ns: None,
             last_t_ns: None,
             pending_flags: Flags::empty(),
+            pending_overrun: false,
             buf: [[0; 3]; FIFO_DEPTH],
         }
     }
@@ -141,6 +145,31 @@ where
             self.settings.chip.fifo_watermark.max(1)
         };
         (self.rate.period_ns() * wtm as f64) as u64
+    }
+
+    /// How long the chip's FIFO takes to fill (32 samples): a retry within
+    /// it finds every sample the chip made since the bus failed.
+    pub fn fifo_fill_ns(&self) -> u64 {
+        (self.rate.nominal_period_ns() * FIFO_DEPTH as f64) as u64
+    }
+
+    /// The delay before retry number `failures` (1 for the first): doubling
+    /// from `backoff_initial_ns`, capped by `backoff_max_ns` and, for bus
+    /// errors, by half the FIFO's fill time (21 ms at 760 Hz, 168 ms at 95
+    /// Hz) so that a bus which recovers is read again before its FIFO
+    /// overruns. A wrong WHO_AM_I is not a transient: it backs off to
+    /// `backoff_max_ns`.
+    pub fn retry_delay_ns(&self, failures: u32, wrong_id: bool) -> u64 {
+        let shift = failures.saturating_sub(1).min(30);
+        let cap = if wrong_id {
+            self.settings.backoff_max_ns
+        } else {
+            self.settings.backoff_max_ns.min(self.fifo_fill_ns() / 2)
+        };
+        self.settings
+            .backoff_initial_ns
+            .saturating_mul(1u64 << shift)
+            .min(cap)
     }
 
     /// How long the chip may deliver nothing before it is presumed reset:
@@ -204,6 +233,7 @@ where
         if overrun {
             self.counters.overruns.fetch_add(1, Ordering::Relaxed);
             self.pending_flags |= Flags::GAP;
+            self.pending_overrun = true;
             // The chip dropped an unknown number of samples: the count no
             // longer tracks its clock.
             self.rate.reset();
@@ -233,6 +263,9 @@ where
                 && ts <= last
             {
                 ts = last + 1;
+            }
+            if i == 0 && self.pending_flags.contains(Flags::GAP) {
+                self.count_lost(ts, period);
             }
             self.last_t_ns = Some(ts);
             let raw = self.buf[i];
@@ -270,6 +303,38 @@ where
         })
     }
 
+    /// Counts the samples missing between the last stamp and `first` (the
+    /// first sample after a hole), by the hole's cause.
+    fn count_lost(&mut self, first: u64, period: f64) {
+        let overrun = std::mem::take(&mut self.pending_overrun);
+        let Some(last) = self.last_t_ns else { return };
+        if period <= 0.0 {
+            return;
+        }
+        let missing = ((first.saturating_sub(last)) as f64 / period).round() - 1.0;
+        if missing >= 1.0 {
+            let c = if overrun {
+                &self.counters.lost_overrun
+            } else {
+                &self.counters.lost_bus
+            };
+            c.fetch_add(missing as u64, Ordering::Relaxed);
+        }
+    }
+
+    /// One transfer (a step or a (re)probe) with its start published in
+    /// [`Counters::transfer_since_ns`] for the control plane's stall check.
+    fn timed<T>(&mut self, f: impl FnOnce(&mut Self) -> T) -> T {
+        let c = self.counters.clone();
+        c.transfer_since_ns.store(
+            crate::clock::MonotonicClock::now().max(1),
+            Ordering::Relaxed,
+        );
+        let r = f(self);
+        c.transfer_since_ns.store(0, Ordering::Relaxed);
+        r
+    }
+
     /// Runs until `stop` is set: wait, step, repeat. Bus errors are counted,
     /// retried after a delay doubling from `backoff_initial_ns` up to
     /// `backoff_max_ns`; after `reprobe_after` failures in a row the chip is
@@ -292,20 +357,26 @@ where
             .validate()
             .map_err(Error::InvalidSetting)?;
         let mut failures: u32 = 0;
+        let mut failing_since: Option<u64> = None;
         let mut due = self.clock.now_ns();
         let mut last_data_ns = due;
         while !stop.load(Ordering::Relaxed) {
             let initialising = self.chip.is_none();
             let result = if initialising {
-                self.init().map(|_| StepReport::default())
+                self.timed(|a| a.init().map(|_| StepReport::default()))
             } else {
                 let period = self.watermark_period_ns();
                 wakeup.wait(&self.clock, due, period, stop);
                 if stop.load(Ordering::Relaxed) {
                     break;
                 }
-                self.step(sink)
+                self.timed(|a| a.step(sink))
             };
+            // A transfer the control plane reported stalled has returned.
+            let stalled = self.counters.stall_reported.swap(false, Ordering::Relaxed);
+            if stalled {
+                self.pending_flags |= Flags::GAP;
+            }
             let now = self.clock.now_ns();
             match result {
                 Ok(r)
@@ -332,10 +403,11 @@ where
                         // A fresh (re)configuration starts the silence clock too.
                         last_data_ns = now;
                     }
-                    if failures > 0 {
+                    if failures > 0 || stalled {
                         self.counters.sensor_fault.store(false, Ordering::Relaxed);
                     }
                     failures = 0;
+                    failing_since = None;
                     // Schedule from now, not from the missed deadline: after
                     // a long stall, catching up would only drain empty FIFOs.
                     due = self
@@ -347,23 +419,22 @@ where
                 Err(Error::InvalidSetting(m)) => return Err(Error::InvalidSetting(m)),
                 Err(e) => {
                     failures = failures.saturating_add(1);
+                    let since = *failing_since.get_or_insert(now);
                     self.counters.record_error(&e);
                     self.pending_flags |= Flags::GAP;
                     self.rate.reset();
-                    if failures >= self.settings.reprobe_after
-                        || matches!(e, Error::WrongDeviceId(_))
-                    {
+                    let wrong_id = matches!(e, Error::WrongDeviceId(_));
+                    // Re-probing reconfigures the chip, which empties its
+                    // FIFO: only once the failures have lasted a FIFO's fill
+                    // time (it has overrun by then, nothing more is lost).
+                    let long = now.saturating_sub(since) >= self.fifo_fill_ns();
+                    if (failures >= self.settings.reprobe_after && long) || wrong_id {
                         self.counters.sensor_fault.store(true, Ordering::Relaxed);
                         if self.chip.take().is_some() {
                             self.counters.reprobes.fetch_add(1, Ordering::Relaxed);
                         }
                     }
-                    let shift = (failures - 1).min(30);
-                    let delay = self
-                        .settings
-                        .backoff_initial_ns
-                        .saturating_mul(1u64 << shift)
-                        .min(self.settings.backoff_max_ns);
+                    let delay = self.retry_delay_ns(failures, wrong_id);
                     let until = self.clock.now_ns().saturating_add(delay);
                     self.clock.sleep_until_ns(until);
                     due = self.clock.now_ns();
@@ -504,14 +575,14 @@ mod tests {
         assert!(out.windows(2).all(|w| w[0].t_ns < w[1].t_ns));
     }
 
-    #[test]
-    fn run_survives_bus_errors_then_reprobes_and_flags_the_gap() {
+    /// Runs `a` with its bus failing for the next `fail` transfers until
+    /// 48 samples came; returns the counters.
+    fn run_through_failures(fail: u32) -> crate::acquire::CountersSnapshot {
         let mut s = scripted(16);
         s.fail = 0;
         let mut a = acq(s);
         a.init().unwrap();
-        // Three failures in a row: re-probe.
-        a.driver_mut().interface_mut().fail = 3;
+        a.driver_mut().interface_mut().fail = fail;
         let stop = AtomicBool::new(false);
         struct StopAfter<'a>(u32, &'a AtomicBool);
         impl SampleSink for StopAfter<'_> {
@@ -528,12 +599,44 @@ mod tests {
         }
         let mut sink = StopAfter(0, &stop);
         a.run(&stop, &mut sink, &mut PollWakeup).unwrap();
-        let c = a.counters().snapshot();
+        a.counters().snapshot()
+    }
+
+    #[test]
+    fn quick_bus_errors_are_retried_without_a_reprobe_and_flag_the_gap() {
+        // Three failures in 3 ms: the FIFO (337 ms at 95 Hz) has lost
+        // nothing, so the chip is not reconfigured (which would empty it).
+        let c = run_through_failures(3);
         assert_eq!(c.bus_errors, 3);
-        assert_eq!(c.reprobes, 1);
+        assert_eq!(c.reprobes, 0);
         assert!(!c.sensor_fault);
         assert_eq!(c.last_error.as_deref(), Some("gyro bus error: \"nak\""));
         assert_eq!(c.samples, 48);
+    }
+
+    #[test]
+    fn bus_errors_lasting_a_fifo_fill_time_reprobe() {
+        // 1+2+4+...+128 ms, then 168 ms (half the FIFO's 337 ms): the
+        // ninth failure comes after more than a fill time.
+        let c = run_through_failures(12);
+        assert_eq!(c.bus_errors, 12);
+        assert!(c.reprobes >= 1, "{c:?}");
+        assert!(!c.sensor_fault);
+        assert_eq!(c.samples, 48);
+    }
+
+    #[test]
+    fn retry_delays_stay_within_half_the_fifo_fill_time_for_bus_errors() {
+        let mut a = acq(scripted(0));
+        a.init().unwrap();
+        // 95 Hz: 32 samples are 336.8 ms.
+        assert_eq!(a.fifo_fill_ns(), 336_842_105);
+        let delays: Vec<u64> = (1..=12)
+            .map(|n| a.retry_delay_ns(n, false) / 1_000_000)
+            .collect();
+        assert_eq!(delays, [1, 2, 4, 8, 16, 32, 64, 128, 168, 168, 168, 168]);
+        // A wrong chip is no transient: it backs off to the 1 s maximum.
+        assert_eq!(a.retry_delay_ns(12, true), 1_000_000_000);
     }
 
     /// A virtual clock that raises `stop` once it reaches `stop_at_ns`.

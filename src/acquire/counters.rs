@@ -33,6 +33,20 @@ pub struct Counters {
     pub sensor_fault: AtomicBool,
     /// The last error, for status.
     pub last_error: Mutex<Option<String>>,
+    /// Samples the chip made that never reached the ring, estimated from the
+    /// stamps either side of each hole: after a FIFO overrun ...
+    pub lost_overrun: AtomicU64,
+    /// ... after failed transfers, re-probes or silence (the FIFO emptied by
+    /// reconfiguring, the device gone).
+    pub lost_bus: AtomicU64,
+    /// CLOCK_MONOTONIC time the bus transfer under way started, ns; 0 when
+    /// none is (the control plane abandons one that takes too long).
+    pub transfer_since_ns: AtomicU64,
+    /// Transfers that took longer than the transfer timeout (stalls).
+    pub stalled_transfers: AtomicU64,
+    /// Set by the control plane when it reported the transfer under way as
+    /// stalled; the acquirer clears it (and the fault) when it returns.
+    pub stall_reported: AtomicBool,
 }
 
 /// A copy of [`Counters`] at one moment.
@@ -49,6 +63,9 @@ pub struct CountersSnapshot {
     pub rate_hz: f64,
     pub sensor_fault: bool,
     pub last_error: Option<String>,
+    pub lost_overrun: u64,
+    pub lost_bus: u64,
+    pub stalled_transfers: u64,
 }
 
 impl Counters {
@@ -65,6 +82,9 @@ impl Counters {
             rate_hz: self.rate_mhz.load(Ordering::Relaxed) as f64 / 1e3,
             sensor_fault: self.sensor_fault.load(Ordering::Relaxed),
             last_error: lock(&self.last_error).clone(),
+            lost_overrun: self.lost_overrun.load(Ordering::Relaxed),
+            lost_bus: self.lost_bus.load(Ordering::Relaxed),
+            stalled_transfers: self.stalled_transfers.load(Ordering::Relaxed),
         }
     }
 

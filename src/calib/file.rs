@@ -9,7 +9,8 @@ use super::Fitted;
 use crate::pipeline::Calibration;
 use crate::pipeline::calibration::CalibrationValueError;
 
-/// A calibration file that cannot be read or used; each names the file.
+/// A calibration file that cannot be read or used; each names the file
+/// (and, for a value, its line and key).
 #[derive(Debug, thiserror::Error)]
 pub enum CalibFileError {
     #[error("{}: {error}", path.display())]
@@ -17,14 +18,15 @@ pub enum CalibFileError {
         path: PathBuf,
         error: std::io::Error,
     },
-    #[error("{}: {error}", path.display())]
-    Parse {
-        path: PathBuf,
-        error: toml::de::Error,
-    },
-    #[error("{}: {error}", path.display())]
+    /// Not TOML, an unknown key, a wrong type or length: `FILE:LINE[:COL]: key: what`.
+    #[error("{message}")]
+    Parse { path: PathBuf, message: String },
+    /// A value outside its range ([`crate::pipeline::calibration::limits`]):
+    /// `FILE:LINE: key: value is outside min..=max`.
+    #[error("{message}")]
     Invalid {
         path: PathBuf,
+        message: String,
         error: CalibrationValueError,
     },
     /// A calibration that TOML cannot represent (not expected: every field
@@ -41,25 +43,71 @@ impl CalibFileError {
     }
 }
 
-/// Reads and parses a calibration file.
+/// Reads and parses a calibration file (a regular file of at most
+/// [`crate::bounded::SMALL_FILE_MAX_BYTES`]).
 pub fn load(path: &Path) -> Result<Calibration, CalibFileError> {
-    let text = std::fs::read_to_string(path).map_err(|error| CalibFileError::Read {
+    let text = crate::bounded::read_small_text(path).map_err(|error| CalibFileError::Read {
         path: path.to_path_buf(),
         error,
     })?;
     parse(&text, path)
 }
 
+/// The arrays of fixed length and their lengths: serde would take the first
+/// elements of a longer one and ignore the rest.
+const FIXED_ARRAYS: [(&str, usize); 2] = [("scale", 3), ("tilt", 2)];
+
 /// Parses a calibration file's text and checks its values; `origin` names
-/// it in errors.
+/// it in errors, with the line of the key at fault.
 pub fn parse(text: &str, origin: &Path) -> Result<Calibration, CalibFileError> {
-    let cal: Calibration = toml::from_str(text).map_err(|error| CalibFileError::Parse {
+    use crate::config::Problem;
+    use crate::config::locate::{Document, format_problem};
+    let parse_error = |doc: Option<&Document>, p: Problem| CalibFileError::Parse {
         path: origin.to_path_buf(),
-        error,
-    })?;
-    cal.validate().map_err(|error| CalibFileError::Invalid {
-        path: origin.to_path_buf(),
-        error,
+        message: format_problem(origin, text, doc, &p),
+    };
+    let doc = Document::parse(text).map_err(|p| parse_error(None, p))?;
+    for (key, len) in FIXED_ARRAYS {
+        let Some(items) = doc.top_array(key) else {
+            continue;
+        };
+        let problem = if items.len() != len {
+            Some((
+                format!(
+                    "has {} elements, expected exactly {len} numbers",
+                    items.len()
+                ),
+                items.get(len).map(|(_, span)| span.clone()),
+            ))
+        } else {
+            items
+                .iter()
+                .enumerate()
+                .find(|(_, (number, _))| !number)
+                .map(|(i, (_, span))| (format!("element {i} is not a number"), Some(span.clone())))
+        };
+        if let Some((message, span)) = problem {
+            let p = Problem {
+                key: key.to_string(),
+                message,
+                span,
+            };
+            return Err(parse_error(Some(&doc), p));
+        }
+    }
+    let cal: Calibration =
+        toml::from_str(text).map_err(|e| parse_error(Some(&doc), doc.problem_from_toml(&e)))?;
+    cal.validate().map_err(|error| {
+        let p = Problem {
+            key: error.key.clone(),
+            message: error.message.clone(),
+            span: None,
+        };
+        CalibFileError::Invalid {
+            path: origin.to_path_buf(),
+            message: format_problem(origin, text, Some(&doc), &p),
+            error,
+        }
     })?;
     Ok(cal)
 }
@@ -129,9 +177,51 @@ mod tests {
     fn a_negative_scale_is_refused() {
         let e = parse("scale = [1.0, -1.0, 1.0]", Path::new("c.toml")).unwrap_err();
         assert!(e.is_bad_input());
+        assert_eq!(e.to_string(), "c.toml:1: scale[1]: -1 is outside 0.5..=2");
+    }
+
+    #[test]
+    fn huge_values_are_refused_with_their_line() {
+        let e = parse(
+            "# unit 7\n[[motion_bias]]\nvibration = 0.5\noffset_dps = 1e300\n",
+            Path::new("c.toml"),
+        )
+        .unwrap_err();
         assert_eq!(
             e.to_string(),
-            "c.toml: scale[1] = -1: must be a positive number"
+            "c.toml:4: motion_bias[0].offset_dps: 1e300 is outside -10..=10"
+        );
+        let e = parse("scale = [1.0, 1.0, 1e300]\n", Path::new("c.toml")).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "c.toml:1: scale[2]: 1e300 is outside 0.5..=2"
+        );
+    }
+
+    #[test]
+    fn arrays_of_the_wrong_length_or_with_non_numbers_are_refused() {
+        let e = parse("\nscale = [1, 1, 1, \"x\", {a = 1}]\n", Path::new("c.toml")).unwrap_err();
+        assert!(e.is_bad_input());
+        assert_eq!(
+            e.to_string(),
+            "c.toml:2:19: scale: has 5 elements, expected exactly 3 numbers"
+        );
+        let e = parse("tilt = [0.1]\n", Path::new("c.toml")).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "c.toml:1: tilt: has 1 elements, expected exactly 2 numbers"
+        );
+        let e = parse("scale = [1, \"1\", 1]\n", Path::new("c.toml")).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "c.toml:1:13: scale: element 1 is not a number"
+        );
+        // Integers are numbers.
+        assert_eq!(
+            parse("scale = [1, 1, 2]\n", Path::new("c.toml"))
+                .unwrap()
+                .scale,
+            [1.0, 1.0, 2.0]
         );
     }
 

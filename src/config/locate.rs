@@ -78,6 +78,29 @@ impl<'a> Document<'a> {
     }
 }
 
+impl Document<'_> {
+    /// A top-level array's items: for each, whether it is a number (integer
+    /// or float) and its span; `None` when `key` is absent or not an array.
+    pub(crate) fn top_array(&self, key: &str) -> Option<Vec<(bool, Range<usize>)>> {
+        let (_, v) = self
+            .root
+            .iter()
+            .find(|(k, _)| k.get_ref().as_ref() == key)?;
+        match v.get_ref() {
+            DeValue::Array(a) => Some(
+                a.into_iter()
+                    .map(|item| {
+                        let number =
+                            matches!(item.get_ref(), DeValue::Integer(_) | DeValue::Float(_));
+                        (number, item.span())
+                    })
+                    .collect(),
+            ),
+            _ => None,
+        }
+    }
+}
+
 fn split_index(seg: &str) -> (&str, Option<usize>) {
     match seg.strip_suffix(']').and_then(|s| s.split_once('[')) {
         Some((name, i)) => (name, i.parse().ok()),

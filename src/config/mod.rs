@@ -7,7 +7,7 @@
 //! error reads `FILE:LINE: table.key: what is wrong` (a [`ConfigError`]).
 
 mod live;
-mod locate;
+pub(crate) mod locate;
 mod validate;
 
 use std::path::{Path, PathBuf};
@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 pub use crate::pipeline::PipelineConfig;
-pub use validate::{Problem, validate_service_prefix};
+pub use validate::{Problem, pipeline_ranges, validate_service_prefix};
 
 /// Why a configuration was refused.
 #[derive(Debug, thiserror::Error)]
@@ -344,7 +344,7 @@ impl Config {
     /// Reads, parses and validates a config file (errors name the file). Relative paths in it (`[state] directory`, `[calibration] file`,
     /// `[device] path`, `drdy_gpio.chip`) are taken relative to the file's directory.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|error| ConfigError::Read {
+        let text = crate::bounded::read_small_text(path).map_err(|error| ConfigError::Read {
             path: path.to_path_buf(),
             error,
         })?;

@@ -7,7 +7,7 @@ use std::path::Path;
 
 use iceoryx2::prelude::{FileName, SemanticString, ServiceName};
 
-use super::{Bus, Config};
+use super::{Bus, Config, PipelineConfig};
 
 /// One thing wrong with a config, at a dotted key (`device.spi_speed_hz`,
 /// `acquire.cpu_affinity[1]`). `span` is set when the parser located it exactly.
@@ -49,6 +49,22 @@ impl Checker {
         }
     }
 
+    /// `v` finite and in `min..=max` (`unit` names what it counts).
+    fn range(&mut self, key: &str, v: f64, min: f64, max: f64, unit: &str) {
+        if !(v.is_finite() && (min..=max).contains(&v)) {
+            let unit = if unit.is_empty() {
+                String::new()
+            } else {
+                format!(" {unit}")
+            };
+            use crate::pipeline::calibration::show;
+            self.fail(
+                key,
+                format!("{} is outside {}..={}{unit}", show(v), show(min), show(max)),
+            );
+        }
+    }
+
     fn non_empty_path(&mut self, key: &str, p: &Path) {
         if p.as_os_str().is_empty() {
             self.fail(key, "must not be empty");
@@ -83,6 +99,243 @@ fn mock_faults(k: &mut Checker, f: &super::MockFaultsConfig) {
             }
         }
     }
+}
+
+/// The documented range of every `[pipeline]` number (config/l3gd20d.toml
+/// gives the same ranges): `(key below "pipeline.", value, min, max, unit)`.
+/// Within them the pipeline's output is finite (the property test
+/// `tests/pipeline.rs` feeds random configs from these ranges).
+pub fn pipeline_ranges(p: &PipelineConfig) -> Vec<(&'static str, f64, f64, f64, &'static str)> {
+    let (st, tb, sl, inc) = (&p.startup, &p.timebase, &p.stillness, &p.inclination);
+    let (mb, te, ka, hde, f) = (&p.motion_bias, &p.temperature, &p.kalman, &p.hde, &p.fault);
+    let mut v = vec![
+        ("startup_s", p.startup_s, 0.5, 600.0, "s"),
+        ("startup_timeout_s", p.startup_timeout_s, 1.0, 3600.0, "s"),
+        (
+            "degraded_clear_still_s",
+            p.degraded_clear_still_s,
+            0.0,
+            3600.0,
+            "s",
+        ),
+        ("xy_bias_tau_s", p.xy_bias_tau_s, 0.1, 86400.0, "s"),
+        ("startup.block_s", st.block_s, 0.05, 10.0, "s"),
+        (
+            "startup.max_noise_dps",
+            st.max_noise_dps,
+            0.01,
+            100.0,
+            "deg/s",
+        ),
+        ("startup.max_bias_dps", st.max_bias_dps, 0.1, 500.0, "deg/s"),
+        ("startup.var_ratio", st.var_ratio, 1.0, 1000.0, ""),
+        ("startup.jump_sigma", st.jump_sigma, 0.5, 100.0, ""),
+        ("startup.jump_abs_dps", st.jump_abs_dps, 0.0, 10.0, "deg/s"),
+        ("startup.min_fallback_s", st.min_fallback_s, 0.0, 600.0, "s"),
+        (
+            "startup.default_noise_dps",
+            st.default_noise_dps,
+            0.001,
+            100.0,
+            "deg/s",
+        ),
+        (
+            "timebase.smoothing_samples",
+            tb.smoothing_samples,
+            1.0,
+            1e6,
+            "samples",
+        ),
+        ("timebase.gap_periods", tb.gap_periods, 1.0, 1e6, "periods"),
+        ("timebase.gap_jitter_k", tb.gap_jitter_k, 0.0, 1000.0, ""),
+        ("stillness.window_s", sl.window_s, 0.01, 10.0, "s"),
+        ("stillness.lookback_s", sl.lookback_s, 0.0, 10.0, "s"),
+        ("stillness.mean_k", sl.mean_k, 0.0, 100.0, ""),
+        (
+            "stillness.mean_abs_dps",
+            sl.mean_abs_dps,
+            0.0,
+            10.0,
+            "deg/s",
+        ),
+        ("stillness.var_k", sl.var_k, 1.0, 100.0, ""),
+        ("stillness.inst_k", sl.inst_k, 0.5, 100.0, ""),
+        ("stillness.exit_inst_k", sl.exit_inst_k, 0.5, 100.0, ""),
+        ("stillness.exit_mean_k", sl.exit_mean_k, 0.0, 100.0, ""),
+        ("stillness.exit_var_k", sl.exit_var_k, 1.0, 100.0, ""),
+        (
+            "stillness.noise_floor_dps",
+            sl.noise_floor_dps,
+            1e-4,
+            10.0,
+            "deg/s",
+        ),
+        ("stillness.settle_s", sl.settle_s, 0.0, 10.0, "s"),
+        (
+            "inclination.min_rate_dps",
+            inc.min_rate_dps,
+            0.0,
+            2000.0,
+            "deg/s",
+        ),
+        ("inclination.memory_s", inc.memory_s, 1.0, 1e6, "s"),
+        (
+            "inclination.min_evidence",
+            inc.min_evidence,
+            0.0,
+            1e9,
+            "(deg/s)^2 s",
+        ),
+        ("inclination.max_coeff", inc.max_coeff, 0.0, 0.5, ""),
+        ("vibration.window_s", p.vibration.window_s, 0.02, 60.0, "s"),
+        (
+            "motion_bias.refine_prior_dps",
+            mb.refine_prior_dps,
+            1e-6,
+            10.0,
+            "deg/s",
+        ),
+        (
+            "motion_bias.refine_prior_scale",
+            mb.refine_prior_scale,
+            1e-6,
+            0.5,
+            "",
+        ),
+        (
+            "motion_bias.refine_floor_deg",
+            mb.refine_floor_deg,
+            1e-3,
+            90.0,
+            "deg",
+        ),
+        (
+            "motion_bias.refine_arw_deg_per_sqrt_s",
+            mb.refine_arw_deg_per_sqrt_s,
+            0.0,
+            10.0,
+            "deg/sqrt(s)",
+        ),
+        (
+            "motion_bias.refine_offset_walk",
+            mb.refine_offset_walk,
+            0.0,
+            1.0,
+            "deg/s/sqrt(s)",
+        ),
+        (
+            "motion_bias.refine_drift_walk",
+            mb.refine_drift_walk,
+            0.0,
+            1.0,
+            "deg/s/sqrt(s)",
+        ),
+        (
+            "motion_bias.refine_still_s",
+            mb.refine_still_s,
+            0.0,
+            3600.0,
+            "s",
+        ),
+        (
+            "motion_bias.refine_scale_walk",
+            mb.refine_scale_walk,
+            0.0,
+            1.0,
+            "1/sqrt(s)",
+        ),
+        (
+            "motion_bias.refine_gate_sigma",
+            mb.refine_gate_sigma,
+            0.0,
+            100.0,
+            "",
+        ),
+        (
+            "motion_bias.refine_max_dps",
+            mb.refine_max_dps,
+            0.0,
+            10.0,
+            "deg/s",
+        ),
+        (
+            "motion_bias.refine_max_scale",
+            mb.refine_max_scale,
+            0.0,
+            0.5,
+            "",
+        ),
+        ("temperature.max_weight_s", te.max_weight_s, 1.0, 1e7, "s"),
+        ("temperature.min_still_s", te.min_still_s, 0.0, 3600.0, "s"),
+        (
+            "kalman.bias_rw_dps_per_sqrt_s",
+            ka.bias_rw_dps_per_sqrt_s,
+            0.0,
+            1.0,
+            "deg/s/sqrt(s)",
+        ),
+        (
+            "kalman.bias_drift_rw",
+            ka.bias_drift_rw,
+            0.0,
+            1.0,
+            "deg/s^2/sqrt(s)",
+        ),
+        (
+            "kalman.bias_drift_init_dps_per_s",
+            ka.bias_drift_init_dps_per_s,
+            0.0,
+            1.0,
+            "deg/s^2",
+        ),
+        (
+            "kalman.jerk_straight",
+            ka.jerk_straight,
+            1e-3,
+            1e7,
+            "deg/s^3/sqrt(Hz)",
+        ),
+        (
+            "kalman.jerk_turning",
+            ka.jerk_turning,
+            1e-3,
+            1e7,
+            "deg/s^3/sqrt(Hz)",
+        ),
+        (
+            "kalman.jerk_accelerating",
+            ka.jerk_accelerating,
+            1e-3,
+            1e7,
+            "deg/s^3/sqrt(Hz)",
+        ),
+        (
+            "kalman.turn_rate_dps",
+            ka.turn_rate_dps,
+            0.0,
+            2000.0,
+            "deg/s",
+        ),
+        ("kalman.accel_dps2", ka.accel_dps2, 0.0, 1e6, "deg/s^2"),
+        ("hde.spacing_deg", hde.spacing_deg, 1.0, 360.0, "deg"),
+        ("hde.capture_deg", hde.capture_deg, 0.0, 45.0, "deg"),
+        ("hde.min_straight_s", hde.min_straight_s, 0.0, 3600.0, "s"),
+        ("hde.max_curve_deg", hde.max_curve_deg, 0.0, 90.0, "deg"),
+        ("hde.tau_s", hde.tau_s, 0.01, 3600.0, "s"),
+        ("hde.min_vibration_k", hde.min_vibration_k, 0.0, 1000.0, ""),
+        ("fault.stuck_s", f.stuck_s, 0.0, 3600.0, "s"),
+        (
+            "fault.stuck_samples",
+            f64::from(f.stuck_samples),
+            1.0,
+            1e9,
+            "samples",
+        ),
+    ];
+    if let Some(r) = hde.reference_deg {
+        v.push(("hde.reference_deg", r, -360.0, 360.0, "deg"));
+    }
+    v
 }
 
 /// Every problem in `c`, in table order; empty when the config is valid.
@@ -169,6 +422,10 @@ pub fn validate(c: &Config) -> Vec<Problem> {
         k.fail("device.mock_profile", e);
     }
     mock_faults(&mut k, &d.mock_faults);
+
+    for (key, v, min, max, unit) in pipeline_ranges(&c.pipeline) {
+        k.range(&format!("pipeline.{key}"), v, min, max, unit);
+    }
 
     let a = &c.acquire;
     if !(RING_MIN..=RING_MAX).contains(&a.ring_capacity) {
@@ -375,6 +632,38 @@ mod tests {
         assert_eq!(keys(&c), ["log.level"]);
         c.log.level = "warn,l3gd20d::daemon=debug".into();
         assert!(keys(&c).is_empty());
+    }
+
+    #[test]
+    fn pipeline_numbers_outside_their_ranges_are_refused() {
+        let mut c = Config::default();
+        c.pipeline.kalman.bias_drift_rw = f64::NAN;
+        c.pipeline.startup_s = -5.0;
+        c.pipeline.startup_timeout_s = -1.0;
+        c.pipeline.hde.reference_deg = Some(f64::INFINITY);
+        c.pipeline.fault.stuck_samples = 0;
+        assert_eq!(
+            keys(&c),
+            [
+                "pipeline.startup_s",
+                "pipeline.startup_timeout_s",
+                "pipeline.kalman.bias_drift_rw",
+                "pipeline.fault.stuck_samples",
+                "pipeline.hde.reference_deg",
+            ]
+        );
+        let msg = &validate(&c)[0].message;
+        assert_eq!(msg, "-5 is outside 0.5..=600 s");
+    }
+
+    #[test]
+    fn every_pipeline_default_is_inside_its_range() {
+        for (key, v, min, max, _) in pipeline_ranges(&PipelineConfig::default()) {
+            assert!(
+                (min..=max).contains(&v),
+                "{key} = {v} outside {min}..={max}"
+            );
+        }
     }
 
     #[test]

@@ -27,6 +27,8 @@ pub struct ControlPlane {
     pub log: LogHandle,
     pub deadline_ns: Option<u64>,
     pub store: crate::state::StateStore,
+    /// The gyro's name in messages (`/dev/spidev0.0`, `mock:room`).
+    pub device: String,
 }
 
 /// How often the control plane looks at the threads.
@@ -61,9 +63,15 @@ fn notify(states: &[NotifyState]) {
 fn status_line(shared: &Shared) -> String {
     let st = shared.status();
     let state = st.daemon_state().map_or("unknown", DaemonState::as_str);
+    let c = shared.counters.snapshot();
     format!(
-        "{state}: {:.1} Hz, {} samples, {} overruns, {} dropped, {} bus errors",
-        st.sample_rate_hz, st.samples, st.overruns, st.dropped, st.bus_errors
+        "{state}: {:.1} Hz, {} samples, {} overruns, {} dropped, {} bus errors, {} lost",
+        st.sample_rate_hz,
+        st.samples,
+        st.overruns,
+        st.dropped,
+        st.bus_errors,
+        c.lost_overrun + c.lost_bus
     )
 }
 
@@ -104,6 +112,7 @@ impl ControlPlane {
                         return Err(DaemonError::WorkerStopped);
                     }
                     let now = MonotonicClock::now();
+                    super::check_stalled_transfer(&self.shared, &self.device, now);
                     if !ready && self.shared.published.load(Ordering::Relaxed) > 0 {
                         ready = true;
                         tracing::info!(prefix = %self.config.publish.service_prefix, "publishing");

@@ -95,6 +95,22 @@ pub fn build_status(
     st
 }
 
+/// A pipeline output was replaced by the output guard (non-finite or
+/// absurd): counted, and said in the status's last error (the heading itself
+/// carries SENSOR_FAULT | DEGRADED, so the state reads sensor-fault).
+fn note_rejected_output(shared: &Shared) {
+    let n = shared.rejected_outputs.fetch_add(1, Ordering::Relaxed) + 1;
+    let text = format!("{n} pipeline outputs not finite or out of range; last good heading kept");
+    if n.is_power_of_two() {
+        tracing::error!("{text}");
+    }
+    *shared
+        .counters
+        .last_error
+        .lock()
+        .unwrap_or_else(|p| p.into_inner()) = Some(text);
+}
+
 /// The thread's body. Reports on `ready` whether the services could be
 /// created, then runs until the shared stop flag is set.
 pub fn run(
@@ -130,6 +146,7 @@ pub fn run(
     let mut restarts = 0u32;
     let mut publish_failures = 0u64;
     let mut watch = ctx.watch;
+    let mut rejected_seen = 0u64;
 
     while !shared.stop.load(Ordering::Relaxed) {
         shared.heartbeat.fetch_add(1, Ordering::Relaxed);
@@ -142,6 +159,10 @@ pub fn run(
                     sample.flags |= Flags::SENSOR_FAULT;
                 }
                 let out = pipeline.push(&sample);
+                if pipeline.rejected_outputs() != rejected_seen {
+                    rejected_seen = pipeline.rejected_outputs();
+                    note_rejected_output(&shared);
+                }
                 if out.flags.contains(Flags::GAP) {
                     gaps += 1;
                 }
@@ -192,6 +213,7 @@ pub fn run(
                     let mut p = Pipeline::new(*pcfg, pipeline.device().clone(), init);
                     p.set_heading_deg(heading);
                     pipeline = p;
+                    rejected_seen = 0;
                     restarts += 1;
                     tracing::info!(
                         "pipeline reconfigured; start-up calibration restarts (keep the robot still)"
@@ -229,8 +251,14 @@ pub fn run(
             tracing::debug!("control: {}", e.report());
         }
         if let Some(deg) = set_heading {
-            tracing::info!(heading_deg = deg, "heading set by a control request");
-            pipeline.set_heading_deg(deg);
+            if pipeline.set_heading_deg(deg) {
+                tracing::info!(heading_deg = deg, "heading set by a control request");
+            } else {
+                tracing::warn!(
+                    heading_deg = deg,
+                    "set-heading request out of range; ignored"
+                );
+            }
         }
         if recalibrate {
             let heading = last.map_or(0.0, |h| h.heading_deg);

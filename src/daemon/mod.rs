@@ -79,6 +79,8 @@ pub struct Shared {
     pub heartbeat: AtomicU64,
     /// Headings published.
     pub published: AtomicU64,
+    /// Pipeline outputs the output guard replaced (`pipeline::guard`).
+    pub rejected_outputs: AtomicU64,
     /// The last status the correction thread built.
     pub status: Mutex<StatusV1>,
     /// The acquisition thread's counters.
@@ -94,6 +96,7 @@ impl Shared {
             stop: AtomicBool::new(false),
             heartbeat: AtomicU64::new(0),
             published: AtomicU64::new(0),
+            rejected_outputs: AtomicU64::new(0),
             status: Mutex::new(StatusV1::default()),
             counters,
             bias_table: Mutex::new(None),
@@ -113,6 +116,11 @@ impl Shared {
             .unwrap_or_else(|p| p.into_inner())
             .clone();
         if let Some(table) = table {
+            // Never persist what would be refused at the next start.
+            if let Err(e) = check_bias_table(&table) {
+                tracing::error!("not saving the bias table: {e}");
+                return;
+            }
             match store.save(BIAS_TABLE_STATE, &table) {
                 Ok(()) => tracing::debug!(bins = table.bins.len(), "bias table saved"),
                 Err(e) => tracing::warn!(
@@ -122,6 +130,76 @@ impl Shared {
             }
         }
     }
+}
+
+/// A bus transfer that has not returned after this long is abandoned: the
+/// status says SENSOR_FAULT with the device and the time in its last error,
+/// and the daemon no longer waits for it to stop (a spidev or i2c-dev
+/// transfer cannot be cancelled from user space; the process exit ends it).
+pub const TRANSFER_TIMEOUT: Duration = Duration::from_secs(1);
+
+/// How long a stopping daemon waits for the acquisition thread before it
+/// leaves it behind (blocked in a transfer): well inside the unit's
+/// `TimeoutStopSec=10s`.
+pub const ACQUIRE_STOP_TIMEOUT: Duration = Duration::from_secs(3);
+
+/// The control plane's check of the transfer under way (each tick): one
+/// that has run longer than [`TRANSFER_TIMEOUT`] is reported once, as a
+/// sensor fault naming `device`.
+pub fn check_stalled_transfer(shared: &Shared, device: &str, now_ns: u64) {
+    let c = &shared.counters;
+    let since = c.transfer_since_ns.load(Ordering::Relaxed);
+    let limit = TRANSFER_TIMEOUT.as_nanos() as u64;
+    if since == 0 || now_ns.saturating_sub(since) <= limit {
+        return;
+    }
+    if c.stall_reported.swap(true, Ordering::Relaxed) {
+        return;
+    }
+    c.stalled_transfers.fetch_add(1, Ordering::Relaxed);
+    c.sensor_fault.store(true, Ordering::Relaxed);
+    let text = format!(
+        "{device}: bus transfer blocked for more than {} ms; abandoned, no samples until it returns",
+        TRANSFER_TIMEOUT.as_millis()
+    );
+    tracing::error!("{text}");
+    *c.last_error.lock().unwrap_or_else(|p| p.into_inner()) = Some(text);
+}
+
+/// Waits up to `limit` for `handle`'s thread to end; `None` if it did not
+/// (it is then left running, detached).
+fn join_within<T>(
+    handle: std::thread::JoinHandle<T>,
+    limit: Duration,
+) -> Option<std::thread::Result<T>> {
+    let until = std::time::Instant::now() + limit;
+    while !handle.is_finished() {
+        if std::time::Instant::now() >= until {
+            return None;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    Some(handle.join())
+}
+
+/// The stop line's account of every sample: published, dropped from the
+/// ring, lost in overruns, lost to bus errors and re-probes, replaced by
+/// the output guard.
+pub fn stop_summary(shared: &Shared) -> String {
+    let c = shared.counters.snapshot();
+    format!(
+        "published={} acquired={} dropped={} lost_overrun={} lost_bus={} overruns={} bus_errors={} \
+         stalled_transfers={} rejected_outputs={}",
+        shared.published.load(Ordering::Relaxed),
+        c.samples,
+        c.dropped,
+        c.lost_overrun,
+        c.lost_bus,
+        c.overruns,
+        c.bus_errors,
+        c.stalled_transfers,
+        shared.rejected_outputs.load(Ordering::Relaxed),
+    )
 }
 
 /// The state file of the temperature-binned bias table.
@@ -139,10 +217,52 @@ pub fn state_store(cfg: &Config) -> StateStore {
     }
 }
 
+/// Largest |zero-rate offset| a persisted bias bin may hold, deg/s: the
+/// L3GD20's is of order 10 (datasheet: +-10 at 250 dps, +-75 at 2000 dps).
+pub const MAX_TABLE_BIAS_DPS: f64 = 100.0;
+/// Largest |bin temperature|, degC: OUT_TEMP is a signed byte.
+pub const MAX_TABLE_TEMP_C: f64 = 128.0;
+/// Largest bin weight, seconds of still data (the pipeline caps it far below).
+pub const MAX_TABLE_WEIGHT_S: f64 = 1e7;
+/// Most bins in a table (one per degC of the signed byte's range).
+pub const MAX_TABLE_BINS: usize = 256;
+
+/// The bias table's values within their documented ranges: every number
+/// finite, |bias| <= [`MAX_TABLE_BIAS_DPS`], |temp_c| <= [`MAX_TABLE_TEMP_C`],
+/// weight in 0..=[`MAX_TABLE_WEIGHT_S`], at most [`MAX_TABLE_BINS`] bins.
+/// The error names the bin and the value.
+pub fn check_bias_table(t: &BiasTable) -> Result<(), String> {
+    if t.bins.len() > MAX_TABLE_BINS {
+        return Err(format!("{} bins, more than {MAX_TABLE_BINS}", t.bins.len()));
+    }
+    for (i, b) in t.bins.iter().enumerate() {
+        for (axis, &v) in b.bias_dps.iter().enumerate() {
+            if !(v.is_finite() && v.abs() <= MAX_TABLE_BIAS_DPS) {
+                return Err(format!(
+                    "bins[{i}].bias_dps[{axis}] = {v} is outside -{MAX_TABLE_BIAS_DPS}..={MAX_TABLE_BIAS_DPS} deg/s"
+                ));
+            }
+        }
+        if !(b.temp_c.is_finite() && b.temp_c.abs() <= MAX_TABLE_TEMP_C) {
+            return Err(format!(
+                "bins[{i}].temp_c = {} is outside -{MAX_TABLE_TEMP_C}..={MAX_TABLE_TEMP_C} degC",
+                b.temp_c
+            ));
+        }
+        if !(b.weight_s.is_finite() && (0.0..=MAX_TABLE_WEIGHT_S).contains(&b.weight_s)) {
+            return Err(format!(
+                "bins[{i}].weight_s = {} is outside 0..={MAX_TABLE_WEIGHT_S} s",
+                b.weight_s
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// The persisted bias table, if a valid one is there; anything else is
 /// logged and ignored (never fatal).
 pub fn load_bias_table(store: &StateStore) -> Option<BiasTable> {
-    match store.load::<BiasTable>(BIAS_TABLE_STATE) {
+    match store.load_valid::<BiasTable>(BIAS_TABLE_STATE, check_bias_table) {
         LoadOutcome::Loaded(t) => {
             tracing::info!(bins = t.bins.len(), dir = %store.directory().display(), "bias table loaded");
             Some(t)
@@ -416,13 +536,22 @@ pub fn run(job: RunJob) -> Result<(), DaemonError> {
         log,
         deadline_ns,
         store: store.clone(),
+        device: dev.name.clone(),
     };
     let outcome = control.run();
 
     shared.stop.store(true, Ordering::Relaxed);
-    let acq_result = acquisition
-        .join()
-        .map_err(|_| DaemonError::Panicked("acquisition"))?;
+    let acq_result = match join_within(acquisition, ACQUIRE_STOP_TIMEOUT) {
+        Some(r) => r.map_err(|_| DaemonError::Panicked("acquisition"))?,
+        None => {
+            tracing::error!(
+                "{}: the acquisition thread did not stop within {} s (blocked in a bus transfer); leaving it behind",
+                dev.name,
+                ACQUIRE_STOP_TIMEOUT.as_secs()
+            );
+            Ok(())
+        }
+    };
     correction
         .join()
         .map_err(|_| DaemonError::Panicked("correction"))?;
@@ -433,12 +562,6 @@ pub fn run(job: RunJob) -> Result<(), DaemonError> {
     shared.save_state(&store);
     outcome?;
     acq_result?;
-    let st = shared.status();
-    tracing::info!(
-        published = shared.published.load(Ordering::Relaxed),
-        overruns = st.overruns,
-        dropped = st.dropped,
-        "stopped"
-    );
+    tracing::info!("stopped: {}", stop_summary(&shared));
     Ok(())
 }

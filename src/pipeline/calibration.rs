@@ -66,48 +66,97 @@ impl Default for Calibration {
     }
 }
 
-/// A calibration value the pipeline cannot use.
+/// The documented range of each calibration value (also checked on what
+/// `calibrate` fits before it writes): a value outside it is refused with
+/// its key. Wide enough for any real L3GD20 unit (scale error ~1-2 %, tilt a
+/// few degrees, zero-rate change 0.03 deg/s/degC, motion bias up to ~1 deg/s).
+pub mod limits {
+    /// Per-axis scale factor.
+    pub const SCALE: (f64, f64) = (0.5, 2.0);
+    /// |scale_tempco_per_c|, 1/degC (the part: ~2e-4).
+    pub const SCALE_TEMPCO: f64 = 0.01;
+    /// |tilt| coefficient (tan of the tilt, 0.5 = 27 deg).
+    pub const TILT: f64 = 0.5;
+    /// |bias_tempco_dps_per_c|, deg/s/degC.
+    pub const BIAS_TEMPCO: f64 = 1.0;
+    /// Motion-bias point: vibration, (deg/s)^2.
+    pub const VIBRATION: (f64, f64) = (0.0, 1e4);
+    /// Motion-bias point: |temperature_c|, degC.
+    pub const TEMPERATURE: f64 = 200.0;
+    /// Motion-bias point: |offset_dps|, deg/s.
+    pub const OFFSET: f64 = 10.0;
+    /// Most motion-bias points.
+    pub const POINTS: usize = 10_000;
+}
+
+/// A calibration value the pipeline cannot use: its key (`scale[2]`,
+/// `motion_bias[3].offset_dps`) and what is wrong with it.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
-pub enum CalibrationValueError {
-    #[error("scale[{index}] = {value}: must be a positive number")]
-    Scale { index: usize, value: f64 },
-    #[error("scale_tempco_per_c must be finite")]
-    ScaleTempco,
-    #[error("tilt = {0:?}: each must be finite and within 0.5")]
-    Tilt([f64; 2]),
-    #[error("bias_tempco_dps_per_c must be finite")]
-    BiasTempco,
-    #[error("motion_bias[{0}]: vibration must be >= 0 and all values finite")]
-    MotionBias(usize),
+#[error("{key}: {message}")]
+pub struct CalibrationValueError {
+    pub key: String,
+    pub message: String,
+}
+
+/// A number as an error message shows it: `1e300`, `2.25e15`, `-1`, `0.6`,
+/// `NaN`, `inf` (plain `{}` writes 1e300 with 300 digits).
+pub(crate) fn show(v: f64) -> String {
+    let a = v.abs();
+    if v.is_finite() && a != 0.0 && !(1e-4..1e9).contains(&a) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
+fn check(key: impl Into<String>, v: f64, min: f64, max: f64) -> Result<(), CalibrationValueError> {
+    if v.is_finite() && (min..=max).contains(&v) {
+        Ok(())
+    } else {
+        Err(CalibrationValueError {
+            key: key.into(),
+            message: format!("{} is outside {}..={}", show(v), show(min), show(max)),
+        })
+    }
 }
 
 impl Calibration {
-    /// Checks that every value is usable (finite, scale positive).
+    /// Checks that every value is finite and within [`limits`].
     pub fn validate(&self) -> Result<(), CalibrationValueError> {
-        for (index, &value) in self.scale.iter().enumerate() {
-            if !value.is_finite() || value <= 0.0 {
-                return Err(CalibrationValueError::Scale { index, value });
+        use limits::*;
+        for (i, &v) in self.scale.iter().enumerate() {
+            check(format!("scale[{i}]"), v, SCALE.0, SCALE.1)?;
+        }
+        check(
+            "scale_tempco_per_c",
+            self.scale_tempco_per_c,
+            -SCALE_TEMPCO,
+            SCALE_TEMPCO,
+        )?;
+        if let Some(t) = self.tilt {
+            for (i, &v) in t.iter().enumerate() {
+                check(format!("tilt[{i}]"), v, -TILT, TILT)?;
             }
         }
-        if !self.scale_tempco_per_c.is_finite() {
-            return Err(CalibrationValueError::ScaleTempco);
+        if let Some(b) = self.bias_tempco_dps_per_c {
+            check("bias_tempco_dps_per_c", b, -BIAS_TEMPCO, BIAS_TEMPCO)?;
         }
-        if let Some(t) = self.tilt
-            && t.iter().any(|v| !v.is_finite() || v.abs() > 0.5)
-        {
-            return Err(CalibrationValueError::Tilt(t));
-        }
-        if let Some(b) = self.bias_tempco_dps_per_c
-            && !b.is_finite()
-        {
-            return Err(CalibrationValueError::BiasTempco);
+        if self.motion_bias.len() > POINTS {
+            return Err(CalibrationValueError {
+                key: "motion_bias".into(),
+                message: format!("{} points, more than {POINTS}", self.motion_bias.len()),
+            });
         }
         for (i, p) in self.motion_bias.iter().enumerate() {
-            if !(p.vibration.is_finite() && p.temperature_c.is_finite() && p.offset_dps.is_finite())
-                || p.vibration < 0.0
-            {
-                return Err(CalibrationValueError::MotionBias(i));
-            }
+            let key = |f: &str| format!("motion_bias[{i}].{f}");
+            check(key("vibration"), p.vibration, VIBRATION.0, VIBRATION.1)?;
+            check(
+                key("temperature_c"),
+                p.temperature_c,
+                -TEMPERATURE,
+                TEMPERATURE,
+            )?;
+            check(key("offset_dps"), p.offset_dps, -OFFSET, OFFSET)?;
         }
         Ok(())
     }
@@ -133,7 +182,7 @@ mod tests {
         };
         assert_eq!(
             c.validate().unwrap_err().to_string(),
-            "scale[1] = -1: must be a positive number"
+            "scale[1]: -1 is outside 0.5..=2"
         );
     }
 
@@ -144,8 +193,8 @@ mod tests {
             ..Calibration::default()
         };
         assert_eq!(
-            tilted.validate(),
-            Err(CalibrationValueError::Tilt([0.6, 0.0]))
+            tilted.validate().unwrap_err().to_string(),
+            "tilt[0]: 0.6 is outside -0.5..=0.5"
         );
         let table = Calibration {
             motion_bias: vec![
@@ -157,6 +206,49 @@ mod tests {
             ],
             ..Calibration::default()
         };
-        assert_eq!(table.validate(), Err(CalibrationValueError::MotionBias(1)));
+        assert_eq!(
+            table.validate().unwrap_err().key,
+            "motion_bias[1].vibration"
+        );
+    }
+
+    #[test]
+    fn huge_and_non_finite_values_are_refused_naming_their_key() {
+        let cases: [(Calibration, &str); 4] = [
+            (
+                Calibration {
+                    scale: [1.0, 1.0, f64::INFINITY],
+                    ..Calibration::default()
+                },
+                "scale[2]",
+            ),
+            (
+                Calibration {
+                    scale: [1.0, 1.0, 2.25e15],
+                    ..Calibration::default()
+                },
+                "scale[2]",
+            ),
+            (
+                Calibration {
+                    bias_tempco_dps_per_c: Some(f64::NAN),
+                    ..Calibration::default()
+                },
+                "bias_tempco_dps_per_c",
+            ),
+            (
+                Calibration {
+                    motion_bias: vec![MotionBiasPoint {
+                        offset_dps: 1e300,
+                        ..MotionBiasPoint::default()
+                    }],
+                    ..Calibration::default()
+                },
+                "motion_bias[0].offset_dps",
+            ),
+        ];
+        for (c, key) in cases {
+            assert_eq!(c.validate().unwrap_err().key, key);
+        }
     }
 }

@@ -23,7 +23,8 @@
 //! 13. [`hde`]: heading drift elimination on straight runs, whose
 //!     corrections refine the motion bias ([`pulled_runs`]);
 //!
-//! then the [`degraded`] latch and the output. Every stage has an `enabled`
+//! then the [`degraded`] latch and the output, which passes the [`guard`]
+//! (no non-finite or absurd value leaves the pipeline). Every stage has an `enabled`
 //! switch in its `[pipeline.<stage>]` table, so an ablation is one flag away.
 
 // Per-axis loops index several arrays at once; indices read clearer there.
@@ -35,6 +36,7 @@ pub mod decode;
 pub mod degraded;
 pub mod delay;
 pub mod fault;
+pub mod guard;
 pub mod hde;
 pub mod inclination;
 pub mod kalman;
@@ -214,6 +216,7 @@ pub struct Pipeline {
     phase: Phase,
     heading_offset: f64,
     device: DeviceInfo,
+    guard: guard::OutputGuard,
 }
 
 impl Pipeline {
@@ -239,6 +242,7 @@ impl Pipeline {
             },
             heading_offset: 0.0,
             device,
+            guard: guard::OutputGuard::default(),
         }
     }
 
@@ -291,10 +295,26 @@ impl Pipeline {
         }
     }
 
-    /// Sets the current heading (control request "set heading").
-    pub fn set_heading_deg(&mut self, deg: f64) {
+    /// Sets the current heading (control request "set heading"). A heading
+    /// that is not finite or beyond [`guard::MAX_HEADING_DEG`] changes
+    /// nothing and returns false; a non-finite current heading (it cannot
+    /// be, the output guard aside) is replaced, not offset.
+    pub fn set_heading_deg(&mut self, deg: f64) -> bool {
+        if !(deg.is_finite() && deg.abs() <= guard::MAX_HEADING_DEG) {
+            return false;
+        }
         let current = self.current_heading();
-        self.heading_offset += deg - current;
+        if current.is_finite() && self.heading_offset.is_finite() {
+            self.heading_offset += deg - current;
+        } else {
+            self.heading_offset = deg;
+        }
+        true
+    }
+
+    /// Outputs the [`guard`] replaced (non-finite or absurd) since the start.
+    pub fn rejected_outputs(&self) -> u64 {
+        self.guard.rejected()
     }
 
     fn current_heading(&self) -> f64 {
@@ -340,7 +360,7 @@ impl Pipeline {
             Phase::Running(r) => r.step(&mut self.unit, &d, step.dt, long_gap, out),
         };
         out.heading_deg += self.heading_offset;
-        out
+        self.guard.check(out)
     }
 }
 

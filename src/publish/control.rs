@@ -9,6 +9,11 @@ use iceoryx2::prelude::*;
 use super::message::{ControlCode, ControlRequestV1, ControlResponseV1, StatusV1, request_kind};
 use super::services::PublishSettings;
 
+/// Largest |heading| a set-heading request may carry, radians (about
+/// 160 000 turns); beyond it, or not finite, it is refused with
+/// [`ControlCode::InvalidArgument`] (`1e308` is finite, but not a heading).
+pub const MAX_SET_HEADING_RAD: f64 = 1e6;
+
 /// What a client asks the daemon.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum ControlRequest {
@@ -38,7 +43,9 @@ impl ControlRequest {
     /// answer with.
     pub fn from_wire(w: &ControlRequestV1) -> Result<Self, ControlCode> {
         match w.kind {
-            request_kind::SET_HEADING if w.arg.is_finite() => {
+            request_kind::SET_HEADING
+                if w.arg.is_finite() && w.arg.abs() <= MAX_SET_HEADING_RAD =>
+            {
                 Ok(ControlRequest::SetHeading { heading_rad: w.arg })
             }
             request_kind::SET_HEADING => Err(ControlCode::InvalidArgument),
@@ -184,15 +191,18 @@ mod tests {
             ControlRequest::from_wire(&w),
             Err(ControlCode::UnknownRequest)
         );
-        let w = ControlRequestV1 {
-            kind: request_kind::SET_HEADING,
-            reserved: 0,
-            arg: f64::NAN,
-        };
-        assert_eq!(
-            ControlRequest::from_wire(&w),
-            Err(ControlCode::InvalidArgument)
-        );
+        for arg in [f64::NAN, f64::INFINITY, 1e308, -1e7] {
+            let w = ControlRequestV1 {
+                kind: request_kind::SET_HEADING,
+                reserved: 0,
+                arg,
+            };
+            assert_eq!(
+                ControlRequest::from_wire(&w),
+                Err(ControlCode::InvalidArgument),
+                "{arg}"
+            );
+        }
     }
 
     #[test]
