@@ -229,6 +229,69 @@ fn python_client_prints_the_published_samples() {
     }
 }
 
+/// Starts the client on `settings` without --count, waits for its first
+/// line (or, with `wait_for_line` false, half a second), sends SIGTERM and
+/// returns its exit status and stderr.
+fn sigterm_client(
+    py: &PathBuf,
+    settings: &PublishSettings,
+    wait_for_line: bool,
+) -> (std::process::ExitStatus, String) {
+    use std::io::{BufRead, BufReader, Read};
+    let mut child = Command::new(py)
+        .arg(repo().join("clients/python/l3gd20d_client.py"))
+        .args(["--service-prefix", &settings.service_prefix])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("python starts");
+    if wait_for_line {
+        let mut first = String::new();
+        BufReader::new(child.stdout.as_mut().unwrap())
+            .read_line(&mut first)
+            .unwrap();
+        assert!(!first.is_empty(), "the client printed nothing");
+    } else {
+        std::thread::sleep(Duration::from_millis(500));
+    }
+    // SAFETY: kill(2) on our own child's pid.
+    assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGTERM) }, 0);
+    let deadline = Instant::now() + TIMEOUT;
+    let status = loop {
+        if let Some(st) = child.try_wait().unwrap() {
+            break st;
+        }
+        if Instant::now() > deadline {
+            let _ = child.kill();
+            panic!("the client did not end within {TIMEOUT:?} of SIGTERM");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let mut stderr = String::new();
+    child
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut stderr)
+        .unwrap();
+    (status, stderr)
+}
+
+#[test]
+fn sigterm_ends_the_python_client_with_status_0_while_receiving_or_waiting() {
+    let Some(py) = python() else { return };
+    let settings = unique_settings();
+    let daemon = Daemon::start(&settings);
+    let (status, stderr) = sigterm_client(&py, &settings, true);
+    assert_eq!(status.code(), Some(0), "{stderr}");
+    assert!(!stderr.contains("Traceback"), "{stderr}");
+    drop(daemon);
+    // No daemon: the client waits for the services; SIGTERM ends that too.
+    let (status, stderr) = sigterm_client(&py, &unique_settings(), false);
+    assert_eq!(status.code(), Some(0), "{stderr}");
+    assert!(!stderr.contains("Traceback"), "{stderr}");
+}
+
 #[test]
 fn python_client_reads_the_status() {
     let Some(py) = python() else { return };

@@ -22,6 +22,17 @@ import time
 
 import iceoryx2 as iox2
 
+# Set by SIGTERM: the loops end at their next turn and main returns 0. An
+# exception raised from the handler instead (sys.exit) would surface inside
+# iceoryx2's native wait, which reports the interrupted call as its own error
+# (a traceback and status 1).
+_stop = False
+
+
+def _on_sigterm(*_):
+    global _stop
+    _stop = True
+
 
 class HeadingV1(ctypes.Structure):
     """``l3gd20d::HeadingV1``: one corrected heading sample, 64 bytes."""
@@ -153,7 +164,8 @@ def is_missing(e: Exception) -> bool:
 
 
 def open_heading(node, prefix: str):
-    """(subscriber, listener) once the daemon's services exist; never creates them."""
+    """(service, subscriber, listener) once the daemon's services exist, or None when
+    SIGTERM came first; never creates them."""
     name = iox2.ServiceName.new(f"{prefix}/heading")
     said = False
     while True:
@@ -167,6 +179,8 @@ def open_heading(node, prefix: str):
             if not said:
                 note(f"no daemon publishes {prefix}/heading yet; waiting")
                 said = True
+            if _stop:
+                return None
             time.sleep(0.1)
 
 
@@ -174,11 +188,14 @@ def run_heading(args: argparse.Namespace) -> int:
     if args.count == 0:
         return 0
     node = make_node(args)
-    _service, subscriber, listener = open_heading(node, args.service_prefix)
+    opened = open_heading(node, args.service_prefix)
+    if opened is None:
+        return 0
+    _service, subscriber, listener = opened
     printed = 0
     last_seq = None
     gaps = 0
-    while args.count is None or printed < args.count:
+    while (args.count is None or printed < args.count) and not _stop:
         while True:
             sample = subscriber.receive()
             if sample is None:
@@ -200,7 +217,13 @@ def run_heading(args: argparse.Namespace) -> int:
             printed += 1
             if args.count is not None and printed >= args.count:
                 return 0
-        listener.timed_wait(POLL)
+        try:
+            listener.timed_wait(POLL)
+        except Exception:
+            # A wait cut short by SIGTERM is the end, not an error.
+            if _stop:
+                return 0
+            raise
     return 0
 
 
@@ -242,7 +265,7 @@ def parse_args(argv):
 def main(argv=None) -> int:
     args = parse_args(argv)
     # SIGTERM ends the client as cleanly as Ctrl-C (status 0).
-    signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
+    signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         return run_status(args) if args.status else run_heading(args)
     except KeyboardInterrupt:

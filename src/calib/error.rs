@@ -75,6 +75,21 @@ pub enum CalibError {
          k_vibration, k_temperature, bias_tempco)"
     )]
     FixUnknown { spec: String, name: String },
+    #[error("--fix {spec}: {value} is outside {min}..={max}")]
+    FixOutOfRange {
+        spec: String,
+        value: String,
+        min: f64,
+        max: f64,
+    },
+    /// The fit ran but its result is not a usable calibration (a scale of
+    /// inf or 1e15 from recordings that do not determine it): nothing is
+    /// written.
+    #[error(
+        "the fit gives {0}: the recordings do not determine this calibration (check their \
+         truth or expected_net_rotation_deg, or --fix the parameter); nothing written"
+    )]
+    Degenerate(crate::pipeline::calibration::CalibrationValueError),
 }
 
 impl CalibError {

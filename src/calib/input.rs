@@ -69,13 +69,23 @@ impl Fixed {
                 spec: spec.to_string(),
                 value: value.to_string(),
             })?;
-        let slot = match name.trim() {
-            "scale_z" => &mut self.scale_z,
-            "tilt_xz" => &mut self.tilt_xz,
-            "tilt_yz" => &mut self.tilt_yz,
-            "k_vibration" => &mut self.k_vibration,
-            "k_temperature" => &mut self.k_temperature,
-            "bias_tempco" => &mut self.bias_tempco,
+        use crate::pipeline::calibration::limits;
+        // The calibration file's ranges, so a fixed value is one the file
+        // may hold (k: the motion bias's slopes, deg/s per (deg/s)^2 and
+        // per degC).
+        let (slot, (min, max)) = match name.trim() {
+            "scale_z" => (&mut self.scale_z, limits::SCALE),
+            "tilt_xz" => (&mut self.tilt_xz, (-limits::TILT, limits::TILT)),
+            "tilt_yz" => (&mut self.tilt_yz, (-limits::TILT, limits::TILT)),
+            "k_vibration" => (&mut self.k_vibration, (-limits::OFFSET, limits::OFFSET)),
+            "k_temperature" => (
+                &mut self.k_temperature,
+                (-limits::BIAS_TEMPCO, limits::BIAS_TEMPCO),
+            ),
+            "bias_tempco" => (
+                &mut self.bias_tempco,
+                (-limits::BIAS_TEMPCO, limits::BIAS_TEMPCO),
+            ),
             other => {
                 return Err(CalibError::FixUnknown {
                     spec: spec.to_string(),
@@ -83,6 +93,14 @@ impl Fixed {
                 });
             }
         };
+        if !(min..=max).contains(&v) {
+            return Err(CalibError::FixOutOfRange {
+                spec: spec.to_string(),
+                value: value.trim().to_string(),
+                min,
+                max,
+            });
+        }
         *slot = Some(v);
         Ok(())
     }

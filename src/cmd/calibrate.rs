@@ -50,8 +50,11 @@ pub fn read_input(path: &Path) -> anyhow::Result<FitInput> {
                 .ok()
                 .filter(|v| v.is_finite())
                 .ok_or_else(|| {
+                    let line = reader
+                        .metadata_line("expected_net_rotation_deg")
+                        .map_or(String::new(), |l| format!(":{l}"));
                     usage(anyhow!(
-                        "{}: metadata expected_net_rotation_deg={v:?} is not a number",
+                        "{}{line}: metadata expected_net_rotation_deg={v:?} is not a number",
                         path.display()
                     ))
                 })?,
@@ -70,6 +73,26 @@ pub fn read_input(path: &Path) -> anyhow::Result<FitInput> {
     })
 }
 
+/// An output path that cannot be a file (a directory, or in a directory
+/// that does not exist) is bad usage (exit 2, as for replay and record),
+/// found before the fit runs.
+fn check_output(path: &Path) -> anyhow::Result<()> {
+    if path.is_dir() {
+        return Err(usage(anyhow!("{}: is a directory", path.display())));
+    }
+    let parent = path.parent().filter(|p| !p.as_os_str().is_empty());
+    if let Some(dir) = parent
+        && !dir.is_dir()
+    {
+        return Err(usage(anyhow!(
+            "{}: the directory {} does not exist",
+            path.display(),
+            dir.display()
+        )));
+    }
+    Ok(())
+}
+
 /// Runs `l3gd20d calibrate`: nothing is written when the fit is refused.
 pub fn run(args: CalibrateArgs) -> anyhow::Result<ExitCode> {
     let mut opts = FitOptions {
@@ -82,6 +105,7 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<ExitCode> {
             args.startup_s
         )));
     }
+    check_output(&args.output)?;
     for f in &args.fix {
         opts.fixed.set(f).map_err(fit_error)?;
     }
@@ -91,6 +115,12 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<ExitCode> {
         .map(|p| read_input(p))
         .collect::<anyhow::Result<Vec<_>>>()?;
     let fitted = calib::fit(&inputs, &opts).map_err(fit_error)?;
+    // Never write what `run` would refuse (or, inside the ranges, accept as
+    // nonsense): the fit's result meets the calibration file's limits.
+    fitted
+        .calibration()
+        .validate()
+        .map_err(|e| fit_error(CalibError::Degenerate(e)))?;
     let text = calib::file::to_toml(&fitted)?;
     crate::atomic::write_file(&args.output, |w| w.write_all(text.as_bytes()))
         .context("calibrate")?;

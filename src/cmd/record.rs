@@ -52,6 +52,7 @@ pub fn run(args: RecordArgs) -> anyhow::Result<ExitCode> {
     let opened = std::time::Instant::now();
     let chip = crate::daemon::probe_with_retries(dev.acquire.as_mut())
         .with_context(|| dev.name.clone())?;
+    device::check_odr_for_chip(chip, cfg.device.odr_hz).with_context(|| dev.name.clone())?;
 
     let mut meta = Metadata::default();
     meta.set("odr_hz", dev.device_info.odr_hz);

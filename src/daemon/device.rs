@@ -230,6 +230,21 @@ pub fn open(cfg: &Config, mock_seed: u64) -> Result<OpenedDevice, GyroError> {
 }
 
 /// The ODR code a nominal rate maps to (for messages and tests).
+/// The configured rate must be one of the chip's own (case: `odr_hz = 100`,
+/// an L3GD20H rate, on an L3GD20 would run at 95 Hz while the status says
+/// 100): checked once WHO_AM_I says which chip it is.
+pub fn check_odr_for_chip(chip: Chip, odr_hz: u32) -> Result<(), GyroError> {
+    if chip.odr_code_for_hz(f64::from(odr_hz)).is_some() {
+        return Ok(());
+    }
+    let rates: Vec<String> = chip.odr_table_hz().iter().map(|r| r.to_string()).collect();
+    Err(GyroError::Setting(format!(
+        "device.odr_hz: {odr_hz} Hz is not a rate of the {} found (WHO_AM_I); it runs at {} Hz",
+        chip.name(),
+        rates.join(", ")
+    )))
+}
+
 pub fn odr_code(hz: u32) -> Option<OdrCode> {
     Chip::L3gd20
         .odr_code_for_hz(f64::from(hz))
@@ -239,6 +254,18 @@ pub fn odr_code(hz: u32) -> Option<OdrCode> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_l3gd20h_rate_on_an_l3gd20_is_a_setting_error() {
+        let e = check_odr_for_chip(Chip::L3gd20, 100).unwrap_err();
+        assert!(e.is_bad_input());
+        assert_eq!(
+            e.to_string(),
+            "device.odr_hz: 100 Hz is not a rate of the L3GD20 found (WHO_AM_I); it runs at 95, 190, 380, 760 Hz"
+        );
+        check_odr_for_chip(Chip::L3gd20, 760).unwrap();
+        check_odr_for_chip(Chip::L3gd20h, 100).unwrap();
+    }
 
     #[test]
     fn a_missing_spidev_is_a_usage_error_naming_the_path() {

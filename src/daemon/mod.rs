@@ -473,6 +473,10 @@ pub fn run(job: RunJob) -> Result<(), DaemonError> {
         device: dev.name.clone(),
         source,
     })?;
+    device::check_odr_for_chip(chip, cfg.device.odr_hz).map_err(|source| DaemonError::Probe {
+        device: dev.name.clone(),
+        source,
+    })?;
     tracing::info!(device = %dev.name, chip = %chip, odr_hz = dev.device_info.odr_hz, "gyro found");
 
     let shared = Arc::new(Shared::new(dev.acquire.counters()));

@@ -133,10 +133,10 @@ impl PublishSettings {
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
             .ipc(|| {
-                format!(
-                    "cannot create iceoryx2 node {name:?} (root path {})",
-                    config.global.root_path()
-                )
+                let root = config.global.root_path().to_string();
+                let hint = super::error::ownership_hint(&root, &config.global.prefix.to_string())
+                    .map_or(String::new(), |h| format!("; {h}"));
+                format!("cannot create iceoryx2 node {name:?} (root path {root}){hint}")
             })
     }
 }

@@ -51,6 +51,9 @@ pub enum ErrorKind {
         byte: usize,
     },
     LineTooLong,
+    /// More metadata than [`super::reader::MAX_METADATA_BYTES`] or
+    /// [`super::reader::MAX_METADATA_PAIRS`].
+    MetadataTooLarge,
 }
 
 /// An error in a recording, naming the file, line and column at fault.
@@ -124,15 +127,16 @@ impl fmt::Display for RecordingError {
                 write!(f, "invalid UTF-8 at byte {byte} of the line")
             }
             ErrorKind::LineTooLong => write!(f, "line longer than {MAX_LINE_BYTES} bytes"),
+            ErrorKind::MetadataTooLarge => write!(
+                f,
+                "more metadata than {} pairs or {} KiB before the header",
+                super::reader::MAX_METADATA_PAIRS,
+                super::reader::MAX_METADATA_BYTES / 1024
+            ),
         }
     }
 }
 
-impl std::error::Error for RecordingError {
-    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
-        match &self.kind {
-            ErrorKind::Open(e) | ErrorKind::Read(e) => Some(e),
-            _ => None,
-        }
-    }
-}
+/// No `source`: the message already holds the I/O error's text, and a
+/// chain printed with `{:#}` would say it twice.
+impl std::error::Error for RecordingError {}

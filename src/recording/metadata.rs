@@ -4,17 +4,26 @@
 use super::{ErrorKind, Metadata};
 
 /// The typed metadata every recording must carry.
+/// The plausible range of `odr_hz`, Hz.
+pub const ODR_MIN_HZ: f64 = 10.0;
+pub const ODR_MAX_HZ: f64 = 10_000.0;
+
 impl Metadata {
     /// `odr_hz`: the nominal output data rate, a positive finite number.
+    ///
+    /// A plausible gyro rate: the L3GD20's are 95..=760 Hz, other sources'
+    /// recordings may differ, but a rate far outside 10..=10000 Hz is a
+    /// wrong value (`odr_hz=0.001` would take a 95 Hz file for one sample
+    /// every 1000 s).
     pub fn odr_hz(&self) -> Result<f64, ErrorKind> {
         let v = self
             .get("odr_hz")
             .ok_or(ErrorKind::MissingMetadata { key: "odr_hz" })?;
         match v.trim().parse::<f64>() {
-            Ok(x) if x.is_finite() && x > 0.0 => Ok(x),
+            Ok(x) if (ODR_MIN_HZ..=ODR_MAX_HZ).contains(&x) => Ok(x),
             _ => Err(ErrorKind::BadMetadata {
                 key: "odr_hz",
-                expected: "a positive number of Hz",
+                expected: "a rate in 10..=10000 Hz",
                 found: v.to_string(),
             }),
         }

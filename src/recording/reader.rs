@@ -31,6 +31,17 @@ use super::{ErrorKind, MAGIC, Metadata, Record, RecordingError};
 /// without newlines into memory).
 pub const MAX_LINE_BYTES: usize = 1 << 20;
 
+/// The most metadata accepted before the header: pairs, and bytes of
+/// metadata and comment lines (the reader keeps the pairs in memory).
+pub const MAX_METADATA_PAIRS: usize = 1024;
+pub const MAX_METADATA_BYTES: u64 = 256 << 10;
+/// Largest |t_s| accepted, seconds (31 years): beyond it a stamp is a
+/// wrong value, not a time (a step of 1e290 s integrates to nonsense).
+pub const MAX_T_S: f64 = 1e9;
+/// Largest step between consecutive rows' `t_s`, seconds (11.6 days): a
+/// longer hole is not a gap in a recording but a wrong stamp.
+pub const MAX_T_STEP_S: f64 = 1e6;
+
 /// Buffer size of [`RecordingReader::open`]: large reads keep replay fast.
 const OPEN_BUFFER_BYTES: usize = 1 << 18;
 
@@ -66,13 +77,17 @@ pub struct RecordingReader<R: BufRead> {
     bytes_read: u64,
     prev_t: f64,
     done: bool,
+    /// The line of each metadata pair.
+    meta_lines: Vec<u64>,
 }
 
 impl RecordingReader<BufReader<File>> {
     /// Opens a file with a large read buffer.
     pub fn open(path: &Path) -> Result<Self, RecordingError> {
         let name = path.display().to_string();
-        let f = File::open(path).map_err(|e| RecordingError {
+        // A regular file, opened without blocking (a FIFO or a directory is
+        // refused by name, not waited on or read as an error).
+        let f = crate::bounded::open_regular(path).map_err(|e| RecordingError {
             file: name.clone(),
             line: None,
             column: None,
@@ -100,6 +115,7 @@ impl<R: BufRead> RecordingReader<R> {
             bytes_read: 0,
             prev_t: f64::NEG_INFINITY,
             done: false,
+            meta_lines: Vec::new(),
         };
         r.read_preamble()?;
         Ok(r)
@@ -175,8 +191,14 @@ impl<R: BufRead> RecordingReader<R> {
                 return Err(self.err(None, ErrorKind::NoHeader));
             };
             let text = self.line_str()?;
+            if self.bytes_read > MAX_METADATA_BYTES {
+                return Err(self.err(None, ErrorKind::MetadataTooLarge));
+            }
             if let Some(comment) = text.strip_prefix('#') {
                 if let Some(pairs) = parse_metadata_line(comment) {
+                    if self.meta.pairs.len() + pairs.len() > MAX_METADATA_PAIRS {
+                        return Err(self.err(None, ErrorKind::MetadataTooLarge));
+                    }
                     meta_lines.extend(std::iter::repeat_n(self.line_no, pairs.len()));
                     self.meta.pairs.extend(pairs);
                 }
@@ -192,6 +214,7 @@ impl<R: BufRead> RecordingReader<R> {
             break;
         }
         let header_line = self.line_no;
+        self.meta_lines = meta_lines.clone();
         // A metadata error names the line of the bad pair, or the header
         // when the key is missing.
         let at = |r: &mut Self, key: &str, kind: ErrorKind| {
@@ -250,6 +273,12 @@ impl<R: BufRead> RecordingReader<R> {
     /// The metadata pairs, in file order.
     pub fn metadata(&self) -> &Metadata {
         &self.meta
+    }
+
+    /// The line of the first metadata pair with this key.
+    pub fn metadata_line(&self, key: &str) -> Option<u64> {
+        let i = self.meta.pairs.iter().position(|(k, _)| k == key)?;
+        self.meta_lines.get(i).copied()
     }
 
     /// The nominal output data rate (`odr_hz`), checked at open.
@@ -345,8 +374,8 @@ impl<R: BufRead> RecordingReader<R> {
             match role {
                 Role::T => {
                     t_s = match parse_f64(field.trim()) {
-                        Ok(x) if x.is_finite() => x,
-                        _ => return Err(bad("a finite number of seconds")),
+                        Ok(x) if x.is_finite() && x.abs() <= MAX_T_S => x,
+                        _ => return Err(bad("a finite number of seconds within 1e9")),
                     }
                 }
                 Role::Gyro(i) => {
@@ -388,6 +417,16 @@ impl<R: BufRead> RecordingReader<R> {
             };
             return Err(self.err(Some("t_s"), e));
         }
+        if self.prev_t.is_finite() && t_s - self.prev_t > MAX_T_STEP_S {
+            let found = field_text(t_s);
+            return Err(self.err(
+                Some("t_s"),
+                ErrorKind::BadValue {
+                    expected: "a step of at most 1e6 s from the previous row",
+                    found,
+                },
+            ));
+        }
         self.prev_t = t_s;
         rec.t_s = t_s;
         Ok(rec)
@@ -400,6 +439,10 @@ impl<R: BufRead> Iterator for RecordingReader<R> {
     fn next(&mut self) -> Option<Self::Item> {
         self.next_record().transpose()
     }
+}
+
+fn field_text(v: f64) -> String {
+    crate::pipeline::calibration::show(v)
 }
 
 /// Parses a decimal integer (optional sign, surrounding spaces allowed) in
