@@ -81,6 +81,11 @@ struct Daemon {
 
 impl Daemon {
     fn start(settings: &PublishSettings) -> Daemon {
+        Daemon::start_every(settings, Duration::from_millis(5))
+    }
+
+    /// Publishes a sample every `period` (in slices of 5 ms, so a drop is quick).
+    fn start_every(settings: &PublishSettings, period: Duration) -> Daemon {
         let settings = settings.clone();
         let stop = Arc::new(AtomicBool::new(false));
         let flag = stop.clone();
@@ -96,7 +101,10 @@ impl Daemon {
                 p.poll_control(|_| panic!("no control in this test"))
                     .unwrap();
                 i += 1;
-                std::thread::sleep(Duration::from_millis(5));
+                let until = Instant::now() + period;
+                while Instant::now() < until && !flag.load(Ordering::Relaxed) {
+                    std::thread::sleep(Duration::from_millis(5));
+                }
             }
         });
         ready_rx.recv_timeout(TIMEOUT).expect("publisher ready");
@@ -254,6 +262,8 @@ fn sigterm_client(
     } else {
         std::thread::sleep(Duration::from_millis(500));
     }
+    // Let it enter its wait (well inside the 2 s between samples).
+    std::thread::sleep(Duration::from_millis(300));
     // SAFETY: kill(2) on our own child's pid.
     assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGTERM) }, 0);
     let deadline = Instant::now() + TIMEOUT;
@@ -281,7 +291,9 @@ fn sigterm_client(
 fn sigterm_ends_the_python_client_with_status_0_while_receiving_or_waiting() {
     let Some(py) = python() else { return };
     let settings = unique_settings();
-    let daemon = Daemon::start(&settings);
+    // One sample every 2 s: the client is in iceoryx2's wait when SIGTERM
+    // comes, which then fails with InterruptSignal before the handler runs.
+    let daemon = Daemon::start_every(&settings, Duration::from_secs(2));
     let (status, stderr) = sigterm_client(&py, &settings, true);
     assert_eq!(status.code(), Some(0), "{stderr}");
     assert!(!stderr.contains("Traceback"), "{stderr}");

@@ -159,6 +159,10 @@ def make_node(args: argparse.Namespace):
     )
 
 
+def is_interrupt(e: Exception) -> bool:
+    return bool(e.args) and e.args[0] == "InterruptSignal"
+
+
 def is_missing(e: Exception) -> bool:
     return bool(e.args) and e.args[0] in ("DoesNotExist", "IsMarkedForDestruction")
 
@@ -219,11 +223,11 @@ def run_heading(args: argparse.Namespace) -> int:
                 return 0
         try:
             listener.timed_wait(POLL)
-        except Exception:
-            # A wait cut short by SIGTERM is the end, not an error.
-            if _stop:
-                return 0
-            raise
+        except iox2.ListenerWaitError as e:
+            # A signal cut the wait short; iceoryx2 reports it before the
+            # Python handler has run, so look at _stop on the next turn.
+            if not is_interrupt(e):
+                raise
     return 0
 
 
@@ -238,6 +242,8 @@ def run_status(args: argparse.Namespace) -> int:
     subscriber = service.subscriber_builder().create()
     deadline = time.monotonic() + 3.0
     while time.monotonic() < deadline:
+        if _stop:
+            return 0
         sample = subscriber.receive()
         if sample is not None:
             s = StatusV1.from_buffer_copy(sample.payload().contents)

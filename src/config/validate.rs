@@ -60,7 +60,15 @@ impl Checker {
             use crate::pipeline::calibration::show;
             self.fail(
                 key,
-                format!("{} is outside {}..={}{unit}", show(v), show(min), show(max)),
+                if v.is_finite() {
+                    format!("{} is outside {}..={}{unit}", show(v), show(min), show(max))
+                } else {
+                    format!(
+                        "{v} is not a finite number in {}..={}{unit}",
+                        show(min),
+                        show(max)
+                    )
+                },
             );
         }
     }

@@ -115,7 +115,15 @@ fn check(key: impl Into<String>, v: f64, min: f64, max: f64) -> Result<(), Calib
     } else {
         Err(CalibrationValueError {
             key: key.into(),
-            message: format!("{} is outside {}..={}", show(v), show(min), show(max)),
+            message: if v.is_finite() {
+                format!("{} is outside {}..={}", show(v), show(min), show(max))
+            } else {
+                format!(
+                    "{v} is not a finite number in {}..={}",
+                    show(min),
+                    show(max)
+                )
+            },
         })
     }
 }
