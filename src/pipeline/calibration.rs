@@ -73,8 +73,10 @@ impl Default for Calibration {
 pub mod limits {
     /// Per-axis scale factor.
     pub const SCALE: (f64, f64) = (0.5, 2.0);
-    /// |scale_tempco_per_c|, 1/degC (the part: ~2e-4).
-    pub const SCALE_TEMPCO: f64 = 0.01;
+    /// |scale_tempco_per_c|, 1/degC (the part: ~2e-4): at most a 51 %
+    /// scale change over the 255 degC a signed OUT_TEMP byte can span, so
+    /// the scale stays positive.
+    pub const SCALE_TEMPCO: f64 = 0.002;
     /// |tilt| coefficient (tan of the tilt, 0.5 = 27 deg).
     pub const TILT: f64 = 0.5;
     /// |bias_tempco_dps_per_c|, deg/s/degC.
