@@ -179,7 +179,8 @@ fn metadata() -> impl Strategy<Value = Metadata> {
     let odr = prop_oneof![
         Just("95".to_string()),
         Just("760".to_string()),
-        (1u32..100_000).prop_map(|v| format!("{}", f64::from(v) / 100.0)),
+        // Within the reader's plausible range, 10..=10000 Hz.
+        (1_000u32..1_000_000).prop_map(|v| format!("{}", f64::from(v) / 100.0)),
     ];
     let fs = prop_oneof![Just(250u32), Just(500), Just(2000)];
     let extra = proptest::collection::vec(("[a-z_][a-z0-9_]{0,10}", meta_value()), 0..5);
@@ -360,7 +361,8 @@ fn check_calibration(result: Result<Calibration, CalibFileError>) -> Result<(), 
         Err(e) => {
             prop_assert!(e.is_bad_input(), "not a usage error: {e:#}");
             let msg = format!("{e:#}");
-            prop_assert!(msg.starts_with("unit.toml: "), "{msg}");
+            // `unit.toml: why` or `unit.toml:LINE[:COL]: key: why`.
+            prop_assert!(msg.starts_with("unit.toml:"), "{msg}");
         }
     }
     Ok(())

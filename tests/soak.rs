@@ -6,7 +6,16 @@
 //! memory stayed flat.
 //!
 //! `L3GD20D_SOAK_S` sets the length (default 60 s; 3600 for an hour),
-//! `L3GD20D_SOAK_SEED` the fault draw (default 1).
+//! `L3GD20D_SOAK_SEED` the fault draw (default 1), `L3GD20D_SOAK_ODR` the
+//! rate (default 95 Hz; the issue's soak: `L3GD20D_SOAK_S=600
+//! L3GD20D_SOAK_ODR=760`).
+//!
+//! The count check: over the span of the received stamps the chip made
+//! about span x measured rate samples; each is received, missed in a
+//! sequence gap, or counted lost by the daemon (its stop line's
+//! `lost_overrun` + `lost_bus`, estimated from the stamps either side of
+//! each hole). The sum is printed against the expectation and must agree
+//! within 2 %.
 
 mod common;
 
@@ -90,9 +99,10 @@ fn soak_with_random_faults_accounts_for_every_sample_and_leaks_nothing() {
     let length_s: f64 = env_or("L3GD20D_SOAK_S", 60.0);
     let seed: u64 = env_or("L3GD20D_SOAK_SEED", 1);
     assert!(length_s >= 20.0, "L3GD20D_SOAK_S must be at least 20");
+    let odr: u32 = env_or("L3GD20D_SOAK_ODR", 95);
     let (faults, n_faults) = random_faults(length_s, seed);
-    eprintln!("soak: {length_s} s, seed {seed}, faults {n_faults:?}\n{faults}");
-    let env = Env::new("soak", &faults);
+    eprintln!("soak: {length_s} s at {odr} Hz, seed {seed}, faults {n_faults:?}\n{faults}");
+    let env = Env::new("soak", &format!("{faults}[device]\nodr_hz = {odr}\n"));
     let mut d = env.start("room", "daemon");
     let pid = d.child.id();
     let mut sub = open_subscriber(&env.settings());
@@ -104,9 +114,12 @@ fn soak_with_random_faults_accounts_for_every_sample_and_leaks_nothing() {
     let mut first_seq = None;
     let mut last_seq = 0;
     let mut flagged = 0u32;
+    let (mut t_first, mut t_last) = (None, 0u64);
     while started.elapsed().as_secs_f64() < length_s {
         if let Some(r) = sub.receive_timeout(Duration::from_millis(50)).unwrap() {
             first_seq.get_or_insert(r.heading.sequence);
+            t_first.get_or_insert(r.heading.timestamp_ns);
+            t_last = r.heading.timestamp_ns;
             last_seq = r.heading.sequence;
             received += 1;
             flagged |= r.heading.flags;
@@ -125,6 +138,7 @@ fn soak_with_random_faults_accounts_for_every_sample_and_leaks_nothing() {
     while quiet_since.elapsed() < Duration::from_secs(1) {
         if let Some(r) = sub.receive_timeout(Duration::from_millis(50)).unwrap() {
             last_seq = r.heading.sequence;
+            t_last = r.heading.timestamp_ns;
             received += 1;
             quiet_since = Instant::now();
         }
@@ -161,6 +175,39 @@ fn soak_with_random_faults_accounts_for_every_sample_and_leaks_nothing() {
         status.overruns
     );
     assert!(status.bus_errors > 0, "no fault reached the daemon");
+
+    // Every sample the chip made over the received span is accounted for.
+    let stop_line = log
+        .lines()
+        .find(|l| l.contains("stopped: published="))
+        .unwrap_or_else(|| panic!("no stop line in the log:\n{log}"));
+    let field = |name: &str| -> u64 {
+        let at = stop_line
+            .find(&format!("{name}="))
+            .unwrap_or_else(|| panic!("{name} not in {stop_line}"));
+        let rest = &stop_line[at + name.len() + 1..];
+        rest.split(|c: char| !c.is_ascii_digit())
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    let lost = field("lost_overrun") + field("lost_bus") + field("dropped");
+    let span_s = (t_last - t_first.unwrap()) as f64 * 1e-9;
+    let expected = span_s * status.sample_rate_hz + 1.0;
+    let accounted = (received + t.missed() + lost) as f64;
+    eprintln!(
+        "soak: {span_s:.1} s at {:.3} Hz measured: expected {expected:.0} samples; \
+         received {received} + missed {} + lost by the daemon {lost} (stop line: {stop_line}) \
+         = {accounted:.0} ({:+.3} %)",
+        status.sample_rate_hz,
+        t.missed(),
+        100.0 * (accounted - expected) / expected
+    );
+    assert!(
+        (accounted - expected).abs() <= 0.02 * expected,
+        "samples unaccounted for: expected {expected:.0}, accounted {accounted:.0}"
+    );
     assert_ne!(flagged & Flags::GAP.bits(), 0, "no gap was ever flagged");
     if n_faults[3] > 0 {
         assert_ne!(
