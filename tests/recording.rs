@@ -178,7 +178,7 @@ fn non_numeric_odr_hz_is_rejected_at_its_line() {
     ));
     assert_eq!(
         e.to_string(),
-        "data.csv:3: metadata odr_hz: expected a positive number of Hz, found \"fast\""
+        "data.csv:3: metadata odr_hz: expected a rate in 10..=10000 Hz, found \"fast\""
     );
 }
 
@@ -257,7 +257,7 @@ fn non_numeric_t_s_is_rejected() {
     let e = err(&rows("zero,1,2,3,4\n"));
     assert_eq!(
         e.to_string(),
-        "data.csv:4: column t_s: expected a finite number of seconds, found \"zero\""
+        "data.csv:4: column t_s: expected a finite number of seconds within 1e9, found \"zero\""
     );
 }
 
