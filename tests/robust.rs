@@ -337,6 +337,27 @@ fn a_transfer_that_never_returns_does_not_outlast_duration() {
     assert!(e.contains("bus transfer blocked"), "{e}");
 }
 
+#[test]
+fn record_with_a_transfer_that_never_returns_ends_at_its_duration() {
+    let env = Env::new("stallr", "[device.mock_faults]\nstalls = [[0.5, 1e9]]\n");
+    let out = env.dir.path().join("rec.csv");
+    let o = Command::new(BIN)
+        .args(["record", "--mock", "--duration", "3", "--output"])
+        .arg(&out)
+        .arg("--config")
+        .arg(&env.config)
+        .output()
+        .unwrap();
+    let e = stderr(&o);
+    assert!(o.status.success(), "{e}");
+    assert!(e.contains("bus transfer blocked"), "{e}");
+    assert!(
+        std::fs::read_to_string(&out)
+            .unwrap()
+            .starts_with("# l3gd20 recording v1")
+    );
+}
+
 // Case 7: a state file that is a FIFO or a symlink to /dev/zero.
 
 #[test]

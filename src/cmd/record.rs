@@ -101,6 +101,7 @@ pub fn run(args: RecordArgs) -> anyhow::Result<ExitCode> {
     let result: anyhow::Result<()> = (|| {
         loop {
             let now = MonotonicClock::now();
+            crate::daemon::check_stalled_transfer(&shared, &dev.name, now);
             let done = crate::shutdown::stop_requested()
                 || shared.stop.load(Ordering::Relaxed)
                 || deadline.is_some_and(|d| now.saturating_sub(started) >= d);
@@ -143,9 +144,16 @@ pub fn run(args: RecordArgs) -> anyhow::Result<ExitCode> {
         Ok(())
     })();
     shared.stop.store(true, Ordering::Relaxed);
-    let acq = acquisition
-        .join()
-        .map_err(|_| anyhow::anyhow!("the acquisition thread panicked"))?;
+    let acq = match crate::daemon::join_within(acquisition, crate::daemon::ACQUIRE_STOP_TIMEOUT) {
+        Some(r) => r.map_err(|_| anyhow::anyhow!("the acquisition thread panicked"))?,
+        None => {
+            tracing::error!(
+                "{}: the acquisition thread did not stop (blocked in a bus transfer); leaving it behind",
+                dev.name
+            );
+            Ok(())
+        }
+    };
     if let Some(t) = fault_schedule {
         let _ = t.join();
     }
@@ -159,12 +167,15 @@ pub fn run(args: RecordArgs) -> anyhow::Result<ExitCode> {
     acq?;
     let c = shared.counters.snapshot();
     eprintln!(
-        "{}: {rows} samples, {:.1} Hz measured, {} overruns, {} dropped, {} bus errors",
+        "{}: {rows} samples, {:.1} Hz measured, {} overruns, {} dropped, {} bus errors, \
+         {} lost in overruns, {} lost to bus errors",
         args.output.display(),
         c.rate_hz,
         c.overruns,
         c.dropped,
-        c.bus_errors
+        c.bus_errors,
+        c.lost_overrun,
+        c.lost_bus
     );
     Ok(ExitCode::SUCCESS)
 }

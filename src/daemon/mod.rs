@@ -168,7 +168,7 @@ pub fn check_stalled_transfer(shared: &Shared, device: &str, now_ns: u64) {
 
 /// Waits up to `limit` for `handle`'s thread to end; `None` if it did not
 /// (it is then left running, detached).
-fn join_within<T>(
+pub fn join_within<T>(
     handle: std::thread::JoinHandle<T>,
     limit: Duration,
 ) -> Option<std::thread::Result<T>> {
