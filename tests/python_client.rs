@@ -81,6 +81,11 @@ struct Daemon {
 
 impl Daemon {
     fn start(settings: &PublishSettings) -> Daemon {
+        Daemon::start_every(settings, Duration::from_millis(5))
+    }
+
+    /// Publishes a sample every `period` (in slices of 5 ms, so a drop is quick).
+    fn start_every(settings: &PublishSettings, period: Duration) -> Daemon {
         let settings = settings.clone();
         let stop = Arc::new(AtomicBool::new(false));
         let flag = stop.clone();
@@ -96,7 +101,10 @@ impl Daemon {
                 p.poll_control(|_| panic!("no control in this test"))
                     .unwrap();
                 i += 1;
-                std::thread::sleep(Duration::from_millis(5));
+                let until = Instant::now() + period;
+                while Instant::now() < until && !flag.load(Ordering::Relaxed) {
+                    std::thread::sleep(Duration::from_millis(5));
+                }
             }
         });
         ready_rx.recv_timeout(TIMEOUT).expect("publisher ready");
@@ -227,6 +235,73 @@ fn python_client_prints_the_published_samples() {
             Flags::DEGRADED.bits().to_string()
         );
     }
+}
+
+/// Starts the client on `settings` without --count, waits for its first
+/// line (or, with `wait_for_line` false, half a second), sends SIGTERM and
+/// returns its exit status and stderr.
+fn sigterm_client(
+    py: &PathBuf,
+    settings: &PublishSettings,
+    wait_for_line: bool,
+) -> (std::process::ExitStatus, String) {
+    use std::io::{BufRead, BufReader, Read};
+    let mut child = Command::new(py)
+        .arg(repo().join("clients/python/l3gd20d_client.py"))
+        .args(["--service-prefix", &settings.service_prefix])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("python starts");
+    if wait_for_line {
+        let mut first = String::new();
+        BufReader::new(child.stdout.as_mut().unwrap())
+            .read_line(&mut first)
+            .unwrap();
+        assert!(!first.is_empty(), "the client printed nothing");
+    } else {
+        std::thread::sleep(Duration::from_millis(500));
+    }
+    // Let it enter its wait (well inside the 2 s between samples).
+    std::thread::sleep(Duration::from_millis(300));
+    // SAFETY: kill(2) on our own child's pid.
+    assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGTERM) }, 0);
+    let deadline = Instant::now() + TIMEOUT;
+    let status = loop {
+        if let Some(st) = child.try_wait().unwrap() {
+            break st;
+        }
+        if Instant::now() > deadline {
+            let _ = child.kill();
+            panic!("the client did not end within {TIMEOUT:?} of SIGTERM");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let mut stderr = String::new();
+    child
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut stderr)
+        .unwrap();
+    (status, stderr)
+}
+
+#[test]
+fn sigterm_ends_the_python_client_with_status_0_while_receiving_or_waiting() {
+    let Some(py) = python() else { return };
+    let settings = unique_settings();
+    // One sample every 2 s: the client is in iceoryx2's wait when SIGTERM
+    // comes, which then fails with InterruptSignal before the handler runs.
+    let daemon = Daemon::start_every(&settings, Duration::from_secs(2));
+    let (status, stderr) = sigterm_client(&py, &settings, true);
+    assert_eq!(status.code(), Some(0), "{stderr}");
+    assert!(!stderr.contains("Traceback"), "{stderr}");
+    drop(daemon);
+    // No daemon: the client waits for the services; SIGTERM ends that too.
+    let (status, stderr) = sigterm_client(&py, &unique_settings(), false);
+    assert_eq!(status.code(), Some(0), "{stderr}");
+    assert!(!stderr.contains("Traceback"), "{stderr}");
 }
 
 #[test]
