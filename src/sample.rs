@@ -1,25 +1,10 @@
 //! The two values that cross module boundaries: a raw sample going into the
 //! pipeline, and a heading coming out of it.
 
-bitflags::bitflags! {
-    /// What is known about one sample's heading (docs/architecture.md
-    /// section 4: the bits of `HeadingV1::flags`).
-    #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
-    pub struct Flags: u32 {
-        /// Start-up calibration still running; the heading is not yet trustworthy.
-        const CALIBRATING = 1 << 0;
-        /// The output is usable but worse than normal (fallback bias, re-convergence).
-        const DEGRADED = 1 << 1;
-        /// At least one axis was at full scale.
-        const SATURATED = 1 << 2;
-        /// Samples were lost before this one (FIFO overrun, ring drop, time gap).
-        const GAP = 1 << 3;
-        /// Heading drift elimination pulled the heading on this sample.
-        const HDE_APPLIED = 1 << 4;
-        /// The sensor is faulty or absent (bus errors, stuck output).
-        const SENSOR_FAULT = 1 << 5;
-    }
-}
+// The output flags and the motion state are part of the wire contract
+// (`HeadingV1::flags`, `HeadingV1::motion_state`): they are defined once, in
+// the client crate, and used here by the pipeline.
+pub use l3gd20d_client::{Flags, MotionState};
 
 /// One gyro sample as it enters the pipeline: raw counts, exactly what the
 /// chip's output registers held, with the time it was taken.
@@ -36,28 +21,6 @@ pub struct Sample {
     /// Flags known before the pipeline sees the sample: [`Flags::GAP`] when
     /// acquisition lost samples before this one, [`Flags::SENSOR_FAULT`].
     pub flags: Flags,
-}
-
-/// What the robot is doing, as the pipeline judges it.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
-#[repr(u32)]
-pub enum MotionState {
-    #[default]
-    Calibrating = 0,
-    Still = 1,
-    Straight = 2,
-    Turning = 3,
-}
-
-impl MotionState {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            MotionState::Calibrating => "calibrating",
-            MotionState::Still => "still",
-            MotionState::Straight => "straight",
-            MotionState::Turning => "turning",
-        }
-    }
 }
 
 /// One corrected heading sample: one per input [`Sample`].

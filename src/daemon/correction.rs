@@ -163,7 +163,7 @@ pub fn run(
                 if let Some(show) = watch.as_mut()
                     && Instant::now() >= next_watch
                 {
-                    show(&HeadingV1::from_output(
+                    show(&crate::publish::heading_v1(
                         &out,
                         st.t_ns,
                         publisher.next_sequence().saturating_sub(1),

@@ -5,7 +5,10 @@
 //! [`ControlResponseV1`]).
 //!
 //! The daemon creates the services with [`Publisher`]; clients only open them
-//! ([`Subscriber`], [`ControlClient`], `l3gd20d echo`, the Python client).
+//! ([`Subscriber`], [`ControlClient`], `l3gd20d echo`, the C library, the
+//! Python client). The payloads, the settings, the subscriber and the control
+//! client are the client crate's ([`l3gd20d_client`], crates/l3gd20d-client),
+//! re-exported here: the wire contract has one definition.
 //! Both build their iceoryx2 configuration from [`PublishSettings`] in code.
 //! Quality of service ([`services`]): heading history 1 (a late joiner gets
 //! the last sample at once), 128 samples per subscriber (a 100 ms stall at
@@ -38,20 +41,15 @@
 //! # Ok(()) }
 //! ```
 
-pub mod control;
-pub mod error;
-pub mod message;
 pub mod publisher;
-pub mod services;
-pub mod subscriber;
 pub mod text;
 
-pub use control::{ControlClient, ControlRequest, ControlResponse};
-pub use error::PublishError;
-pub use message::{
-    CalibrationState, ControlCode, ControlRequestV1, ControlResponseV1, DaemonState, HeadingV1,
-    StatusV1,
+pub use l3gd20d_client::{control, error, message, services, subscriber};
+
+pub use l3gd20d_client::Error as PublishError;
+pub use l3gd20d_client::{
+    CalibrationState, ControlClient, ControlCode, ControlRequest, ControlRequestV1,
+    ControlResponse, ControlResponseV1, DaemonState, HeadingV1, PublishSettings, Received,
+    SequenceEvent, SequenceTracker, StatusV1, Subscriber,
 };
-pub use publisher::Publisher;
-pub use services::PublishSettings;
-pub use subscriber::{Received, SequenceEvent, SequenceTracker, Subscriber};
+pub use publisher::{Publisher, heading_v1};

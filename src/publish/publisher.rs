@@ -1,16 +1,33 @@
 //! The daemon's side: creates the services and publishes on them.
 
-use super::error::{IpcContext, PublishError};
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
+use l3gd20d_client::error::IpcContext;
 
+use super::PublishError;
 use super::control::{ControlRequest, ControlResponse};
-use super::message::{ControlRequestV1, ControlResponseV1, HeadingV1, StatusV1};
+use super::message::{ControlRequestV1, ControlResponseV1, HeadingV1, StatusV1, wrap_rad};
 use super::services::{
     HEADING_HISTORY, HEADING_SUBSCRIBER_BUFFER, MAX_CONTROL_CLIENTS, MAX_NODES, MAX_SUBSCRIBERS,
     PublishSettings, STATUS_SUBSCRIBER_BUFFER, ServiceNames,
 };
-use crate::sample::HeadingOutput;
+use crate::sample::{HeadingOutput, wrap_deg};
+
+/// Converts a pipeline output (degrees) into the wire form (radians).
+pub fn heading_v1(out: &HeadingOutput, timestamp_ns: u64, sequence: u64) -> HeadingV1 {
+    HeadingV1 {
+        timestamp_ns,
+        sequence,
+        heading_rad: wrap_rad(wrap_deg(out.heading_deg).to_radians()),
+        heading_unwrapped_rad: out.heading_deg.to_radians(),
+        yaw_rate_rad_s: out.yaw_rate_dps.to_radians(),
+        heading_std_rad: out.heading_std_deg.to_radians(),
+        bias_rad_s: out.bias_dps.to_radians() as f32,
+        temperature_c: out.temperature_c as f32,
+        motion_state: out.motion_state as u32,
+        flags: out.flags.bits(),
+    }
+}
 
 type PubSubService<T> =
     iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
@@ -156,7 +173,7 @@ impl Publisher {
             .loan_uninit()
             .ipc(|| format!("cannot loan a sample on {}", self.names.heading.as_str()))?;
         sample
-            .write_payload(HeadingV1::from_output(out, timestamp_ns, sequence))
+            .write_payload(heading_v1(out, timestamp_ns, sequence))
             .send()
             .ipc(|| format!("cannot send on {}", self.names.heading.as_str()))?;
         Ok(sequence)
@@ -226,4 +243,65 @@ fn service_error(pattern: &str, name: &ServiceName) -> String {
          e.g. created by a client, must be removed first)",
         name.as_str()
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sample::{Flags, MotionState};
+    use std::f64::consts::PI;
+
+    #[test]
+    fn heading_from_output_converts_degrees_to_radians() {
+        let out = HeadingOutput {
+            t_s: 1.5,
+            heading_deg: 450.0,
+            yaw_rate_dps: -90.0,
+            bias_dps: 0.5,
+            heading_std_deg: 2.0,
+            temperature_c: 3.25,
+            vibration: 0.1,
+            motion_state: MotionState::Turning,
+            flags: Flags::GAP | Flags::HDE_APPLIED,
+        };
+        let h = heading_v1(&out, 123, 7);
+        assert_eq!(h.timestamp_ns, 123);
+        assert_eq!(h.sequence, 7);
+        assert!((h.heading_rad - PI / 2.0).abs() < 1e-12);
+        assert!((h.heading_unwrapped_rad - 2.5 * PI).abs() < 1e-12);
+        assert!((h.yaw_rate_rad_s + PI / 2.0).abs() < 1e-12);
+        assert!((h.heading_std_rad - 2.0f64.to_radians()).abs() < 1e-15);
+        assert!((h.bias_rad_s - 0.5f64.to_radians() as f32).abs() < 1e-9);
+        assert_eq!(h.temperature_c, 3.25);
+        assert_eq!(h.motion_state, 3);
+        assert_eq!(h.motion(), Some(MotionState::Turning));
+        assert_eq!(h.flags, (Flags::GAP | Flags::HDE_APPLIED).bits());
+    }
+
+    #[test]
+    fn wrapped_heading_stays_in_half_open_interval() {
+        for deg in [
+            -180.0,
+            180.0,
+            179.999_999_999_999_97,
+            -179.999_999_999_999_97,
+            -540.0,
+            1e9 + 0.5,
+            -1e-300,
+        ] {
+            let out = HeadingOutput {
+                heading_deg: deg,
+                ..Default::default()
+            };
+            let h = heading_v1(&out, 0, 0);
+            assert!(
+                (-PI..PI).contains(&h.heading_rad),
+                "{deg} -> {}",
+                h.heading_rad
+            );
+        }
+        assert_eq!(wrap_rad(PI), -PI);
+        assert_eq!(wrap_rad(-PI), -PI);
+        assert!((wrap_rad(3.0 * PI / 2.0) + PI / 2.0).abs() < 1e-12);
+    }
 }

@@ -1,10 +1,11 @@
-//! The errors of the publishing side and its clients.
+//! The one error type of the services: the clients' here and the daemon's
+//! publisher.
 
 use std::time::Duration;
 
 /// Why a service could not be set up or used.
 #[derive(Debug, thiserror::Error)]
-pub enum PublishError {
+pub enum Error {
     /// A setting that cannot work (service prefix, iceoryx2 root path or
     /// prefix); the text names it.
     #[error("{0}")]
@@ -24,10 +25,10 @@ pub enum PublishError {
     NoResponse(Duration),
 }
 
-impl PublishError {
+impl Error {
     /// True when a setting was at fault, not iceoryx2 or the daemon.
     pub fn is_bad_input(&self) -> bool {
-        matches!(self, PublishError::Setting(_))
+        matches!(self, Error::Setting(_))
     }
 
     /// The message followed by its causes (`what: why: why`), for a log line.
@@ -43,18 +44,18 @@ impl PublishError {
     }
 }
 
-/// `with_context` for iceoryx2 results: the failed operation, described
-/// lazily, with iceoryx2's error as the source.
-pub(crate) trait IpcContext<T> {
-    fn ipc(self, what: impl FnOnce() -> String) -> Result<T, PublishError>;
+/// `with_context` for iceoryx2 results (here and in the daemon's publisher):
+/// the failed operation, described lazily, with iceoryx2's error as the source.
+pub trait IpcContext<T> {
+    fn ipc(self, what: impl FnOnce() -> String) -> Result<T, Error>;
 }
 
 impl<T, E> IpcContext<T> for Result<T, E>
 where
     E: std::error::Error + Send + Sync + 'static,
 {
-    fn ipc(self, what: impl FnOnce() -> String) -> Result<T, PublishError> {
-        self.map_err(|e| PublishError::Ipc {
+    fn ipc(self, what: impl FnOnce() -> String) -> Result<T, Error> {
+        self.map_err(|e| Error::Ipc {
             what: what(),
             source: Box::new(e),
         })

@@ -3,7 +3,7 @@
 
 use std::time::{Duration, Instant};
 
-use super::error::{IpcContext, PublishError};
+use super::error::{Error, IpcContext};
 use iceoryx2::identifiers::UniquePublisherId;
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::prelude::*;
@@ -107,7 +107,7 @@ pub struct Subscriber {
 
 impl Subscriber {
     /// Opens the services; `Ok(None)` while they do not exist (no daemon yet).
-    pub fn try_open(settings: &PublishSettings) -> Result<Option<Subscriber>, PublishError> {
+    pub fn try_open(settings: &PublishSettings) -> Result<Option<Subscriber>, Error> {
         let names = settings.names()?;
         let node = settings.node("l3gd20d-subscriber")?;
         let heading_service = match node
@@ -157,13 +157,12 @@ impl Subscriber {
     }
 
     /// Opens the services; an error when they do not exist.
-    pub fn open(settings: &PublishSettings) -> Result<Subscriber, PublishError> {
-        Self::try_open(settings)?
-            .ok_or_else(|| PublishError::NoDaemon(settings.service_prefix.clone()))
+    pub fn open(settings: &PublishSettings) -> Result<Subscriber, Error> {
+        Self::try_open(settings)?.ok_or_else(|| Error::NoDaemon(settings.service_prefix.clone()))
     }
 
     /// The next received heading, without waiting.
-    pub fn try_receive(&mut self) -> Result<Option<Received>, PublishError> {
+    pub fn try_receive(&mut self) -> Result<Option<Received>, Error> {
         let Some(sample) = self
             .heading
             .receive()
@@ -182,7 +181,7 @@ impl Subscriber {
 
     /// Waits until the publisher notifies or `timeout` passes (a signal also
     /// ends the wait early). Samples may be there without a notification.
-    pub fn wait(&self, timeout: Duration) -> Result<(), PublishError> {
+    pub fn wait(&self, timeout: Duration) -> Result<(), Error> {
         match self.listener.timed_wait(|_| {}, timeout) {
             Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
             Err(e) => {
@@ -192,7 +191,7 @@ impl Subscriber {
     }
 
     /// The next heading, waiting for it up to `timeout`; `None` on timeout.
-    pub fn receive_timeout(&mut self, timeout: Duration) -> Result<Option<Received>, PublishError> {
+    pub fn receive_timeout(&mut self, timeout: Duration) -> Result<Option<Received>, Error> {
         let deadline = Instant::now() + timeout;
         loop {
             if let Some(r) = self.try_receive()? {
@@ -227,7 +226,7 @@ impl Subscriber {
 
     /// The newest status, waiting up to `timeout` for one (opens
     /// `{prefix}/status` on first use; history 1 gives the last one at once).
-    pub fn latest_status(&mut self, timeout: Duration) -> Result<Option<StatusV1>, PublishError> {
+    pub fn latest_status(&mut self, timeout: Duration) -> Result<Option<StatusV1>, Error> {
         if self.status.is_none() {
             let service = self
                 .node

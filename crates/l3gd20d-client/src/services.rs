@@ -7,10 +7,10 @@ use std::path::PathBuf;
 use iceoryx2::config::Config;
 use iceoryx2::prelude::*;
 
-use super::error::{IpcContext, PublishError};
+use super::error::{Error, IpcContext};
 
-fn bad(text: String) -> PublishError {
-    PublishError::Setting(text)
+fn bad(text: String) -> Error {
+    Error::Setting(text)
 }
 
 /// The default `[publish] service_prefix`.
@@ -63,14 +63,14 @@ impl PublishSettings {
     }
 
     /// Checks every setting; the message names the one at fault.
-    pub fn validate(&self) -> Result<(), PublishError> {
+    pub fn validate(&self) -> Result<(), Error> {
         self.names()?;
         self.iceoryx2_config()?;
         Ok(())
     }
 
     /// The three service names.
-    pub fn names(&self) -> Result<ServiceNames, PublishError> {
+    pub fn names(&self) -> Result<ServiceNames, Error> {
         let p = &self.service_prefix;
         if p.is_empty() {
             return Err(bad("service prefix is empty".into()));
@@ -99,7 +99,7 @@ impl PublishSettings {
     /// iceoryx2's configuration, built in code from its defaults plus ours:
     /// never from an `iceoryx2.toml` looked up in the working directory or
     /// the user's home, so the daemon's behaviour depends on our config only.
-    pub fn iceoryx2_config(&self) -> Result<Config, PublishError> {
+    pub fn iceoryx2_config(&self) -> Result<Config, Error> {
         let mut config = Config::default();
         if let Some(root) = &self.root_path {
             let text = root
@@ -123,7 +123,7 @@ impl PublishSettings {
 
     /// A node with this configuration that installs no signal handlers: the
     /// daemon's control plane (tokio) and echo handle signals themselves.
-    pub fn node(&self, name: &str) -> Result<Node<ipc::Service>, PublishError> {
+    pub fn node(&self, name: &str) -> Result<Node<ipc::Service>, Error> {
         let config = self.iceoryx2_config()?;
         let node_name =
             NodeName::new(name).map_err(|e| bad(format!("node name {name:?}: {e:?}")))?;

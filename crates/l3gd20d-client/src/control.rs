@@ -3,7 +3,7 @@
 
 use std::time::{Duration, Instant};
 
-use super::error::{IpcContext, PublishError};
+use super::error::{Error, IpcContext};
 use iceoryx2::prelude::*;
 
 use super::message::{ControlCode, ControlRequestV1, ControlResponseV1, StatusV1, request_kind};
@@ -102,7 +102,7 @@ pub struct ControlClient {
 }
 
 impl ControlClient {
-    pub fn open(settings: &PublishSettings) -> Result<Self, PublishError> {
+    pub fn open(settings: &PublishSettings) -> Result<Self, Error> {
         let names = settings.names()?;
         let node = settings.node("l3gd20d-control")?;
         let service = node
@@ -127,7 +127,7 @@ impl ControlClient {
         &self,
         request: ControlRequest,
         timeout: Duration,
-    ) -> Result<ControlResponse, PublishError> {
+    ) -> Result<ControlResponse, Error> {
         let response = self.request_wire(request.to_wire(), timeout)?;
         Ok(ControlResponse::from_wire(&response))
     }
@@ -137,7 +137,7 @@ impl ControlClient {
         &self,
         request: ControlRequestV1,
         timeout: Duration,
-    ) -> Result<ControlResponseV1, PublishError> {
+    ) -> Result<ControlResponseV1, Error> {
         let pending = self
             .client
             .send_copy(request)
@@ -151,7 +151,7 @@ impl ControlClient {
                 return Ok(*response.payload());
             }
             if Instant::now() >= deadline {
-                return Err(PublishError::NoResponse(timeout));
+                return Err(Error::NoResponse(timeout));
             }
             std::thread::sleep(Duration::from_millis(1));
         }

@@ -1,6 +1,7 @@
 //! The payloads that cross process boundaries. Each is `#[repr(C)]` plain data
 //! with an explicit iceoryx2 type name, so clients in other languages can
-//! declare the same struct (clients/python/README.md lists every offset).
+//! declare the same struct (clients/python/README.md lists every offset, the
+//! C header `l3gd20d.h` is generated from these definitions).
 //! iceoryx2 checks only the type name, size and alignment when a client opens
 //! a service: a change of layout is a new type name (`HeadingV2`), never a
 //! silent change.
@@ -9,7 +10,49 @@ use std::f64::consts::{PI, TAU};
 
 use iceoryx2::prelude::ZeroCopySend;
 
-use crate::sample::{HeadingOutput, MotionState, wrap_deg};
+bitflags::bitflags! {
+    /// What is known about one sample's heading: the bits of
+    /// [`HeadingV1::flags`] (docs/architecture.md section 4). The daemon's
+    /// pipeline carries the same type on its samples.
+    #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+    pub struct Flags: u32 {
+        /// Start-up calibration still running; the heading is not yet trustworthy.
+        const CALIBRATING = 1 << 0;
+        /// The output is usable but worse than normal (fallback bias, re-convergence).
+        const DEGRADED = 1 << 1;
+        /// At least one axis was at full scale.
+        const SATURATED = 1 << 2;
+        /// Samples were lost before this one (FIFO overrun, ring drop, time gap).
+        const GAP = 1 << 3;
+        /// Heading drift elimination pulled the heading on this sample.
+        const HDE_APPLIED = 1 << 4;
+        /// The sensor is faulty or absent (bus errors, stuck output).
+        const SENSOR_FAULT = 1 << 5;
+    }
+}
+
+/// What the robot is doing, as the daemon's pipeline judges it
+/// ([`HeadingV1::motion_state`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[repr(u32)]
+pub enum MotionState {
+    #[default]
+    Calibrating = 0,
+    Still = 1,
+    Straight = 2,
+    Turning = 3,
+}
+
+impl MotionState {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            MotionState::Calibrating => "calibrating",
+            MotionState::Still => "still",
+            MotionState::Straight => "straight",
+            MotionState::Turning => "turning",
+        }
+    }
+}
 
 /// `l3gd20d::HeadingV1`: one corrected heading sample (docs/architecture.md section 4).
 ///
@@ -49,7 +92,7 @@ pub struct HeadingV1 {
     pub temperature_c: f32,
     /// 0 calibrating, 1 still, 2 straight, 3 turning ([`MotionState`]).
     pub motion_state: u32,
-    /// Bits of [`crate::sample::Flags`].
+    /// Bits of [`Flags`].
     pub flags: u32,
 }
 
@@ -57,20 +100,9 @@ impl HeadingV1 {
     /// The iceoryx2 type name, as clients must declare it.
     pub const TYPE_NAME: &'static str = "l3gd20d::HeadingV1";
 
-    /// Converts a pipeline output (degrees) into the wire form (radians).
-    pub fn from_output(out: &HeadingOutput, timestamp_ns: u64, sequence: u64) -> Self {
-        HeadingV1 {
-            timestamp_ns,
-            sequence,
-            heading_rad: wrap_rad(wrap_deg(out.heading_deg).to_radians()),
-            heading_unwrapped_rad: out.heading_deg.to_radians(),
-            yaw_rate_rad_s: out.yaw_rate_dps.to_radians(),
-            heading_std_rad: out.heading_std_deg.to_radians(),
-            bias_rad_s: out.bias_dps.to_radians() as f32,
-            temperature_c: out.temperature_c as f32,
-            motion_state: out.motion_state as u32,
-            flags: out.flags.bits(),
-        }
+    /// The flags as their type (bits this build does not know are kept).
+    pub fn flags(&self) -> Flags {
+        Flags::from_bits_retain(self.flags)
     }
 
     /// The motion state, or `None` for a value this build does not know.
@@ -383,7 +415,6 @@ impl ControlResponseV1 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sample::Flags;
     use std::mem::{align_of, offset_of, size_of};
 
     #[test]
@@ -450,57 +481,25 @@ mod tests {
     }
 
     #[test]
-    fn heading_from_output_converts_degrees_to_radians() {
-        let out = HeadingOutput {
-            t_s: 1.5,
-            heading_deg: 450.0,
-            yaw_rate_dps: -90.0,
-            bias_dps: 0.5,
-            heading_std_deg: 2.0,
-            temperature_c: 3.25,
-            vibration: 0.1,
-            motion_state: MotionState::Turning,
-            flags: Flags::GAP | Flags::HDE_APPLIED,
-        };
-        let h = HeadingV1::from_output(&out, 123, 7);
-        assert_eq!(h.timestamp_ns, 123);
-        assert_eq!(h.sequence, 7);
-        assert!((h.heading_rad - PI / 2.0).abs() < 1e-12);
-        assert!((h.heading_unwrapped_rad - 2.5 * PI).abs() < 1e-12);
-        assert!((h.yaw_rate_rad_s + PI / 2.0).abs() < 1e-12);
-        assert!((h.heading_std_rad - 2.0f64.to_radians()).abs() < 1e-15);
-        assert!((h.bias_rad_s - 0.5f64.to_radians() as f32).abs() < 1e-9);
-        assert_eq!(h.temperature_c, 3.25);
-        assert_eq!(h.motion_state, 3);
-        assert_eq!(h.motion(), Some(MotionState::Turning));
-        assert_eq!(h.flags, (Flags::GAP | Flags::HDE_APPLIED).bits());
-    }
-
-    #[test]
-    fn wrapped_heading_stays_in_half_open_interval() {
-        for deg in [
-            -180.0,
-            180.0,
-            179.999_999_999_999_97,
-            -179.999_999_999_999_97,
-            -540.0,
-            1e9 + 0.5,
-            -1e-300,
-        ] {
-            let out = HeadingOutput {
-                heading_deg: deg,
-                ..Default::default()
-            };
-            let h = HeadingV1::from_output(&out, 0, 0);
-            assert!(
-                (-PI..PI).contains(&h.heading_rad),
-                "{deg} -> {}",
-                h.heading_rad
-            );
+    fn wrap_rad_maps_into_the_half_open_interval() {
+        for a in [-PI, PI, 3.0 * PI, -5.0 * PI, 1e9 + 0.5, -1e-300, PI - 1e-15] {
+            let w = wrap_rad(a);
+            assert!((-PI..PI).contains(&w), "{a} -> {w}");
         }
         assert_eq!(wrap_rad(PI), -PI);
         assert_eq!(wrap_rad(-PI), -PI);
         assert!((wrap_rad(3.0 * PI / 2.0) + PI / 2.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn flags_are_the_documented_bits() {
+        assert_eq!(Flags::CALIBRATING.bits(), 1);
+        assert_eq!(Flags::DEGRADED.bits(), 2);
+        assert_eq!(Flags::SATURATED.bits(), 4);
+        assert_eq!(Flags::GAP.bits(), 8);
+        assert_eq!(Flags::HDE_APPLIED.bits(), 16);
+        assert_eq!(Flags::SENSOR_FAULT.bits(), 32);
+        assert_eq!(Flags::all().bits(), 0x3f);
     }
 
     #[test]
