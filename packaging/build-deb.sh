@@ -6,8 +6,9 @@
 # Steps: install cargo-deb when missing (pinned, from crates.io, ~2 min once;
 # later runs find it in ~/.cargo/bin); for --target aarch64-unknown-linux-gnu
 # set up the cross toolchain (rustup target, Debian's gcc-aarch64-linux-gnu
-# via apt when root); build the release binary; generate the man pages with
-# the host's l3gd20d-mangen and gzip them (-9n: reproducible); package with
+# via apt when root); build the release binary and libl3gd20d (the C library
+# of subscribers); generate the man pages with the host's l3gd20d-mangen
+# and gzip them (-9n: reproducible); package with
 # `cargo deb --no-build`, stripping the binary (the release profile keeps
 # line tables for backtraces; the robot's SD card does not need them).
 #
@@ -73,6 +74,8 @@ fi
 
 start=$(date +%s)
 cargo build --release --locked "${target_args[@]}" --bin l3gd20d
+# libl3gd20d, the C library of subscribers (crates/l3gd20d-c).
+cargo build --release --locked "${target_args[@]}" -p l3gd20d-c
 # The man pages come from the host's build of the same CLI definition.
 cargo build --release --locked --bin l3gd20d-mangen
 

@@ -34,25 +34,25 @@ fn run(cmd: &mut Command) -> Output {
 }
 
 /// Builds libl3gd20d and the Rust example with the cargo running this test
-/// (a no-op when built already) and returns the profile directory.
+/// (a no-op when they are up to date) and returns the profile directory.
+/// `cargo test` itself does not build a cdylib-only crate's library. The
+/// two packages alone resolve other dependency features than the whole
+/// workspace, so in a fresh target directory this builds iceoryx2 once more.
 fn build_library_and_rust_example() -> PathBuf {
     // target/<profile>/deps/c_client-<hash> -> target/<profile>
     let exe = std::env::current_exe().unwrap();
     let profile_dir = exe.parent().unwrap().parent().unwrap().to_path_buf();
-    for args in [
-        &["-p", "l3gd20d-c"][..],
-        &["-p", "l3gd20d-client", "--example", "subscribe"],
-    ] {
-        let mut cmd = Command::new(env!("CARGO"));
-        cmd.args(["build", "--locked"])
-            .args(args)
-            .current_dir(root())
-            .env("CARGO_TARGET_DIR", profile_dir.parent().unwrap());
-        if profile_dir.file_name().is_some_and(|n| n == "release") {
-            cmd.arg("--release");
-        }
-        run(&mut cmd);
+    let mut cmd = Command::new(env!("CARGO"));
+    let packages = ["-p", "l3gd20d-c", "-p", "l3gd20d-client"];
+    cmd.args(["build", "--locked"])
+        .args(packages)
+        .args(["--lib", "--examples"])
+        .current_dir(root())
+        .env("CARGO_TARGET_DIR", profile_dir.parent().unwrap());
+    if profile_dir.file_name().is_some_and(|n| n == "release") {
+        cmd.arg("--release");
     }
+    run(&mut cmd);
     profile_dir
 }
 

@@ -10,7 +10,9 @@
 //! extracts it with `dpkg -x` into a scratch root and `dpkg -e` for the
 //! control files, and checks the file list, the conffiles, the control
 //! fields and the maintainer scripts (`sh -n`, user creation before the
-//! systemd snippet, no start on install).
+//! systemd snippet, no start on install); then builds the packaged C and C++
+//! examples against the packaged header, library and .pc file and runs them
+//! against the packaged daemon on the mock device.
 
 use std::collections::BTreeSet;
 use std::fs;
@@ -219,14 +221,21 @@ fn maintainer_scripts_name_the_debhelper_token_once() {
 const EXPECTED_FILES: &[&str] = &[
     "/etc/l3gd20d/l3gd20d.toml",
     "/usr/bin/l3gd20d",
+    "/usr/include/l3gd20d.h",
+    "/usr/include/l3gd20d.hpp",
+    "/usr/lib/libl3gd20d.so",
+    "/usr/lib/pkgconfig/l3gd20d.pc",
     "/usr/lib/systemd/system/l3gd20d.service",
     "/usr/share/doc/l3gd20d/CHANGELOG.md",
     "/usr/share/doc/l3gd20d/LICENSE-APACHE",
     "/usr/share/doc/l3gd20d/LICENSE-MIT",
     "/usr/share/doc/l3gd20d/README.md",
     "/usr/share/doc/l3gd20d/copyright",
+    "/usr/share/doc/l3gd20d/examples/c/subscribe.c",
+    "/usr/share/doc/l3gd20d/examples/cpp/subscribe.cpp",
     "/usr/share/doc/l3gd20d/examples/python/README.md",
     "/usr/share/doc/l3gd20d/examples/python/l3gd20d_client.py",
+    "/usr/share/doc/l3gd20d/examples/rust/subscribe.rs",
     "/usr/share/man/man1/l3gd20d-calibrate.1.gz",
     "/usr/share/man/man1/l3gd20d-check-config.1.gz",
     "/usr/share/man/man1/l3gd20d-echo.1.gz",
@@ -318,6 +327,7 @@ fn deb_installs_the_files_conffiles_and_maintainer_scripts() {
     };
     assert_eq!(mode("/usr/bin/l3gd20d"), 0o755);
     assert_eq!(mode("/etc/l3gd20d/l3gd20d.toml"), 0o644);
+    assert_eq!(mode("/usr/lib/libl3gd20d.so"), 0o644);
 
     // The packaged files are the checkout's.
     for (packaged, source) in [
@@ -329,6 +339,30 @@ fn deb_installs_the_files_conffiles_and_maintainer_scripts() {
         (
             "usr/share/doc/l3gd20d/examples/python/l3gd20d_client.py",
             "clients/python/l3gd20d_client.py",
+        ),
+        (
+            "usr/include/l3gd20d.h",
+            "crates/l3gd20d-c/include/l3gd20d.h",
+        ),
+        (
+            "usr/include/l3gd20d.hpp",
+            "crates/l3gd20d-c/include/l3gd20d.hpp",
+        ),
+        (
+            "usr/lib/pkgconfig/l3gd20d.pc",
+            "crates/l3gd20d-c/l3gd20d.pc",
+        ),
+        (
+            "usr/share/doc/l3gd20d/examples/c/subscribe.c",
+            "crates/l3gd20d-c/examples/subscribe.c",
+        ),
+        (
+            "usr/share/doc/l3gd20d/examples/cpp/subscribe.cpp",
+            "crates/l3gd20d-c/examples/subscribe.cpp",
+        ),
+        (
+            "usr/share/doc/l3gd20d/examples/rust/subscribe.rs",
+            "crates/l3gd20d-client/examples/subscribe.rs",
         ),
     ] {
         assert_eq!(
@@ -402,6 +436,87 @@ fn deb_installs_the_files_conffiles_and_maintainer_scripts() {
     assert!(postinst.contains("try-restart l3gd20d.service"));
     let postrm = fs::read_to_string(control.join("postrm")).unwrap();
     assert!(postrm.contains("rm -rf /var/lib/l3gd20d"));
+
+    let arch = field("Architecture");
+    check_c_subscribers_of_the_package(&fsroot, scratch.path(), &arch);
+}
+
+/// A package user's C and C++ subscribers: the packaged examples built with
+/// the system's compilers against the packaged header, library and .pc file
+/// (the extracted root standing in for /), then run against the packaged
+/// daemon on the mock device.
+fn check_c_subscribers_of_the_package(fsroot: &Path, scratch: &Path, arch: &str) {
+    let lib = fsroot.join("usr/lib");
+    let dynamic = run(Command::new("objdump")
+        .arg("-p")
+        .arg(lib.join("libl3gd20d.so")));
+    assert!(
+        String::from_utf8_lossy(&dynamic.stdout).contains("SONAME               libl3gd20d.so"),
+        "the library's SONAME is its installed name"
+    );
+    if arch != "amd64" && arch != "x86_64" {
+        eprintln!("note: {arch} package: the C subscribers are not run on this machine");
+        return;
+    }
+    let prefix = fsroot.join("usr");
+    let flags = run(Command::new("pkg-config")
+        .args(["--cflags", "--libs"])
+        .arg(format!("--define-variable=prefix={}", prefix.display()))
+        .arg("l3gd20d")
+        .env("PKG_CONFIG_PATH", lib.join("pkgconfig"))
+        .env_remove("PKG_CONFIG_LIBDIR"));
+    let flags: Vec<String> = String::from_utf8_lossy(&flags.stdout)
+        .split_whitespace()
+        .map(str::to_string)
+        .collect();
+    let examples = fsroot.join("usr/share/doc/l3gd20d/examples");
+    let c_exe = scratch.join("subscribe");
+    let cpp_exe = scratch.join("subscribe-cpp");
+    run(Command::new("cc")
+        .args(["-std=c11", "-Wall", "-Werror", "-o"])
+        .arg(&c_exe)
+        .arg(examples.join("c/subscribe.c"))
+        .args(&flags)
+        .args(["-lm", "-lpthread"]));
+    run(Command::new("c++")
+        .args(["-std=c++17", "-Wall", "-Werror", "-o"])
+        .arg(&cpp_exe)
+        .arg(examples.join("cpp/subscribe.cpp"))
+        .args(&flags));
+
+    let config = scratch.join("subscribers.toml");
+    fs::write(&config, "[pipeline]\nstartup_s = 1.0\n").unwrap();
+    let prefix = format!("l3gd20d-pkg-{}", std::process::id());
+    let mut daemon = Command::new(fsroot.join("usr/bin/l3gd20d"))
+        .args(["run", "--mock=static", "--service-prefix", &prefix])
+        .arg("--config")
+        .arg(&config)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let results: Vec<_> = [&cpp_exe, &c_exe]
+        .iter()
+        .map(|exe| {
+            Command::new(exe)
+                .args([prefix.as_str(), "200"])
+                .env("LD_LIBRARY_PATH", &lib)
+                .output()
+                .unwrap()
+        })
+        .collect();
+    let _ = daemon.kill();
+    let _ = daemon.wait();
+    for (exe, out) in [&cpp_exe, &c_exe].iter().zip(results) {
+        assert!(
+            out.status.success(),
+            "{} against the packaged daemon: {}\n{}{}",
+            exe.display(),
+            out.status,
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
 }
 
 // --- the man pages' source: the CLI's help, and the README that quotes it ---

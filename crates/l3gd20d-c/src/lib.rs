@@ -438,7 +438,7 @@ fn control(
 /// Asks the daemon to set the current heading to `heading_rad` (radians,
 /// counter-clockwise positive; the unwrapped heading jumps with it). Headings
 /// published after the answer carry the new value. Waits up to `timeout_ms`
-/// for the answer (the daemon answers within one batch, ~30 ms); on
+/// for the answer (the daemon answers once per correction-loop cycle); on
 /// L3GD20D_OK and on L3GD20D_ERR_REFUSED the daemon's status is copied to
 /// `*status_out` unless it is NULL (its heading_sequence is the last heading
 /// published before the request took effect).

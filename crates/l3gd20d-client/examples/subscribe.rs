@@ -101,15 +101,9 @@ fn check(prefix: &str, count: u64) -> Result<u32, String> {
     }
 
     let control = ControlClient::open(&settings).map_err(|e| e.report())?;
-    let target = wrap_rad(h.heading_rad + PI / 2.0);
-    let answer = control
-        .request(
-            ControlRequest::SetHeading {
-                heading_rad: target,
-            },
-            TIMEOUT,
-        )
-        .map_err(|e| e.report())?;
+    let heading_rad = wrap_rad(h.heading_rad + PI / 2.0);
+    let request = ControlRequest::SetHeading { heading_rad };
+    let answer = control.request(request, TIMEOUT).map_err(|e| e.report())?;
     if answer.code != ControlCode::Ok {
         s.fail(format!("set heading: {}", answer.code.as_str()));
     }
@@ -117,7 +111,7 @@ fn check(prefix: &str, count: u64) -> Result<u32, String> {
     while h.sequence <= answer.status.heading_sequence {
         h = s.next()?;
     }
-    let off = wrap_rad(h.heading_rad - target).abs();
+    let off = wrap_rad(h.heading_rad - heading_rad).abs();
     if off >= 0.1 {
         s.fail(format!(
             "seq {}: heading {} rad, {off} rad from the one set",
@@ -125,7 +119,7 @@ fn check(prefix: &str, count: u64) -> Result<u32, String> {
         ));
     }
     println!(
-        "subscribe-rs: set heading {target:.4} rad, seq {} reads {:.4} rad",
+        "subscribe-rs: set heading {heading_rad:.4} rad, seq {} reads {:.4} rad",
         h.sequence, h.heading_rad
     );
     Ok(s.failures)
