@@ -220,6 +220,7 @@ const EXPECTED_FILES: &[&str] = &[
     "/etc/l3gd20d/l3gd20d.toml",
     "/usr/bin/l3gd20d",
     "/usr/lib/systemd/system/l3gd20d.service",
+    "/usr/lib/tmpfiles.d/l3gd20d.conf",
     "/usr/share/doc/l3gd20d/CHANGELOG.md",
     "/usr/share/doc/l3gd20d/LICENSE-APACHE",
     "/usr/share/doc/l3gd20d/LICENSE-MIT",
@@ -326,6 +327,7 @@ fn deb_installs_the_files_conffiles_and_maintainer_scripts() {
             "usr/lib/systemd/system/l3gd20d.service",
             "systemd/l3gd20d.service",
         ),
+        ("usr/lib/tmpfiles.d/l3gd20d.conf", "systemd/l3gd20d.tmpfile"),
         (
             "usr/share/doc/l3gd20d/examples/python/l3gd20d_client.py",
             "clients/python/l3gd20d_client.py",
@@ -395,6 +397,12 @@ fn deb_installs_the_files_conffiles_and_maintainer_scripts() {
         .find("deb-systemd-helper")
         .expect("postinst has cargo-deb's systemd snippet");
     assert!(user < systemd, "the user exists before the unit is touched");
+    // iceoryx2's directories for the user (systemd/l3gd20d.tmpfile), once
+    // the user exists.
+    let tmpfiles = postinst
+        .find("systemd-tmpfiles --create l3gd20d.conf")
+        .expect("postinst creates the tmpfiles.d directories");
+    assert!(user < tmpfiles, "the user exists before its directories");
     assert!(
         !postinst.contains("deb-systemd-invoke start"),
         "not started on install"

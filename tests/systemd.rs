@@ -102,3 +102,40 @@ fn the_unit_agrees_with_the_config_defaults() {
     assert_eq!(values("AmbientCapabilities"), [""]);
     assert_eq!(values("RestrictRealtime"), ["yes"]);
 }
+
+#[test]
+fn the_tmpfiles_entry_gives_iceoryx2_s_directories_to_the_unit_s_user() {
+    // A subscriber started as root before the daemon would create these
+    // owner-only (0750) as root and lock the service out (tests/boot.rs,
+    // "cross-user"); the package creates them at boot for the unit's user.
+    let text = std::fs::read_to_string(root().join("systemd/l3gd20d.tmpfile")).unwrap();
+    let lines: Vec<Vec<&str>> = text
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.starts_with('#'))
+        .map(|l| l.split_whitespace().collect())
+        .collect();
+    // The directories of the iceoryx2 configuration the daemon uses by default.
+    let iox = l3gd20d::config::PublishConfig::default()
+        .settings(None)
+        .iceoryx2_config()
+        .unwrap();
+    let strip = |p: String| p.trim_end_matches('/').to_string();
+    let want = [
+        strip(iox.global.root_path().to_string()),
+        strip(iox.global.node_dir().to_string()),
+        strip(iox.global.service_dir().to_string()),
+    ];
+    let paths: Vec<&str> = lines.iter().map(|f| f[1]).collect();
+    assert_eq!(paths, want, "systemd/l3gd20d.tmpfile");
+    let user = values("User");
+    let group = values("Group");
+    for f in &lines {
+        assert_eq!(f.len(), 6, "{f:?}: type path mode user group age");
+        assert_eq!(f[0], "d", "{f:?}");
+        assert_eq!(f[2], "0750", "{f:?}: iceoryx2's own directory mode");
+        assert_eq!([f[3]], user.as_slice(), "{f:?}");
+        assert_eq!([f[4]], group.as_slice(), "{f:?}");
+        assert_eq!(f[5], "-", "{f:?}: never aged out under a running daemon");
+    }
+}
