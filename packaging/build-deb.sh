@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Builds the Debian package of l3gd20d with cargo-deb.
 #
-#   packaging/build-deb.sh [--target aarch64-unknown-linux-gnu] [--output DIR]
+#   packaging/build-deb.sh [--target aarch64-unknown-linux-gnu] [--output DIR] [--profile dev]
 #
 # Steps: install cargo-deb when missing (pinned, from crates.io, ~2 min once;
 # later runs find it in ~/.cargo/bin); for --target aarch64-unknown-linux-gnu
@@ -14,12 +14,15 @@
 # The .deb goes to DIR (default: $CARGO_TARGET_DIR/debian, or target/debian);
 # its path is the last line printed. The package's contents are described in
 # Cargo.toml's [package.metadata.deb]; maintainer scripts: packaging/debian/.
+# --profile dev packages the debug build instead (same files and scripts, the
+# binary unoptimised): for tests that need a package fast, never to ship.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 CARGO_DEB_VERSION=3.8.0
 target=""
 out=""
+profile=release
 die() { echo "build-deb: $*" >&2; exit 1; }
 while [ $# -gt 0 ]; do
     case "$1" in
@@ -27,7 +30,9 @@ while [ $# -gt 0 ]; do
         --target=*) target=${1#--target=}; shift ;;
         --output) [ $# -ge 2 ] || die "--output needs a value"; out=$2; shift 2 ;;
         --output=*) out=${1#--output=}; shift ;;
-        -h|--help) sed -n '2,16p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+        --profile) [ $# -ge 2 ] || die "--profile needs a value"; profile=$2; shift 2 ;;
+        --profile=*) profile=${1#--profile=}; shift ;;
+ -h|--help) sed -n '2,18p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
         *) die "unknown argument '$1' (see --help)" ;;
     esac
 done
@@ -51,9 +56,14 @@ if ! cargo deb --version >/dev/null 2>&1; then
 fi
 command -v dpkg-shlibdeps >/dev/null 2>&1 || apt_install dpkg-dev
 
+case "$profile" in
+    release) cargo_profile=(--release); dir_name=release ;;
+    dev) cargo_profile=(); dir_name=debug ;;
+    *) die "unsupported --profile '$profile' (release or dev)" ;;
+esac
 deb_env=()
 target_args=()
-profile_dir=$target_dir/release
+profile_dir=$target_dir/$dir_name
 if [ -n "$target" ]; then
     case "$target" in
         aarch64-unknown-linux-gnu) gnu=aarch64-linux-gnu; debarch=arm64 ;;
@@ -68,23 +78,23 @@ if [ -n "$target" ]; then
     # cargo-deb strips with STRIP_<debian triple> (a name with dashes: env(1)).
     deb_env=("STRIP_$gnu=$gnu-strip" "OBJCOPY_$gnu=$gnu-objcopy")
     target_args=(--target "$target")
-    profile_dir=$target_dir/$target/release
+    profile_dir=$target_dir/$target/$dir_name
 fi
 
 start=$(date +%s)
-cargo build --release --locked "${target_args[@]}" --bin l3gd20d
+cargo build "${cargo_profile[@]}" --locked "${target_args[@]}" --bin l3gd20d
 # The man pages come from the host's build of the same CLI definition.
-cargo build --release --locked --bin l3gd20d-mangen
+cargo build "${cargo_profile[@]}" --locked --bin l3gd20d-mangen
 
 mandir=$profile_dir/man
 rm -rf "$mandir"
-"$target_dir/release/l3gd20d-mangen" "$mandir" >/dev/null
+"$target_dir/$dir_name/l3gd20d-mangen" "$mandir" >/dev/null
 gzip -9n "$mandir"/*.1
 
 mkdir -p "$out"
 log=$(mktemp)
 trap 'rm -f "$log"' EXIT
-env "${deb_env[@]}" cargo deb --no-build --strip "${target_args[@]}" --output "$out" | tee "$log"
+env "${deb_env[@]}" cargo deb --no-build --strip --profile "$profile" "${target_args[@]}" --output "$out" | tee "$log"
 deb=$(grep '\.deb$' "$log" | tail -n 1)
 [ -f "$deb" ] || die "cargo deb printed no .deb path"
 echo "build-deb: built in $(( $(date +%s) - start )) s" >&2
