@@ -9,3 +9,24 @@ RUSTDOCFLAGS="-D warnings" cargo doc --no-deps --workspace --locked --quiet
 # The Python client's end-to-end test needs the venv (tests/python_client.rs).
 ./scripts/python-venv.sh
 cargo test --locked
+
+# The boot test (tests/boot.rs, #[ignore]d): the .deb booted under systemd in
+# a Debian 12 container. Run when the host can (root, debootstrap's mirror or
+# a cached root, systemd-nspawn); otherwise skipped with the reason, and not
+# counted as passed. L3GD20D_BOOT_TEST=0 skips it, =1 fails when it cannot run.
+# It packages the debug build cargo test made (the same .deb around an
+# unoptimised binary; L3GD20D_BOOT_PROFILE=release for the shipped build).
+case "${L3GD20D_BOOT_TEST:-auto}" in
+    0) echo "boot test: skipped: L3GD20D_BOOT_TEST=0" ;;
+    *)
+        if reason=$(./scripts/boot-test.sh --probe); then
+            L3GD20D_BOOT_PROFILE=${L3GD20D_BOOT_PROFILE:-dev} \
+                cargo test --locked --test boot -- --ignored --nocapture
+        elif [ "${L3GD20D_BOOT_TEST:-auto}" = 1 ]; then
+            echo "boot test: cannot run (L3GD20D_BOOT_TEST=1): $reason" >&2
+            exit 1
+        else
+            echo "boot test: skipped: $reason"
+        fi
+        ;;
+esac
