@@ -18,7 +18,8 @@
 # package, exercises it (see that script) and writes one line per check to
 # results, then powers the container off. Everything is torn down on exit,
 # on failure or interrupt too: the container (by the pid of the nspawn we
-# started, then any process left whose root is our copy), the copy itself.
+# started, then any process left whose root directory is our copy), the
+# copy itself.
 #
 # Environment:
 #   L3GD20D_DEB          the .deb to test (default: build it)
@@ -109,11 +110,13 @@ teardown() {
         kill -KILL "$nspawn_pid" 2>/dev/null
     fi
     if [ -n "$run_dir" ] && [ -d "$run_dir/root" ]; then
-        # Anything still running inside our copy (its root is the copy):
-        # ours, started by this run's container.
-        local p left=0
+        # Anything still running inside our copy: its root directory is the
+        # copy (same device and inode; the path reads "/" from outside once
+        # the container has pivoted). Ours, started by this run's container.
+        local p left=0 key
+        key=$(stat -c %d:%i "$run_dir/root")
         for p in /proc/[0-9]*; do
-            if [ "$(readlink "$p/root" 2>/dev/null)" = "$run_dir/root" ]; then
+            if [ "$(stat -L -c %d:%i "$p/root" 2>/dev/null)" = "$key" ]; then
                 kill -KILL "${p#/proc/}" 2>/dev/null && left=$((left + 1))
             fi
         done
