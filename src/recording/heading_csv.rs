@@ -18,6 +18,39 @@ pub const HEADING_CSV_HEADER: &str = "t_s,heading_deg,yaw_rate_dps,bias_dps,head
 
 /// Appends one row (with its newline) for `h` to `line`.
 pub fn write_heading_row(line: &mut Vec<u8>, h: &HeadingOutput) {
+    let mut row = Row::new();
+    match fast_row(&mut row, h) {
+        Some(()) => line.extend_from_slice(row.bytes()),
+        None => slow_row(line, h),
+    }
+}
+
+/// Formats the row into `row` when every number takes the fast path (all
+/// rows of a normal run); `None` sends it to [`slow_row`].
+fn fast_row(row: &mut Row, h: &HeadingOutput) -> Option<()> {
+    row.n = 0;
+    row.stamp(stamp_ns(h.t_s)?);
+    for v in [
+        h.heading_deg,
+        h.yaw_rate_dps,
+        h.bias_dps,
+        h.heading_std_deg,
+        h.temperature_c,
+        h.vibration,
+    ] {
+        row.push(b',');
+        row.fixed6(v.is_sign_negative(), micro_units(v)?);
+    }
+    row.push(b',');
+    row.int(h.motion_state as u64);
+    row.push(b',');
+    row.int(u64::from(h.flags.bits()));
+    row.push(b'\n');
+    Some(())
+}
+
+/// The row number by number, each with its own fall-back to std.
+fn slow_row(line: &mut Vec<u8>, h: &HeadingOutput) {
     // Writing into a Vec cannot fail.
     push_shortest(line, h.t_s);
     for v in [
@@ -38,66 +71,185 @@ pub fn write_heading_row(line: &mut Vec<u8>, h: &HeadingOutput) {
     line.push(b'\n');
 }
 
-/// Appends `x` formatted exactly as `format!("{x:.6}")`.
-pub fn push_fixed6(line: &mut Vec<u8>, x: f64) {
+/// The longest fast row: a stamp of 17 bytes, six numbers of at most 15
+/// (sign, 7 digits, point, 6 decimals), two integers of at most 20 and 10,
+/// 8 commas and the newline: 146.
+const ROW_MAX: usize = 160;
+
+/// A row being formatted, on the stack.
+struct Row {
+    b: [u8; ROW_MAX],
+    n: usize,
+}
+
+impl Row {
+    fn new() -> Self {
+        Row {
+            b: [0; ROW_MAX],
+            n: 0,
+        }
+    }
+
+    fn bytes(&self) -> &[u8] {
+        &self.b[..self.n]
+    }
+
+    fn push(&mut self, c: u8) {
+        self.b[self.n] = c;
+        self.n += 1;
+    }
+
+    fn extend(&mut self, s: &[u8]) {
+        self.b[self.n..self.n + s.len()].copy_from_slice(s);
+        self.n += s.len();
+    }
+
+    /// `v` in decimal: up to 999 by table (the whole part of almost every
+    /// number of a row), larger by `itoa`.
+    fn int(&mut self, v: u64) {
+        if v < 10 {
+            self.push(b'0' + v as u8);
+        } else if v < 100 {
+            self.extend(&pair(v as u32));
+        } else if v < 1000 {
+            self.push(b'0' + (v / 100) as u8);
+            self.extend(&pair((v % 100) as u32));
+        } else {
+            self.extend(itoa::Buffer::new().format(v).as_bytes());
+        }
+    }
+
+    /// `units` millionths as `{:.6}` writes them.
+    fn fixed6(&mut self, negative: bool, units: u64) {
+        if negative {
+            self.push(b'-');
+        }
+        self.int(units / 1_000_000);
+        self.push(b'.');
+        self.extend(&six_digits((units % 1_000_000) as u32));
+    }
+
+    /// A stamp of `ns` nanoseconds as its shortest text.
+    fn stamp(&mut self, ns: u64) {
+        self.int(ns / 1_000_000_000);
+        let frac = (ns % 1_000_000_000) as u32;
+        if frac != 0 {
+            self.push(b'.');
+            self.extend(&nine_digits(frac)[..9 - trailing_decimal_zeros(frac)]);
+        }
+    }
+}
+
+/// `|x| * 1e6` rounded to the integer that `format!("{x:.6}")` prints, when
+/// that can be told from the f64 product; `None` otherwise.
+fn micro_units(x: f64) -> Option<u64> {
     // Below 2^42 the product x * 1e6 is within 2^-11 of its exact value, so
     // unless it lies within 1e-3 of a half-integer it rounds to the same
     // integer as the exact decimal expansion that std rounds.
     const LIMIT: f64 = (1u64 << 42) as f64;
     let scaled = x.abs() * 1e6;
     if scaled < LIMIT {
-        let whole = scaled as u64;
+        // Below 2^42 the signed conversion is exact and one instruction.
+        let whole = scaled as i64 as u64;
         let frac = scaled - whole as f64;
         if (frac - 0.5).abs() > 1e-3 {
-            let n = whole + u64::from(frac > 0.5);
-            if x.is_sign_negative() {
-                line.push(b'-');
-            }
-            push_u64(line, n / 1_000_000);
-            line.push(b'.');
-            push_digits(line, n % 1_000_000, 6);
-            return;
+            return Some(whole + u64::from(frac > 0.5));
         }
     }
-    let _ = write!(line, "{x:.6}");
+    None
 }
 
-/// Appends `x` formatted exactly as `format!("{x}")` (the shortest text
-/// that parses back to `x`).
-pub fn push_shortest(line: &mut Vec<u8>, x: f64) {
+/// `x` in integer nanoseconds when the shortest text of `x` is that of
+/// `n * 10^-9`; `None` otherwise.
+fn stamp_ns(x: f64) -> Option<u64> {
     // Timestamps have at most 9 decimals. When n / 1e9 gives back x, the
     // text of n * 10^-9 parses to x (both the division and the parse round
     // the same exact quotient), and below 4e6 s the f64 spacing is under
     // 1e-9, so no shorter decimal reaches x: stripping the trailing zeros
     // gives std's shortest form.
     if (0.0..4e6).contains(&x) && x.is_sign_positive() {
-        let n = (x * 1e9).round() as u64;
+        // x * 1e9 < 2^52, where adding 0.5 is exact: the truncation is
+        // `round()` (half away from zero) without the libm call.
+        let n = (x * 1e9 + 0.5) as i64 as u64;
         if n as f64 / 1e9 == x {
-            push_u64(line, n / 1_000_000_000);
-            let mut frac = n % 1_000_000_000;
-            if frac != 0 {
-                let mut width = 9;
-                while frac.is_multiple_of(10) {
-                    frac /= 10;
-                    width -= 1;
-                }
-                line.push(b'.');
-                push_digits(line, frac, width);
-            }
-            return;
+            return Some(n);
         }
     }
-    let _ = write!(line, "{x}");
+    None
 }
 
-/// Appends the `width` lowest decimal digits of `n`, zero-padded.
-fn push_digits(line: &mut Vec<u8>, mut n: u64, width: usize) {
-    let mut digits = [b'0'; 20];
-    for d in digits[..width].iter_mut().rev() {
-        *d = b'0' + (n % 10) as u8;
-        n /= 10;
+/// Appends `x` formatted exactly as `format!("{x:.6}")`.
+pub fn push_fixed6(line: &mut Vec<u8>, x: f64) {
+    match micro_units(x) {
+        Some(n) => {
+            if x.is_sign_negative() {
+                line.push(b'-');
+            }
+            push_u64(line, n / 1_000_000);
+            line.push(b'.');
+            line.extend_from_slice(&six_digits((n % 1_000_000) as u32));
+        }
+        None => {
+            let _ = write!(line, "{x:.6}");
+        }
     }
-    line.extend_from_slice(&digits[..width]);
+}
+
+/// Appends `x` formatted exactly as `format!("{x}")` (the shortest text
+/// that parses back to `x`).
+pub fn push_shortest(line: &mut Vec<u8>, x: f64) {
+    match stamp_ns(x) {
+        Some(n) => {
+            push_u64(line, n / 1_000_000_000);
+            let frac = (n % 1_000_000_000) as u32;
+            if frac != 0 {
+                line.push(b'.');
+                line.extend_from_slice(&nine_digits(frac)[..9 - trailing_decimal_zeros(frac)]);
+            }
+        }
+        None => {
+            let _ = write!(line, "{x}");
+        }
+    }
+}
+
+/// The number of trailing decimal zeros of `n` > 0.
+fn trailing_decimal_zeros(mut n: u32) -> usize {
+    let mut z = 0;
+    while n.is_multiple_of(10) {
+        n /= 10;
+        z += 1;
+    }
+    z
+}
+
+/// "00".."99": two digits per table look-up.
+const PAIRS: &[u8; 200] = b"0001020304050607080910111213141516171819\
+2021222324252627282930313233343536373839\
+4041424344454647484950515253545556575859\
+6061626364656667686970717273747576777879\
+8081828384858687888990919293949596979899";
+
+/// The two decimal digits of `n` < 100.
+fn pair(n: u32) -> [u8; 2] {
+    let i = n as usize * 2;
+    [PAIRS[i], PAIRS[i + 1]]
+}
+
+/// The six decimal digits of `n` < 10^6, zero-padded.
+fn six_digits(n: u32) -> [u8; 6] {
+    let [a, b] = pair(n / 10_000);
+    let [c, d] = pair(n / 100 % 100);
+    let [e, f] = pair(n % 100);
+    [a, b, c, d, e, f]
+}
+
+/// The nine decimal digits of `n` < 10^9, zero-padded.
+fn nine_digits(n: u32) -> [u8; 9] {
+    let [a, b, c, d, e, f] = six_digits(n % 1_000_000);
+    let high = n / 1_000_000;
+    let [g, h] = pair(high % 100);
+    [b'0' + (high / 100) as u8, g, h, a, b, c, d, e, f]
 }
 
 fn push_u64(line: &mut Vec<u8>, n: u64) {
@@ -108,6 +260,7 @@ fn push_u64(line: &mut Vec<u8>, n: u64) {
 /// [`HeadingOutput`]. Wrap a file or stdout in a `BufWriter` first.
 pub struct HeadingCsvWriter<W: Write> {
     out: W,
+    row: Row,
     line: Vec<u8>,
 }
 
@@ -118,14 +271,19 @@ impl<W: Write> HeadingCsvWriter<W> {
         out.write_all(b"\n")?;
         Ok(HeadingCsvWriter {
             out,
+            row: Row::new(),
             line: Vec::with_capacity(128),
         })
     }
 
     /// Writes one row.
     pub fn write(&mut self, h: &HeadingOutput) -> io::Result<()> {
+        // What write_heading_row does, without the copy through a Vec.
+        if fast_row(&mut self.row, h).is_some() {
+            return self.out.write_all(self.row.bytes());
+        }
         self.line.clear();
-        write_heading_row(&mut self.line, h);
+        slow_row(&mut self.line, h);
         self.out.write_all(&self.line)
     }
 

@@ -19,6 +19,16 @@
 //!   the rows before it have been read. A comment without a newline is fine.
 //! - An empty or `NaN` `truth_heading_deg` is "no truth for this row"
 //!   (`None`), which is what [`super::RecordingWriter`] writes for it.
+//!
+//! Speed: a row is normally read in place from the input's buffer
+//! ([`BufRead::fill_buf`], the newline found with `memchr`) and parsed in
+//! one pass over its bytes ([`parse_row_fast`]), which accepts only the
+//! plain form the writers produce (no spaces, no `+`, no exponent) and
+//! gives exactly the values the full parser gives. Any other line (a
+//! comment, a blank line, a line split across the buffer's end, anything
+//! unusual or wrong) goes through the line-at-a-time path, which checks
+//! everything and names file, line and column in its errors; the two paths
+//! accept the same files and give the same rows.
 
 use std::fs::File;
 use std::io::{BufRead, BufReader, Read};
@@ -300,7 +310,37 @@ impl<R: BufRead> RecordingReader<R> {
         r
     }
 
+    /// The fast path: the next row, when it is a plain data row that lies
+    /// whole in the input's buffer; `None` leaves the input untouched for
+    /// the full path (which also reports any read error).
+    fn fast_row(&mut self) -> Option<Record> {
+        let buf = self.input.fill_buf().ok()?;
+        let end = memchr::memchr(b'\n', buf)?;
+        if end > MAX_LINE_BYTES {
+            return None;
+        }
+        let line = &buf[..end];
+        let line = line.strip_suffix(b"\r").unwrap_or(line);
+        if matches!(line.first(), None | Some(b'#')) {
+            return None;
+        }
+        let rec = parse_row_fast(line, &self.roles)?;
+        // A decrease (or a NaN, which the fast parse never gives) is the
+        // full path's error to report.
+        if !(rec.t_s >= self.prev_t) {
+            return None;
+        }
+        self.input.consume(end + 1);
+        self.line_no += 1;
+        self.bytes_read += end as u64 + 1;
+        self.prev_t = rec.t_s;
+        Some(rec)
+    }
+
     fn next_record_inner(&mut self) -> Result<Option<Record>, RecordingError> {
+        if let Some(rec) = self.fast_row() {
+            return Ok(Some(rec));
+        }
         loop {
             let Some(newline) = self.read_line()? else {
                 return Ok(None);
@@ -402,8 +442,166 @@ impl<R: BufRead> Iterator for RecordingReader<R> {
     }
 }
 
+/// Parses a row of the plain form (`0.123456789,-12,3,40,25,-1.500000`)
+/// in one pass over its bytes: every field of `roles` in order and nothing
+/// after the last, numbers without spaces or exponent; a truth that is
+/// empty or `NaN`; ignored columns ASCII. `None` for anything else, which
+/// the full path then reads (where both accept a field they give the same
+/// value, so which path read a row never shows).
+fn parse_row_fast(line: &[u8], roles: &[Role]) -> Option<Record> {
+    let mut rec = Record::default();
+    let mut t_s = None;
+    let mut c = Cursor { b: line, i: 0 };
+    for (k, &role) in roles.iter().enumerate() {
+        match role {
+            Role::T => t_s = Some(c.decimal()?),
+            Role::Gyro(i) => rec.raw[i] = c.int(i16::MIN.into(), i16::MAX.into())? as i16,
+            Role::Temp => rec.temp_raw = c.int(i8::MIN.into(), i8::MAX.into())? as i8,
+            Role::Truth => {
+                rec.truth_heading_deg = match c.peek() {
+                    None | Some(b',') => None,
+                    Some(b'N') => {
+                        c.literal(b"NaN")?;
+                        None
+                    }
+                    Some(_) => Some(c.decimal()?),
+                }
+            }
+            Role::Ignored => c.skip_ascii(),
+        }
+        // After the last column the line must end; before it, a comma.
+        if k + 1 == roles.len() {
+            if c.i != line.len() {
+                return None;
+            }
+        } else {
+            c.literal(b",")?;
+        }
+    }
+    rec.t_s = t_s?;
+    Some(rec)
+}
+
+/// A position in a line, for [`parse_row_fast`]. Each parser stops at the
+/// first byte that is not part of its field (the comma, normally).
+struct Cursor<'a> {
+    b: &'a [u8],
+    i: usize,
+}
+
+impl Cursor<'_> {
+    fn peek(&self) -> Option<u8> {
+        self.b.get(self.i).copied()
+    }
+
+    fn literal(&mut self, s: &[u8]) -> Option<()> {
+        let end = self.i + s.len();
+        (self.b.get(self.i..end)? == s).then(|| self.i = end)
+    }
+
+    /// Digits from here as an integer (wrapping: the caller bounds the
+    /// count) and their count.
+    fn digits(&mut self) -> (u64, usize) {
+        let start = self.i;
+        let mut n: u64 = 0;
+        while let Some(d) = self.b.get(self.i).map(|c| c.wrapping_sub(b'0'))
+            && d <= 9
+        {
+            n = n.wrapping_mul(10).wrapping_add(u64::from(d));
+            self.i += 1;
+        }
+        (n, self.i - start)
+    }
+
+    /// An optional `-`, then 1-6 digits, in `min..=max` (what `parse_int`
+    /// gives for the same text).
+    fn int(&mut self, min: i32, max: i32) -> Option<i32> {
+        let neg = self.peek() == Some(b'-');
+        self.i += usize::from(neg);
+        let (n, count) = self.digits();
+        if count == 0 || count > 6 {
+            return None;
+        }
+        let v = if neg { -(n as i32) } else { n as i32 };
+        (min..=max).contains(&v).then_some(v)
+    }
+
+    /// An optional sign, digits with at most one `.`, 1-15 digits in all:
+    /// the value [`parse_plain_decimal`] (and so `str::parse`) gives.
+    fn decimal(&mut self) -> Option<f64> {
+        let neg = self.peek() == Some(b'-');
+        self.i += usize::from(matches!(self.peek(), Some(b'-' | b'+')));
+        let (whole, whole_digits) = self.digits();
+        let (frac, frac_digits) = if self.peek() == Some(b'.') {
+            self.i += 1;
+            // A stamp has 9 decimals: 8 of them in one step.
+            let start = self.i;
+            let mut n = 0;
+            if let Some(v) = self.b.get(start..start + 8).and_then(eight_digits) {
+                n = v;
+                self.i += 8;
+            }
+            let (tail, tail_digits) = self.digits();
+            let count = self.i - start;
+            if count > 15 {
+                return None;
+            }
+            (n * POW10_U64[tail_digits] + tail, count)
+        } else {
+            (0, 0)
+        };
+        let digits = whole_digits + frac_digits;
+        if digits == 0 || digits > 15 {
+            return None;
+        }
+        let n = whole * POW10_U64[frac_digits] + frac;
+        let v = n as f64 / POW10[frac_digits];
+        Some(if neg { -v } else { v })
+    }
+
+    /// An ignored field: up to the next comma, which must be ASCII (the
+    /// full path checks UTF-8; anything else is its to read).
+    fn skip_ascii(&mut self) {
+        while let Some(&c) = self.b.get(self.i)
+            && c != b','
+            && c.is_ascii()
+        {
+            self.i += 1;
+        }
+    }
+}
+
+/// The value of 8 ASCII digits, `None` if any byte is not a digit (the
+/// usual SWAR conversion: pairs, then quads, then the eight).
+fn eight_digits(b: &[u8]) -> Option<u64> {
+    let v = u64::from_le_bytes(b.try_into().ok()?);
+    let x = v.wrapping_sub(0x3030_3030_3030_3030);
+    // A byte below '0' borrows (high nibble set), one above '9' reaches
+    // 0x10 when 6 is added: either way a high nibble is set.
+    if (x | x.wrapping_add(0x0606_0606_0606_0606)) & 0xF0F0_F0F0_F0F0_F0F0 != 0 {
+        return None;
+    }
+    let x = (x.wrapping_mul(10) + (x >> 8)) & 0x00FF_00FF_00FF_00FF;
+    let x = (x.wrapping_mul(100) + (x >> 16)) & 0x0000_FFFF_0000_FFFF;
+    Some((x.wrapping_mul(10_000) + (x >> 32)) & 0xFFFF_FFFF)
+}
+
+/// Exact powers of ten up to 10^15, as f64 and as integers.
+const POW10: [f64; 16] = [
+    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15,
+];
+const POW10_U64: [u64; 16] = {
+    let mut t = [1u64; 16];
+    let mut k = 1;
+    while k < 16 {
+        t[k] = t[k - 1] * 10;
+        k += 1;
+    }
+    t
+};
+
 /// Parses a decimal integer (optional sign, surrounding spaces allowed) in
-/// `min..=max`, by hand: this is the hot loop of replay.
+/// `min..=max`, by hand (the full path).
 fn parse_int(field: &str, min: i32, max: i32) -> Option<i32> {
     let b = field.trim_ascii().as_bytes();
     let (neg, digits) = match b.first()? {
@@ -433,10 +631,15 @@ fn parse_int(field: &str, min: i32, max: i32) -> Option<i32> {
 /// digits as an exact integer divided by an exact power of ten is one
 /// correctly rounded operation, the same value the full parser finds.
 fn parse_f64(s: &str) -> Result<f64, std::num::ParseFloatError> {
-    const POW10: [f64; 16] = [
-        1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15,
-    ];
-    let b = s.as_bytes();
+    match parse_plain_decimal(s.as_bytes()) {
+        Some(v) => Ok(v),
+        None => s.parse::<f64>(),
+    }
+}
+
+/// The fast path of [`parse_f64`]: an optional sign, then digits with at
+/// most one `.`, at most 15 digits in all; `None` for any other text.
+fn parse_plain_decimal(b: &[u8]) -> Option<f64> {
     let (neg, body) = match b.first() {
         Some(b'-') => (true, &b[1..]),
         Some(b'+') => (false, &b[1..]),
@@ -465,9 +668,9 @@ fn parse_f64(s: &str) -> Result<f64, std::num::ParseFloatError> {
     }
     if plain && digits > 0 && digits <= 15 {
         let v = n as f64 / POW10[frac_digits];
-        return Ok(if neg { -v } else { v });
+        return Some(if neg { -v } else { v });
     }
-    s.parse::<f64>()
+    None
 }
 
 #[cfg(test)]
@@ -530,6 +733,109 @@ mod tests {
         fn parse_f64_agrees_with_std_on_printed_floats(x in proptest::num::f64::ANY) {
             let s = format!("{x}");
             prop_assert!(same_as_std(&s), "{:?}", s);
+        }
+    }
+
+    /// Every row of `text` read with a 1-byte buffer (no line is ever whole
+    /// in it: the full path only) and with a large one (the fast path where
+    /// it applies): the same rows, or the same error.
+    fn both_paths(text: &[u8]) -> (String, String) {
+        let read = |cap: usize| {
+            let input = std::io::BufReader::with_capacity(cap, text);
+            match RecordingReader::new(input, "t.csv") {
+                Err(e) => format!("open: {e}"),
+                Ok(r) => {
+                    let mut out = String::new();
+                    for row in r {
+                        match row {
+                            Ok(rec) => out.push_str(&format!(
+                                "{:?} {:?} {} {:?}\n",
+                                rec.t_s.to_bits(),
+                                rec.raw,
+                                rec.temp_raw,
+                                rec.truth_heading_deg.map(f64::to_bits)
+                            )),
+                            Err(e) => out.push_str(&format!("error: {e}\n")),
+                        }
+                    }
+                    out
+                }
+            }
+        };
+        (read(1), read(1 << 16))
+    }
+
+    const HEAD: &str = "# l3gd20 recording v1\n# odr_hz=95 fs_dps=250\n";
+
+    #[test]
+    fn fast_and_full_paths_agree_on_odd_rows() {
+        let rows = [
+            "0.5,1,2,3,4,1.5",
+            "0.5, 1,2,3,4,1.5",
+            "+0.6,+1,2,3,4,",
+            "0.7,1,2,3,4,NaN",
+            "0.8,1,2,3,4,nan",
+            "0.9,-32768,32767,0,-128,-0.000001",
+            "1.000000001,0,0,0,127,123456789.012345",
+            "1.0000000012345678,0,0,0,0,1",
+            "1.1,000001,0,0,0,1",
+            "1.2,1,2,3,4,1e3",
+            "1.3,1,2,3,4,1.5,",
+            "1.4,1,2,3,4",
+            "1.5,32768,0,0,0,1",
+            "1.6,1,2,3,128,1",
+            "1.55,1,2,3,4,1",
+            "2.,1,2,3,4,.5",
+            ".,1,2,3,4,1",
+            "3,1,2,3,4,1\r",
+            "# comment",
+            "",
+            "4,-,2,3,4,1",
+            "5,1,2,3,4,-",
+            "6,1,2,3,4,NaNx",
+        ];
+        for (k, row) in rows.iter().enumerate() {
+            let text = format!(
+                "{HEAD}t_s,gx_raw,gy_raw,gz_raw,temp_raw,truth_heading_deg\n0,0,0,0,0,0\n{row}\n9,0,0,0,0,0\n"
+            );
+            let (full, fast) = both_paths(text.as_bytes());
+            assert_eq!(full, fast, "row {k}: {row:?}");
+        }
+        let mut text = format!(
+            "{HEAD}t_s,note,gx_raw,gy_raw,gz_raw,temp_raw\n0,caf\u{e9},1,2,3,4\n1,x,1,2,3,4\n2,"
+        )
+        .into_bytes();
+        text.extend_from_slice(b"\xff,1,2,3,4\n");
+        let (full, fast) = both_paths(&text);
+        assert_eq!(full, fast);
+    }
+
+    proptest! {
+        #[test]
+        fn fast_and_full_paths_agree_on_random_rows(
+            rows in proptest::collection::vec(
+                ("[-+]?[0-9]{0,10}(\\.[0-9]{0,17})?", "[-+ ]?[0-9]{0,7}", "-?[0-9]{1,3}", "[-+]?[0-9.]{0,12}|NaN|"),
+                1..20,
+            ),
+        ) {
+            let mut text = format!("{HEAD}t_s,gx_raw,gy_raw,gz_raw,temp_raw,truth_heading_deg\n");
+            for (t, g, temp, truth) in &rows {
+                text.push_str(&format!("{t},{g},-5,{g},{temp},{truth}\n"));
+            }
+            let (full, fast) = both_paths(text.as_bytes());
+            prop_assert_eq!(full, fast);
+        }
+
+        #[test]
+        fn eight_digits_is_the_integer_of_eight_digits(n in 0u64..100_000_000) {
+            let s = format!("{n:08}");
+            prop_assert_eq!(eight_digits(s.as_bytes()), Some(n));
+        }
+
+        #[test]
+        fn eight_digits_refuses_any_other_byte(s in proptest::collection::vec(any::<u8>(), 8)) {
+            let digits = s.iter().all(u8::is_ascii_digit);
+            prop_assert_eq!(eight_digits(&s).is_some(), digits);
         }
     }
 
