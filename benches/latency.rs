@@ -6,6 +6,7 @@
 //! cargo bench --bench latency                      # 60 s per daemon run
 //! cargo bench --bench latency -- --seconds 10      # shorter
 //! cargo bench --bench latency -- --watermark 1     # drain every sample
+//! cargo bench --bench latency -- --spin-us 0       # hand-over by unpark only
 //! cargo bench --bench latency -- --help            # every flag
 //! ```
 //!
@@ -80,6 +81,10 @@ struct Cli {
     /// FIFO watermark (8 is the shipped config; 1 drains every sample).
     #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u8).range(1..=31))]
     watermark: u8,
+    /// The daemon's `acquire.handover_spin_us` (default: the shipped
+    /// config's, not written to the bench's config).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(0..=2000))]
+    spin_us: Option<u32>,
     /// Measure one subscriber mode only (default: both).
     #[arg(long, value_enum)]
     only: Option<Mode>,
@@ -98,6 +103,7 @@ struct Args {
     seconds: f64,
     floor_seconds: f64,
     watermark: u8,
+    spin_us: Option<u32>,
     modes: Vec<Mode>,
 }
 
@@ -116,6 +122,7 @@ fn parse_args() -> anyhow::Result<Option<Args>> {
         seconds: cli.seconds,
         floor_seconds: cli.floor_seconds,
         watermark: cli.watermark,
+        spin_us: cli.spin_us,
         modes: match cli.only {
             Some(m) => vec![m],
             None => vec![Mode::Event, Mode::Busy],
@@ -130,9 +137,13 @@ fn main() -> anyhow::Result<()> {
     println!("{}", machine());
     println!(
         "daemon: l3gd20d run, mock device, {ODR_HZ} Hz, FIFO watermark {} ({:.2} ms per drain), \
-         {} s per mode; floor: bare Publisher, same batches, {} s per mode",
+         handover_spin_us {}, {} s per mode; floor: bare Publisher, same batches, {} s per mode",
         args.watermark,
         f64::from(args.watermark) / ODR_HZ * 1e3,
+        args.spin_us.map_or(
+            format!("{} (default)", l3gd20d::config::DEFAULT_HANDOVER_SPIN_US),
+            |s| s.to_string()
+        ),
         args.seconds,
         args.floor_seconds
     );
@@ -258,9 +269,12 @@ fn daemon_run(args: &Args, mode: Mode) -> anyhow::Result<Run> {
     fs::write(
         &config,
         format!(
-            "[device]\nbus = \"mock\"\nodr_hz = 760\nfifo_watermark = {}\n\n\
+            "[device]\nbus = \"mock\"\nodr_hz = 760\nfifo_watermark = {}\n\n{}\
              [state]\ndirectory = {:?}\n\n[log]\nlevel = \"warn\"\n",
             args.watermark,
+            args.spin_us.map_or(String::new(), |s| format!(
+                "[acquire]\nhandover_spin_us = {s}\n\n"
+            )),
             dir.path().join("state").display().to_string()
         ),
     )?;

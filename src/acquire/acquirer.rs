@@ -300,6 +300,7 @@ where
                 self.init().map(|_| StepReport::default())
             } else {
                 let period = self.watermark_period_ns();
+                sink.batch_due(due);
                 wakeup.wait(&self.clock, due, period, stop);
                 if stop.load(Ordering::Relaxed) {
                     break;

@@ -37,7 +37,7 @@ pub use acquirer::{Acquirer, AcquirerSettings, StepReport};
 pub use counters::{Counters, CountersSnapshot};
 pub use rate::RateEstimator;
 pub use repeated::RepeatedOutput;
-pub use ring::{Consumer, Producer, ring};
+pub use ring::{Consumer, Handover, Producer, ring};
 pub use wakeup::{GpioWakeup, PollWakeup, Wakeup, WakeupSource};
 
 /// One acquired sample with its time.
@@ -71,6 +71,11 @@ impl Stamped {
 /// `record`). `push` returns true when an older sample had to be dropped.
 pub trait SampleSink {
     fn push(&mut self, s: Stamped) -> bool;
+
+    /// Told before each wait when the next batch is expected (the clock's
+    /// ns; CLOCK_MONOTONIC in the daemon): the ring passes it on to its
+    /// consumer ([`Handover`]). Nothing by default.
+    fn batch_due(&mut self, _due_ns: u64) {}
 }
 
 impl SampleSink for Vec<Stamped> {

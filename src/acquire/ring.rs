@@ -3,6 +3,17 @@
 //! rather than block the producer. Every pushed sample carries a sequence
 //! number, so the consumer marks [`Flags::GAP`] on exactly the first sample
 //! after a hole.
+//!
+//! The hand-over: the producer announces when its next batch is due
+//! ([`Producer::batch_due`], from the acquisition loop's schedule). With a
+//! [`Handover`] spin window the consumer ([`Consumer::pop_batch`]) sleeps
+//! until just before that time and then polls the ring (yielding the CPU
+//! between polls), so the batch is taken the moment it is pushed, without a
+//! futex wake-up of a parked thread (tens of microseconds on a loaded or
+//! virtualised machine); outside the window (no announcement, the producer
+//! late or stopped) it parks and is unparked by the push, as without a
+//! window, which is also the default (docs/performance.md, "The
+//! hand-over", has the measurements).
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -12,6 +23,7 @@ use std::time::Duration;
 use crossbeam_queue::ArrayQueue;
 
 use super::{SampleSink, Stamped, lock};
+use crate::clock::MonotonicClock;
 use crate::sample::Flags;
 
 struct Slot {
@@ -24,6 +36,19 @@ struct RingShared {
     dropped: AtomicU64,
     /// The consumer's thread while it waits in [`Consumer::pop_timeout`].
     waiter: Mutex<Option<Thread>>,
+    /// When the producer's next batch is due, CLOCK_MONOTONIC ns (0: not
+    /// announced).
+    next_due_ns: AtomicU64,
+}
+
+/// How [`Consumer::pop_batch`] waits for a batch.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct Handover {
+    /// The spin window, nanoseconds: the consumer wakes this long before a
+    /// batch is due and spins on the ring until it comes, for at most this
+    /// long after it was due. 0: it parks until the push (a futex wake-up
+    /// per batch).
+    pub spin_ns: u64,
 }
 
 /// The acquire side of the ring. Not `Clone`: one producer.
@@ -46,6 +71,7 @@ pub fn ring(capacity: usize) -> (Producer, Consumer) {
         q: ArrayQueue::new(capacity.max(1)),
         dropped: AtomicU64::new(0),
         waiter: Mutex::new(None),
+        next_due_ns: AtomicU64::new(0),
     });
     (
         Producer {
@@ -83,6 +109,12 @@ impl Producer {
     pub fn dropped(&self) -> u64 {
         self.shared.dropped.load(Ordering::Relaxed)
     }
+
+    /// Announces when the next batch is expected (CLOCK_MONOTONIC ns), for
+    /// [`Consumer::pop_batch`].
+    pub fn batch_due(&mut self, due_ns: u64) {
+        self.shared.next_due_ns.store(due_ns, Ordering::Relaxed);
+    }
 }
 
 impl Consumer {
@@ -114,6 +146,45 @@ impl Consumer {
         r
     }
 
+    /// Like [`Consumer::pop_timeout`], but with a spin window waits the
+    /// way [`Handover`] says: asleep until `spin_ns` before the announced
+    /// batch, then spinning until it comes or `spin_ns` after it was due,
+    /// then parked. Returns `None` after `timeout`.
+    pub fn pop_batch(&mut self, handover: Handover, timeout: Duration) -> Option<Stamped> {
+        if let Some(s) = self.pop() {
+            return Some(s);
+        }
+        let spin = handover.spin_ns;
+        if spin == 0 {
+            return self.pop_timeout(timeout);
+        }
+        let deadline = MonotonicClock::now().saturating_add(timeout.as_nanos() as u64);
+        loop {
+            let now = MonotonicClock::now();
+            if now >= deadline {
+                return None;
+            }
+            let due = self.shared.next_due_ns.load(Ordering::Relaxed);
+            if now < due.saturating_sub(spin) {
+                // Early: sleep until the window opens.
+                let wake = due.saturating_sub(spin).min(deadline);
+                std::thread::sleep(Duration::from_nanos(wake - now));
+            } else if due != 0 && now < due.saturating_add(spin) {
+                // Yield rather than spin flat out: on a busy machine the
+                // acquisition thread (or anyone) may need this CPU, and a
+                // thread that burns its share waits longer when it next wakes.
+                std::thread::yield_now();
+            } else {
+                // No batch announced, or it is late beyond the window (the
+                // producer stalls, errs or has stopped): park until a push.
+                return self.pop_timeout(Duration::from_nanos(deadline - now));
+            }
+            if let Some(s) = self.pop() {
+                return Some(s);
+            }
+        }
+    }
+
     pub fn len(&self) -> usize {
         self.shared.q.len()
     }
@@ -136,11 +207,16 @@ impl SampleSink for Producer {
     fn push(&mut self, s: Stamped) -> bool {
         Producer::push(self, s)
     }
+
+    fn batch_due(&mut self, due_ns: u64) {
+        Producer::batch_due(self, due_ns)
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::clock::Clock;
 
     fn st(t: u64, v: i16) -> Stamped {
         Stamped {
@@ -169,6 +245,39 @@ mod tests {
         assert!(c.pop().is_none());
         p.push(st(9, 9));
         assert_eq!(c.pop().unwrap().flags, Flags::empty());
+    }
+
+    #[test]
+    fn pop_batch_takes_an_announced_batch_and_an_unannounced_one() {
+        let spin = Handover { spin_ns: 200_000 };
+        let (mut p, mut c) = ring(64);
+        let h = std::thread::spawn(move || {
+            // Announced: the consumer sleeps, then polls until the push.
+            let due = MonotonicClock::now() + 5_000_000;
+            p.batch_due(due);
+            MonotonicClock.sleep_until_ns(due);
+            p.push(st(1, 1));
+            // Not announced anew (the old due is past the window): the
+            // consumer parks and the push unparks it.
+            std::thread::sleep(Duration::from_millis(5));
+            p.push(st(2, 2));
+            p
+        });
+        let a = c
+            .pop_batch(spin, Duration::from_secs(10))
+            .expect("announced batch");
+        assert_eq!(a.raw[0], 1);
+        let b = c
+            .pop_batch(spin, Duration::from_secs(10))
+            .expect("unannounced batch");
+        assert_eq!(b.raw[0], 2);
+        h.join().unwrap();
+        // Nothing more comes: None once the timeout has passed.
+        assert!(c.pop_batch(spin, Duration::from_millis(5)).is_none());
+        assert!(
+            c.pop_batch(Handover::default(), Duration::from_millis(5))
+                .is_none()
+        );
     }
 
     #[test]

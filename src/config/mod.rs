@@ -81,6 +81,8 @@ impl Bus {
 
 pub const DEFAULT_SPI_PATH: &str = "/dev/spidev0.0";
 pub const DEFAULT_I2C_PATH: &str = "/dev/i2c-1";
+/// Default of `acquire.handover_spin_us` (docs/performance.md, "The hand-over").
+pub const DEFAULT_HANDOVER_SPIN_US: u32 = 0;
 
 /// `[device]`: the chip, its bus and its settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -192,6 +194,9 @@ pub struct AcquireThreadConfig {
     pub cpu_affinity: Vec<usize>,
     /// Lock all current and future memory (`mlockall`) so page faults cannot stall sampling.
     pub mlockall: bool,
+    /// The correction thread's spin window around each batch's due time,
+    /// microseconds, 0..=2000; 0 parks it until the batch is pushed.
+    pub handover_spin_us: u32,
 }
 
 impl Default for AcquireThreadConfig {
@@ -201,6 +206,7 @@ impl Default for AcquireThreadConfig {
             rt_priority: 0,
             cpu_affinity: Vec::new(),
             mlockall: false,
+            handover_spin_us: DEFAULT_HANDOVER_SPIN_US,
         }
     }
 }

@@ -31,6 +31,8 @@ pub const RING_MIN: usize = 64;
 pub const RING_MAX: usize = 1 << 20;
 /// glibc's CPU_SETSIZE.
 pub const MAX_CPU: usize = 1024;
+/// Upper bound of `acquire.handover_spin_us`.
+pub const HANDOVER_SPIN_MAX_US: u32 = 2000;
 
 struct Checker(Vec<Problem>);
 
@@ -177,6 +179,15 @@ pub fn validate(c: &Config) -> Vec<Problem> {
             format!(
                 "{} is outside {RING_MIN}..={RING_MAX} samples",
                 a.ring_capacity
+            ),
+        );
+    }
+    if a.handover_spin_us > HANDOVER_SPIN_MAX_US {
+        k.fail(
+            "acquire.handover_spin_us",
+            format!(
+                "{} is outside 0..={HANDOVER_SPIN_MAX_US} us (0 = no spinning)",
+                a.handover_spin_us
             ),
         );
     }

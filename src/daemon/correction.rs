@@ -7,7 +7,7 @@ use std::sync::atomic::Ordering;
 use std::sync::mpsc::{Receiver, SyncSender};
 use std::time::{Duration, Instant};
 
-use crate::acquire::Consumer;
+use crate::acquire::{Consumer, Handover};
 use crate::clock::MonotonicClock;
 use crate::pipeline::{Calibration, Pipeline, PipelineConfig, PipelineInit};
 use crate::publish::{
@@ -35,6 +35,8 @@ pub struct Context {
     pub publish: crate::publish::PublishSettings,
     pub status_interval: Duration,
     pub nominal_rate_hz: f64,
+    /// How the thread waits for a batch (`acquire.handover_spin_us`).
+    pub handover: Handover,
     /// Shown one heading a second.
     pub watch: Option<Watch>,
 }
@@ -45,6 +47,9 @@ pub type Watch = Box<dyn FnMut(&HeadingV1) + Send>;
 /// How long the thread waits for a sample before it looks at control
 /// requests, commands and the stop flag.
 const WAIT: Duration = Duration::from_millis(20);
+
+/// The timer slack of both threads when the hand-over spins.
+pub const HANDOVER_TIMER_SLACK_NS: u64 = 1_000;
 
 /// The status the daemon reports, from the acquisition counters and the last
 /// heading.
@@ -118,6 +123,15 @@ pub fn run(
         );
     }
     let _ = ready.send(Ok(()));
+    if ctx.handover.spin_ns > 0 {
+        // The sleep before each batch must end on time, not up to the
+        // default 50 us slack late, or the window misses the batch.
+        if let Err(e) = super::rt::set_timer_slack_ns(HANDOVER_TIMER_SLACK_NS) {
+            tracing::warn!(
+                "acquire.handover_spin_us: cannot set the correction thread's timer slack ({e})"
+            );
+        }
+    }
 
     let shared = ctx.shared;
     let started = Instant::now();
@@ -133,7 +147,7 @@ pub fn run(
 
     while !shared.stop.load(Ordering::Relaxed) {
         shared.heartbeat.fetch_add(1, Ordering::Relaxed);
-        if let Some(first) = consumer.pop_timeout(WAIT) {
+        if let Some(first) = consumer.pop_batch(ctx.handover, WAIT) {
             let mut next = Some(first);
             while let Some(st) = next {
                 let t0 = *t0_ns.get_or_insert(st.t_ns);

@@ -178,6 +178,15 @@ fn apply_realtime(cfg: &Config) {
             a.rt_priority
         );
     }
+    if a.handover_spin_us > 0
+        && let Err(e) = rt::set_timer_slack_ns(correction::HANDOVER_TIMER_SLACK_NS)
+    {
+        // The due time the correction thread wakes for is only as good as
+        // this thread's own wake-up.
+        tracing::warn!(
+            "acquire.handover_spin_us: cannot set the acquisition thread's timer slack ({e})"
+        );
+    }
     if !a.cpu_affinity.is_empty()
         && let Err(e) = rt::set_affinity(&a.cpu_affinity)
     {
@@ -377,6 +386,9 @@ pub fn run(job: RunJob) -> Result<(), DaemonError> {
             publish,
             status_interval: Duration::from_secs_f64(cfg.publish.status_interval_s),
             nominal_rate_hz: dev.device_info.odr_hz,
+            handover: acquire::Handover {
+                spin_ns: u64::from(cfg.acquire.handover_spin_us) * 1_000,
+            },
             watch,
         };
         std::thread::Builder::new()

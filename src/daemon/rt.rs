@@ -41,6 +41,19 @@ pub fn set_affinity(cpus: &[usize]) -> io::Result<()> {
     }
 }
 
+/// Sets the calling thread's timer slack (how late the kernel may end its
+/// sleeps to coalesce wake-ups; 50 us by default) to `ns`.
+pub fn set_timer_slack_ns(ns: u64) -> io::Result<()> {
+    // SAFETY: PR_SET_TIMERSLACK takes a plain integer and touches only the
+    // calling thread.
+    let rc = unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, ns as libc::c_ulong, 0, 0, 0) };
+    if rc == 0 {
+        Ok(())
+    } else {
+        Err(io::Error::last_os_error())
+    }
+}
+
 /// Locks current and future pages in memory (no page faults on the hot path).
 pub fn lock_memory() -> io::Result<()> {
     // SAFETY: mlockall has no memory-safety preconditions.
@@ -59,6 +72,19 @@ mod tests {
     #[test]
     fn affinity_to_an_impossible_cpu_is_an_error_not_a_panic() {
         assert!(set_affinity(&[usize::MAX]).is_err());
+    }
+
+    #[test]
+    fn timer_slack_is_set_in_a_scratch_thread() {
+        std::thread::spawn(|| {
+            set_timer_slack_ns(1_000).unwrap();
+            // SAFETY: PR_GET_TIMERSLACK has no arguments and reads the
+            // calling thread's value.
+            let got = unsafe { libc::prctl(libc::PR_GET_TIMERSLACK, 0, 0, 0, 0) };
+            assert_eq!(got, 1_000);
+        })
+        .join()
+        .unwrap();
     }
 
     #[test]
