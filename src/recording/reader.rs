@@ -325,9 +325,9 @@ impl<R: BufRead> RecordingReader<R> {
             return None;
         }
         let rec = parse_row_fast(line, &self.roles)?;
-        // A decrease (or a NaN, which the fast parse never gives) is the
-        // full path's error to report.
-        if !(rec.t_s >= self.prev_t) {
+        // A decrease is the full path's error to report (the fast parse
+        // gives no NaN, and `prev_t` starts at minus infinity).
+        if rec.t_s < self.prev_t {
             return None;
         }
         self.input.consume(end + 1);
