@@ -22,7 +22,7 @@
 //!
 //! Speed: a row is normally read in place from the input's buffer
 //! ([`BufRead::fill_buf`], the newline found with `memchr`) and parsed in
-//! one pass over its bytes ([`parse_row_fast`]), which accepts only the
+//! one pass over its bytes (`parse_row_fast`), which accepts only the
 //! plain form the writers produce (no spaces, no `+`, no exponent) and
 //! gives exactly the values the full parser gives. Any other line (a
 //! comment, a blank line, a line split across the buffer's end, anything
