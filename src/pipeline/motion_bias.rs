@@ -384,7 +384,11 @@ impl MotionBias {
         }
         let r = nonneg(self.cfg.refine_floor_deg).powi(2)
             + nonneg(self.cfg.refine_arw_deg_per_sqrt_s).powi(2) * t;
-        if !self.update([t, t, turned_deg, vibration_s], -correction_deg, r) {
+        // The vibration slope is left to the zero-rate periods: a pull's
+        // error spreads over minutes of changing floors, and a wrong snap
+        // put into the slope multiplies wherever the vibration is high.
+        let _ = vibration_s;
+        if !self.update([t, t, turned_deg, 0.0], -correction_deg, r) {
             self.rejected += 1;
         }
     }

@@ -20,7 +20,7 @@ use super::zero_rate::ZeroRate;
 use crate::sample::{Flags, HeadingOutput, MotionState};
 
 /// Zero-rate periods agree when their implied biases in motion differ by at
-/// most this many standard deviations of the difference (noise only).
+/// most this many standard deviations of the difference (noise and path).
 const AGREE_SIGMA: f64 = 2.0;
 
 /// What one sample gives the still and moving steps.
@@ -298,8 +298,9 @@ impl Running {
     ///
     /// A quiet period may also be a slow curve. Two guards: the bias in
     /// motion it implies must be plausible (`zero_rate_max_dps`), and it
-    /// must agree with one of the two periods before it within their noise
-    /// (a bias is the same from one period to the next; curves come and go).
+    /// must agree with both periods before it within their noise and path
+    /// allowance (a bias is the same from one period to the next;
+    /// curves come and go).
     fn learn_zero_rate(&mut self, quiet: bool, unit: &mut Unit, m: &Yaw, rate: f64) {
         let Some(z) = self.zero_rate.step(quiet, rate, m.vibr, m.noise_z2, m.dt) else {
             return;
@@ -311,12 +312,11 @@ impl Running {
         };
         let cfg = &unit.config.motion_bias;
         let implied = z.residual_dps + unit.motion_bias.online_offset_at(z.vibration);
-        let sd = z.noise_var.sqrt();
-        let agrees = self
-            .zero_rate_recent
-            .iter()
-            .flatten()
-            .any(|&(v, s)| (v - implied).abs() <= AGREE_SIGMA * (sd * sd + s * s).sqrt());
+        let path = cfg.zero_rate_path_dps.max(0.0);
+        let sd = (z.noise_var + path * path).sqrt();
+        let agrees = self.zero_rate_recent.iter().all(|r| {
+            r.is_some_and(|(v, s)| (v - implied).abs() <= AGREE_SIGMA * (sd * sd + s * s).sqrt())
+        });
         self.zero_rate_recent = [self.zero_rate_recent[1], Some((implied, sd))];
         if implied.abs() > cfg.zero_rate_max_dps || !agrees {
             return;

@@ -63,7 +63,8 @@ impl Sums {
         }
         let mean = self.w / self.n;
         let spread = (self.w2 - self.n * mean * mean) / (self.n - 1.0);
-        if !(spread <= max_var) {
+        // NaN spreads fail too.
+        if spread.is_nan() || spread > max_var {
             return None;
         }
         let var = spread.max(noise_floor_var);
