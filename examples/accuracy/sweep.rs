@@ -281,4 +281,151 @@ pub(super) fn run(args: &Args) {
             errors.len()
         );
     }
+    coverage(args);
+}
+
+/// Whether `calibrate`'s standard errors hold: over drawn units (each with
+/// its own motion-bias shift and split), the README's procedure (one spin,
+/// one seed test at half the vibration, the fan through the pauses), the
+/// share of fitted terms within 3 standard errors of the simulator's truth.
+/// Terms: tilt_xz, tilt_yz, scale_z (at the runs' temperature) and the bias
+/// in motion at the robot's vibration (k0 + k_vibration x the high end of
+/// the vibration the fit saw).
+pub(super) fn coverage(args: &Args) {
+    use l3gd20d::sim::simulate_records;
+    let units: u64 = if args.quick { 10 } else { 40 };
+    let started = Instant::now();
+    let next = Mutex::new(0u64);
+    let out: Mutex<Vec<(u64, [Option<(f64, f64, f64)>; 4])>> = Mutex::new(Vec::new());
+    std::thread::scope(|s| {
+        for _ in 0..args.threads {
+            s.spawn(|| {
+                loop {
+                    let u = {
+                        let mut n = next.lock().unwrap();
+                        *n += 1;
+                        *n
+                    };
+                    if u > units {
+                        break;
+                    }
+                    let mk = |kind: ProfileKind, seed: u64| {
+                        let mut s = SimSpec::new(kind, seed);
+                        s.unit = UnitParams::draw(u);
+                        s.unit_label = u.to_string();
+                        s.options.still_s = STILL_S;
+                        s
+                    };
+                    let spin = mk(ProfileKind::Spin, 7 * CAL_SEED_OFFSET + u);
+                    let mut low = mk(ProfileKind::SeedTest, 8 * CAL_SEED_OFFSET + u);
+                    low.vibration_dps = CAL_LOW_VIBRATION_DPS;
+                    let mut temps = Vec::new();
+                    let inputs: Vec<FitInput> = [(&spin, 3600.0), (&low, 21600.0)]
+                        .iter()
+                        .map(|(spec, turned)| {
+                            let rows = simulate_records(spec);
+                            let src = rows.source();
+                            let mid = src.profile().duration_s / 2.0;
+                            temps.push((spec.unit.temperature_c(src.ambient_c(), mid), *turned));
+                            let sens = spec.sensitivity_dps();
+                            FitInput {
+                                name: spec.kind.name().into(),
+                                sensitivity_dps: sens,
+                                records: rows.collect(),
+                                expected_net_rotation_deg: None,
+                            }
+                        })
+                        .collect();
+                    let res = match fit(&inputs, &FitOptions::default()) {
+                        Ok(f) => {
+                            let w: f64 = temps.iter().map(|t| t.1).sum();
+                            let temp = temps.iter().map(|t| t.0 * t.1).sum::<f64>() / w;
+                            let (txz, tyz, sz) = truth_geometry(&spin.unit, temp);
+                            let shift = spin.unit.motion_bias_shift_dps();
+                            let v = f.vibration_range.1;
+                            let (kv, kv_se) = f
+                                .k_vibration
+                                .map_or((0.0, 0.0), |e| (e.value, e.std_err.unwrap_or(0.0)));
+                            let mb = f.k0_dps.value + kv * v;
+                            let mb_se = f.k0_dps.std_err.unwrap_or(0.0).hypot(kv_se * v);
+                            let t = |e: &l3gd20d::calib::Estimate, truth: f64| {
+                                e.std_err.map(|se| (e.value, se, truth))
+                            };
+                            [
+                                t(&f.tilt_xz, txz),
+                                t(&f.tilt_yz, tyz),
+                                t(&f.scale_z, sz),
+                                Some((mb, mb_se, shift)),
+                            ]
+                        }
+                        Err(_) => [None; 4],
+                    };
+                    out.lock().unwrap().push((u, res));
+                }
+            });
+        }
+    });
+    let out = out.into_inner().unwrap();
+    let names = [
+        "tilt_xz",
+        "tilt_yz",
+        "scale_z",
+        "bias in motion at the robot's vibration",
+    ];
+    println!(
+        "\ncalibrate's standard errors over {units} drawn units (spin + seed test at {CAL_LOW_VIBRATION_DPS} dps, \
+         fan through pauses; {:.0} s): share of fits within 3 standard errors of the truth, and the \
+         median |error| / standard error\n",
+        started.elapsed().as_secs_f64()
+    );
+    println!("| term | within 3 se | median |error|/se | refused |\n|---|---|---|---|");
+    let (mut all_in, mut all_n) = (0usize, 0usize);
+    for (k, name) in names.iter().enumerate() {
+        let mut z: Vec<f64> = out
+            .iter()
+            .filter_map(|(_, r)| r[k])
+            .map(|(v, se, t)| {
+                if se > 0.0 {
+                    (v - t).abs() / se
+                } else {
+                    f64::INFINITY
+                }
+            })
+            .collect();
+        let refused = out.iter().filter(|(_, r)| r[k].is_none()).count();
+        let inside = z.iter().filter(|&&x| x <= 3.0).count();
+        all_in += inside;
+        all_n += z.len();
+        let med = super::median(&mut z);
+        println!(
+            "| {name} | {inside} / {} ({:.0} %) | {med:.2} | {refused} |",
+            z.len(),
+            100.0 * inside as f64 / z.len().max(1) as f64
+        );
+    }
+    println!(
+        "| all | {all_in} / {all_n} ({:.0} %) | | |",
+        100.0 * all_in as f64 / all_n.max(1) as f64
+    );
+}
+
+/// The fit's tilt (x and y on z) and scale_z (the projected yaw over the
+/// true yaw) of a unit for a pure yaw at a temperature: from its mounting,
+/// scale errors and cross-axis sensitivity.
+fn truth_geometry(u: &UnitParams, temp_c: f64) -> (f64, f64, f64) {
+    let r = u.body_to_sensor();
+    let axis = [r[0][2], r[1][2], r[2][2]];
+    let o: Vec<f64> = (0..3)
+        .map(|i| {
+            let gain = 1.0 + u.scale_error[i] + u.scale_temp_coeff_per_c[i] * (temp_c - 25.0);
+            let cross: f64 = (0..3)
+                .filter(|&j| j != i)
+                .map(|j| u.cross_axis[i][j] * axis[j])
+                .sum();
+            gain * axis[i] + cross
+        })
+        .collect();
+    let (a, b) = (o[0] / o[2], o[1] / o[2]);
+    let norm = (1.0 + a * a + b * b).sqrt();
+    (a, b, (a * o[0] + b * o[1] + o[2]) / norm)
 }
