@@ -284,6 +284,10 @@ pub(super) fn run(args: &Args) {
     coverage(args);
 }
 
+/// Per term of one unit's fit: (value, standard error, truth); `None` when
+/// refused or without a standard error.
+type Terms = [Option<(f64, f64, f64)>; 4];
+
 /// Whether `calibrate`'s standard errors hold: over drawn units (each with
 /// its own motion-bias shift and split), the README's procedure (one spin,
 /// one seed test at half the vibration, the fan through the pauses), the
@@ -296,7 +300,7 @@ pub(super) fn coverage(args: &Args) {
     let units: u64 = if args.quick { 10 } else { 40 };
     let started = Instant::now();
     let next = Mutex::new(0u64);
-    let out: Mutex<Vec<(u64, [Option<(f64, f64, f64)>; 4])>> = Mutex::new(Vec::new());
+    let out: Mutex<Vec<(u64, Terms)>> = Mutex::new(Vec::new());
     std::thread::scope(|s| {
         for _ in 0..args.threads {
             s.spawn(|| {
