@@ -125,6 +125,13 @@ impl BiasTable {
     }
 }
 
+/// Largest temperature step between two samples that is a real change, degC
+/// (OUT_TEMP moves by a digit at a time as the die warms).
+const MAX_TEMP_STEP_C: f64 = 3.0;
+/// Largest z bias slope applied, deg/s per degC: ten times the datasheet's
+/// typical zero-rate change (a table bin pair can imply anything).
+const MAX_SLOPE_DPS_PER_C: f64 = 0.3;
+
 /// The temperature model the pipeline uses: table slope, else the calibration's.
 #[derive(Clone, Debug)]
 pub struct Temperature {
@@ -173,15 +180,34 @@ impl Temperature {
             return 0.0;
         }
         self.last_temp = Some(temp_c);
+        // A die does not change by degrees between two samples: such a
+        // step is a bad reading, and following it through a table whose
+        // slope differs from bin to bin would walk the bias away.
+        if (temp_c - last).abs() > MAX_TEMP_STEP_C {
+            return 0.0;
+        }
         let mid = 0.5 * (temp_c + last);
         let slope = self.table.slope_z(mid).or(self.tempco).unwrap_or(0.0);
-        slope * (temp_c - last)
+        slope.clamp(-MAX_SLOPE_DPS_PER_C, MAX_SLOPE_DPS_PER_C) * (temp_c - last)
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_jump_of_degrees_between_samples_moves_no_bias() {
+        let mut t = Temperature::new(
+            TemperatureConfig::default(),
+            BiasTable::default(),
+            Some(0.03),
+        );
+        assert_eq!(t.bias_change(20.0), 0.0);
+        assert!((t.bias_change(21.0) - 0.03).abs() < 1e-12);
+        assert_eq!(t.bias_change(60.0), 0.0);
+        assert!((t.bias_change(59.0) + 0.03).abs() < 1e-12);
+    }
 
     #[test]
     fn bins_grow_from_still_periods_and_average_within_a_bin() {
