@@ -128,7 +128,7 @@ status_lines() {
     printf '%s' "$seen" >"$OUT/status-lines.txt"
     [ -n "$running" ] || { echo "no 'running:' STATUS within 30 s; seen: $seen"; return 1; }
     [ "$n" -ge 2 ] || { echo "one STATUS line only: $seen"; return 1; }
-    grep -qE '^running: [0-9]+\.[0-9] Hz, [0-9]+ samples, [0-9]+ overruns, [0-9]+ dropped, [0-9]+ bus errors$' <<<"$running" ||
+    grep -qE '^running: [0-9]+\.[0-9] Hz, [0-9]+ samples, [0-9]+ overruns, [0-9]+ dropped, [0-9]+ bus errors, [0-9]+ lost$' <<<"$running" ||
         { echo "unexpected STATUS format: $running"; return 1; }
     awk '{ if ($2 + 0 <= 0) exit 1 }' <<<"$running" || { echo "rate not positive: $running"; return 1; }
     echo "$n distinct STATUS lines, e.g. '$(head -n 1 <<<"$seen")' ... '$running'"
