@@ -585,6 +585,35 @@ fn real_cases(dir: &Path) -> Vec<(PathBuf, Vec<Record>, DeviceInfo, Metric, Stri
     out
 }
 
+/// `f` over every job on `threads` threads taking the next job as they come
+/// free; the results in the jobs' order.
+fn par_map<J: Sync, R: Send>(jobs: &[J], threads: usize, f: impl Fn(&J) -> R + Sync) -> Vec<R> {
+    let next = Mutex::new(0usize);
+    let done: Mutex<Vec<(usize, R)>> = Mutex::new(Vec::with_capacity(jobs.len()));
+    std::thread::scope(|s| {
+        for _ in 0..threads.max(1) {
+            s.spawn(|| {
+                loop {
+                    let j = {
+                        let mut n = next.lock().unwrap();
+                        let j = *n;
+                        *n += 1;
+                        j
+                    };
+                    let Some(job) = jobs.get(j) else {
+                        break;
+                    };
+                    let r = f(job);
+                    done.lock().unwrap().push((j, r));
+                }
+            });
+        }
+    });
+    let mut done = done.into_inner().unwrap();
+    done.sort_by_key(|(j, _)| *j);
+    done.into_iter().map(|(_, r)| r).collect()
+}
+
 fn median(v: &mut [f64]) -> f64 {
     v.sort_by(f64::total_cmp);
     let n = v.len();
@@ -691,28 +720,9 @@ fn main() {
             }
         }
     }
-    let results: Mutex<Vec<(Case, Vec<Score>)>> = Mutex::new(Vec::new());
-    let next = Mutex::new(0usize);
-    std::thread::scope(|s| {
-        for _ in 0..args.threads {
-            s.spawn(|| {
-                loop {
-                    let j = {
-                        let mut n = next.lock().unwrap();
-                        let j = *n;
-                        *n += 1;
-                        j
-                    };
-                    let Some(&(case, seed, unit)) = jobs.get(j) else {
-                        break;
-                    };
-                    let scores = run_case(case, seed, unit, &methods, minutes);
-                    results.lock().unwrap().push((case, scores));
-                }
-            });
-        }
+    let results: Vec<(Case, Vec<Score>)> = par_map(&jobs, args.threads, |&(case, seed, unit)| {
+        (case, run_case(case, seed, unit, &methods, minutes))
     });
-    let results = results.into_inner().unwrap();
 
     let mut rows = Vec::new();
     for case in CASES {

@@ -1,12 +1,11 @@
 //! The motion-bias sweep (`--sweep`): the robot's bias in motion at the
 //! paper's magnitude and beyond, over drawn units and seeds.
 
-use std::sync::Mutex;
 use std::time::Instant;
 
 use super::{
-    Args, CAL_SEED_OFFSET, Heading, Method, Metric, STILL_S, Score, UNIT_SEEDS, cell, records,
-    replay, score, straight_runs,
+    Args, CAL_SEED_OFFSET, Heading, Method, Metric, STILL_S, Score, UNIT_SEEDS, cell, par_map,
+    records, replay, score, straight_runs,
 };
 use l3gd20d::calib::{FitInput, FitOptions, fit};
 use l3gd20d::pipeline::Calibration;
@@ -173,29 +172,12 @@ pub(super) fn run(args: &Args) {
             }
         }
     }
-    let results: Mutex<Vec<(usize, Outcome)>> = Mutex::new(Vec::new());
-    let next = Mutex::new(0usize);
-    std::thread::scope(|s| {
-        for _ in 0..args.threads {
-            s.spawn(|| {
-                loop {
-                    let j = {
-                        let mut n = next.lock().unwrap();
-                        let j = *n;
-                        *n += 1;
-                        j
-                    };
-                    let Some((case, w, _, seed)) = jobs.get(j) else {
-                        break;
-                    };
-                    let o = run_one(*case, w, *seed, minutes);
-                    results.lock().unwrap().push((j, o));
-                }
-            });
-        }
-    });
-    let mut results = results.into_inner().unwrap();
-    results.sort_by_key(|(j, _)| *j);
+    let results: Vec<(usize, Outcome)> = par_map(&jobs, args.threads, |(case, w, _, seed)| {
+        run_one(*case, w, *seed, minutes)
+    })
+    .into_iter()
+    .enumerate()
+    .collect();
 
     println!(
         "`cargo run --release --example accuracy -- --sweep{}` ({} seed(s) x {} units per cell, \
@@ -299,77 +281,61 @@ pub(super) fn coverage(args: &Args) {
     use l3gd20d::sim::simulate_records;
     let units: u64 = if args.quick { 10 } else { 40 };
     let started = Instant::now();
-    let next = Mutex::new(0u64);
-    let out: Mutex<Vec<(u64, Terms)>> = Mutex::new(Vec::new());
-    std::thread::scope(|s| {
-        for _ in 0..args.threads {
-            s.spawn(|| {
-                loop {
-                    let u = {
-                        let mut n = next.lock().unwrap();
-                        *n += 1;
-                        *n
-                    };
-                    if u > units {
-                        break;
-                    }
-                    let mk = |kind: ProfileKind, seed: u64| {
-                        let mut s = SimSpec::new(kind, seed);
-                        s.unit = UnitParams::draw(u);
-                        s.unit_label = u.to_string();
-                        s.options.still_s = STILL_S;
-                        s
-                    };
-                    let spin = mk(ProfileKind::Spin, 7 * CAL_SEED_OFFSET + u);
-                    let mut low = mk(ProfileKind::SeedTest, 8 * CAL_SEED_OFFSET + u);
-                    low.vibration_dps = CAL_LOW_VIBRATION_DPS;
-                    let mut temps = Vec::new();
-                    let inputs: Vec<FitInput> = [(&spin, 3600.0), (&low, 21600.0)]
-                        .iter()
-                        .map(|(spec, turned)| {
-                            let rows = simulate_records(spec);
-                            let src = rows.source();
-                            let mid = src.profile().duration_s / 2.0;
-                            temps.push((spec.unit.temperature_c(src.ambient_c(), mid), *turned));
-                            let sens = spec.sensitivity_dps();
-                            FitInput {
-                                name: spec.kind.name().into(),
-                                sensitivity_dps: sens,
-                                records: rows.collect(),
-                                expected_net_rotation_deg: None,
-                            }
-                        })
-                        .collect();
-                    let res = match fit(&inputs, &FitOptions::default()) {
-                        Ok(f) => {
-                            let w: f64 = temps.iter().map(|t| t.1).sum();
-                            let temp = temps.iter().map(|t| t.0 * t.1).sum::<f64>() / w;
-                            let (txz, tyz, sz) = truth_geometry(&spin.unit, temp);
-                            let shift = spin.unit.motion_bias_shift_dps();
-                            let v = f.vibration_range.1;
-                            let (kv, kv_se) = f
-                                .k_vibration
-                                .map_or((0.0, 0.0), |e| (e.value, e.std_err.unwrap_or(0.0)));
-                            let mb = f.k0_dps.value + kv * v;
-                            let mb_se = f.k0_dps.std_err.unwrap_or(0.0).hypot(kv_se * v);
-                            let t = |e: &l3gd20d::calib::Estimate, truth: f64| {
-                                e.std_err.map(|se| (e.value, se, truth))
-                            };
-                            [
-                                t(&f.tilt_xz, txz),
-                                t(&f.tilt_yz, tyz),
-                                t(&f.scale_z, sz),
-                                Some((mb, mb_se, shift)),
-                            ]
-                        }
-                        Err(_) => [None; 4],
-                    };
-                    out.lock().unwrap().push((u, res));
+    let ids: Vec<u64> = (1..=units).collect();
+    let out: Vec<(u64, Terms)> = par_map(&ids, args.threads, |&u| {
+        let mk = |kind: ProfileKind, seed: u64| {
+            let mut s = SimSpec::new(kind, seed);
+            s.unit = UnitParams::draw(u);
+            s.unit_label = u.to_string();
+            s.options.still_s = STILL_S;
+            s
+        };
+        let spin = mk(ProfileKind::Spin, 7 * CAL_SEED_OFFSET + u);
+        let mut low = mk(ProfileKind::SeedTest, 8 * CAL_SEED_OFFSET + u);
+        low.vibration_dps = CAL_LOW_VIBRATION_DPS;
+        let mut temps = Vec::new();
+        let inputs: Vec<FitInput> = [(&spin, 3600.0), (&low, 21600.0)]
+            .iter()
+            .map(|(spec, turned)| {
+                let rows = simulate_records(spec);
+                let src = rows.source();
+                let mid = src.profile().duration_s / 2.0;
+                temps.push((spec.unit.temperature_c(src.ambient_c(), mid), *turned));
+                let sens = spec.sensitivity_dps();
+                FitInput {
+                    name: spec.kind.name().into(),
+                    sensitivity_dps: sens,
+                    records: rows.collect(),
+                    expected_net_rotation_deg: None,
                 }
-            });
-        }
+            })
+            .collect();
+        let res = match fit(&inputs, &FitOptions::default()) {
+            Ok(f) => {
+                let w: f64 = temps.iter().map(|t| t.1).sum();
+                let temp = temps.iter().map(|t| t.0 * t.1).sum::<f64>() / w;
+                let (txz, tyz, sz) = truth_geometry(&spin.unit, temp);
+                let shift = spin.unit.motion_bias_shift_dps();
+                let v = f.vibration_range.1;
+                let (kv, kv_se) = f
+                    .k_vibration
+                    .map_or((0.0, 0.0), |e| (e.value, e.std_err.unwrap_or(0.0)));
+                let mb = f.k0_dps.value + kv * v;
+                let mb_se = f.k0_dps.std_err.unwrap_or(0.0).hypot(kv_se * v);
+                let t = |e: &l3gd20d::calib::Estimate, truth: f64| {
+                    e.std_err.map(|se| (e.value, se, truth))
+                };
+                [
+                    t(&f.tilt_xz, txz),
+                    t(&f.tilt_yz, tyz),
+                    t(&f.scale_z, sz),
+                    Some((mb, mb_se, shift)),
+                ]
+            }
+            Err(_) => [None; 4],
+        };
+        (u, res)
     });
-    let out = out.into_inner().unwrap();
     let names = [
         "tilt_xz",
         "tilt_yz",
