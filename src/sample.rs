@@ -4,7 +4,7 @@
 // The output flags and the motion state are part of the wire contract
 // (`HeadingV1::flags`, `HeadingV1::motion_state`): they are defined once, in
 // the client crate, and used here by the pipeline.
-pub use l3gd20d_client::{Flags, MotionState};
+pub use l3gd20d_client::{DegradedReasons, Flags, MotionState};
 
 /// One gyro sample as it enters the pipeline: raw counts, exactly what the
 /// chip's output registers held, with the time it was taken.

@@ -12,10 +12,14 @@ pub fn is_long_gap(gap: bool, dt: f64, period_s: f64) -> bool {
     gap && dt > DEGRADING_GAP_PERIODS * period_s
 }
 
-/// Set by a fallback start or a long gap, cleared by enough stillness.
+use crate::sample::DegradedReasons;
+
+/// Set by a fallback start or a long gap, cleared by enough stillness; it
+/// keeps the reasons ([`DegradedReasons::FALLBACK_START`],
+/// [`DegradedReasons::LONG_GAP`]) for the daemon's status.
 #[derive(Clone, Debug)]
 pub struct DegradedLatch {
-    degraded: bool,
+    reasons: DegradedReasons,
     still_s: f64,
     clear_still_s: f64,
 }
@@ -25,14 +29,23 @@ impl DegradedLatch {
     /// that clears it.
     pub fn new(degraded: bool, clear_still_s: f64) -> Self {
         DegradedLatch {
-            degraded,
+            reasons: if degraded {
+                DegradedReasons::FALLBACK_START
+            } else {
+                DegradedReasons::empty()
+            },
             still_s: 0.0,
             clear_still_s,
         }
     }
 
     pub fn is_degraded(&self) -> bool {
-        self.degraded
+        !self.reasons.is_empty()
+    }
+
+    /// Why it is set (empty when it is not).
+    pub fn reasons(&self) -> DegradedReasons {
+        self.reasons
     }
 
     /// One sample: `still_dt` its dt if still, `long_gap` see [`is_long_gap`].
@@ -40,18 +53,18 @@ impl DegradedLatch {
     pub fn step(&mut self, still_dt: Option<f64>, long_gap: bool) -> bool {
         if let Some(dt) = still_dt {
             self.still_s += dt;
-            if self.degraded && self.still_s >= self.clear_still_s {
-                self.degraded = false;
+            if self.still_s >= self.clear_still_s {
+                self.reasons = DegradedReasons::empty();
             }
         }
         if long_gap {
             // The rate over the gap is unknown (it was integrated as the
             // sample after it): degraded until the bias is measured again
             // in a still period. The gap itself is no still time.
-            self.degraded = true;
+            self.reasons |= DegradedReasons::LONG_GAP;
             self.still_s = 0.0;
         }
-        self.degraded
+        self.is_degraded()
     }
 }
 
@@ -62,6 +75,7 @@ mod tests {
     #[test]
     fn a_fallback_start_clears_after_enough_stillness_in_total() {
         let mut d = DegradedLatch::new(true, 0.05);
+        assert_eq!(d.reasons(), DegradedReasons::FALLBACK_START);
         assert!(d.step(Some(0.02), false));
         assert!(d.step(None, false), "motion neither clears nor resets");
         assert!(d.step(Some(0.02), false));
@@ -73,6 +87,7 @@ mod tests {
         let mut d = DegradedLatch::new(false, 0.05);
         d.step(Some(0.04), false);
         assert!(d.step(Some(0.02), true));
+        assert_eq!(d.reasons(), DegradedReasons::LONG_GAP);
         assert!(d.step(Some(0.04), false));
         assert!(!d.step(Some(0.02), false));
     }

@@ -66,7 +66,7 @@ pub use temperature::{BiasBin, BiasTable};
 
 use serde::{Deserialize, Serialize};
 
-use crate::sample::{Flags, HeadingOutput, MotionState, Sample};
+use crate::sample::{DegradedReasons, Flags, HeadingOutput, MotionState, Sample};
 use decode::Decoder;
 use degraded::is_long_gap;
 use fault::{FaultConfig, StuckSensor};
@@ -143,12 +143,13 @@ pub struct DeviceInfo {
 pub enum PipelineStatus {
     /// Start-up calibration running: seconds of still data so far, restarts.
     Calibrating { still_s: f64, restarts: u32 },
-    /// Calibrated; `degraded` while the start-up bias is a fallback not yet
-    /// confirmed by enough stillness.
+    /// Calibrated; `degraded` holds why the output is degraded (empty when
+    /// it is not): a fallback start-up bias not yet confirmed by enough
+    /// stillness, a long gap, ...
     Running {
         source: BiasSource,
         restarts: u32,
-        degraded: bool,
+        degraded: DegradedReasons,
     },
 }
 
@@ -166,7 +167,11 @@ impl std::fmt::Display for PipelineStatus {
             } => write!(
                 f,
                 "running{}: bias from {}, start-up window restarted {restarts} times",
-                if degraded { " (degraded)" } else { "" },
+                if degraded.is_empty() {
+                    String::new()
+                } else {
+                    format!(" (degraded: {})", degraded.describe())
+                },
                 source.as_str()
             ),
         }
@@ -278,7 +283,7 @@ impl Pipeline {
             Phase::Running(r) => PipelineStatus::Running {
                 source: r.startup_result().source,
                 restarts: r.startup_result().restarts,
-                degraded: r.is_degraded(),
+                degraded: r.degraded_reasons(),
             },
         }
     }
@@ -479,9 +484,9 @@ mod tests {
             p.status(),
             PipelineStatus::Running {
                 source: BiasSource::Table,
-                degraded: true,
+                degraded,
                 ..
-            }
+            } if degraded == DegradedReasons::FALLBACK_START
         ));
         assert_eq!(p.startup_result().map(|r| r.bias[2]), Some(0.5));
     }
@@ -528,9 +533,9 @@ mod tests {
             p.status(),
             PipelineStatus::Running {
                 source: BiasSource::StillWindow,
-                degraded: false,
+                degraded,
                 ..
-            }
+            } if degraded.is_empty()
         ));
         assert!(!p.bias_table().bins.is_empty());
     }
@@ -577,7 +582,10 @@ mod tests {
         assert_eq!(last.flags & Flags::DEGRADED, Flags::DEGRADED);
         assert!(matches!(
             p.status(),
-            PipelineStatus::Running { degraded: true, .. }
+            PipelineStatus::Running {
+                degraded: DegradedReasons::FALLBACK_START,
+                ..
+            }
         ));
         // Zero bias (nothing still): the whole rotation is kept.
         assert!(

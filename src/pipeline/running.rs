@@ -17,6 +17,7 @@ use super::still_period::StillPeriod;
 use super::stillness::{Still, Stillness};
 use super::vibration::Vibration;
 use super::zero_rate::ZeroRate;
+use crate::sample::DegradedReasons;
 use crate::sample::{Flags, HeadingOutput, MotionState};
 
 /// Zero-rate periods agree when their implied biases in motion differ by at
@@ -113,8 +114,9 @@ impl Running {
         self.inclination.coeffs()
     }
 
-    pub(super) fn is_degraded(&self) -> bool {
-        self.degraded.is_degraded()
+    /// Why the output is degraded (empty when it is not).
+    pub(super) fn degraded_reasons(&self) -> DegradedReasons {
+        self.degraded.reasons()
     }
 
     /// The heading (before the user's offset).

@@ -37,8 +37,8 @@ pub mod subscriber;
 pub use control::{ControlClient, ControlRequest, ControlResponse};
 pub use error::Error;
 pub use message::{
-    CalibrationState, ControlCode, ControlRequestV1, ControlResponseV1, DaemonState, Flags,
-    HeadingV1, MotionState, StatusV1,
+    CalibrationState, ControlCode, ControlRequestV1, ControlResponseV1, DaemonState,
+    DegradedReasons, Flags, HeadingV1, MotionState, StatusV1,
 };
 pub use services::PublishSettings;
 pub use subscriber::{Received, SequenceEvent, SequenceTracker, Subscriber};

@@ -31,6 +31,64 @@ bitflags::bitflags! {
     }
 }
 
+bitflags::bitflags! {
+    /// Why the output is DEGRADED: the daemon's status carries these bits
+    /// beside the flag, so a client can tell a fallback start from a heading
+    /// whose uncertainty grew past the configured bound. [`DegradedReasons::describe`]
+    /// gives the text of each bit.
+    #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+    pub struct DegradedReasons: u32 {
+        /// The start-up window never completed: the bias came from the
+        /// persisted table (or 0), not yet confirmed by stillness.
+        const FALLBACK_START = 1 << 0;
+        /// A long gap in the input: the rate over it was integrated blind.
+        const LONG_GAP = 1 << 1;
+        /// The heading's standard deviation exceeds the configured bound.
+        const STD_ABOVE_BOUND = 1 << 2;
+        /// The robot moved from the first sample: the heading is provisional
+        /// until a still period measures the bias.
+        const PROVISIONAL_START = 1 << 3;
+        /// The pipeline produced a non-finite or absurd value; the last good
+        /// heading is held.
+        const REJECTED_OUTPUT = 1 << 4;
+        /// The sensor is faulty or absent (bus errors, a stalled transfer,
+        /// stuck output).
+        const SENSOR_FAULT = 1 << 5;
+    }
+}
+
+impl DegradedReasons {
+    /// One line per set bit, joined by "; " (empty when none is set).
+    pub fn describe(self) -> String {
+        let mut parts = Vec::new();
+        for (bit, text) in [
+            (
+                Self::FALLBACK_START,
+                "start-up window never completed, bias from the table",
+            ),
+            (Self::LONG_GAP, "a long input gap was integrated blind"),
+            (
+                Self::STD_ABOVE_BOUND,
+                "heading std above the configured bound",
+            ),
+            (
+                Self::PROVISIONAL_START,
+                "moving since start-up, heading provisional",
+            ),
+            (
+                Self::REJECTED_OUTPUT,
+                "a non-finite output was rejected, last good heading held",
+            ),
+            (Self::SENSOR_FAULT, "sensor fault"),
+        ] {
+            if self.contains(bit) {
+                parts.push(text);
+            }
+        }
+        parts.join("; ")
+    }
+}
+
 /// What the robot is doing, as the daemon's pipeline judges it
 /// ([`HeadingV1::motion_state`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
