@@ -421,6 +421,7 @@ proptest! {
                     offset_dps,
                 })
                 .collect(),
+            ..Calibration::default()
         };
         let text = toml::to_string(&c).unwrap();
         let parsed = calib::file::parse(&text, Path::new("unit.toml"));

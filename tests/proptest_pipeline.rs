@@ -171,6 +171,7 @@ fn calibration() -> impl Strategy<Value = Calibration> {
                     offset_dps,
                 })
                 .collect(),
+            ..Calibration::default()
         })
 }
 

@@ -187,6 +187,68 @@ struct Score {
     /// Straight runs that drift elimination pulled and that ended more than
     /// 3 deg further off than they began (a snap to a wrong direction).
     wrong_snaps: u32,
+    /// How honest the stated heading std is over the running samples
+    /// (CALIBRATING clear), where there is a truth per sample.
+    honesty: Option<Honesty>,
+}
+
+/// The stated heading std against the error, over one run's running samples.
+#[derive(Clone, Copy, Debug, Default)]
+struct Honesty {
+    /// Share of running samples with |error| <= 3 std.
+    coverage: f64,
+    /// Share of running samples with |error| <= 3 std or flagged DEGRADED.
+    coverage_or_degraded: f64,
+    /// Share flagged DEGRADED.
+    degraded: f64,
+    /// rms(error / std): well under 1/3 means a padded std.
+    rms_ratio: f64,
+    /// Median stated std, degrees.
+    median_std: f64,
+}
+
+/// Per-sample errors (heading - truth) against the stated std.
+fn honesty(recs: &[Record], outs: &[HeadingOutput]) -> Option<Honesty> {
+    let mut n = 0usize;
+    let (mut covered, mut covered_or_deg, mut degraded) = (0usize, 0usize, 0usize);
+    let mut sum_r2 = 0.0;
+    let mut stds = Vec::new();
+    for (r, o) in recs.iter().zip(outs) {
+        let Some(truth) = r.truth_heading_deg else {
+            continue;
+        };
+        if o.flags.contains(Flags::CALIBRATING) {
+            continue;
+        }
+        let e = (o.heading_deg - truth).abs();
+        let sd = o.heading_std_deg;
+        n += 1;
+        let ok = e <= 3.0 * sd;
+        let deg = o.flags.contains(Flags::DEGRADED);
+        covered += ok as usize;
+        covered_or_deg += (ok || deg) as usize;
+        degraded += deg as usize;
+        let ratio = if sd > 0.0 {
+            e / sd
+        } else if e > 0.0 {
+            1e6
+        } else {
+            0.0
+        };
+        sum_r2 += ratio * ratio;
+        stds.push(sd);
+    }
+    if n == 0 {
+        return None;
+    }
+    let nf = n as f64;
+    Some(Honesty {
+        coverage: covered as f64 / nf,
+        coverage_or_degraded: covered_or_deg as f64 / nf,
+        degraded: degraded as f64 / nf,
+        rms_ratio: (sum_r2 / nf).sqrt(),
+        median_std: median(&mut stds),
+    })
 }
 
 /// How a case is scored.
@@ -219,6 +281,7 @@ fn score(recs: &[Record], outs: &[HeadingOutput], metric: &Metric) -> Score {
                 final_deg: err(n - 1).abs(),
                 max_deg: max,
                 wrong_snaps: 0,
+                honesty: honesty(recs, outs),
             }
         }
         Metric::StraightRuns(runs) => {
@@ -249,6 +312,7 @@ fn score(recs: &[Record], outs: &[HeadingOutput], metric: &Metric) -> Score {
                 final_deg: worst_end,
                 max_deg: max,
                 wrong_snaps: snaps,
+                honesty: honesty(recs, outs),
             }
         }
         Metric::Rows {
@@ -266,12 +330,14 @@ fn score(recs: &[Record], outs: &[HeadingOutput], metric: &Metric) -> Score {
                 final_deg: (d - expected_deg).abs(),
                 max_deg: (max - expected_deg.abs()).abs(),
                 wrong_snaps: 0,
+                honesty: None,
             }
         }
         Metric::Net(expected) => Score {
             final_deg: (outs[outs.len() - 1].heading_deg - expected).abs(),
             max_deg: f64::NAN,
             wrong_snaps: 0,
+            honesty: None,
         },
     }
 }
@@ -468,9 +534,31 @@ struct Row {
     scores: Vec<Vec<Score>>,
 }
 
-fn run_case(case: Case, seed: u64, unit_seed: u64, methods: &[Method], minutes: f64) -> Vec<Score> {
-    let spec = case.spec(seed, unit_seed, minutes);
-    let (recs, device, profile) = records(&spec);
+/// The full pipeline's output of one run, with the truth, as CSV on stdout.
+fn trace(case: Case, seed: u64, unit_seed: u64) {
+    let spec = case.spec(seed, unit_seed, 30.0);
+    let (recs, device, _) = records(&spec);
+    let cal = case_calibration(case, seed, unit_seed).map(|(c, _)| c);
+    let mut h = Method::Full.build(&device, cal.as_ref(), 0.0);
+    let outs = replay(h.as_mut(), &recs);
+    println!("t_s,truth_deg,heading_deg,std_deg,flags,motion_state,bias_dps,vibration");
+    for (r, o) in recs.iter().zip(&outs) {
+        println!(
+            "{:.3},{:.4},{:.4},{:.4},{},{},{:.5},{:.4}",
+            r.t_s,
+            r.truth_heading_deg.unwrap_or(f64::NAN),
+            o.heading_deg,
+            o.heading_std_deg,
+            o.flags.bits(),
+            o.motion_state as u32,
+            o.bias_dps,
+            o.vibration
+        );
+    }
+}
+
+/// The calibration a case is run with (and the paper's constant k).
+fn case_calibration(case: Case, seed: u64, unit_seed: u64) -> Option<(Calibration, f64)> {
     let platform = match case {
         Case::PaperTurntableCalibrated => Some(Case::PaperTurntable),
         Case::PaperRobotCalibrated | Case::PaperRobotCalibratedOneRun | Case::Room30Calibrated => {
@@ -483,11 +571,14 @@ fn run_case(case: Case, seed: u64, unit_seed: u64, methods: &[Method], minutes: 
     } else {
         CAL_TURN_RUNS
     };
-    let (cal, paper_k) = match platform {
-        Some(p) => {
-            let (c, k) = calibrate_unit(p, seed, unit_seed, runs);
-            (Some(c), k)
-        }
+    platform.map(|p| calibrate_unit(p, seed, unit_seed, runs))
+}
+
+fn run_case(case: Case, seed: u64, unit_seed: u64, methods: &[Method], minutes: f64) -> Vec<Score> {
+    let spec = case.spec(seed, unit_seed, minutes);
+    let (recs, device, profile) = records(&spec);
+    let (cal, paper_k) = match case_calibration(case, seed, unit_seed) {
+        Some((c, k)) => (Some(c), k),
         None => (None, 0.0),
     };
     let metric = match case {
@@ -654,6 +745,9 @@ struct Args {
     real: PathBuf,
     threads: usize,
     sweep: bool,
+    /// `--trace CASE:SEED:UNIT`: the full pipeline's per-sample output of
+    /// one run of the main table's case number CASE, as CSV on stdout.
+    trace: Option<(usize, u64, u64)>,
 }
 
 fn parse_args() -> Result<Args, String> {
@@ -663,6 +757,7 @@ fn parse_args() -> Result<Args, String> {
         real: PathBuf::from("/work/shared/data/real"),
         threads: 2,
         sweep: false,
+        trace: None,
     };
     let mut it = std::env::args().skip(1);
     while let Some(x) = it.next() {
@@ -676,6 +771,17 @@ fn parse_args() -> Result<Args, String> {
             }
             "--quick" => a.quick = true,
             "--sweep" => a.sweep = true,
+            "--trace" => {
+                let v = it.next().ok_or("--trace needs CASE:SEED:UNIT")?;
+                let p: Vec<u64> = v.split(':').filter_map(|x| x.parse().ok()).collect();
+                if p.len() != 3 || p[0] as usize >= CASES.len() {
+                    return Err(format!(
+                        "--trace {v:?}: CASE:SEED:UNIT, CASE < {}",
+                        CASES.len()
+                    ));
+                }
+                a.trace = Some((p[0] as usize, p[1], p[2]));
+            }
             "--real" => a.real = it.next().ok_or("--real needs a directory")?.into(),
             "--threads" => {
                 a.threads = it
@@ -702,6 +808,10 @@ fn main() {
     };
     if args.sweep {
         sweep::run(&args);
+        return;
+    }
+    if let Some((c, seed, unit)) = args.trace {
+        trace(CASES[c], seed, unit);
         return;
     }
     let started = Instant::now();
@@ -814,6 +924,64 @@ fn main() {
             }
             println!("{line}");
         }
+    }
+    let full = methods
+        .iter()
+        .position(|m| matches!(m, Method::Full))
+        .expect("the full pipeline is a method");
+    println!();
+    print_honesty(
+        rows.iter()
+            .map(|r| (r.label.as_str(), r.scores[full].as_slice())),
+    );
+}
+
+/// The heading std's honesty table (issue 16's targets): per case, over
+/// its runs, the coverage (share of running samples with |error| <= 3 std;
+/// worst run), the same counting DEGRADED samples as covered, rms(error /
+/// std) (lowest run: under 0.3 the std is padded), the median std and the
+/// largest DEGRADED share.
+fn print_honesty<'a>(rows: impl Iterator<Item = (&'a str, &'a [Score])>) {
+    println!(
+        "Heading std of the full pipeline over the running samples (CALIBRATING clear), \
+         `median / worst` over runs: coverage = share with |error| <= 3 std (target >= 99 %), \
+         cov|deg = the same counting DEGRADED samples as covered, rms(e/std) (>= 0.3: not \
+         padded), median std (deg), DEGRADED share (< 5 % where the error stays under 2 deg).\n"
+    );
+    println!("| case | coverage % | cov\\|deg % | rms(e/std) | std deg | degraded % |");
+    println!("|---|---|---|---|---|---|");
+    for (label, scores) in rows {
+        let h: Vec<Honesty> = scores.iter().filter_map(|s| s.honesty).collect();
+        if h.is_empty() {
+            continue;
+        }
+        let pct = |v: f64| format!("{:.1}", 100.0 * v);
+        let lo = |f: fn(&Honesty) -> f64, show: &dyn Fn(f64) -> String| {
+            let mut v: Vec<f64> = h.iter().map(f).collect();
+            let worst = v.iter().copied().fold(f64::INFINITY, f64::min);
+            if v.len() == 1 {
+                show(worst)
+            } else {
+                format!("{} / {}", show(median(&mut v)), show(worst))
+            }
+        };
+        let hi = |f: fn(&Honesty) -> f64, show: &dyn Fn(f64) -> String| {
+            let mut v: Vec<f64> = h.iter().map(f).collect();
+            let worst = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            if v.len() == 1 {
+                show(worst)
+            } else {
+                format!("{} / {}", show(median(&mut v)), show(worst))
+            }
+        };
+        println!(
+            "| {label} | {} | {} | {} | {} | {} |",
+            lo(|x| x.coverage, &pct),
+            lo(|x| x.coverage_or_degraded, &pct),
+            lo(|x| x.rms_ratio, &|v| format!("{v:.2}")),
+            hi(|x| x.median_std, &fmt),
+            hi(|x| x.degraded, &pct),
+        );
     }
 }
 

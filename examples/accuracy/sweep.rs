@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use super::{
     Args, CAL_SEED_OFFSET, Heading, Method, Metric, STILL_S, Score, UNIT_SEEDS, cell, par_map,
-    records, replay, score, straight_runs,
+    print_honesty, records, replay, score, straight_runs,
 };
 use l3gd20d::calib::{FitInput, FitOptions, fit};
 use l3gd20d::pipeline::Calibration;
@@ -114,7 +114,8 @@ impl World {
                 expected_net_rotation_deg: None,
             }
         };
-        let spin = self.spec(ProfileKind::Spin, seed + CAL_SEED_OFFSET, 0.0);
+        let mut spin = self.spec(ProfileKind::Spin, seed + CAL_SEED_OFFSET, 0.0);
+        spin.options.both_ways = true;
         let mut low = self.spec(ProfileKind::SeedTest, seed + 2 * CAL_SEED_OFFSET, 0.0);
         low.vibration_dps = CAL_LOW_VIBRATION_DPS;
         let inputs = [input(&spin, "spin"), input(&low, "seed test")];
@@ -253,6 +254,33 @@ pub(super) fn run(args: &Args) {
             }
         }
     }
+    // The heading std's honesty per row, over all its shifts.
+    let mut honesty_rows: Vec<(String, Vec<Score>)> = Vec::new();
+    for case in Case::ALL {
+        for kind in [Kind::VibrationPower, Kind::Constant] {
+            for fan in [false, true] {
+                let ok: Vec<Score> = results
+                    .iter()
+                    .filter(|(j, _)| {
+                        let (c, w, _, _) = &jobs[*j];
+                        *c == case && w.kind == kind && w.fan == fan
+                    })
+                    .filter_map(|(_, o)| o.as_ref().ok().copied())
+                    .collect();
+                honesty_rows.push((
+                    format!(
+                        "{}, {}, {}",
+                        case.name(),
+                        kind.name(),
+                        if fan { "fan" } else { "quiet" }
+                    ),
+                    ok,
+                ));
+            }
+        }
+    }
+    println!();
+    print_honesty(honesty_rows.iter().map(|(l, s)| (l.as_str(), s.as_slice())));
     let errors: Vec<&String> = results
         .iter()
         .filter_map(|(_, o)| o.as_ref().err())
@@ -290,7 +318,8 @@ pub(super) fn coverage(args: &Args) {
             s.options.still_s = STILL_S;
             s
         };
-        let spin = mk(ProfileKind::Spin, 7 * CAL_SEED_OFFSET + u);
+        let mut spin = mk(ProfileKind::Spin, 7 * CAL_SEED_OFFSET + u);
+        spin.options.both_ways = true;
         let mut low = mk(ProfileKind::SeedTest, 8 * CAL_SEED_OFFSET + u);
         low.vibration_dps = CAL_LOW_VIBRATION_DPS;
         let mut temps = Vec::new();

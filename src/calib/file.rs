@@ -160,6 +160,8 @@ mod tests {
                 temperature_c: 1.0,
                 offset_dps: -0.6,
             }],
+            motion_bias_std_dps: Some(0.02),
+            scale_std: Some(0.001),
         };
         let text = toml::to_string(&c).unwrap();
         assert_eq!(parse(&text, Path::new("x")).unwrap(), c);

@@ -112,8 +112,21 @@ impl Fitted {
                 ),
             },
             motion_bias,
+            motion_bias_std_dps: self.motion_bias_std_dps(),
+            scale_std: self.scale_z.std_err.map(|e| e / self.scale_z.value),
             ..Calibration::default()
         }
+    }
+
+    /// Standard error of the bias in motion the table gives, deg/s: k0's
+    /// and k_vibration's at the high end of the vibration the runs saw
+    /// (added as if independent: their covariance is not kept).
+    fn motion_bias_std_dps(&self) -> Option<f64> {
+        let k0 = self.k0_dps.std_err?;
+        let kv = self
+            .k_vibration
+            .map_or(Some(0.0), |e| e.std_err.map(|s| s * self.vibration_range.1))?;
+        Some(k0.hypot(kv) / self.scale_z.value)
     }
 
     /// A human summary, one parameter a line (each line ends in a newline).

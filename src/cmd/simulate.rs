@@ -162,6 +162,10 @@ pub struct MotionFlags {
     /// Full turns of `spin`, negative for clockwise [default: 10].
     #[arg(long, value_name = "N")]
     pub turns: Option<i32>,
+    /// `spin` turns back as far after a 0.35 s pause: one run from which
+    /// `calibrate` separates the z scale from the bias in motion.
+    #[arg(long)]
+    pub both_ways: bool,
     /// Left/right cycles of `seed-test` [default: 30].
     #[arg(long, value_name = "N")]
     pub cycles: Option<u32>,
@@ -342,6 +346,8 @@ pub fn spec_from_args(a: &SimulateArgs) -> anyhow::Result<SimSpec> {
         "room and static",
     )?;
     only("--turns", a.motion.turns.is_some(), kind == Spin, "spin")?;
+    only("--both-ways", a.motion.both_ways, kind == Spin, "spin")?;
+    o.both_ways = a.motion.both_ways;
     only(
         "--cycles",
         a.motion.cycles.is_some(),

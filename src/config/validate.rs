@@ -118,6 +118,7 @@ fn mock_faults(k: &mut Checker, f: &super::MockFaultsConfig) {
 pub fn pipeline_ranges(p: &PipelineConfig) -> Vec<(&'static str, f64, f64, f64, &'static str)> {
     let (st, tb, sl, inc) = (&p.startup, &p.timebase, &p.stillness, &p.inclination);
     let (mb, te, ka, hde, f) = (&p.motion_bias, &p.temperature, &p.kalman, &p.hde, &p.fault);
+    let un = &p.uncertainty;
     let mut v = vec![
         ("startup_s", p.startup_s, 0.5, 600.0, "s"),
         ("startup_timeout_s", p.startup_timeout_s, 1.0, 3600.0, "s"),
@@ -397,6 +398,49 @@ pub fn pipeline_ranges(p: &PipelineConfig) -> Vec<(&'static str, f64, f64, f64, 
             mb.zero_rate_max_dps,
             0.0,
             10.0,
+            "deg/s",
+        ),
+        // Added with issue 16, last for the same reason.
+        (
+            "hde.unambiguous_sigma",
+            hde.unambiguous_sigma,
+            0.0,
+            10.0,
+            "",
+        ),
+        (
+            "uncertainty.degraded_std_deg",
+            un.degraded_std_deg,
+            0.01,
+            180.0,
+            "deg",
+        ),
+        (
+            "uncertainty.quiet_motion_bias_dps",
+            un.quiet_motion_bias_dps,
+            0.0,
+            10.0,
+            "deg/s",
+        ),
+        (
+            "uncertainty.calibrated_scale_std",
+            un.calibrated_scale_std,
+            0.0,
+            0.5,
+            "",
+        ),
+        (
+            "uncertainty.wall_std_deg",
+            un.wall_std_deg,
+            0.0,
+            45.0,
+            "deg",
+        ),
+        (
+            "uncertainty.gap_rate_dps",
+            un.gap_rate_dps,
+            0.0,
+            2000.0,
             "deg/s",
         ),
     ];

@@ -52,6 +52,13 @@ pub struct Calibration {
     /// Motion bias k(temperature, vibration), interpolated (piecewise linear
     /// in vibration, then in temperature; clamped at the ends). Default: empty (0).
     pub motion_bias: Vec<MotionBiasPoint>,
+    /// Standard error of the bias in motion the table gives, deg/s (what
+    /// `calibrate` measured); the heading's std and the online refinement
+    /// start from it. Default: none (`refine_prior_dps` applies).
+    pub motion_bias_std_dps: Option<f64>,
+    /// Standard error of the z scale (fraction); the heading's std uses it.
+    /// Default: none (`[pipeline.uncertainty] calibrated_scale_std`).
+    pub scale_std: Option<f64>,
 }
 
 impl Default for Calibration {
@@ -62,6 +69,8 @@ impl Default for Calibration {
             tilt: None,
             bias_tempco_dps_per_c: None,
             motion_bias: Vec::new(),
+            motion_bias_std_dps: None,
+            scale_std: None,
         }
     }
 }
@@ -150,6 +159,12 @@ impl Calibration {
         }
         if let Some(b) = self.bias_tempco_dps_per_c {
             check("bias_tempco_dps_per_c", b, -BIAS_TEMPCO, BIAS_TEMPCO)?;
+        }
+        if let Some(v) = self.motion_bias_std_dps {
+            check("motion_bias_std_dps", v, 0.0, OFFSET)?;
+        }
+        if let Some(v) = self.scale_std {
+            check("scale_std", v, 0.0, 0.5)?;
         }
         if self.motion_bias.len() > POINTS {
             return Err(CalibrationValueError {

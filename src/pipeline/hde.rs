@@ -39,6 +39,11 @@ pub struct HdeConfig {
     /// Straight driving needs vibration above this multiple of the still
     /// noise variance of the silent axes (motors running). Default 2.
     pub min_vibration_k: f64,
+    /// Pull only when the nearest dominant direction is unambiguous: the
+    /// distance to it plus this many heading standard deviations stays
+    /// within half the spacing (another direction is out of reach); 0: no
+    /// such test. Default 3.
+    pub unambiguous_sigma: f64,
 }
 
 impl Default for HdeConfig {
@@ -52,6 +57,7 @@ impl Default for HdeConfig {
             max_curve_deg: 2.0,
             tau_s: 2.0,
             min_vibration_k: 2.0,
+            unambiguous_sigma: 3.0,
         }
     }
 }
@@ -66,6 +72,11 @@ pub struct HdeStep {
     pub applied: bool,
     /// A run that had pulled just ended: total correction of that run, degrees.
     pub run_total_deg: Option<f64>,
+    /// The reference direction was learnt on this sample.
+    pub reference_learnt: bool,
+    /// Within the capture band but not pulled: the heading's std leaves the
+    /// nearest direction ambiguous.
+    pub ambiguous: bool,
 }
 
 /// The drift eliminator.
@@ -107,8 +118,9 @@ impl Hde {
     }
 
     /// One sample: `straight` = moving with near-zero yaw rate and motors
-    /// running; `heading` the current heading, degrees; `dt` seconds.
-    pub fn step(&mut self, straight: bool, heading: f64, dt: f64) -> HdeStep {
+    /// running; `heading` the current heading and `std` its standard
+    /// deviation, degrees; `dt` seconds.
+    pub fn step(&mut self, straight: bool, heading: f64, std: f64, dt: f64) -> HdeStep {
         if !self.cfg.enabled {
             return HdeStep::default();
         }
@@ -136,7 +148,10 @@ impl Hde {
             // The run's start: the heading has drifted least there (an
             // uncorrected rate error makes the run's mean lag behind).
             self.reference = Some(self.run_first_h);
-            return HdeStep::default();
+            return HdeStep {
+                reference_learnt: true,
+                ..HdeStep::default()
+            };
         };
         let sp = self.cfg.spacing_deg;
         let off = heading - reference;
@@ -144,6 +159,13 @@ impl Hde {
         let err = wrap_deg(heading - nearest);
         if err.abs() > self.cfg.capture_deg {
             return HdeStep::default();
+        }
+        let k = self.cfg.unambiguous_sigma;
+        if k > 0.0 && !(err.abs() + k * std <= 0.5 * sp) {
+            return HdeStep {
+                ambiguous: true,
+                ..HdeStep::default()
+            };
         }
         let fraction = (dt / self.cfg.tau_s.max(1e-3)).min(1.0);
         let c = -err * fraction;
@@ -156,6 +178,8 @@ impl Hde {
             fraction,
             applied: true,
             run_total_deg: None,
+            reference_learnt: false,
+            ambiguous: false,
         }
     }
 }
@@ -168,7 +192,7 @@ mod tests {
         let mut applied = 0;
         for _ in 0..(secs * 100.0) as usize {
             *heading += drift_dps * 0.01;
-            let s = h.step(true, *heading, 0.01);
+            let s = h.step(true, *heading, 0.5, 0.01);
             *heading += s.correction_deg;
             applied += s.applied as usize;
         }
@@ -181,7 +205,7 @@ mod tests {
         let mut hd = 10.0;
         drive(&mut h, &mut hd, 6.0, 0.0);
         assert!((h.reference().unwrap() - 10.0).abs() < 1e-9);
-        h.step(false, hd, 0.01);
+        h.step(false, hd, 0.5, 0.01);
         // Turn to about 100 + 3 deg of drift, drive 30 s.
         hd = 103.0;
         let n = drive(&mut h, &mut hd, 30.0, 0.0);
@@ -198,7 +222,7 @@ mod tests {
         let mut h = Hde::new(cfg);
         let mut hd = 3.0;
         assert_eq!(drive(&mut h, &mut hd, 3.0, 0.0), 0);
-        h.step(false, hd, 0.01);
+        h.step(false, hd, 0.5, 0.01);
         let mut hd = 45.0;
         assert_eq!(drive(&mut h, &mut hd, 60.0, 0.0), 0);
         assert_eq!(hd, 45.0);
@@ -214,6 +238,34 @@ mod tests {
         let mut hd = 2.0;
         // 1 deg/s arc: 2 deg is passed every 2 s, shorter than min_straight_s.
         assert_eq!(drive(&mut h, &mut hd, 30.0, 1.0), 0);
+    }
+
+    #[test]
+    fn an_uncertain_heading_is_not_pulled_to_an_ambiguous_direction() {
+        let cfg = HdeConfig {
+            reference_deg: Some(0.0),
+            ..HdeConfig::default()
+        };
+        let mut h = Hde::new(cfg);
+        let mut hd = 5.0;
+        // 5 deg off with a std of 14 deg: 5 + 42 > 45, the robot may as well
+        // be heading along the next wall: no pull, and it says so.
+        let mut ambiguous = 0;
+        for _ in 0..3000 {
+            let s = h.step(true, hd, 14.0, 0.01);
+            assert!(!s.applied);
+            ambiguous += s.ambiguous as usize;
+        }
+        assert!(ambiguous > 0);
+        assert_eq!(hd, 5.0);
+        // At a std of 2 deg the same run is pulled.
+        let mut n = 0;
+        for _ in 0..3000 {
+            let s = h.step(true, hd, 2.0, 0.01);
+            hd += s.correction_deg;
+            n += s.applied as usize;
+        }
+        assert!(n > 0 && hd.abs() < 0.1, "{hd}");
     }
 
     #[test]

@@ -24,7 +24,11 @@
 //!     with the fan on, an idle stop, a straight run) measure the motion
 //!     bias;
 //! 14. [`hde`]: heading drift elimination on straight runs, whose
-//!     corrections refine the motion bias ([`pulled_runs`]);
+//!     corrections refine the motion bias ([`pulled_runs`]); it pulls only
+//!     when the heading's std leaves the nearest direction unambiguous;
+//! 15. [`uncertainty`]: the heading's std, the filter's random part and the
+//!     systematic ones (the bias in motion, the scale, gaps); above its
+//!     bound the output is DEGRADED;
 //!
 //! then the [`degraded`] latch and the output, which passes the [`guard`]
 //! (no non-finite or absurd value leaves the pipeline). Every stage has an `enabled`
@@ -55,6 +59,7 @@ pub mod temperature;
 #[cfg(test)]
 mod testing;
 pub mod timebase;
+pub mod uncertainty;
 pub mod vibration;
 pub mod window;
 pub mod zero_rate;
@@ -79,6 +84,7 @@ use startup::{Startup, StartupConfig, StartupResult, StartupStep};
 use stillness::StillnessConfig;
 use temperature::{Temperature, TemperatureConfig};
 use timebase::{Timebase, TimebaseConfig};
+use uncertainty::UncertaintyConfig;
 use vibration::VibrationConfig;
 
 /// The pipeline's settings: the `[pipeline]` table of the config.
@@ -106,6 +112,7 @@ pub struct PipelineConfig {
     pub kalman: KalmanConfig,
     pub hde: HdeConfig,
     pub fault: FaultConfig,
+    pub uncertainty: UncertaintyConfig,
 }
 
 impl Default for PipelineConfig {
@@ -125,6 +132,7 @@ impl Default for PipelineConfig {
             kalman: KalmanConfig::default(),
             hde: HdeConfig::default(),
             fault: FaultConfig::default(),
+            uncertainty: UncertaintyConfig::default(),
         }
     }
 }
@@ -240,7 +248,8 @@ impl Pipeline {
             stuck: StuckSensor::new(config.fault.clone()),
             phase: Phase::starting(&config),
             unit: Unit {
-                motion_bias: MotionBias::new(config.motion_bias.clone(), &calibration.motion_bias),
+                motion_bias: MotionBias::new(config.motion_bias.clone(), &calibration.motion_bias)
+                    .with_calibrated_std(calibration.motion_bias_std_dps),
                 temperature: Temperature::new(
                     config.temperature.clone(),
                     bias_table,

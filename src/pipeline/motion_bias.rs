@@ -177,6 +177,11 @@ const S: usize = 2;
 const V: usize = 3;
 const N: usize = 4;
 
+/// How far a unit's bias in motion moves between its calibration runs and
+/// later use (another floor, temperature, wear), deg/s: added to the
+/// calibration's own standard error.
+pub const CALIBRATION_WANDER_DPS: f64 = 0.02;
+
 /// The relative-vibration regressor is kept in this range (a vibration far
 /// beyond what was seen is not extrapolated without bound).
 const X_V_RANGE: (f64, f64) = (-1.0, 3.0);
@@ -210,7 +215,26 @@ pub struct MotionBias {
     rejected: usize,
     zero_rate_used: usize,
     zero_rate_rejected: usize,
+    /// The zero-rate innovations of the current block: their sum and the
+    /// sum of their variances, and how many.
+    innovation_sum: f64,
+    innovation_var: f64,
+    innovation_n: usize,
+    /// A block of zero-rate innovations whose mean the estimate's stated
+    /// uncertainty cannot explain: that mean, deg/s (taken by the caller).
+    discrepancy: Option<f64>,
 }
+
+/// Zero-rate innovations are checked for a common offset over a growing
+/// block, from this many on: a bias in motion that the estimate misses
+/// shows in all of them (a calibration made on another floor, a changed
+/// mounting) ...
+const INNOVATION_MIN: usize = 4;
+/// ... until the block holds this many (then it starts again).
+const INNOVATION_BLOCK: usize = 30;
+/// A block's mean innovation beyond this many of its standard deviations is
+/// a discrepancy.
+const INNOVATION_SIGMA: f64 = 3.0;
 
 impl MotionBias {
     pub fn new(cfg: MotionBiasConfig, points: &[MotionBiasPoint]) -> Self {
@@ -253,7 +277,23 @@ impl MotionBias {
             rejected: 0,
             zero_rate_used: 0,
             zero_rate_rejected: 0,
+            innovation_sum: 0.0,
+            innovation_var: 0.0,
+            innovation_n: 0,
+            discrepancy: None,
         }
+    }
+
+    /// With a calibration that states the standard error of its bias in
+    /// motion (`std_dps`), the online offset starts from that instead of
+    /// `refine_prior_dps`, widened by [`CALIBRATION_WANDER_DPS`].
+    pub fn with_calibrated_std(mut self, std_dps: Option<f64>) -> Self {
+        if let Some(s) = std_dps.filter(|s| s.is_finite() && *s >= 0.0)
+            && !self.curves.is_empty()
+        {
+            self.p[K][K] = s.hypot(CALIBRATION_WANDER_DPS).powi(2);
+        }
+        self
     }
 
     /// The table's offset at a temperature and vibration, deg/s.
@@ -382,13 +422,24 @@ impl MotionBias {
         if t < 1.0 {
             return;
         }
-        let r = nonneg(self.cfg.refine_floor_deg).powi(2)
+        let mut r = nonneg(self.cfg.refine_floor_deg).powi(2)
             + nonneg(self.cfg.refine_arw_deg_per_sqrt_s).powi(2) * t;
         // The vibration slope is left to the zero-rate periods: a pull's
         // error spreads over minutes of changing floors, and a wrong snap
         // put into the slope multiplies wherever the vibration is high.
         let _ = vibration_s;
-        if !self.update([t, t, turned_deg, 0.0], -correction_deg, r) {
+        // With zero-rate periods on, they measure the bias in motion (every
+        // straight run a pull happens on is one): a pull teaches only the
+        // scale, and the offset's own uncertainty over the interval is
+        // noise to it, so that an offset error is not taken for a scale
+        // error (nor a short pull for proof of a small offset).
+        let x = if self.cfg.zero_rate {
+            r += (self.online_std().0 * t).powi(2);
+            [0.0, 0.0, turned_deg, 0.0]
+        } else {
+            [t, t, turned_deg, 0.0]
+        };
+        if !self.update(x, -correction_deg, r) {
             self.rejected += 1;
         }
     }
@@ -417,13 +468,56 @@ impl MotionBias {
         let xv = self.vibration_regressor(z.vibration);
         let before = self.online_offset_at(z.vibration);
         let r = nonneg(z.noise_var) + nonneg(self.cfg.zero_rate_path_dps).powi(2);
-        if self.update([1.0, 1.0, 0.0, xv], z.residual_dps, r) {
+        let x = [1.0, 1.0, 0.0, xv];
+        self.check_innovation(x, z.residual_dps, r);
+        if self.update(x, z.residual_dps, r) {
             self.zero_rate_used += 1;
             Some(self.online_offset_at(z.vibration) - before)
         } else {
             self.zero_rate_rejected += 1;
             None
         }
+    }
+
+    /// Adds one zero-rate innovation `e` (measurement `x`, noise `r`) to
+    /// the block; a full block whose mean is beyond what the estimate's
+    /// uncertainty and the noise explain widens the offset's uncertainty by
+    /// that mean (the estimate was confidently wrong: it must learn again,
+    /// and the heading's std must say so) and is reported.
+    fn check_innovation(&mut self, x: [f64; N], e: f64, r: f64) {
+        let mut s = r;
+        for i in 0..N {
+            for j in 0..N {
+                s += x[i] * self.p[i][j] * x[j];
+            }
+        }
+        if !(s.is_finite() && e.is_finite()) {
+            return;
+        }
+        self.innovation_sum += e;
+        self.innovation_var += s;
+        self.innovation_n += 1;
+        if self.innovation_n < INNOVATION_MIN {
+            return;
+        }
+        let n = self.innovation_n as f64;
+        let found = self.innovation_sum.abs() > INNOVATION_SIGMA * self.innovation_var.sqrt();
+        if found {
+            let mean = self.innovation_sum / n;
+            self.p[K][K] += mean * mean;
+            self.discrepancy = Some(mean.abs());
+        } else if self.innovation_n < INNOVATION_BLOCK {
+            return;
+        }
+        self.innovation_sum = 0.0;
+        self.innovation_var = 0.0;
+        self.innovation_n = 0;
+    }
+
+    /// The mean zero-rate innovation of the last block, deg/s, when the
+    /// estimate's uncertainty could not explain it (once).
+    pub fn take_discrepancy(&mut self) -> Option<f64> {
+        self.discrepancy.take()
     }
 
     /// A still period of `still_s` seconds ended: if long enough it measured
@@ -548,14 +642,77 @@ mod tests {
     }
 
     /// A learner with a small prior (what a calibration leaves to learn)
-    /// and no vibration slope: the drift-elimination refinement alone.
+    /// and no vibration slope: the drift-elimination refinement alone (no
+    /// zero-rate periods, so the pulls teach the offset too).
     fn learning() -> MotionBias {
         let cfg = MotionBiasConfig {
             uncalibrated_prior_dps: 0.04,
             uncalibrated_vibration_prior_dps: 0.0,
+            zero_rate: false,
             ..MotionBiasConfig::default()
         };
         MotionBias::new(cfg, &[])
+    }
+
+    #[test]
+    fn with_zero_rate_periods_a_pull_teaches_only_the_scale() {
+        let mut m = MotionBias::new(MotionBiasConfig::default(), &[]);
+        let (k0, _) = m.online_std();
+        // 3 deg pulled after 20 s straight and no turn: an offset, which
+        // the zero-rate periods measure; the pull leaves it alone.
+        m.refine(-3.0, 20.0, 0.0, 0.0);
+        assert_eq!(m.online_offset(), 0.0);
+        assert!(m.online_std().0 >= k0);
+        // After a U-turn the pull moves the scale, weighed against what the
+        // offset's uncertainty could explain over the interval.
+        m.refine(-3.6, 20.0, 180.0, 0.0);
+        let learnt = 1.0 - m.scale_factor();
+        assert!(learnt > 0.0 && learnt < 0.02, "{learnt}");
+        assert_eq!(m.online_offset(), 0.0);
+    }
+
+    #[test]
+    fn a_confidently_wrong_calibration_is_found_out_and_learnt_again() {
+        // The table says -0.5 with a stated error of 0.01; the robot's bias
+        // in motion on this floor is 0.45 higher.
+        let pts = [p(1.0, 0.0, -0.5)];
+        let mut m =
+            MotionBias::new(MotionBiasConfig::default(), &pts).with_calibrated_std(Some(0.01));
+        let mut found = 0;
+        for _ in 0..30 {
+            let e = 0.45 - m.online_offset_at(1.0);
+            m.zero_rate(&zr(e, 1.0));
+            found += m.take_discrepancy().is_some() as usize;
+        }
+        assert!(found >= 1);
+        assert!(
+            (m.online_offset_at(1.0) - 0.45).abs() < 0.1,
+            "{}",
+            m.online_offset_at(1.0)
+        );
+        // A right calibration is left alone.
+        let mut m =
+            MotionBias::new(MotionBiasConfig::default(), &pts).with_calibrated_std(Some(0.01));
+        for i in 0..30 {
+            let e = if i % 2 == 0 { 0.2 } else { -0.2 };
+            m.zero_rate(&zr(e, 1.0));
+            assert!(m.take_discrepancy().is_none());
+        }
+    }
+
+    #[test]
+    fn a_calibration_that_states_its_error_starts_the_offset_from_it() {
+        let pts = [p(1.0, 0.0, -0.5)];
+        let m = MotionBias::new(MotionBiasConfig::default(), &pts).with_calibrated_std(Some(0.01));
+        let want = 0.01f64.hypot(CALIBRATION_WANDER_DPS);
+        assert!(
+            (m.online_std().0 - want).abs() < 1e-12,
+            "{:?}",
+            m.online_std()
+        );
+        // Without a table the statement means nothing.
+        let m = MotionBias::new(MotionBiasConfig::default(), &[]).with_calibrated_std(Some(0.01));
+        assert!((m.online_std().0 - 0.7).abs() < 1e-12);
     }
 
     fn zr(residual_dps: f64, vibration: f64) -> ZeroRateMeasurement {
@@ -771,6 +928,7 @@ mod tests {
         // Without the gate the same correction is taken.
         let cfg = MotionBiasConfig {
             refine_gate_sigma: 0.0,
+            zero_rate: false,
             ..MotionBiasConfig::default()
         };
         let mut m = MotionBias::new(cfg, &[]);

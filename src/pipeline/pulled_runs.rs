@@ -21,6 +21,10 @@ pub struct PulledRun {
     /// The motion bias's relative-vibration regressor integrated over that
     /// motion, s.
     pub vibration_s: f64,
+    /// The first pulled run: its pull measures only the drift since drift
+    /// elimination's reference was learnt (what came before is in the
+    /// reference), not the error since the start.
+    pub first: bool,
 }
 
 impl PulledRuns {
@@ -39,6 +43,7 @@ impl PulledRuns {
             moving_s: self.moving_s,
             turned_deg,
             vibration_s: self.vibration_s,
+            first: self.last_end_deg.is_none(),
         };
         self.moving_s = 0.0;
         self.vibration_s = 0.0;
@@ -62,11 +67,13 @@ mod tests {
                 moving_s: 1.0,
                 turned_deg: 0.0,
                 vibration_s: 0.5,
+                first: true,
             }
         );
         r.moving(2.0, 0.0);
         r.moving(0.5, -1.0);
         let second = r.run_ended(-1.0, 100.0);
+        assert!(!second.first);
         assert_eq!(second.moving_s, 2.5);
         assert_eq!(second.vibration_s, -0.5);
         assert_eq!(second.turned_deg, 100.0 - -1.0 - 10.0);

@@ -15,6 +15,7 @@ use super::settling::Settling;
 use super::startup::{BiasSource, StartupResult};
 use super::still_period::StillPeriod;
 use super::stillness::{Still, Stillness};
+use super::uncertainty::{Budget, MIN_STD_DEG, MovingStep};
 use super::vibration::Vibration;
 use super::zero_rate::ZeroRate;
 use crate::sample::DegradedReasons;
@@ -62,6 +63,14 @@ pub(super) struct Running {
     /// part, deg/s) and its standard deviation.
     zero_rate_recent: [Option<(f64, f64)>; 2],
     degraded: DegradedLatch,
+    /// The systematic parts of the heading's std.
+    budget: Budget,
+    /// The last output's std exceeded the DEGRADED bound.
+    std_above: bool,
+    /// Sample period, s (a longer dt is a gap).
+    period: f64,
+    /// The z scale's standard error when a calibration gives the scale.
+    calibrated_scale_std: Option<f64>,
 }
 
 impl Running {
@@ -96,6 +105,16 @@ impl Running {
             since_correction_s: 0.0,
             zero_rate_recent: [None; 2],
             degraded: DegradedLatch::new(res.source.is_fallback(), cfg.degraded_clear_still_s),
+            budget: Budget::new(cfg.uncertainty.clone()),
+            std_above: false,
+            period,
+            calibrated_scale_std: (unit.calibration.scale != [1.0; 3]
+                || !unit.calibration.motion_bias.is_empty())
+            .then(|| {
+                unit.calibration
+                    .scale_std
+                    .unwrap_or(cfg.uncertainty.calibrated_scale_std)
+            }),
         };
         if res.source == BiasSource::StillWindow {
             unit.temperature
@@ -116,7 +135,23 @@ impl Running {
 
     /// Why the output is degraded (empty when it is not).
     pub(super) fn degraded_reasons(&self) -> DegradedReasons {
-        self.degraded.reasons()
+        let mut r = self.degraded.reasons();
+        if self.std_above {
+            r |= DegradedReasons::STD_ABOVE_BOUND;
+        }
+        r
+    }
+
+    /// The heading's std now, degrees (the filter's and the systematic
+    /// parts, at vibration `vibr`).
+    fn heading_std(&self, unit: &Unit, vibr: f64) -> f64 {
+        let (_, scale_std) = unit.motion_bias.online_std();
+        self.budget.heading_std(
+            self.kalman.heading_std(),
+            unit.motion_bias.online_std_at(vibr),
+            scale_std,
+            self.calibrated_scale_std,
+        )
     }
 
     /// The heading (before the user's offset).
@@ -132,7 +167,7 @@ impl Running {
         }
         out.heading_deg = self.kalman.heading();
         out.bias_dps = self.bias.z_startup_dps();
-        out.heading_std_deg = self.kalman.heading_std();
+        out.heading_std_deg = self.kalman.heading_std().max(MIN_STD_DEG);
         out.motion_state = if self.frozen_heading.is_some() {
             MotionState::Still
         } else {
@@ -171,11 +206,19 @@ impl Running {
             vibr,
             dt,
         };
+        let gap_s = if dt > 1.5 * self.period {
+            dt - self.period
+        } else {
+            0.0
+        };
         let stepped = if verdict.is_still() {
             self.still(verdict == Still::Entered, d, &m);
+            if gap_s > 0.0 {
+                self.budget.still_gap(gap_s);
+            }
             Stepped::STILL
         } else {
-            self.moving(verdict == Still::Exited, unit, d, &m, &cz)
+            self.moving(verdict == Still::Exited, unit, d, &m, &cz, gap_s)
         };
         if stepped.hde_applied {
             out.flags |= Flags::HDE_APPLIED;
@@ -189,7 +232,11 @@ impl Running {
         out.heading_deg = self.heading();
         out.yaw_rate_dps = stepped.rate;
         out.bias_dps = self.bias.z_dps(self.kalman.bias(), stepped.motion_offset);
-        out.heading_std_deg = self.kalman.heading_std();
+        out.heading_std_deg = self.heading_std(unit, vibr);
+        self.std_above = !(out.heading_std_deg <= self.budget.degraded_std_deg());
+        if self.std_above {
+            out.flags |= Flags::DEGRADED;
+        }
         out.vibration = vibr;
         out.motion_state = stepped.state;
         out
@@ -227,6 +274,7 @@ impl Running {
         d: &Decoded,
         m: &Yaw,
         cz: &[f64; 3],
+        gap_s: f64,
     ) -> Stepped {
         if exited {
             self.end_still_period(unit);
@@ -257,6 +305,13 @@ impl Running {
         }
         // 13. zero-rate periods in motion.
         let motors = self.motors_running(unit, m.vibr);
+        self.budget.moving(&MovingStep {
+            dt: m.dt,
+            rate,
+            motors: motors && unit.config.motion_bias.enabled,
+            motion_bias_std: unit.motion_bias.online_std_at(m.vibr),
+            gap_s,
+        });
         self.learn_zero_rate(motion == Motion::Straight && motors, unit, m, rate);
         // 14. heading drift elimination.
         let hde_applied = self.eliminate_drift(motion == Motion::Straight && motors, unit, m);
@@ -323,10 +378,16 @@ impl Running {
         if implied.abs() > cfg.zero_rate_max_dps || !agrees {
             return;
         }
-        if let Some(delta) = unit.motion_bias.zero_rate(&z) {
+        let used = unit.motion_bias.zero_rate(&z);
+        if let Some(off) = unit.motion_bias.take_discrepancy() {
+            self.budget.motion_bias_discrepancy(off);
+        }
+        if let Some(delta) = used {
             self.kalman
                 .anchor_heading(-delta * self.since_correction_s, 0.0);
             self.since_correction_s = 0.0;
+            self.budget
+                .motion_bias_corrected(unit.motion_bias.online_std_at(z.vibration));
         }
     }
 
@@ -334,15 +395,22 @@ impl Running {
     /// heading towards the room's axes; each pulled run refines the motion
     /// bias. Returns whether this sample was pulled.
     fn eliminate_drift(&mut self, straight: bool, unit: &mut Unit, m: &Yaw) -> bool {
-        let h = self.hde.step(straight, self.kalman.heading(), m.dt);
+        let std = self.heading_std(unit, m.vibr);
+        let h = self.hde.step(straight, self.kalman.heading(), std, m.dt);
+        if h.reference_learnt {
+            self.budget.reference_learnt(std);
+        }
         if h.applied {
             self.kalman.anchor_heading(h.correction_deg, h.fraction);
             self.since_correction_s = 0.0;
+            self.budget.pulled(h.fraction);
         }
         if let Some(total) = h.run_total_deg {
             let run = self.pulled_runs.run_ended(total, self.kalman.heading());
-            unit.motion_bias
-                .refine(total, run.moving_s, run.turned_deg, run.vibration_s);
+            if !run.first {
+                unit.motion_bias
+                    .refine(total, run.moving_s, run.turned_deg, run.vibration_s);
+            }
         }
         h.applied
     }

@@ -64,6 +64,10 @@ pub struct ProfileOptions {
     pub turn_rate_dps: f64,
     /// Number of full turns of `spin` (negative: clockwise).
     pub turns: i32,
+    /// `spin` turns back as far after a short pause (a scale error then
+    /// cancels at the end while the bias in motion does not: `calibrate`
+    /// can tell them apart from one run).
+    pub both_ways: bool,
     /// Number of left/right cycles of `seed-test`.
     pub cycles: u32,
     /// Length of each rate ramp of a turn, s.
@@ -86,6 +90,7 @@ impl Default for ProfileOptions {
             minutes: 30.0,
             turn_rate_dps: 90.0,
             turns: 10,
+            both_ways: false,
             cycles: 30,
             ramp_s: 0.15,
             still_s: 10.0,
@@ -185,6 +190,14 @@ impl Profile {
                         o.turn_rate_dps,
                         o.ramp_s,
                     );
+                    if o.both_ways {
+                        b.still(0.35, false);
+                        b.turn(
+                            -dir * 360.0 * f64::from(o.turns.abs()),
+                            o.turn_rate_dps,
+                            o.ramp_s,
+                        );
+                    }
                 }
                 b.still(o.end_still_s, false);
             }
@@ -547,6 +560,21 @@ mod tests {
             let p = Profile::build(ProfileKind::Spin, &o, 1);
             assert!((p.net_rotation_deg() - 360.0 * f64::from(turns)).abs() < 1e-9);
         }
+    }
+
+    #[test]
+    fn a_spin_both_ways_turns_back_to_where_it_began() {
+        let o = ProfileOptions {
+            turns: 3,
+            both_ways: true,
+            ..Default::default()
+        };
+        let p = Profile::build(ProfileKind::Spin, &o, 1);
+        assert!(p.net_rotation_deg().abs() < 1e-9);
+        let peak = (0..2000)
+            .map(|i| p.at(i as f64 * p.duration_s / 2000.0).heading_deg)
+            .fold(0.0f64, f64::max);
+        assert!((peak - 1080.0).abs() < 1.0, "{peak}");
     }
 
     #[test]

@@ -1,0 +1,312 @@
+//! Stage 15: the heading's uncertainty budget. The Kalman filter's heading
+//! variance holds the random part (angle random walk, the still bias's
+//! uncertainty and random walk). What it does not hold are the systematic
+//! errors, which grow with time moved or angle turned instead of with its
+//! square root:
+//!
+//! - **the bias in motion** (stage 10): its estimate's standard deviation
+//!   (the motion-bias model's own, at the current vibration, while the
+//!   motors run; `quiet_motion_bias_dps` while they do not) times the
+//!   seconds moved. A zero-rate period that moves the estimate corrects the
+//!   heading since the last correction, so what that segment leaves is the
+//!   new estimate's deviation times its length; the segments before it are
+//!   locked in (summed linearly: their errors share a sign);
+//! - **the z scale**: its standard deviation (the online estimate's, or
+//!   `calibrated_scale_std` with a calibration) times the net angle turned
+//!   (a scale error cancels over a turn and its return);
+//! - **gaps**: the rate over a gap is integrated blind (`gap_rate_dps`
+//!   plus half the rate, times the missing time).
+//!
+//! Drift elimination's pull shrinks every part by the fraction it removes
+//! and leaves `wall_std_deg` (how straight a robot runs along its wall). The
+//! output's std is the root of the sum of squares; above `degraded_std_deg`
+//! the output is flagged DEGRADED (`DegradedReasons::STD_ABOVE_BOUND`).
+
+use serde::{Deserialize, Serialize};
+
+/// The smallest std the output states, degrees: no heading is known better
+/// than this (the published value's own rounding, a still start's first
+/// samples), and a std of 0 would claim an exact heading.
+pub const MIN_STD_DEG: f64 = 0.01;
+
+/// `[pipeline.uncertainty]`
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct UncertaintyConfig {
+    /// The output is DEGRADED while its heading std exceeds this, degrees.
+    /// Default 5.
+    pub degraded_std_deg: f64,
+    /// Standard deviation of the bias in motion while the motors do not
+    /// run (a turntable, a hand turn: no vibration to rectify; what is
+    /// left is of the order of the bias instability), deg/s. Default 0.01.
+    pub quiet_motion_bias_dps: f64,
+    /// Standard deviation of the z scale with a calibration (fraction).
+    /// Default 0.005.
+    pub calibrated_scale_std: f64,
+    /// What a drift-elimination pull leaves: how far from its wall's
+    /// direction a robot drives, degrees. Default 1.
+    pub wall_std_deg: f64,
+    /// Rate uncertainty over a gap besides half the rate, deg/s. Default 2.
+    pub gap_rate_dps: f64,
+}
+
+impl Default for UncertaintyConfig {
+    fn default() -> Self {
+        UncertaintyConfig {
+            degraded_std_deg: 5.0,
+            quiet_motion_bias_dps: 0.01,
+            calibrated_scale_std: 0.005,
+            wall_std_deg: 1.0,
+            gap_rate_dps: 2.0,
+        }
+    }
+}
+
+/// The systematic parts of the heading's uncertainty.
+#[derive(Clone, Debug)]
+pub struct Budget {
+    cfg: UncertaintyConfig,
+    /// Motion-bias error of the segments already corrected (or never
+    /// correctable), degrees, summed linearly.
+    locked_deg: f64,
+    /// Seconds moved with the motors running since the last correction.
+    segment_s: f64,
+    /// Seconds moved with the motors running since the last discrepancy.
+    since_discrepancy_s: f64,
+    /// Net angle turned since the last pull, degrees.
+    turned_deg: f64,
+    /// Variance of the blind integration over gaps, deg^2.
+    gap_var: f64,
+    /// What pulls left behind, degrees.
+    wall_deg: f64,
+    /// The heading's std when drift elimination learnt its reference
+    /// direction: every pull after carries it, degrees.
+    reference_std_deg: f64,
+}
+
+/// One moving sample as the budget sees it.
+#[derive(Clone, Copy, Debug)]
+pub struct MovingStep {
+    pub dt: f64,
+    /// The corrected yaw rate, deg/s.
+    pub rate: f64,
+    /// The motors run (the bias in motion applies).
+    pub motors: bool,
+    /// Standard deviation of the bias in motion now, deg/s (motors running).
+    pub motion_bias_std: f64,
+    /// Time missing before this sample beyond one period, s (0 without a gap).
+    pub gap_s: f64,
+}
+
+impl Budget {
+    pub fn new(cfg: UncertaintyConfig) -> Self {
+        Budget {
+            cfg,
+            locked_deg: 0.0,
+            segment_s: 0.0,
+            since_discrepancy_s: 0.0,
+            turned_deg: 0.0,
+            gap_var: 0.0,
+            wall_deg: 0.0,
+            reference_std_deg: 0.0,
+        }
+    }
+
+    /// Drift elimination learnt its reference direction from the heading
+    /// while its std was `std_deg`: the directions it pulls to are off by
+    /// as much.
+    pub fn reference_learnt(&mut self, std_deg: f64) {
+        self.reference_std_deg = finite_nonneg(std_deg);
+    }
+
+    pub fn degraded_std_deg(&self) -> f64 {
+        self.cfg.degraded_std_deg
+    }
+
+    /// One moving sample.
+    pub fn moving(&mut self, s: &MovingStep) {
+        let dt = finite_nonneg(s.dt);
+        if s.motors {
+            self.segment_s += dt;
+            self.since_discrepancy_s += dt;
+        } else {
+            self.locked_deg += finite_nonneg(self.cfg.quiet_motion_bias_dps) * dt;
+        }
+        if s.rate.is_finite() {
+            self.turned_deg += s.rate * dt;
+        }
+        let gap = finite_nonneg(s.gap_s);
+        if gap > 0.0 {
+            let r = finite_nonneg(self.cfg.gap_rate_dps) + 0.5 * s.rate.abs();
+            self.gap_var += (r * gap).powi(2);
+        }
+    }
+
+    /// A gap while still (the heading is frozen, but what happened in the
+    /// gap is not known): `gap_s` missing seconds.
+    pub fn still_gap(&mut self, gap_s: f64) {
+        let gap = finite_nonneg(gap_s);
+        self.gap_var += (finite_nonneg(self.cfg.gap_rate_dps) * gap).powi(2);
+    }
+
+    /// A zero-rate period moved the motion-bias estimate and the heading was
+    /// corrected since the last correction: that segment now carries the new
+    /// estimate's deviation `std_dps` (deg/s) and is locked in.
+    pub fn motion_bias_corrected(&mut self, std_dps: f64) {
+        self.locked_deg += finite_nonneg(std_dps) * self.segment_s;
+        self.segment_s = 0.0;
+    }
+
+    /// The zero-rate periods showed the bias-in-motion estimate off by
+    /// `offset_dps` (deg/s) beyond its stated uncertainty: the heading has
+    /// carried that error for the motors-running time since the last such
+    /// finding, whatever the estimate's std said.
+    pub fn motion_bias_discrepancy(&mut self, offset_dps: f64) {
+        self.locked_deg += finite_nonneg(offset_dps) * self.since_discrepancy_s;
+        self.since_discrepancy_s = 0.0;
+    }
+
+    /// Drift elimination removed `fraction` of the heading error.
+    pub fn pulled(&mut self, fraction: f64) {
+        let f = if fraction.is_finite() {
+            fraction.clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let keep = 1.0 - f;
+        self.locked_deg *= keep;
+        self.segment_s *= keep;
+        self.since_discrepancy_s *= keep;
+        self.turned_deg *= keep;
+        self.gap_var *= keep * keep;
+        let wall = finite_nonneg(self.cfg.wall_std_deg).hypot(self.reference_std_deg);
+        self.wall_deg = keep * self.wall_deg + f * wall;
+    }
+
+    /// The heading's standard deviation, degrees: the filter's `kalman_std`
+    /// with the systematic parts at the current motion-bias deviation
+    /// `motion_bias_std` (deg/s) and the online scale deviation `scale_std`
+    /// (fraction), bounded by `calibrated_scale_std` when a calibration
+    /// gives the scale.
+    pub fn heading_std(
+        &self,
+        kalman_std: f64,
+        motion_bias_std: f64,
+        scale_std: f64,
+        calibrated_scale_std: Option<f64>,
+    ) -> f64 {
+        let scale = match calibrated_scale_std {
+            Some(c) => finite_nonneg(scale_std).min(finite_nonneg(c)),
+            None => finite_nonneg(scale_std),
+        };
+        let mb = self.locked_deg + finite_nonneg(motion_bias_std) * self.segment_s;
+        let sc = scale * self.turned_deg.abs();
+        let v = finite_nonneg(kalman_std).powi(2)
+            + mb * mb
+            + sc * sc
+            + self.gap_var
+            + self.wall_deg * self.wall_deg;
+        v.sqrt().max(MIN_STD_DEG)
+    }
+}
+
+fn finite_nonneg(v: f64) -> f64 {
+    if v.is_finite() && v > 0.0 { v } else { 0.0 }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn step(motors: bool, rate: f64, mb: f64) -> MovingStep {
+        MovingStep {
+            dt: 0.01,
+            rate,
+            motors,
+            motion_bias_std: mb,
+            gap_s: 0.0,
+        }
+    }
+
+    #[test]
+    fn the_bias_in_motion_grows_the_std_linearly_with_time_moved() {
+        let mut b = Budget::new(UncertaintyConfig::default());
+        for _ in 0..1000 {
+            b.moving(&step(true, 0.0, 0.5));
+        }
+        // 10 s at 0.5 deg/s.
+        assert!((b.heading_std(0.0, 0.5, 0.0, None) - 5.0).abs() < 1e-9);
+        for _ in 0..1000 {
+            b.moving(&step(true, 0.0, 0.5));
+        }
+        assert!((b.heading_std(0.0, 0.5, 0.0, None) - 10.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_correction_locks_the_segment_at_the_new_deviation() {
+        let mut b = Budget::new(UncertaintyConfig::default());
+        for _ in 0..1000 {
+            b.moving(&step(true, 0.0, 0.7));
+        }
+        b.motion_bias_corrected(0.05);
+        // 10 s at the new 0.05: 0.5 deg, whatever the deviation now.
+        assert!((b.heading_std(0.0, 0.01, 0.0, None) - 0.5).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_scale_error_counts_the_net_turn_only() {
+        let mut b = Budget::new(UncertaintyConfig::default());
+        for _ in 0..400 {
+            b.moving(&step(false, 90.0, 0.0));
+        }
+        let quiet = 0.01 * 4.0;
+        let there = b.heading_std(0.0, 0.0, 0.01, None);
+        assert!((there - (3.6f64.powi(2) + quiet * quiet).sqrt()).abs() < 1e-9);
+        for _ in 0..400 {
+            b.moving(&step(false, -90.0, 0.0));
+        }
+        let back = b.heading_std(0.0, 0.0, 0.01, None);
+        assert!((back - 2.0 * quiet).abs() < 1e-6, "{back}");
+        // A calibration bounds the scale's part.
+        for _ in 0..400 {
+            b.moving(&step(false, 90.0, 0.0));
+        }
+        assert!(b.heading_std(0.0, 0.0, 0.01, Some(0.005)) < there);
+    }
+
+    #[test]
+    fn a_pull_shrinks_everything_towards_the_walls_deviation() {
+        let mut b = Budget::new(UncertaintyConfig::default());
+        for _ in 0..2000 {
+            b.moving(&step(true, 0.0, 0.5));
+        }
+        assert!(b.heading_std(0.0, 0.5, 0.0, None) > 9.0);
+        for _ in 0..2000 {
+            b.pulled(0.005);
+        }
+        let s = b.heading_std(0.0, 0.5, 0.0, None);
+        assert!((s - 1.0).abs() < 0.01, "{s}");
+        // A reference learnt at 2 deg of std: the pulls carry it.
+        b.reference_learnt(2.0);
+        for _ in 0..2000 {
+            b.pulled(0.005);
+        }
+        let s = b.heading_std(0.0, 0.5, 0.0, None);
+        assert!((s - 5f64.sqrt()).abs() < 0.02, "{s}");
+    }
+
+    #[test]
+    fn gaps_and_the_filter_add_in_quadrature_and_nothing_is_nan() {
+        let mut b = Budget::new(UncertaintyConfig::default());
+        b.moving(&MovingStep {
+            gap_s: 1.0,
+            ..step(false, 10.0, 0.0)
+        });
+        let s = b.heading_std(3.0, f64::NAN, f64::INFINITY, None);
+        assert!(s.is_finite());
+        assert!(s >= (9.0f64 + 49.0).sqrt() - 1e-9, "{s}");
+        b.moving(&step(true, f64::NAN, f64::NAN));
+        b.pulled(f64::NAN);
+        assert!(b.heading_std(0.0, 0.0, 0.0, None).is_finite());
+    }
+}
