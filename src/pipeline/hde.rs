@@ -161,7 +161,9 @@ impl Hde {
             return HdeStep::default();
         }
         let k = self.cfg.unambiguous_sigma;
-        if k > 0.0 && !(err.abs() + k * std <= 0.5 * sp) {
+        let reach = err.abs() + k * std;
+        // A NaN std is no certainty either.
+        if k > 0.0 && (reach > 0.5 * sp || reach.is_nan()) {
             return HdeStep {
                 ambiguous: true,
                 ..HdeStep::default()

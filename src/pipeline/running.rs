@@ -233,7 +233,8 @@ impl Running {
         out.yaw_rate_dps = stepped.rate;
         out.bias_dps = self.bias.z_dps(self.kalman.bias(), stepped.motion_offset);
         out.heading_std_deg = self.heading_std(unit, vibr);
-        self.std_above = !(out.heading_std_deg <= self.budget.degraded_std_deg());
+        let std = out.heading_std_deg;
+        self.std_above = std > self.budget.degraded_std_deg() || std.is_nan();
         if self.std_above {
             out.flags |= Flags::DEGRADED;
         }
