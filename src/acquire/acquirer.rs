@@ -72,6 +72,9 @@ pub struct Acquirer<IFACE, C> {
     /// The hole before the next batch follows an overrun (else a bus
     /// error, a re-probe or silence): where its lost samples are counted.
     pending_overrun: bool,
+    /// ... follows a stall (a transfer that blocked for longer than
+    /// [`Acquirer::stall_threshold_ns`]); this cause wins over the others.
+    pending_stall: bool,
     buf: [[i16; 3]; FIFO_DEPTH],
 }
 
@@ -100,6 +103,7 @@ where
             last_t_ns: None,
             pending_flags: Flags::empty(),
             pending_overrun: false,
+            pending_stall: false,
             buf: [[0; 3]; FIFO_DEPTH],
         }
     }
@@ -172,6 +176,14 @@ where
             .min(cap)
     }
 
+    /// A step whose transfers took longer than this stalled (the device or
+    /// the host blocked): half the FIFO's fill time, 21 ms at 760 Hz, 168 ms
+    /// at 95 Hz. The samples of the hole after it are counted as
+    /// [`Counters::lost_stall`].
+    pub fn stall_threshold_ns(&self) -> u64 {
+        self.fifo_fill_ns() / 2
+    }
+
     /// How long the chip may deliver nothing before it is presumed reset:
     /// eight watermark periods, and at least 250 ms.
     pub fn silence_limit_ns(&self) -> u64 {
@@ -201,6 +213,7 @@ where
 
     /// One cycle: drain the FIFO, maybe read OUT_TEMP, stamp, push to `sink`.
     pub fn step(&mut self, sink: &mut impl SampleSink) -> Result<StepReport, Error<IFACE::Error>> {
+        let started = self.clock.now_ns();
         if self.chip.is_none() {
             self.init()?;
         }
@@ -220,6 +233,11 @@ where
         // before the read ended, however long the read blocked (a host stall
         // mid-transfer would otherwise stamp a full FIFO before the stall).
         let t = self.clock.now_ns();
+        let stall = self.stall_threshold_ns();
+        if t.saturating_sub(started) > stall {
+            // The hole before this batch (the chip overran meanwhile).
+            self.pending_stall = true;
+        }
         // Only with data: before the first sample, OUT_TEMP holds no reading.
         if count > 0
             && self
@@ -229,6 +247,8 @@ where
             self.temp = self.driver.read_temperature()?;
             self.last_temp_ns = Some(t);
         }
+        // A stall after the stamp makes the hole before the next batch.
+        let stalled_after = self.clock.now_ns().saturating_sub(t) > stall;
 
         if overrun {
             self.counters.overruns.fetch_add(1, Ordering::Relaxed);
@@ -289,6 +309,8 @@ where
                 dropped += 1;
             }
         }
+        // A stall that made no hole here is forgotten.
+        self.pending_stall = stalled_after;
         let c = &self.counters;
         c.samples.fetch_add(count as u64, Ordering::Relaxed);
         c.batches.fetch_add(1, Ordering::Relaxed);
@@ -307,13 +329,16 @@ where
     /// first sample after a hole), by the hole's cause.
     fn count_lost(&mut self, first: u64, period: f64) {
         let overrun = std::mem::take(&mut self.pending_overrun);
+        let stall = std::mem::take(&mut self.pending_stall);
         let Some(last) = self.last_t_ns else { return };
         if period <= 0.0 {
             return;
         }
         let missing = ((first.saturating_sub(last)) as f64 / period).round() - 1.0;
         if missing >= 1.0 {
-            let c = if overrun {
+            let c = if stall {
+                &self.counters.lost_stall
+            } else if overrun {
                 &self.counters.lost_overrun
             } else {
                 &self.counters.lost_bus
@@ -363,7 +388,12 @@ where
         while !stop.load(Ordering::Relaxed) {
             let initialising = self.chip.is_none();
             let result = if initialising {
-                self.timed(|a| a.init().map(|_| StepReport::default()))
+                let started = self.clock.now_ns();
+                let r = self.timed(|a| a.init().map(|_| StepReport::default()));
+                if self.clock.now_ns().saturating_sub(started) > self.stall_threshold_ns() {
+                    self.pending_stall = true;
+                }
+                r
             } else {
                 let period = self.watermark_period_ns();
                 sink.batch_due(due);
@@ -751,6 +781,34 @@ mod tests {
                 first_after.t_ns - last_before
             );
             assert_eq!(out.last().unwrap().t_ns, clock.now_ns());
+            // The hole is the stall's: 1 s at 95 Hz less the 32 kept, give
+            // or take the one sample the stamps' rounding may cost.
+            let c = acq.counters().snapshot();
+            assert_eq!((c.lost_overrun, c.lost_bus), (0, 0));
+            let expect = 95.0 * (1.0 + period as f64 / 1e9) - 32.0;
+            assert!(
+                (c.lost_stall as f64 - expect).abs() <= 2.0,
+                "lost_stall {} against {expect:.1}",
+                c.lost_stall
+            );
+        }
+
+        #[test]
+        fn an_overrun_without_a_stall_is_counted_as_overrun() {
+            let (mut acq, _h, clock) = mock_acquirer();
+            let period = acq.watermark_period_ns();
+            let mut out = Vec::new();
+            for _ in 0..20 {
+                clock.advance_ns(period);
+                acq.step(&mut out).unwrap();
+            }
+            // The reader is late (not the bus): 1 s between two steps.
+            clock.advance_ns(1_000_000_000);
+            let r = acq.step(&mut out).unwrap();
+            assert!(r.overrun);
+            let c = acq.counters().snapshot();
+            assert_eq!((c.lost_stall, c.lost_bus), (0, 0));
+            assert!(c.lost_overrun > 50, "{c:?}");
         }
 
         #[test]

@@ -37,8 +37,11 @@ pub struct Counters {
     /// stamps either side of each hole: after a FIFO overrun ...
     pub lost_overrun: AtomicU64,
     /// ... after failed transfers, re-probes or silence (the FIFO emptied by
-    /// reconfiguring, the device gone).
+    /// reconfiguring, the device gone) ...
     pub lost_bus: AtomicU64,
+    /// ... while one transfer blocked for longer than half the FIFO's fill
+    /// time (a stall: the chip overran meanwhile).
+    pub lost_stall: AtomicU64,
     /// CLOCK_MONOTONIC time the bus transfer under way started, ns; 0 when
     /// none is (the control plane abandons one that takes too long).
     pub transfer_since_ns: AtomicU64,
@@ -65,6 +68,7 @@ pub struct CountersSnapshot {
     pub last_error: Option<String>,
     pub lost_overrun: u64,
     pub lost_bus: u64,
+    pub lost_stall: u64,
     pub stalled_transfers: u64,
 }
 
@@ -84,6 +88,7 @@ impl Counters {
             last_error: lock(&self.last_error).clone(),
             lost_overrun: self.lost_overrun.load(Ordering::Relaxed),
             lost_bus: self.lost_bus.load(Ordering::Relaxed),
+            lost_stall: self.lost_stall.load(Ordering::Relaxed),
             stalled_transfers: self.stalled_transfers.load(Ordering::Relaxed),
         }
     }
