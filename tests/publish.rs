@@ -12,7 +12,7 @@ use l3gd20d::publish::message::{ControlRequestV1, request_kind};
 use l3gd20d::publish::services::HEADING_SUBSCRIBER_BUFFER;
 use l3gd20d::publish::{
     CalibrationState, ControlClient, ControlCode, ControlRequest, ControlResponse, DaemonState,
-    PublishSettings, Publisher, SequenceEvent, StatusV1, Subscriber,
+    PublishSettings, Publisher, SequenceEvent, StatusV2, Subscriber,
 };
 use l3gd20d::sample::Flags;
 use l3gd20d::{HeadingOutput, MotionState};
@@ -46,7 +46,7 @@ fn output(i: u64) -> HeadingOutput {
 enum Cmd {
     /// Publish outputs `range` (timestamp = 1000 * i), then notify once.
     Publish(std::ops::Range<u64>),
-    Status(Box<StatusV1>),
+    Status(Box<StatusV2>),
     /// Reply when every command before this one is done.
     Sync(mpsc::Sender<()>),
 }
@@ -66,7 +66,7 @@ impl Daemon {
         let thread = std::thread::spawn(move || {
             let mut publisher = Publisher::new(&settings).expect("publisher starts");
             ready_tx.send(()).unwrap();
-            let mut status = StatusV1::default();
+            let mut status = StatusV2::default();
             let mut seen = Vec::new();
             loop {
                 match rx.recv_timeout(Duration::from_millis(1)) {
@@ -227,7 +227,7 @@ fn restarted_publisher_is_seen_as_a_restart() {
 fn status_is_published_with_history_for_late_subscribers() {
     let settings = unique_settings();
     let daemon = Daemon::start(&settings);
-    let mut status = StatusV1 {
+    let mut status = StatusV2 {
         state: DaemonState::Degraded as u32,
         calibration: CalibrationState::Fallback as u32,
         sample_rate_hz: 94.7,
@@ -254,7 +254,7 @@ fn status_is_published_with_history_for_late_subscribers() {
 fn control_requests_round_trip() {
     let settings = unique_settings();
     let daemon = Daemon::start(&settings);
-    let status = StatusV1 {
+    let status = StatusV2 {
         state: DaemonState::Running as u32,
         samples: 777,
         ..Default::default()
@@ -535,7 +535,7 @@ fn helper_publisher_process() {
     p.notify().unwrap();
     println!("ready");
     loop {
-        p.poll_control(|_| ControlResponse::ok(StatusV1::default()))
+        p.poll_control(|_| ControlResponse::ok(StatusV2::default()))
             .ok();
         std::thread::sleep(Duration::from_millis(5));
     }

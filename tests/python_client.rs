@@ -9,7 +9,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
-use l3gd20d::publish::{DaemonState, PublishSettings, Publisher, StatusV1};
+use l3gd20d::publish::{DaemonState, PublishSettings, Publisher, StatusV2};
 use l3gd20d::sample::Flags;
 use l3gd20d::{HeadingOutput, MotionState};
 
@@ -60,8 +60,8 @@ fn output(i: u64) -> HeadingOutput {
     }
 }
 
-fn status() -> StatusV1 {
-    let mut s = StatusV1 {
+fn status() -> StatusV2 {
+    let mut s = StatusV2 {
         state: DaemonState::Running as u32,
         sample_rate_hz: 759.5,
         samples: 4242,

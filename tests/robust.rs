@@ -358,6 +358,70 @@ fn record_with_a_transfer_that_never_returns_ends_at_its_duration() {
     );
 }
 
+/// Waits (bounded by PATIENCE) for `child` to exit.
+fn wait_exit(child: &mut std::process::Child) -> std::process::ExitStatus {
+    let mut status = None;
+    common::wait_for("the process to exit", || {
+        status = child.try_wait().unwrap();
+        status.is_some()
+    });
+    status.unwrap()
+}
+
+#[test]
+fn a_stall_in_the_first_probe_is_reported_by_device_and_sigterm_stops_run() {
+    // At 0 s: the very first transfer, the start-up probe, blocks for ever.
+    let env = Env::new("stall0", "[device.mock_faults]\nstalls = [[0.0, 1e9]]\n");
+    let mut daemon = env.start("room", "d");
+    common::wait_for("the stalled probe to be reported", || {
+        daemon.log_text().contains("bus transfer blocked")
+    });
+    daemon.signal(libc::SIGTERM);
+    let status = wait_exit(&mut daemon.child);
+    let log = daemon.log_text();
+    assert_eq!(status.code(), Some(1), "{log}");
+    assert!(
+        log.contains("mock:room: the start-up probe's bus transfer blocked"),
+        "{log}"
+    );
+    assert!(log.contains("a stop signal"), "{log}");
+    assert!(!log.contains("panicked"), "{log}");
+}
+
+#[test]
+fn a_stall_in_the_first_probe_does_not_outlast_duration() {
+    let env = Env::new("stall0d", "[device.mock_faults]\nstalls = [[0.0, 1e9]]\n");
+    for cmd in ["run", "record"] {
+        let mut c = Command::new(BIN);
+        c.args([cmd, "--mock", "--duration", "2", "--config"])
+            .arg(&env.config);
+        if cmd == "run" {
+            c.args(["--service-prefix", &env.prefix]);
+        } else {
+            c.arg("--output").arg(env.dir.path().join("rec.csv"));
+        }
+        let o = c.output().unwrap();
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(1), "{cmd}: {e}");
+        assert!(e.contains("mock:room: bus transfer blocked"), "{cmd}: {e}");
+        assert!(e.contains("the --duration deadline"), "{cmd}: {e}");
+        assert!(!e.contains("panicked"), "{cmd}: {e}");
+    }
+}
+
+#[test]
+fn a_short_stall_in_the_first_probe_delays_the_start_only() {
+    let env = Env::new("stall0s", "[device.mock_faults]\nstalls = [[0.0, 1.5]]\n");
+    let daemon = env.start("room", "d");
+    let mut sub = open_subscriber(&env.settings());
+    collect(&mut sub, "headings after the stall", |s| {
+        s.headings.len() > 50
+    });
+    let log = daemon.stop_cleanly();
+    assert!(log.contains("bus transfer blocked"), "reported: {log}");
+    assert!(log.contains("gyro found"), "{log}");
+}
+
 // Case 7: a state file that is a FIFO or a symlink to /dev/zero.
 
 #[test]

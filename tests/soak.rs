@@ -1,21 +1,33 @@
 //! A soak of the built daemon on the mock device with faults injected at
 //! random (seeded): bursts of bus errors, disconnects, FIFO-overrunning
-//! stalls, stuck and saturated output. Afterwards every sequence number is
-//! accounted for (received, or counted in a gap), the daemon stops cleanly on
+//! stalls, stuck and saturated output. The daemon runs in its own process;
+//! this test's process is the independent subscriber (the Rust client).
+//! Afterwards every sequence number is accounted for (received, or counted
+//! in a gap), every sample the chip produced is accounted for (published, or
+//! lost by cause in the daemon's `StatusV2`), the daemon stops cleanly on
 //! SIGTERM, no iceoryx2 file of the test's prefix is left, and the daemon's
 //! memory stayed flat.
 //!
-//! `L3GD20D_SOAK_S` sets the length (default 60 s; 3600 for an hour),
-//! `L3GD20D_SOAK_SEED` the fault draw (default 1), `L3GD20D_SOAK_ODR` the
-//! rate (default 95 Hz; the issue's soak: `L3GD20D_SOAK_S=600
-//! L3GD20D_SOAK_ODR=760`).
+//! Two tests: a short soak (25 s at 760 Hz) in the normal suite, and the
+//! issue's 10-minute soak at 760 Hz, ignored by default (it takes 10
+//! minutes): `cargo test --test soak -- --ignored --nocapture`.
+//! `L3GD20D_SOAK_S` overrides either's length, `L3GD20D_SOAK_SEED` the fault
+//! draw (default 1), `L3GD20D_SOAK_ODR` the rate.
 //!
-//! The count check: over the span of the received stamps the chip made
-//! about span x measured rate samples; each is received, missed in a
-//! sequence gap, or counted lost by the daemon (its stop line's
-//! `lost_overrun` + `lost_bus`, estimated from the stamps either side of
-//! each hole). The sum is printed against the expectation and must agree
-//! within 2 %.
+//! The accounting, with its tolerances:
+//! - Inside the daemon (final `StatusV2`, state stopping): `samples` read
+//!   from the FIFO = `published + dropped + publish_failed`, up to
+//!   [`IN_FLIGHT`] samples the acquisition thread read after the correction
+//!   thread took its last status.
+//! - Against the chip: over the span of the received stamps the chip made
+//!   about span x measured rate samples (the expectation). Each was
+//!   received, missed in a sequence gap, or counted lost by the daemon
+//!   (`lost_overrun + lost_bus + lost_stall + dropped + publish_failed`).
+//!   The lost counts are estimated from the stamps either side of each
+//!   hole, so each hole may be off by one sample, and the measured rate
+//!   (restarted after every fault) by 0.1 %: the tolerance is
+//!   `2 + 0.001 x expected + holes`, holes being the input gaps the daemon
+//!   counted (`sequence_gaps`).
 
 mod common;
 
@@ -94,12 +106,31 @@ fn median(v: &mut [u64]) -> u64 {
     v[v.len() / 2]
 }
 
+/// Samples the acquisition thread may read after the correction thread's
+/// final status: one FIFO's worth (a batch is at most the 32-level FIFO),
+/// twice.
+const IN_FLIGHT: u64 = 64;
+
 #[test]
-fn soak_with_random_faults_accounts_for_every_sample_and_leaks_nothing() {
-    let length_s: f64 = env_or("L3GD20D_SOAK_S", 60.0);
+fn short_soak_accounts_for_every_sample() {
+    soak(
+        env_or("L3GD20D_SOAK_S", 25.0),
+        env_or("L3GD20D_SOAK_ODR", 760),
+    );
+}
+
+#[test]
+#[ignore = "takes 10 minutes (the issue's soak): cargo test --test soak -- --ignored --nocapture"]
+fn ten_minute_soak_at_760_hz_accounts_for_every_sample_and_leaks_nothing() {
+    soak(
+        env_or("L3GD20D_SOAK_S", 600.0),
+        env_or("L3GD20D_SOAK_ODR", 760),
+    );
+}
+
+fn soak(length_s: f64, odr: u32) {
     let seed: u64 = env_or("L3GD20D_SOAK_SEED", 1);
     assert!(length_s >= 20.0, "L3GD20D_SOAK_S must be at least 20");
-    let odr: u32 = env_or("L3GD20D_SOAK_ODR", 95);
     let (faults, n_faults) = random_faults(length_s, seed);
     eprintln!("soak: {length_s} s at {odr} Hz, seed {seed}, faults {n_faults:?}\n{faults}");
     let env = Env::new("soak", &format!("{faults}[device]\nodr_hz = {odr}\n"));
@@ -181,32 +212,58 @@ fn soak_with_random_faults_accounts_for_every_sample_and_leaks_nothing() {
         .lines()
         .find(|l| l.contains("stopped: published="))
         .unwrap_or_else(|| panic!("no stop line in the log:\n{log}"));
-    let field = |name: &str| -> u64 {
-        let at = stop_line
-            .find(&format!("{name}="))
-            .unwrap_or_else(|| panic!("{name} not in {stop_line}"));
-        let rest = &stop_line[at + name.len() + 1..];
-        rest.split(|c: char| !c.is_ascii_digit())
-            .next()
-            .unwrap()
-            .parse()
-            .unwrap()
-    };
-    let lost = field("lost_overrun") + field("lost_bus") + field("dropped");
+    let st = final_status
+        .filter(|s| s.daemon_state() == Some(DaemonState::Stopping))
+        .unwrap_or(status);
+    eprintln!(
+        "soak: daemon StatusV2 ({}): samples {} published {} | lost by cause: overrun {} bus {} \
+         stall {} dropped {} publish_failed {} (sum {}) | rejected_outputs {} stalled_transfers {} \
+         sequence_gaps {} degraded_reasons {:#x} ({})",
+        st.daemon_state().map_or("unknown", |s| s.as_str()),
+        st.samples,
+        st.published,
+        st.lost_overrun,
+        st.lost_bus,
+        st.lost_stall,
+        st.dropped,
+        st.publish_failed,
+        st.lost(),
+        st.rejected_outputs,
+        st.stalled_transfers,
+        st.sequence_gaps,
+        st.degraded_reasons,
+        st.degraded_text()
+    );
+    eprintln!("soak: stop line: {stop_line}");
+    // Inside the daemon: what was read is published, dropped or failed.
+    let through = st.published + st.dropped + st.publish_failed;
+    assert!(
+        st.samples >= through && st.samples - through <= IN_FLIGHT,
+        "read {} samples, published {} + dropped {} + publish_failed {} = {through}",
+        st.samples,
+        st.published,
+        st.dropped,
+        st.publish_failed
+    );
+    // Against the chip, with the subscriber's own count.
+    let lost = st.lost();
     let span_s = (t_last - t_first.unwrap()) as f64 * 1e-9;
     let expected = span_s * status.sample_rate_hz + 1.0;
     let accounted = (received + t.missed() + lost) as f64;
+    let tolerance = 2.0 + 0.001 * expected + st.sequence_gaps as f64;
     eprintln!(
         "soak: {span_s:.1} s at {:.3} Hz measured: expected {expected:.0} samples; \
-         received {received} + missed {} + lost by the daemon {lost} (stop line: {stop_line}) \
-         = {accounted:.0} ({:+.3} %)",
+         received {received} + missed {} + lost by the daemon {lost} = {accounted:.0} \
+         ({:+.0}, {:+.3} %; tolerance {tolerance:.0})",
         status.sample_rate_hz,
         t.missed(),
+        accounted - expected,
         100.0 * (accounted - expected) / expected
     );
     assert!(
-        (accounted - expected).abs() <= 0.02 * expected,
-        "samples unaccounted for: expected {expected:.0}, accounted {accounted:.0}"
+        (accounted - expected).abs() <= tolerance,
+        "samples unaccounted for: expected {expected:.0}, accounted {accounted:.0}, \
+         tolerance {tolerance:.0}"
     );
     assert_ne!(flagged & Flags::GAP.bits(), 0, "no gap was ever flagged");
     if n_faults[3] > 0 {

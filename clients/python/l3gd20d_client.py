@@ -57,10 +57,16 @@ class HeadingV1(ctypes.Structure):
 
 
 LAST_ERROR_LEN = 128
+DEGRADED_TEXT_LEN = 256
 
 
-class StatusV1(ctypes.Structure):
-    """``l3gd20d::StatusV1``: the daemon's health, 224 bytes, 1 Hz."""
+class StatusV2(ctypes.Structure):
+    """``l3gd20d::StatusV2``: the daemon's health, 544 bytes, 1 Hz.
+
+    Every sample the chip produced is published or lost by cause:
+    ``published + lost_overrun + lost_bus + lost_stall + dropped +
+    publish_failed`` is the count produced (see README.md).
+    """
 
     _fields_ = [
         ("state", ctypes.c_uint32),  # see DAEMON_STATES
@@ -77,12 +83,22 @@ class StatusV1(ctypes.Structure):
         ("sequence_gaps", ctypes.c_uint64),
         ("calibration_restarts", ctypes.c_uint32),
         ("flags", ctypes.c_uint32),
+        ("published", ctypes.c_uint64),
+        ("lost_overrun", ctypes.c_uint64),
+        ("lost_bus", ctypes.c_uint64),
+        ("lost_stall", ctypes.c_uint64),
+        ("publish_failed", ctypes.c_uint64),
+        ("rejected_outputs", ctypes.c_uint64),  # published (last good heading held)
+        ("stalled_transfers", ctypes.c_uint64),
+        ("degraded_reasons", ctypes.c_uint32),  # see DEGRADED_REASONS
+        ("reserved", ctypes.c_uint32),
         ("last_error", ctypes.c_uint8 * LAST_ERROR_LEN),  # UTF-8, NUL-padded
+        ("degraded_text", ctypes.c_uint8 * DEGRADED_TEXT_LEN),  # UTF-8, NUL-padded
     ]
 
     @staticmethod
     def type_name() -> str:
-        return "l3gd20d::StatusV1"
+        return "l3gd20d::StatusV2"
 
 
 MOTION_STATES = {0: "calibrating", 1: "still", 2: "straight", 3: "turning"}
@@ -101,6 +117,14 @@ FLAGS = [
     (1 << 2, "saturated"),
     (1 << 3, "gap"),
     (1 << 4, "hde"),
+    (1 << 5, "sensor-fault"),
+]
+DEGRADED_REASONS = [
+    (1 << 0, "fallback-start"),
+    (1 << 1, "long-gap"),
+    (1 << 2, "std-above-bound"),
+    (1 << 3, "provisional-start"),
+    (1 << 4, "rejected-output"),
     (1 << 5, "sensor-fault"),
 ]
 
@@ -134,12 +158,21 @@ def heading_line(h: HeadingV1) -> str:
     )
 
 
-def status_dict(s: StatusV1) -> dict:
-    d = {name: getattr(s, name) for name, _ in StatusV1._fields_ if name != "last_error"}
-    raw = bytes(s.last_error).split(b"\0", 1)[0]
-    d["last_error"] = raw.decode("utf-8", errors="replace")
+def _text(buf) -> str:
+    return bytes(buf).split(b"\0", 1)[0].decode("utf-8", errors="replace")
+
+
+def status_dict(s: StatusV2) -> dict:
+    """Every field under its own name (the texts decoded), plus the state's
+    and calibration's names, the reasons' names and ``lost`` (by cause, summed)."""
+    text = ("last_error", "degraded_text", "reserved")
+    d = {name: getattr(s, name) for name, _ in StatusV2._fields_ if name not in text}
+    d["last_error"] = _text(s.last_error)
+    d["degraded_text"] = _text(s.degraded_text)
     d["state_name"] = DAEMON_STATES.get(s.state, "unknown")
     d["calibration_name"] = CALIBRATION_STATES.get(s.calibration, "unknown")
+    d["degraded"] = [n for bit, n in DEGRADED_REASONS if s.degraded_reasons & bit]
+    d["lost"] = s.lost_overrun + s.lost_bus + s.lost_stall + s.dropped + s.publish_failed
     return d
 
 
@@ -235,7 +268,7 @@ def run_status(args: argparse.Namespace) -> int:
     node = make_node(args)
     name = iox2.ServiceName.new(f"{args.service_prefix}/status")
     try:
-        service = node.service_builder(name).publish_subscribe(StatusV1).open()
+        service = node.service_builder(name).publish_subscribe(StatusV2).open()
     except iox2.PublishSubscribeOpenError as e:
         print(f"l3gd20d client: cannot open {args.service_prefix}/status: {e!r}", file=sys.stderr)
         return 1
@@ -246,7 +279,7 @@ def run_status(args: argparse.Namespace) -> int:
             return 0
         sample = subscriber.receive()
         if sample is not None:
-            s = StatusV1.from_buffer_copy(sample.payload().contents)
+            s = StatusV2.from_buffer_copy(sample.payload().contents)
             print(json.dumps(status_dict(s)), flush=True)
             return 0
         time.sleep(0.05)

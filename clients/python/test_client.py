@@ -45,29 +45,45 @@ class HeadingLayout(unittest.TestCase):
 
 class StatusLayout(unittest.TestCase):
     def test_size_and_every_field_offset(self):
-        self.assertEqual(ctypes.sizeof(c.StatusV1), 224)
-        self.assertEqual(ctypes.alignment(c.StatusV1), 8)
+        self.assertEqual(ctypes.sizeof(c.StatusV2), 544)
+        self.assertEqual(ctypes.alignment(c.StatusV2), 8)
         expected = [
             ("state", 0), ("calibration", 4), ("timestamp_ns", 8), ("uptime_ns", 16),
             ("sample_rate_hz", 24), ("nominal_rate_hz", 32), ("samples", 40),
             ("heading_sequence", 48), ("overruns", 56), ("bus_errors", 64), ("dropped", 72),
             ("sequence_gaps", 80), ("calibration_restarts", 88), ("flags", 92),
-            ("last_error", 96),
+            ("published", 96), ("lost_overrun", 104), ("lost_bus", 112), ("lost_stall", 120),
+            ("publish_failed", 128), ("rejected_outputs", 136), ("stalled_transfers", 144),
+            ("degraded_reasons", 152), ("reserved", 156), ("last_error", 160),
+            ("degraded_text", 288),
         ]
-        self.assertEqual([f[0] for f in c.StatusV1._fields_], [e[0] for e in expected])
+        self.assertEqual([f[0] for f in c.StatusV2._fields_], [e[0] for e in expected])
         for name, offset in expected:
-            self.assertEqual(getattr(c.StatusV1, name).offset, offset, name)
-        self.assertEqual(c.StatusV1.last_error.size, 128)
-        self.assertEqual(c.StatusV1.type_name(), "l3gd20d::StatusV1")
+            self.assertEqual(getattr(c.StatusV2, name).offset, offset, name)
+        self.assertEqual(c.StatusV2.last_error.size, 128)
+        self.assertEqual(c.StatusV2.degraded_text.size, 256)
+        self.assertEqual(c.StatusV2.type_name(), "l3gd20d::StatusV2")
 
     def test_last_error_is_cut_at_the_first_nul(self):
-        s = c.StatusV1()
+        s = c.StatusV2()
         text = b"spi: bus error"
-        ctypes.memmove(ctypes.addressof(s) + c.StatusV1.last_error.offset, text, len(text))
+        ctypes.memmove(ctypes.addressof(s) + c.StatusV2.last_error.offset, text, len(text))
         s.state = 3
         d = c.status_dict(s)
         self.assertEqual(d["last_error"], "spi: bus error")
         self.assertEqual(d["state_name"], "degraded")
+
+    def test_degraded_reasons_and_lost_counts(self):
+        s = c.StatusV2()
+        s.degraded_reasons = (1 << 0) | (1 << 5)
+        text = b"start-up window never completed, bias from the table; sensor fault"
+        ctypes.memmove(ctypes.addressof(s) + c.StatusV2.degraded_text.offset, text, len(text))
+        s.lost_overrun, s.lost_bus, s.lost_stall, s.dropped, s.publish_failed = 1, 20, 300, 4000, 5
+        d = c.status_dict(s)
+        self.assertEqual(d["degraded"], ["fallback-start", "sensor-fault"])
+        self.assertEqual(d["degraded_text"], text.decode())
+        self.assertEqual(d["lost"], 4326)
+        self.assertNotIn("reserved", d)
 
 
 class Formatting(unittest.TestCase):

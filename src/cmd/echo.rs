@@ -11,7 +11,7 @@ use anyhow::Context;
 use crate::publish::text::{format_json, format_line};
 use crate::publish::{PublishSettings, SequenceEvent, Subscriber};
 
-/// `l3gd20d echo [--service-prefix P] [--count N] [--json] [--config FILE]`
+/// `l3gd20d echo [--service-prefix P] [--count N] [--json] [--status] [--config FILE]`
 #[derive(Debug, clap::Args)]
 pub struct EchoArgs {
     /// Prefix of the iceoryx2 service names (default: the config's, l3gd20d).
@@ -27,6 +27,9 @@ pub struct EchoArgs {
     /// One JSON object per line.
     #[arg(long)]
     pub json: bool,
+    /// Print the daemon's latest status (text, or JSON with --json) and exit.
+    #[arg(long)]
+    pub status: bool,
 }
 
 /// How long one wait lasts before the loop looks at signals and the daemon.
@@ -53,10 +56,54 @@ pub fn run(args: EchoArgs) -> anyhow::Result<ExitCode> {
     // says so in one line itself (IOX2_LOG_LEVEL overrides).
     iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
     crate::shutdown::install_stop_handlers()?;
+    if args.status {
+        return print_status(&settings, args.json);
+    }
     match echo(&settings, args.count, args.json) {
         Err(e) if is_broken_pipe(&e) => Ok(ExitCode::SUCCESS),
         other => other.map(|()| ExitCode::SUCCESS),
     }
+}
+
+/// How long `--status` waits for a daemon's status.
+const STATUS_WAIT: Duration = Duration::from_secs(3);
+
+/// `--status`: the latest `StatusV2` (history 1: the last one published),
+/// waiting up to [`STATUS_WAIT`]; exit 1 when there is none.
+fn print_status(settings: &PublishSettings, json: bool) -> anyhow::Result<ExitCode> {
+    use crate::publish::status_text::{format_status, format_status_json};
+    let name = format!("{}/status", settings.service_prefix);
+    let until = Instant::now() + STATUS_WAIT;
+    let mut sub = loop {
+        if let Some(sub) = Subscriber::try_open(settings)? {
+            break sub;
+        }
+        if stopped() || Instant::now() >= until {
+            note(format_args!("no daemon publishes {name}"));
+            return Ok(ExitCode::FAILURE);
+        }
+        std::thread::sleep(POLL);
+    };
+    let left = until.saturating_duration_since(Instant::now());
+    let Some(st) = sub.latest_status(left.max(POLL))? else {
+        note(format_args!(
+            "no status on {name} within {} s",
+            STATUS_WAIT.as_secs()
+        ));
+        return Ok(ExitCode::FAILURE);
+    };
+    let mut text = String::new();
+    if json {
+        format_status_json(&st, &mut text);
+    } else {
+        format_status(&st, &mut text);
+    }
+    let mut out = std::io::stdout().lock();
+    match writeln!(out, "{text}").and_then(|()| out.flush()) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => {}
+        r => r.context("cannot write to stdout")?,
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
 fn is_broken_pipe(e: &anyhow::Error) -> bool {

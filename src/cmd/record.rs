@@ -48,10 +48,27 @@ pub fn run(args: RecordArgs) -> anyhow::Result<ExitCode> {
     let deadline = duration_ns(args.duration, "--duration")?;
     crate::shutdown::install_stop_handlers()?;
 
+    let begun = std::time::Instant::now();
     let mut dev = device::open(&cfg, args.mock_seed)?;
     let opened = std::time::Instant::now();
-    let chip = crate::daemon::probe_with_retries(dev.acquire.as_mut())
-        .with_context(|| dev.name.clone())?;
+    if let Some(h) = dev.mock.as_ref() {
+        crate::daemon::faults::apply_at_start(h, &cfg.device.mock_faults);
+    }
+    let shared = Arc::new(Shared::new(dev.acquire.counters()));
+    let probe_deadline = deadline.map(|d| begun + Duration::from_nanos(d));
+    let chip = match crate::daemon::probe_at_start(dev.acquire, &dev.name, &shared, probe_deadline)?
+    {
+        crate::daemon::StartProbe::Found(acq, chip) => {
+            dev.acquire = acq;
+            chip
+        }
+        crate::daemon::StartProbe::Stopped => return Ok(ExitCode::SUCCESS),
+    };
+    shared
+        .counters
+        .stall_reported
+        .store(false, Ordering::Relaxed);
+    shared.counters.sensor_fault.store(false, Ordering::Relaxed);
     device::check_odr_for_chip(chip, cfg.device.odr_hz).with_context(|| dev.name.clone())?;
 
     let mut meta = Metadata::default();
@@ -79,7 +96,6 @@ pub fn run(args: RecordArgs) -> anyhow::Result<ExitCode> {
     let mut writer = RecordingWriter::new(BufWriter::with_capacity(1 << 16, file), &meta, false)
         .with_context(|| format!("{}: cannot write", args.output.display()))?;
 
-    let shared = Arc::new(Shared::new(dev.acquire.counters()));
     let (producer, mut consumer) = acquire::ring(cfg.acquire.ring_capacity);
     let (fault_schedule, acquisition) = crate::daemon::start_acquisition(
         dev.acquire,
@@ -168,14 +184,15 @@ pub fn run(args: RecordArgs) -> anyhow::Result<ExitCode> {
     let c = shared.counters.snapshot();
     eprintln!(
         "{}: {rows} samples, {:.1} Hz measured, {} overruns, {} dropped, {} bus errors, \
-         {} lost in overruns, {} lost to bus errors",
+         {} lost in overruns, {} lost to bus errors, {} lost in stalls",
         args.output.display(),
         c.rate_hz,
         c.overruns,
         c.dropped,
         c.bus_errors,
         c.lost_overrun,
-        c.lost_bus
+        c.lost_bus,
+        c.lost_stall
     );
     Ok(ExitCode::SUCCESS)
 }

@@ -71,7 +71,7 @@ fn status_line(shared: &Shared) -> String {
         st.overruns,
         st.dropped,
         st.bus_errors,
-        c.lost_overrun + c.lost_bus
+        c.lost_overrun + c.lost_bus + c.lost_stall
     )
 }
 
@@ -142,6 +142,12 @@ impl ControlPlane {
                         next_save = now + save_interval_ns(&self.config);
                     }
                     if self.deadline_ns.is_some_and(|d| now.saturating_sub(started) >= d) {
+                        break;
+                    }
+                    // A signal that came before the streams above existed
+                    // (during the start-up probe) set the shutdown flag.
+                    if crate::shutdown::stop_requested() {
+                        tracing::info!("stop signal received at start: stopping");
                         break;
                     }
                 }

@@ -9,10 +9,11 @@ use std::time::{Duration, Instant};
 
 use crate::acquire::{Consumer, Handover};
 use crate::clock::MonotonicClock;
-use crate::pipeline::{Calibration, Pipeline, PipelineConfig, PipelineInit};
+use crate::pipeline::{Calibration, Pipeline, PipelineConfig, PipelineInit, PipelineStatus};
+use crate::publish::message::REJECTED_OUTPUT_HOLD_S;
 use crate::publish::{
-    CalibrationState, ControlRequest, ControlResponse, DaemonState, HeadingV1, PublishError,
-    Publisher, StatusV1,
+    CalibrationState, ControlRequest, ControlResponse, DaemonState, DegradedReasons, HeadingV1,
+    PublishError, Publisher, StatusV2,
 };
 use crate::sample::{Flags, HeadingOutput};
 
@@ -51,44 +52,101 @@ const WAIT: Duration = Duration::from_millis(20);
 /// The timer slack of both threads when the hand-over spins.
 pub const HANDOVER_TIMER_SLACK_NS: u64 = 1_000;
 
-/// The status the daemon reports, from the acquisition counters and the last
-/// heading.
-pub fn build_status(
-    shared: &Shared,
-    last: Option<&HeadingOutput>,
-    started: Instant,
-    nominal_rate_hz: f64,
-    next_sequence: u64,
-    gaps: u64,
-    calibration_restarts: u32,
-) -> StatusV1 {
+/// What the correction thread knows that goes into the status, besides the
+/// shared counters.
+#[derive(Clone, Copy, Debug)]
+pub struct StatusInputs<'a> {
+    /// The last heading published (`None` before the first sample).
+    pub last: Option<&'a HeadingOutput>,
+    /// Where the pipeline is ([`Pipeline::status`]).
+    pub pipeline: PipelineStatus,
+    pub started: Instant,
+    pub nominal_rate_hz: f64,
+    /// The sequence number the next heading will carry.
+    pub next_sequence: u64,
+    pub gaps: u64,
+    pub calibration_restarts: u32,
+}
+
+/// The daemon's degraded reasons: the pipeline's (fallback start, long
+/// gap, ...) with the daemon's own: SENSOR_FAULT while the bus fails or a
+/// transfer stalls (or the output is stuck), REJECTED_OUTPUT for
+/// [`REJECTED_OUTPUT_HOLD_S`] seconds after the output guard replaced a
+/// value.
+pub fn degraded_reasons(
+    pipeline: PipelineStatus,
+    sensor_fault: bool,
+    last_rejected_ns: u64,
+    now_ns: u64,
+) -> DegradedReasons {
+    let mut r = match pipeline {
+        PipelineStatus::Running { degraded, .. } => degraded,
+        PipelineStatus::Calibrating { .. } => DegradedReasons::empty(),
+    };
+    if sensor_fault {
+        r |= DegradedReasons::SENSOR_FAULT;
+    }
+    if last_rejected_ns != 0
+        && now_ns.saturating_sub(last_rejected_ns) <= REJECTED_OUTPUT_HOLD_S * 1_000_000_000
+    {
+        r |= DegradedReasons::REJECTED_OUTPUT;
+    }
+    r
+}
+
+/// The status the daemon reports, from the acquisition counters, the
+/// pipeline and the last heading.
+pub fn build_status(shared: &Shared, i: &StatusInputs<'_>) -> StatusV2 {
     let c = shared.counters.snapshot();
-    let mut st = StatusV1 {
-        timestamp_ns: MonotonicClock::now(),
-        uptime_ns: started.elapsed().as_nanos() as u64,
+    let now = MonotonicClock::now();
+    let last = i.last;
+    let mut st = StatusV2 {
+        timestamp_ns: now,
+        uptime_ns: i.started.elapsed().as_nanos() as u64,
         sample_rate_hz: c.rate_hz,
-        nominal_rate_hz,
+        nominal_rate_hz: i.nominal_rate_hz,
         samples: c.samples,
-        heading_sequence: next_sequence.saturating_sub(1),
+        heading_sequence: i.next_sequence.saturating_sub(1),
         overruns: c.overruns,
         bus_errors: c.bus_errors,
         dropped: c.dropped,
-        sequence_gaps: gaps,
-        calibration_restarts,
+        sequence_gaps: i.gaps,
+        calibration_restarts: i.calibration_restarts,
         flags: last.map_or(0, |h| h.flags.bits()),
-        ..StatusV1::default()
+        published: shared.published.load(Ordering::Relaxed),
+        lost_overrun: c.lost_overrun,
+        lost_bus: c.lost_bus,
+        lost_stall: c.lost_stall,
+        publish_failed: shared.publish_failed.load(Ordering::Relaxed),
+        rejected_outputs: shared.rejected_outputs.load(Ordering::Relaxed),
+        stalled_transfers: c.stalled_transfers,
+        ..StatusV2::default()
     };
-    let (state, cal) = match last {
-        None => (DaemonState::Starting, CalibrationState::Pending),
-        Some(h) if h.flags.contains(Flags::CALIBRATING) => {
-            (DaemonState::Calibrating, CalibrationState::Running)
+    let sensor_fault =
+        c.sensor_fault || last.is_some_and(|h| h.flags.contains(Flags::SENSOR_FAULT));
+    let reasons = degraded_reasons(
+        i.pipeline,
+        sensor_fault,
+        shared.last_rejected_ns.load(Ordering::Relaxed),
+        now,
+    );
+    st.set_degraded(reasons);
+    let cal = match (last, i.pipeline) {
+        (None, _) => CalibrationState::Pending,
+        (Some(_), PipelineStatus::Calibrating { .. }) => CalibrationState::Running,
+        (Some(_), PipelineStatus::Running { source, .. }) if source.is_fallback() => {
+            CalibrationState::Fallback
         }
-        Some(h) if h.flags.contains(Flags::DEGRADED) => {
-            (DaemonState::Degraded, CalibrationState::Fallback)
-        }
-        Some(_) => (DaemonState::Running, CalibrationState::Done),
+        (Some(_), PipelineStatus::Running { .. }) => CalibrationState::Done,
     };
-    st.state = if c.sensor_fault || last.is_some_and(|h| h.flags.contains(Flags::SENSOR_FAULT)) {
+    let state = match last {
+        None => DaemonState::Starting,
+        Some(h) if h.flags.contains(Flags::CALIBRATING) => DaemonState::Calibrating,
+        Some(h) if h.flags.contains(Flags::DEGRADED) => DaemonState::Degraded,
+        Some(_) if !reasons.is_empty() => DaemonState::Degraded,
+        Some(_) => DaemonState::Running,
+    };
+    st.state = if sensor_fault {
         DaemonState::SensorFault as u32
     } else {
         state as u32
@@ -101,10 +159,14 @@ pub fn build_status(
 }
 
 /// A pipeline output was replaced by the output guard (non-finite or
-/// absurd): counted, and said in the status's last error (the heading itself
-/// carries SENSOR_FAULT | DEGRADED, so the state reads sensor-fault).
+/// absurd): counted, timed (the status's REJECTED_OUTPUT reason) and said
+/// in the status's last error (the heading itself carries SENSOR_FAULT |
+/// DEGRADED, so the state reads sensor-fault).
 fn note_rejected_output(shared: &Shared) {
     let n = shared.rejected_outputs.fetch_add(1, Ordering::Relaxed) + 1;
+    shared
+        .last_rejected_ns
+        .store(MonotonicClock::now().max(1), Ordering::Relaxed);
     let text = format!("{n} pipeline outputs not finite or out of range; last good heading kept");
     if n.is_power_of_two() {
         tracing::error!("{text}");
@@ -185,6 +247,7 @@ pub fn run(
                         shared.published.fetch_add(1, Ordering::Relaxed);
                     }
                     Err(e) => {
+                        shared.publish_failed.fetch_add(1, Ordering::Relaxed);
                         publish_failures += 1;
                         if publish_failures.is_power_of_two() {
                             tracing::warn!(
@@ -238,15 +301,19 @@ pub fn run(
         }
 
         let (seq, last_copy, restarts_now) = (publisher.next_sequence(), last, restarts);
+        let pipeline_now = pipeline.status();
         let status = || {
             build_status(
                 &shared,
-                last_copy.as_ref(),
-                started,
-                ctx.nominal_rate_hz,
-                seq,
-                gaps,
-                restarts_now,
+                &StatusInputs {
+                    last: last_copy.as_ref(),
+                    pipeline: pipeline_now,
+                    started,
+                    nominal_rate_hz: ctx.nominal_rate_hz,
+                    next_sequence: seq,
+                    gaps,
+                    calibration_restarts: restarts_now,
+                },
             )
         };
         let mut recalibrate = false;
@@ -286,12 +353,15 @@ pub fn run(
         if now >= next_status {
             let st = build_status(
                 &shared,
-                last.as_ref(),
-                started,
-                ctx.nominal_rate_hz,
-                publisher.next_sequence(),
-                gaps,
-                restarts,
+                &StatusInputs {
+                    last: last.as_ref(),
+                    pipeline: pipeline.status(),
+                    started,
+                    nominal_rate_hz: ctx.nominal_rate_hz,
+                    next_sequence: publisher.next_sequence(),
+                    gaps,
+                    calibration_restarts: restarts,
+                },
             );
             if let Err(e) = publisher.publish_status(&st) {
                 tracing::debug!("status: {}", e.report());
@@ -304,16 +374,115 @@ pub fn run(
     }
     let mut st = build_status(
         &shared,
-        last.as_ref(),
-        started,
-        ctx.nominal_rate_hz,
-        publisher.next_sequence(),
-        gaps,
-        restarts,
+        &StatusInputs {
+            last: last.as_ref(),
+            pipeline: pipeline.status(),
+            started,
+            nominal_rate_hz: ctx.nominal_rate_hz,
+            next_sequence: publisher.next_sequence(),
+            gaps,
+            calibration_restarts: restarts,
+        },
     );
     st.state = DaemonState::Stopping as u32;
     *shared.bias_table.lock().unwrap_or_else(|p| p.into_inner()) =
         Some(pipeline.bias_table().clone());
     let _ = publisher.publish_status(&st);
     *shared.status.lock().unwrap_or_else(|p| p.into_inner()) = st;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pipeline::BiasSource;
+
+    const S: u64 = 1_000_000_000;
+
+    fn running(degraded: DegradedReasons) -> PipelineStatus {
+        PipelineStatus::Running {
+            source: BiasSource::Table,
+            restarts: 0,
+            degraded,
+        }
+    }
+
+    #[test]
+    fn the_pipeline_s_reasons_are_or_ed_with_the_daemon_s() {
+        let p = running(DegradedReasons::FALLBACK_START | DegradedReasons::LONG_GAP);
+        assert_eq!(
+            degraded_reasons(p, true, 0, 100 * S),
+            DegradedReasons::FALLBACK_START
+                | DegradedReasons::LONG_GAP
+                | DegradedReasons::SENSOR_FAULT
+        );
+        assert_eq!(
+            degraded_reasons(running(DegradedReasons::empty()), false, 0, 100 * S),
+            DegradedReasons::empty()
+        );
+        let calibrating = PipelineStatus::Calibrating {
+            still_s: 1.0,
+            restarts: 0,
+        };
+        assert_eq!(
+            degraded_reasons(calibrating, true, 0, S),
+            DegradedReasons::SENSOR_FAULT
+        );
+    }
+
+    #[test]
+    fn a_rejected_output_is_a_reason_for_the_hold_time_only() {
+        let p = running(DegradedReasons::empty());
+        let at = 50 * S;
+        let hold = REJECTED_OUTPUT_HOLD_S * S;
+        assert_eq!(
+            degraded_reasons(p, false, at, at + hold),
+            DegradedReasons::REJECTED_OUTPUT
+        );
+        assert_eq!(
+            degraded_reasons(p, false, at, at + hold + 1),
+            DegradedReasons::empty()
+        );
+    }
+
+    #[test]
+    fn the_status_carries_the_lost_counts_by_cause_and_the_reasons() {
+        let counters = std::sync::Arc::new(crate::acquire::Counters::default());
+        counters.samples.store(1000, Ordering::Relaxed);
+        counters.lost_overrun.store(3, Ordering::Relaxed);
+        counters.lost_bus.store(40, Ordering::Relaxed);
+        counters.lost_stall.store(500, Ordering::Relaxed);
+        counters.dropped.store(6, Ordering::Relaxed);
+        counters.sensor_fault.store(true, Ordering::Relaxed);
+        let shared = Shared::new(counters);
+        shared.published.store(990, Ordering::Relaxed);
+        shared.publish_failed.store(4, Ordering::Relaxed);
+        let last = HeadingOutput::default();
+        let st = build_status(
+            &shared,
+            &StatusInputs {
+                last: Some(&last),
+                pipeline: running(DegradedReasons::FALLBACK_START),
+                started: Instant::now(),
+                nominal_rate_hz: 760.0,
+                next_sequence: 990,
+                gaps: 2,
+                calibration_restarts: 0,
+            },
+        );
+        assert_eq!(
+            (st.published, st.lost_overrun, st.lost_bus, st.lost_stall),
+            (990, 3, 40, 500)
+        );
+        assert_eq!((st.dropped, st.publish_failed, st.lost()), (6, 4, 553));
+        assert_eq!(st.daemon_state(), Some(DaemonState::SensorFault));
+        assert_eq!(st.calibration_state(), Some(CalibrationState::Fallback));
+        assert_eq!(
+            st.degraded(),
+            DegradedReasons::FALLBACK_START | DegradedReasons::SENSOR_FAULT
+        );
+        assert_eq!(
+            st.degraded_text(),
+            "start-up window never completed, bias from the table; sensor fault"
+        );
+    }
 }

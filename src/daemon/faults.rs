@@ -68,15 +68,31 @@ pub fn apply(handle: &MockHandle, action: Action) {
     }
 }
 
+/// Applies the actions due at 0 s at once (before the start-up probe, so a
+/// stall or a burst can hit the very first transfer); [`spawn`] leaves them
+/// out.
+pub fn apply_at_start(handle: &MockHandle, cfg: &MockFaultsConfig) {
+    for (at, action) in schedule(cfg) {
+        if at.is_zero() {
+            tracing::info!(at_s = 0.0, ?action, "mock fault (before the probe)");
+            apply(handle, action);
+        }
+    }
+}
+
 /// Runs the schedule from `start` until it is done or the daemon stops.
-/// `None` when there is nothing to schedule.
+/// `None` when there is nothing to schedule. The actions due at 0 s are
+/// [`apply_at_start`]'s.
 pub fn spawn(
     handle: MockHandle,
     cfg: &MockFaultsConfig,
     start: Instant,
     shared: Arc<Shared>,
 ) -> std::io::Result<Option<JoinHandle<()>>> {
-    let plan = schedule(cfg);
+    let plan: Vec<_> = schedule(cfg)
+        .into_iter()
+        .filter(|(at, _)| !at.is_zero())
+        .collect();
     if plan.is_empty() {
         return Ok(None);
     }

@@ -27,7 +27,7 @@ use crate::acquire::{self, Counters};
 use crate::calib::file::CalibFileError;
 use crate::config::{Bus, Config, ConfigError};
 use crate::pipeline::{BiasTable, Calibration, Pipeline, PipelineInit};
-use crate::publish::{PublishError, PublishSettings, StatusV1};
+use crate::publish::{PublishError, PublishSettings, StatusV2};
 use crate::state::{LoadOutcome, StateStore};
 use device::GyroError;
 
@@ -79,10 +79,14 @@ pub struct Shared {
     pub heartbeat: AtomicU64,
     /// Headings published.
     pub published: AtomicU64,
+    /// Headings computed but not published (iceoryx2 failed).
+    pub publish_failed: AtomicU64,
     /// Pipeline outputs the output guard replaced (`pipeline::guard`).
     pub rejected_outputs: AtomicU64,
+    /// CLOCK_MONOTONIC time of the last replaced output, ns (0: none yet).
+    pub last_rejected_ns: AtomicU64,
     /// The last status the correction thread built.
-    pub status: Mutex<StatusV1>,
+    pub status: Mutex<StatusV2>,
     /// The acquisition thread's counters.
     pub counters: Arc<Counters>,
     /// The pipeline's bias table as last copied by the correction thread,
@@ -96,14 +100,16 @@ impl Shared {
             stop: AtomicBool::new(false),
             heartbeat: AtomicU64::new(0),
             published: AtomicU64::new(0),
+            publish_failed: AtomicU64::new(0),
             rejected_outputs: AtomicU64::new(0),
-            status: Mutex::new(StatusV1::default()),
+            last_rejected_ns: AtomicU64::new(0),
+            status: Mutex::new(StatusV2::default()),
             counters,
             bias_table: Mutex::new(None),
         }
     }
 
-    pub fn status(&self) -> StatusV1 {
+    pub fn status(&self) -> StatusV2 {
         *self.status.lock().unwrap_or_else(|p| p.into_inner())
     }
 
@@ -183,18 +189,20 @@ pub fn join_within<T>(
 }
 
 /// The stop line's account of every sample: published, dropped from the
-/// ring, lost in overruns, lost to bus errors and re-probes, replaced by
-/// the output guard.
+/// ring, not published, lost in overruns, to bus errors and re-probes, in
+/// stalls; and the outputs replaced by the output guard (published).
 pub fn stop_summary(shared: &Shared) -> String {
     let c = shared.counters.snapshot();
     format!(
-        "published={} acquired={} dropped={} lost_overrun={} lost_bus={} overruns={} bus_errors={} \
-         stalled_transfers={} rejected_outputs={}",
+        "published={} acquired={} dropped={} publish_failed={} lost_overrun={} lost_bus={} \
+         lost_stall={} overruns={} bus_errors={} stalled_transfers={} rejected_outputs={}",
         shared.published.load(Ordering::Relaxed),
         c.samples,
         c.dropped,
+        shared.publish_failed.load(Ordering::Relaxed),
         c.lost_overrun,
         c.lost_bus,
+        c.lost_stall,
         c.overruns,
         c.bus_errors,
         c.stalled_transfers,
@@ -319,14 +327,23 @@ fn apply_realtime(cfg: &Config) {
 
 /// Probes at start, retrying transient bus errors a few times (a glitch at
 /// power-up must not cost a restart); a wrong WHO_AM_I is final at once.
+/// Each attempt's start is published in [`Counters::transfer_since_ns`], so
+/// a watcher can see it block ([`probe_at_start`]).
 pub fn probe_with_retries(
     acq: &mut dyn device::AcquireLoop,
 ) -> Result<l3gd20::Chip, device::GyroError> {
     const ATTEMPTS: u32 = 5;
+    let counters = acq.counters();
     let mut delay = Duration::from_millis(10);
     let mut attempt = 1;
     loop {
-        match acq.init() {
+        counters.transfer_since_ns.store(
+            crate::clock::MonotonicClock::now().max(1),
+            Ordering::Relaxed,
+        );
+        let result = acq.init();
+        counters.transfer_since_ns.store(0, Ordering::Relaxed);
+        match result {
             Ok(chip) => return Ok(chip),
             Err(e) if e.is_bad_input() || attempt >= ATTEMPTS => return Err(e),
             Err(e) => {
@@ -335,6 +352,87 @@ pub fn probe_with_retries(
                 delay *= 4;
                 attempt += 1;
             }
+        }
+    }
+}
+
+/// How [`probe_at_start`] ended.
+pub enum StartProbe {
+    /// The gyro answered; the device comes back for the threads.
+    Found(Box<dyn device::AcquireLoop>, l3gd20::Chip),
+    /// A stop signal or the deadline came first, while no transfer was
+    /// stalled (the probe thread is left to finish on its own).
+    Stopped,
+}
+
+/// The start-up probe ([`probe_with_retries`]) on a thread of its own, so
+/// that a bus transfer which never returns cannot hold the daemon: the
+/// caller's thread watches it, reports a transfer blocked for longer than
+/// [`TRANSFER_TIMEOUT`] (sensor fault, a last error naming `device`, the
+/// log and the sd_notify STATUS line), and gives up on SIGINT/SIGTERM
+/// ([`crate::shutdown`]'s flag, whose handlers the caller installed) or at
+/// `deadline`. Giving up on a stalled transfer is an error naming the
+/// device; the blocked thread is left behind (the process exit ends it).
+pub fn probe_at_start(
+    acq: Box<dyn device::AcquireLoop>,
+    device: &str,
+    shared: &Shared,
+    deadline: Option<std::time::Instant>,
+) -> Result<StartProbe, DaemonError> {
+    let (tx, rx) = mpsc::sync_channel(1);
+    std::thread::Builder::new()
+        .name("l3gd20d-probe".into())
+        .spawn(move || {
+            let mut acq = acq;
+            let r = probe_with_retries(acq.as_mut());
+            let _ = tx.send((acq, r));
+        })
+        .map_err(|source| DaemonError::Spawn {
+            what: "probe thread",
+            source,
+        })?;
+    let started = std::time::Instant::now();
+    let mut said = false;
+    loop {
+        match rx.recv_timeout(Duration::from_millis(20)) {
+            Ok((acq, Ok(chip))) => return Ok(StartProbe::Found(acq, chip)),
+            Ok((_, Err(source))) => {
+                return Err(DaemonError::Probe {
+                    device: device.to_string(),
+                    source,
+                });
+            }
+            Err(mpsc::RecvTimeoutError::Disconnected) => {
+                return Err(DaemonError::Panicked("probe"));
+            }
+            Err(mpsc::RecvTimeoutError::Timeout) => {}
+        }
+        check_stalled_transfer(shared, device, crate::clock::MonotonicClock::now());
+        let stalled = shared.counters.stall_reported.load(Ordering::Relaxed);
+        if stalled && !said {
+            said = true;
+            let text = shared.counters.snapshot().last_error.unwrap_or_default();
+            let _ = sd_notify::notify(&[sd_notify::NotifyState::Status(&format!(
+                "sensor-fault: start-up probe: {text}"
+            ))]);
+        }
+        let why = if crate::shutdown::stop_requested() {
+            Some("a stop signal")
+        } else if deadline.is_some_and(|d| std::time::Instant::now() >= d) {
+            Some("the --duration deadline")
+        } else {
+            None
+        };
+        if let Some(why) = why {
+            if !stalled {
+                tracing::info!("{why} during the start-up probe of {device}: stopping");
+                return Ok(StartProbe::Stopped);
+            }
+            return Err(DaemonError::ProbeStalled {
+                device: device.to_string(),
+                blocked_ms: started.elapsed().as_millis() as u64,
+                why,
+            });
         }
     }
 }
@@ -373,6 +471,16 @@ pub enum DaemonError {
     Signal(#[from] std::io::Error),
     #[error("a worker thread stopped; see the log above")]
     WorkerStopped,
+    /// The start-up probe's bus transfer never returned; stopped by `why`.
+    #[error(
+        "{device}: the start-up probe's bus transfer blocked and never returned \
+         (gave up after {blocked_ms} ms on {why}); check the wiring and the bus driver"
+    )]
+    ProbeStalled {
+        device: String,
+        blocked_ms: u64,
+        why: &'static str,
+    },
 }
 
 impl DaemonError {
@@ -476,19 +584,36 @@ pub fn run(job: RunJob) -> Result<(), DaemonError> {
         tracing::warn!("acquire.mlockall: cannot lock memory ({e}); going on without");
     }
 
+    // SIGINT/SIGTERM as a flag until the control plane's own handlers take
+    // over (the probe below may block; the control plane reads the flag too).
+    crate::shutdown::install_stop_handlers()?;
+    let begun = std::time::Instant::now();
     let mut dev = device::open(&cfg, mock_seed)?;
     let opened = std::time::Instant::now();
-    let chip = probe_with_retries(dev.acquire.as_mut()).map_err(|source| DaemonError::Probe {
-        device: dev.name.clone(),
-        source,
-    })?;
+    if let Some(h) = dev.mock.as_ref() {
+        faults::apply_at_start(h, &cfg.device.mock_faults);
+    }
+    let shared = Arc::new(Shared::new(dev.acquire.counters()));
+    let deadline = deadline_ns.map(|d| begun + Duration::from_nanos(d));
+    let (acquire_loop, chip) = match probe_at_start(dev.acquire, &dev.name, &shared, deadline)? {
+        StartProbe::Found(acq, chip) => (acq, chip),
+        StartProbe::Stopped => return Ok(()),
+    };
+    dev.acquire = acquire_loop;
+    // The probe's stall report (if any) is over: it returned.
+    shared
+        .counters
+        .stall_reported
+        .store(false, Ordering::Relaxed);
+    shared.counters.sensor_fault.store(false, Ordering::Relaxed);
     device::check_odr_for_chip(chip, cfg.device.odr_hz).map_err(|source| DaemonError::Probe {
         device: dev.name.clone(),
         source,
     })?;
     tracing::info!(device = %dev.name, chip = %chip, odr_hz = dev.device_info.odr_hz, "gyro found");
+    // --duration counts from the start, the probe included.
+    let deadline_ns = deadline_ns.map(|d| d.saturating_sub(begun.elapsed().as_nanos() as u64));
 
-    let shared = Arc::new(Shared::new(dev.acquire.counters()));
     let (producer, consumer) = acquire::ring(cfg.acquire.ring_capacity);
 
     let store = state_store(&cfg);

@@ -1,8 +1,8 @@
 //! iceoryx2 services (docs/architecture.md section 4): `{prefix}/heading` pub/sub of
 //! [`HeadingV1`] plus an event service of the same name that wakes
-//! subscribers, `{prefix}/status` pub/sub of [`StatusV1`] (1 Hz), and
+//! subscribers, `{prefix}/status` pub/sub of [`StatusV2`] (1 Hz), and
 //! `{prefix}/control` request-response ([`ControlRequestV1`] ->
-//! [`ControlResponseV1`]).
+//! [`ControlResponseV2`]).
 //!
 //! The daemon creates the services with [`Publisher`]; clients only open them
 //! ([`Subscriber`], [`ControlClient`], `l3gd20d echo`, the C library, the
@@ -19,12 +19,12 @@
 //! the publisher in the thread that uses it):
 //!
 //! ```no_run
-//! use l3gd20d::publish::{ControlRequest, ControlResponse, PublishSettings, Publisher, StatusV1};
+//! use l3gd20d::publish::{ControlRequest, ControlResponse, PublishSettings, Publisher, StatusV2};
 //! # fn batches() -> Vec<Vec<(l3gd20d::HeadingOutput, u64)>> { vec![] }
 //! # fn main() -> anyhow::Result<()> {
 //! let settings = PublishSettings::with_prefix("l3gd20d");
 //! let mut publisher = Publisher::new(&settings)?;
-//! let mut status = StatusV1::default();
+//! let mut status = StatusV2::default();
 //! for batch in batches() {
 //!     for (out, timestamp_ns) in &batch {
 //!         publisher.publish(out, *timestamp_ns)?;
@@ -42,6 +42,7 @@
 //! ```
 
 pub mod publisher;
+pub mod status_text;
 pub mod text;
 
 pub use l3gd20d_client::{control, error, message, services, subscriber};
@@ -49,7 +50,7 @@ pub use l3gd20d_client::{control, error, message, services, subscriber};
 pub use l3gd20d_client::Error as PublishError;
 pub use l3gd20d_client::{
     CalibrationState, ControlClient, ControlCode, ControlRequest, ControlRequestV1,
-    ControlResponse, ControlResponseV1, DaemonState, HeadingV1, PublishSettings, Received,
-    SequenceEvent, SequenceTracker, StatusV1, Subscriber,
+    ControlResponse, ControlResponseV2, DaemonState, DegradedReasons, HeadingV1, PublishSettings,
+    Received, SequenceEvent, SequenceTracker, StatusV2, Subscriber,
 };
 pub use publisher::{Publisher, heading_v1};

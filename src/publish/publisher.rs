@@ -6,7 +6,7 @@ use l3gd20d_client::error::IpcContext;
 
 use super::PublishError;
 use super::control::{ControlRequest, ControlResponse};
-use super::message::{ControlRequestV1, ControlResponseV1, HeadingV1, StatusV1, wrap_rad};
+use super::message::{ControlRequestV1, ControlResponseV2, HeadingV1, StatusV2, wrap_rad};
 use super::services::{
     HEADING_HISTORY, HEADING_SUBSCRIBER_BUFFER, MAX_CONTROL_CLIENTS, MAX_NODES, MAX_SUBSCRIBERS,
     PublishSettings, STATUS_SUBSCRIBER_BUFFER, ServiceNames,
@@ -36,7 +36,7 @@ type ControlService = iceoryx2::service::port_factory::request_response::PortFac
     ipc::Service,
     ControlRequestV1,
     (),
-    ControlResponseV1,
+    ControlResponseV2,
     (),
 >;
 
@@ -50,13 +50,13 @@ pub struct Publisher {
     heading: iceoryx2::port::publisher::Publisher<ipc::Service, HeadingV1, ()>,
     _event_service: EventService,
     notifier: iceoryx2::port::notifier::Notifier<ipc::Service>,
-    _status_service: PubSubService<StatusV1>,
-    status: iceoryx2::port::publisher::Publisher<ipc::Service, StatusV1, ()>,
+    _status_service: PubSubService<StatusV2>,
+    status: iceoryx2::port::publisher::Publisher<ipc::Service, StatusV2, ()>,
     _control_service: ControlService,
     server:
-        iceoryx2::port::server::Server<ipc::Service, ControlRequestV1, (), ControlResponseV1, ()>,
+        iceoryx2::port::server::Server<ipc::Service, ControlRequestV1, (), ControlResponseV2, ()>,
     next_sequence: u64,
-    last_status: StatusV1,
+    last_status: StatusV2,
     stale_nodes_removed: u64,
     // Declared last: the ports and services above are dropped before it.
     _node: Node<ipc::Service>,
@@ -114,7 +114,7 @@ impl Publisher {
 
         let status_service = node
             .service_builder(&names.status)
-            .publish_subscribe::<StatusV1>()
+            .publish_subscribe::<StatusV2>()
             .history_size(1)
             .subscriber_max_buffer_size(STATUS_SUBSCRIBER_BUFFER)
             .max_subscribers(MAX_SUBSCRIBERS)
@@ -131,7 +131,7 @@ impl Publisher {
 
         let control_service = node
             .service_builder(&names.control)
-            .request_response::<ControlRequestV1, ControlResponseV1>()
+            .request_response::<ControlRequestV1, ControlResponseV2>()
             .max_servers(1)
             .max_clients(MAX_CONTROL_CLIENTS)
             .max_nodes(MAX_NODES)
@@ -156,7 +156,7 @@ impl Publisher {
             _control_service: control_service,
             server,
             next_sequence: 0,
-            last_status: StatusV1::default(),
+            last_status: StatusV2::default(),
             stale_nodes_removed: cleanup.cleanups,
             _node: node,
         })
@@ -188,7 +188,7 @@ impl Publisher {
     }
 
     /// Publishes the status (also kept as the answer to undecodable requests).
-    pub fn publish_status(&mut self, status: &StatusV1) -> Result<(), PublishError> {
+    pub fn publish_status(&mut self, status: &StatusV2) -> Result<(), PublishError> {
         self.last_status = *status;
         self.status
             .send_copy(*status)

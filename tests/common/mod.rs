@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use l3gd20d::publish::{DaemonState, HeadingV1, PublishSettings, StatusV1, Subscriber};
+use l3gd20d::publish::{DaemonState, HeadingV1, PublishSettings, StatusV2, Subscriber};
 
 pub const BIN: &str = env!("CARGO_BIN_EXE_l3gd20d");
 /// The mock's ODR with the default config.
@@ -214,7 +214,7 @@ pub fn open_subscriber(settings: &PublishSettings) -> Subscriber {
 #[derive(Default)]
 pub struct Seen {
     pub headings: Vec<HeadingV1>,
-    pub statuses: Vec<StatusV1>,
+    pub statuses: Vec<StatusV2>,
 }
 
 impl Seen {

@@ -127,12 +127,20 @@ int main(int argc, char **argv) {
     CHECK(!(h.flags & L3GD20D_FLAG_CALIBRATING), "still calibrating after %llu headings",
           (unsigned long long)s.received);
 
-    l3gd20d_status_v1 st;
+    l3gd20d_status_v2 st;
     if ((rc = l3gd20d_latest_status(c, TIMEOUT_MS, &st)) != L3GD20D_OK) {
         return die("l3gd20d_latest_status", rc);
     }
     CHECK(st.state <= 5, "status state %u", st.state);
     CHECK(st.nominal_rate_hz > 0.0, "status nominal rate %f", st.nominal_rate_hz);
+    CHECK(st.published > 0, "status counts %llu published headings", (unsigned long long)st.published);
+    CHECK(st.degraded_text[L3GD20D_DEGRADED_TEXT_LEN - 1] == 0, "degraded_text not NUL-terminated");
+    /* Every sample the chip produced: published, or lost by cause. */
+    printf("subscribe: published %llu, lost overrun %llu bus %llu stall %llu dropped %llu; "
+           "degraded reasons 0x%x \"%s\"\n",
+           (unsigned long long)st.published, (unsigned long long)st.lost_overrun,
+           (unsigned long long)st.lost_bus, (unsigned long long)st.lost_stall,
+           (unsigned long long)st.dropped, st.degraded_reasons, (const char *)st.degraded_text);
 
     double target = wrap(h.heading_rad + PI / 2.0);
     if ((rc = l3gd20d_set_heading(c, target, TIMEOUT_MS, &st)) != L3GD20D_OK) {

@@ -124,6 +124,11 @@ int main(int argc, char **argv) {
         check(status.has_value(), "no status within 5 s");
         if (status) {
             check(status->state <= 5, "status state " + std::to_string(status->state));
+            check(status->published > 0, "status counts no published heading");
+            std::cout << "subscribe-cpp: published " << status->published << ", lost overrun "
+                      << status->lost_overrun << " bus " << status->lost_bus << " stall "
+                      << status->lost_stall << " dropped " << status->dropped << "; degraded: \""
+                      << l3gd20d::degraded_text(*status) << "\"\n";
         }
 
         set_and_see(*client, stream, wrap(h.heading_rad + kPi / 2.0));

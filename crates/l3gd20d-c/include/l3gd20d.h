@@ -63,9 +63,33 @@
 // Every flags bit this version knows.
 #define L3GD20D_FLAGS_KNOWN 63
 
-// Bytes of l3gd20d_status_v1.last_error: UTF-8 text, NUL-padded (at most
+// Bytes of l3gd20d_status_v2.last_error: UTF-8 text, NUL-padded (at most
 // 127 bytes of text, always NUL-terminated).
 #define L3GD20D_LAST_ERROR_LEN 128
+
+// Bytes of l3gd20d_status_v2.degraded_text: UTF-8 text, NUL-padded (at most
+// 255 bytes, always NUL-terminated).
+#define L3GD20D_DEGRADED_TEXT_LEN 256
+
+// l3gd20d_status_v2.degraded_reasons bit: the start-up window never
+// completed; the bias came from the persisted table (or 0).
+#define L3GD20D_DEGRADED_FALLBACK_START (1 << 0)
+
+// degraded_reasons bit: a long input gap was integrated blind.
+#define L3GD20D_DEGRADED_LONG_GAP (1 << 1)
+
+// degraded_reasons bit: the heading's std exceeds the configured bound.
+#define L3GD20D_DEGRADED_STD_ABOVE_BOUND (1 << 2)
+
+// degraded_reasons bit: moving since start-up, the heading is provisional.
+#define L3GD20D_DEGRADED_PROVISIONAL_START (1 << 3)
+
+// degraded_reasons bit: the output guard rejected a non-finite or absurd
+// value recently; the last good heading is held.
+#define L3GD20D_DEGRADED_REJECTED_OUTPUT (1 << 4)
+
+// degraded_reasons bit: the sensor is failing or a bus transfer stalled.
+#define L3GD20D_DEGRADED_SENSOR_FAULT (1 << 5)
 
 // What a call returns (as an int): L3GD20D_OK, L3GD20D_TIMEOUT, or one of
 // the negative L3GD20D_ERR_* failures.
@@ -149,8 +173,17 @@ typedef struct l3gd20d_sequence_stats {
   uint64_t restarts;
 } l3gd20d_sequence_stats;
 
-// `l3gd20d::StatusV1`: the daemon's health, published at 1 Hz on
+// `l3gd20d::StatusV2`: the daemon's health, published at 1 Hz on
 // `{prefix}/status` and returned by every control response.
+//
+// Every sample the chip produced is accounted for: it was published, or it
+// is counted as lost by cause. Over a run,
+// `produced = published + lost_overrun + lost_bus + lost_stall + dropped + publish_failed`
+// (plus the few samples in flight between the threads at the moment the
+// status is taken). The `lost_*` counts are estimated from the stamps
+// either side of each hole (the chip's clock is not visible), so they are
+// exact to one sample per hole. `rejected_outputs` are published (the last
+// good heading is held), so they are not part of the sum.
 //
 // | offset | field | type |
 // |---|---|---|
@@ -168,10 +201,20 @@ typedef struct l3gd20d_sequence_stats {
 // | 80 | sequence_gaps | u64 |
 // | 88 | calibration_restarts | u32 |
 // | 92 | flags | u32 |
-// | 96 | last_error | [u8; 128] |
+// | 96 | published | u64 |
+// | 104 | lost_overrun | u64 |
+// | 112 | lost_bus | u64 |
+// | 120 | lost_stall | u64 |
+// | 128 | publish_failed | u64 |
+// | 136 | rejected_outputs | u64 |
+// | 144 | stalled_transfers | u64 |
+// | 152 | degraded_reasons | u32 ([`DegradedReasons`]) |
+// | 156 | reserved | u32 (0) |
+// | 160 | last_error | [u8; 128] |
+// | 288 | degraded_text | [u8; 256] |
 //
-// Size 224, alignment 8.
-typedef struct l3gd20d_status_v1 {
+// Size 544, alignment 8.
+typedef struct l3gd20d_status_v2 {
   // [`DaemonState`] as u32.
   uint32_t state;
   // [`CalibrationState`] as u32.
@@ -184,11 +227,11 @@ typedef struct l3gd20d_status_v1 {
   double sample_rate_hz;
   // The configured ODR's nominal rate, Hz.
   double nominal_rate_hz;
-  // Samples acquired since start.
+  // Samples acquired since start (read from the FIFO).
   uint64_t samples;
   // Sequence number of the last published heading.
   uint64_t heading_sequence;
-  // FIFO overruns seen by acquisition.
+  // FIFO overruns seen by acquisition (events, not samples).
   uint64_t overruns;
   // Failed bus transfers.
   uint64_t bus_errors;
@@ -200,9 +243,40 @@ typedef struct l3gd20d_status_v1 {
   uint32_t calibration_restarts;
   // The flags of the last published heading.
   uint32_t flags;
+  // Headings published since start.
+  uint64_t published;
+  // Samples the chip made that were lost in a FIFO overrun (the daemon
+  // read too late).
+  uint64_t lost_overrun;
+  // Samples lost to failed bus transfers, re-probes (which empty the
+  // FIFO), a disconnected device or a chip that went silent.
+  uint64_t lost_bus;
+  // Samples lost while one bus transfer blocked for longer than half the
+  // FIFO's fill time (a stall).
+  uint64_t lost_stall;
+  // Headings the daemon computed but could not publish (iceoryx2 failed).
+  uint64_t publish_failed;
+  // Pipeline outputs the output guard replaced by the last good heading
+  // (non-finite or absurd); these are published.
+  uint64_t rejected_outputs;
+  // Bus transfers that blocked for longer than the transfer timeout and
+  // were abandoned.
+  uint64_t stalled_transfers;
+  // Why the output is degraded: bits of [`DegradedReasons`] (0 when it
+  // is not). The pipeline's reasons (fallback start, long gap, ...) OR-ed
+  // with the daemon's: sensor fault while the bus fails or a transfer
+  // stalls, a rejected output in the last 10 s
+  // ([`REJECTED_OUTPUT_HOLD_S`]).
+  uint32_t degraded_reasons;
+  // 0.
+  uint32_t reserved;
   // The last error, UTF-8, NUL-padded; all zero when there was none.
   uint8_t last_error[L3GD20D_LAST_ERROR_LEN];
-} l3gd20d_status_v1;
+  // [`DegradedReasons::describe`] of `degraded_reasons`, UTF-8,
+  // NUL-padded; all zero when no reason is set. For display: a client
+  // decides on the bits.
+  uint8_t degraded_text[L3GD20D_DEGRADED_TEXT_LEN];
+} l3gd20d_status_v2;
 
 #ifdef __cplusplus
 extern "C" {
@@ -277,7 +351,7 @@ int l3gd20d_sequence_stats_get(struct l3gd20d_client *client, struct l3gd20d_seq
 // `client` is a handle of this thread; `out` is writable.
 int l3gd20d_latest_status(struct l3gd20d_client *client,
                           uint32_t timeout_ms,
-                          struct l3gd20d_status_v1 *out);
+                          struct l3gd20d_status_v2 *out);
 
 // Asks the daemon to set the current heading to `heading_rad` (radians,
 // counter-clockwise positive; the unwrapped heading jumps with it). Headings
@@ -295,7 +369,7 @@ int l3gd20d_latest_status(struct l3gd20d_client *client,
 int l3gd20d_set_heading(struct l3gd20d_client *client,
                         double heading_rad,
                         uint32_t timeout_ms,
-                        struct l3gd20d_status_v1 *status_out);
+                        struct l3gd20d_status_v2 *status_out);
 
 // Asks the daemon to restart its start-up calibration (the robot must
 // stand still; headings carry L3GD20D_FLAG_CALIBRATING until it is done,
@@ -306,7 +380,7 @@ int l3gd20d_set_heading(struct l3gd20d_client *client,
 // `client` is a handle of this thread; `status_out` is NULL or writable.
 int l3gd20d_recalibrate(struct l3gd20d_client *client,
                         uint32_t timeout_ms,
-                        struct l3gd20d_status_v1 *status_out);
+                        struct l3gd20d_status_v2 *status_out);
 
 // A short, static description of a code ("timeout", "no daemon", ...);
 // "unknown code" for a value not listed here. Never NULL; thread-safe.
@@ -343,7 +417,13 @@ L3GD20D_STATIC_ASSERT(offsetof(l3gd20d_heading_v1, bias_rad_s) == 48, "HeadingV1
 L3GD20D_STATIC_ASSERT(offsetof(l3gd20d_heading_v1, temperature_c) == 52, "HeadingV1.temperature_c");
 L3GD20D_STATIC_ASSERT(offsetof(l3gd20d_heading_v1, motion_state) == 56, "HeadingV1.motion_state");
 L3GD20D_STATIC_ASSERT(offsetof(l3gd20d_heading_v1, flags) == 60, "HeadingV1.flags");
-L3GD20D_STATIC_ASSERT(sizeof(l3gd20d_status_v1) == 224, "StatusV1 is 224 bytes");
-L3GD20D_STATIC_ASSERT(offsetof(l3gd20d_status_v1, heading_sequence) == 48, "StatusV1.heading_sequence");
-L3GD20D_STATIC_ASSERT(offsetof(l3gd20d_status_v1, last_error) == 96, "StatusV1.last_error");
+L3GD20D_STATIC_ASSERT(sizeof(l3gd20d_status_v2) == 544, "StatusV2 is 544 bytes");
+L3GD20D_STATIC_ASSERT(offsetof(l3gd20d_status_v2, heading_sequence) == 48, "StatusV2.heading_sequence");
+L3GD20D_STATIC_ASSERT(offsetof(l3gd20d_status_v2, published) == 96, "StatusV2.published");
+L3GD20D_STATIC_ASSERT(offsetof(l3gd20d_status_v2, lost_overrun) == 104, "StatusV2.lost_overrun");
+L3GD20D_STATIC_ASSERT(offsetof(l3gd20d_status_v2, lost_bus) == 112, "StatusV2.lost_bus");
+L3GD20D_STATIC_ASSERT(offsetof(l3gd20d_status_v2, lost_stall) == 120, "StatusV2.lost_stall");
+L3GD20D_STATIC_ASSERT(offsetof(l3gd20d_status_v2, degraded_reasons) == 152, "StatusV2.degraded_reasons");
+L3GD20D_STATIC_ASSERT(offsetof(l3gd20d_status_v2, last_error) == 160, "StatusV2.last_error");
+L3GD20D_STATIC_ASSERT(offsetof(l3gd20d_status_v2, degraded_text) == 288, "StatusV2.degraded_text");
 #endif

@@ -15,6 +15,7 @@
 #define L3GD20D_HPP
 
 #include <chrono>
+#include <cstddef>
 #include <cstdint>
 #include <optional>
 #include <stdexcept>
@@ -26,8 +27,34 @@
 namespace l3gd20d {
 
 using Heading = l3gd20d_heading_v1;
-using Status = l3gd20d_status_v1;
+using Status = l3gd20d_status_v2;
 using SequenceStats = l3gd20d_sequence_stats;
+
+/// A status's last error as text ("" when none).
+inline std::string last_error(const Status &s) {
+    const char *p = reinterpret_cast<const char *>(s.last_error);
+    std::size_t n = 0;
+    while (n < L3GD20D_LAST_ERROR_LEN && p[n] != '\0') {
+        ++n;
+    }
+    return std::string(p, n);
+}
+
+/// A status's degraded reasons as text ("" when none; decide on the
+/// L3GD20D_DEGRADED_* bits of s.degraded_reasons).
+inline std::string degraded_text(const Status &s) {
+    const char *p = reinterpret_cast<const char *>(s.degraded_text);
+    std::size_t n = 0;
+    while (n < L3GD20D_DEGRADED_TEXT_LEN && p[n] != '\0') {
+        ++n;
+    }
+    return std::string(p, n);
+}
+
+/// Samples lost by cause, summed (overrun, bus, stall, ring, not published).
+inline uint64_t lost(const Status &s) {
+    return s.lost_overrun + s.lost_bus + s.lost_stall + s.dropped + s.publish_failed;
+}
 
 /// A failed call: what() is "function: detailed message", code() the C code.
 class Error : public std::runtime_error {

@@ -18,8 +18,8 @@ use std::time::Duration;
 
 // `::`: the crate, not the C handle type of the same name below.
 use ::l3gd20d_client::{
-    ControlClient, ControlCode, ControlRequest, Error, Flags, HeadingV1, PublishSettings, StatusV1,
-    Subscriber,
+    ControlClient, ControlCode, ControlRequest, DegradedReasons, Error, Flags, HeadingV1,
+    PublishSettings, StatusV2, Subscriber,
 };
 
 /// What a call returns (as an int): L3GD20D_OK, L3GD20D_TIMEOUT, or one of
@@ -68,15 +68,41 @@ pub const L3GD20D_FLAG_SENSOR_FAULT: u32 = 1 << 5;
 /// Every flags bit this version knows.
 pub const L3GD20D_FLAGS_KNOWN: u32 = 0x3f;
 
-/// Bytes of l3gd20d_status_v1.last_error: UTF-8 text, NUL-padded (at most
+/// Bytes of l3gd20d_status_v2.last_error: UTF-8 text, NUL-padded (at most
 /// 127 bytes of text, always NUL-terminated).
 pub const L3GD20D_LAST_ERROR_LEN: usize = 128;
+
+/// Bytes of l3gd20d_status_v2.degraded_text: UTF-8 text, NUL-padded (at most
+/// 255 bytes, always NUL-terminated).
+pub const L3GD20D_DEGRADED_TEXT_LEN: usize = 256;
+
+/// l3gd20d_status_v2.degraded_reasons bit: the start-up window never
+/// completed; the bias came from the persisted table (or 0).
+pub const L3GD20D_DEGRADED_FALLBACK_START: u32 = 1 << 0;
+/// degraded_reasons bit: a long input gap was integrated blind.
+pub const L3GD20D_DEGRADED_LONG_GAP: u32 = 1 << 1;
+/// degraded_reasons bit: the heading's std exceeds the configured bound.
+pub const L3GD20D_DEGRADED_STD_ABOVE_BOUND: u32 = 1 << 2;
+/// degraded_reasons bit: moving since start-up, the heading is provisional.
+pub const L3GD20D_DEGRADED_PROVISIONAL_START: u32 = 1 << 3;
+/// degraded_reasons bit: the output guard rejected a non-finite or absurd
+/// value recently; the last good heading is held.
+pub const L3GD20D_DEGRADED_REJECTED_OUTPUT: u32 = 1 << 4;
+/// degraded_reasons bit: the sensor is failing or a bus transfer stalled.
+pub const L3GD20D_DEGRADED_SENSOR_FAULT: u32 = 1 << 5;
 
 // The C constants are a copy of the client crate's (cbindgen cannot evaluate
 // `Flags::X.bits()` nor export a dependency's constant); the compiler keeps
 // them equal.
 const _: () = {
     assert!(L3GD20D_LAST_ERROR_LEN == ::l3gd20d_client::message::LAST_ERROR_LEN);
+    assert!(L3GD20D_DEGRADED_TEXT_LEN == ::l3gd20d_client::message::DEGRADED_TEXT_LEN);
+    assert!(L3GD20D_DEGRADED_FALLBACK_START == DegradedReasons::FALLBACK_START.bits());
+    assert!(L3GD20D_DEGRADED_LONG_GAP == DegradedReasons::LONG_GAP.bits());
+    assert!(L3GD20D_DEGRADED_STD_ABOVE_BOUND == DegradedReasons::STD_ABOVE_BOUND.bits());
+    assert!(L3GD20D_DEGRADED_PROVISIONAL_START == DegradedReasons::PROVISIONAL_START.bits());
+    assert!(L3GD20D_DEGRADED_REJECTED_OUTPUT == DegradedReasons::REJECTED_OUTPUT.bits());
+    assert!(L3GD20D_DEGRADED_SENSOR_FAULT == DegradedReasons::SENSOR_FAULT.bits());
     assert!(L3GD20D_FLAG_CALIBRATING == Flags::CALIBRATING.bits());
     assert!(L3GD20D_FLAG_DEGRADED == Flags::DEGRADED.bits());
     assert!(L3GD20D_FLAG_SATURATED == Flags::SATURATED.bits());
@@ -390,7 +416,7 @@ pub unsafe extern "C" fn l3gd20d_sequence_stats_get(
 pub unsafe extern "C" fn l3gd20d_latest_status(
     client: *mut l3gd20d_client,
     timeout_ms: u32,
-    out: *mut StatusV1,
+    out: *mut StatusV2,
 ) -> c_int {
     guard(|| {
         // SAFETY: the caller's contract.
@@ -411,14 +437,14 @@ fn control(
     function: &str,
     request: ControlRequest,
     timeout_ms: u32,
-    status_out: *mut StatusV1,
+    status_out: *mut StatusV2,
 ) -> Result<l3gd20d_code, Failure> {
     if c.control.is_none() {
         c.control = Some(ControlClient::open(&c.settings)?);
     }
     let client = c.control.as_ref().expect("opened above");
     let response = client.request(request, duration_ms(timeout_ms))?;
-    // SAFETY: a non-NULL status_out is the caller's writable StatusV1.
+    // SAFETY: a non-NULL status_out is the caller's writable StatusV2.
     if let Some(s) = unsafe { status_out.as_mut() } {
         *s = response.status;
     }
@@ -453,7 +479,7 @@ pub unsafe extern "C" fn l3gd20d_set_heading(
     client: *mut l3gd20d_client,
     heading_rad: f64,
     timeout_ms: u32,
-    status_out: *mut StatusV1,
+    status_out: *mut StatusV2,
 ) -> c_int {
     guard(|| {
         // SAFETY: the caller's contract.
@@ -485,7 +511,7 @@ pub unsafe extern "C" fn l3gd20d_set_heading(
 pub unsafe extern "C" fn l3gd20d_recalibrate(
     client: *mut l3gd20d_client,
     timeout_ms: u32,
-    status_out: *mut StatusV1,
+    status_out: *mut StatusV2,
 ) -> c_int {
     guard(|| {
         // SAFETY: the caller's contract.

@@ -122,5 +122,23 @@ fn check(prefix: &str, count: u64) -> Result<u32, String> {
         "subscribe-rs: set heading {heading_rad:.4} rad, seq {} reads {:.4} rad",
         h.sequence, h.heading_rad
     );
+    // The status accounts for every sample: published or lost by cause.
+    let st = answer.status;
+    if st.published == 0 {
+        s.fail("the status counts no published heading".to_string());
+    }
+    println!(
+        "subscribe-rs: status {}: published {}, lost {} (overrun {}, bus {}, stall {}, dropped {}), \
+         degraded reasons {:#x} {:?}",
+        st.daemon_state().map_or("unknown", |d| d.as_str()),
+        st.published,
+        st.lost(),
+        st.lost_overrun,
+        st.lost_bus,
+        st.lost_stall,
+        st.dropped,
+        st.degraded_reasons,
+        st.degraded_text()
+    );
     Ok(s.failures)
 }

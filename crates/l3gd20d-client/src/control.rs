@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 use super::error::{Error, IpcContext};
 use iceoryx2::prelude::*;
 
-use super::message::{ControlCode, ControlRequestV1, ControlResponseV1, StatusV1, request_kind};
+use super::message::{ControlCode, ControlRequestV1, ControlResponseV2, StatusV2, request_kind};
 use super::services::PublishSettings;
 
 /// Largest |heading| a set-heading request may carry, radians (about
@@ -60,23 +60,23 @@ impl ControlRequest {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ControlResponse {
     pub code: ControlCode,
-    pub status: StatusV1,
+    pub status: StatusV2,
 }
 
 impl ControlResponse {
-    pub fn ok(status: StatusV1) -> Self {
+    pub fn ok(status: StatusV2) -> Self {
         ControlResponse {
             code: ControlCode::Ok,
             status,
         }
     }
 
-    pub fn error(code: ControlCode, status: StatusV1) -> Self {
+    pub fn error(code: ControlCode, status: StatusV2) -> Self {
         ControlResponse { code, status }
     }
 
-    pub fn to_wire(self) -> ControlResponseV1 {
-        ControlResponseV1 {
+    pub fn to_wire(self) -> ControlResponseV2 {
+        ControlResponseV2 {
             code: self.code as u32,
             reserved: 0,
             status: self.status,
@@ -84,7 +84,7 @@ impl ControlResponse {
     }
 
     /// An unknown code from a newer daemon reads as `Internal`.
-    pub fn from_wire(w: &ControlResponseV1) -> Self {
+    pub fn from_wire(w: &ControlResponseV2) -> Self {
         ControlResponse {
             code: ControlCode::from_u32(w.code).unwrap_or(ControlCode::Internal),
             status: w.status,
@@ -96,7 +96,7 @@ type ControlService = iceoryx2::service::port_factory::request_response::PortFac
     ipc::Service,
     ControlRequestV1,
     (),
-    ControlResponseV1,
+    ControlResponseV2,
     (),
 >;
 
@@ -105,7 +105,7 @@ pub struct ControlClient {
     _node: Node<ipc::Service>,
     _service: ControlService,
     client:
-        iceoryx2::port::client::Client<ipc::Service, ControlRequestV1, (), ControlResponseV1, ()>,
+        iceoryx2::port::client::Client<ipc::Service, ControlRequestV1, (), ControlResponseV2, ()>,
 }
 
 impl ControlClient {
@@ -114,7 +114,7 @@ impl ControlClient {
         let node = settings.node("l3gd20d-control")?;
         let service = node
             .service_builder(&names.control)
-            .request_response::<ControlRequestV1, ControlResponseV1>()
+            .request_response::<ControlRequestV1, ControlResponseV2>()
             .open()
             .ipc(|| format!("cannot open {}", names.control.as_str()))?;
         let client = service
@@ -144,7 +144,7 @@ impl ControlClient {
         &self,
         request: ControlRequestV1,
         timeout: Duration,
-    ) -> Result<ControlResponseV1, Error> {
+    ) -> Result<ControlResponseV2, Error> {
         let pending = self
             .client
             .send_copy(request)
@@ -207,7 +207,7 @@ mod tests {
 
     #[test]
     fn responses_round_trip_and_unknown_codes_read_as_internal() {
-        let status = StatusV1 {
+        let status = StatusV2 {
             samples: 42,
             ..Default::default()
         };

@@ -1,5 +1,5 @@
 //! The client side of the l3gd20d heading daemon: the payloads it publishes
-//! over iceoryx2 ([`HeadingV1`], [`StatusV1`], the control messages), the
+//! over iceoryx2 ([`HeadingV1`], [`StatusV2`], the control messages), the
 //! service names and quality of service ([`PublishSettings`]), a heading and
 //! status [`Subscriber`] and a [`ControlClient`] (set heading, re-calibrate).
 //!
@@ -37,8 +37,8 @@ pub mod subscriber;
 pub use control::{ControlClient, ControlRequest, ControlResponse};
 pub use error::Error;
 pub use message::{
-    CalibrationState, ControlCode, ControlRequestV1, ControlResponseV1, DaemonState,
-    DegradedReasons, Flags, HeadingV1, MotionState, StatusV1,
+    CalibrationState, ControlCode, ControlRequestV1, ControlResponseV2, DaemonState,
+    DegradedReasons, Flags, HeadingV1, MotionState, StatusV2,
 };
 pub use services::PublishSettings;
 pub use subscriber::{Received, SequenceEvent, SequenceTracker, Subscriber};

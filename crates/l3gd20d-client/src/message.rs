@@ -182,7 +182,7 @@ pub fn wrap_rad(a: f64) -> f64 {
     if w >= PI { w - TAU } else { w }
 }
 
-/// What the daemon is doing, `StatusV1::state`.
+/// What the daemon is doing, `StatusV2::state`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 #[repr(u32)]
 pub enum DaemonState {
@@ -221,7 +221,7 @@ impl DaemonState {
     }
 }
 
-/// Where the start-up calibration is, `StatusV1::calibration`.
+/// Where the start-up calibration is, `StatusV2::calibration`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 #[repr(u32)]
 pub enum CalibrationState {
@@ -257,11 +257,24 @@ impl CalibrationState {
     }
 }
 
-/// Bytes of `StatusV1::last_error`, NUL-padded (at most 127 bytes of text).
+/// Bytes of `StatusV2::last_error`, NUL-padded (at most 127 bytes of text).
 pub const LAST_ERROR_LEN: usize = 128;
 
-/// `l3gd20d::StatusV1`: the daemon's health, published at 1 Hz on
+/// Bytes of `StatusV2::degraded_text`, NUL-padded (at most 255 bytes of
+/// text): long enough for [`DegradedReasons::describe`] of every bit.
+pub const DEGRADED_TEXT_LEN: usize = 256;
+
+/// `l3gd20d::StatusV2`: the daemon's health, published at 1 Hz on
 /// `{prefix}/status` and returned by every control response.
+///
+/// Every sample the chip produced is accounted for: it was published, or it
+/// is counted as lost by cause. Over a run,
+/// `produced = published + lost_overrun + lost_bus + lost_stall + dropped + publish_failed`
+/// (plus the few samples in flight between the threads at the moment the
+/// status is taken). The `lost_*` counts are estimated from the stamps
+/// either side of each hole (the chip's clock is not visible), so they are
+/// exact to one sample per hole. `rejected_outputs` are published (the last
+/// good heading is held), so they are not part of the sum.
 ///
 /// | offset | field | type |
 /// |---|---|---|
@@ -279,13 +292,23 @@ pub const LAST_ERROR_LEN: usize = 128;
 /// | 80 | sequence_gaps | u64 |
 /// | 88 | calibration_restarts | u32 |
 /// | 92 | flags | u32 |
-/// | 96 | last_error | [u8; 128] |
+/// | 96 | published | u64 |
+/// | 104 | lost_overrun | u64 |
+/// | 112 | lost_bus | u64 |
+/// | 120 | lost_stall | u64 |
+/// | 128 | publish_failed | u64 |
+/// | 136 | rejected_outputs | u64 |
+/// | 144 | stalled_transfers | u64 |
+/// | 152 | degraded_reasons | u32 ([`DegradedReasons`]) |
+/// | 156 | reserved | u32 (0) |
+/// | 160 | last_error | [u8; 128] |
+/// | 288 | degraded_text | [u8; 256] |
 ///
-/// Size 224, alignment 8.
+/// Size 544, alignment 8.
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
-#[type_name("l3gd20d::StatusV1")]
+#[type_name("l3gd20d::StatusV2")]
 #[repr(C)]
-pub struct StatusV1 {
+pub struct StatusV2 {
     /// [`DaemonState`] as u32.
     pub state: u32,
     /// [`CalibrationState`] as u32.
@@ -298,11 +321,11 @@ pub struct StatusV1 {
     pub sample_rate_hz: f64,
     /// The configured ODR's nominal rate, Hz.
     pub nominal_rate_hz: f64,
-    /// Samples acquired since start.
+    /// Samples acquired since start (read from the FIFO).
     pub samples: u64,
     /// Sequence number of the last published heading.
     pub heading_sequence: u64,
-    /// FIFO overruns seen by acquisition.
+    /// FIFO overruns seen by acquisition (events, not samples).
     pub overruns: u64,
     /// Failed bus transfers.
     pub bus_errors: u64,
@@ -314,13 +337,48 @@ pub struct StatusV1 {
     pub calibration_restarts: u32,
     /// The flags of the last published heading.
     pub flags: u32,
+    /// Headings published since start.
+    pub published: u64,
+    /// Samples the chip made that were lost in a FIFO overrun (the daemon
+    /// read too late).
+    pub lost_overrun: u64,
+    /// Samples lost to failed bus transfers, re-probes (which empty the
+    /// FIFO), a disconnected device or a chip that went silent.
+    pub lost_bus: u64,
+    /// Samples lost while one bus transfer blocked for longer than half the
+    /// FIFO's fill time (a stall).
+    pub lost_stall: u64,
+    /// Headings the daemon computed but could not publish (iceoryx2 failed).
+    pub publish_failed: u64,
+    /// Pipeline outputs the output guard replaced by the last good heading
+    /// (non-finite or absurd); these are published.
+    pub rejected_outputs: u64,
+    /// Bus transfers that blocked for longer than the transfer timeout and
+    /// were abandoned.
+    pub stalled_transfers: u64,
+    /// Why the output is degraded: bits of [`DegradedReasons`] (0 when it
+    /// is not). The pipeline's reasons (fallback start, long gap, ...) OR-ed
+    /// with the daemon's: sensor fault while the bus fails or a transfer
+    /// stalls, a rejected output in the last 10 s
+    /// ([`REJECTED_OUTPUT_HOLD_S`]).
+    pub degraded_reasons: u32,
+    /// 0.
+    pub reserved: u32,
     /// The last error, UTF-8, NUL-padded; all zero when there was none.
     pub last_error: [u8; LAST_ERROR_LEN],
+    /// [`DegradedReasons::describe`] of `degraded_reasons`, UTF-8,
+    /// NUL-padded; all zero when no reason is set. For display: a client
+    /// decides on the bits.
+    pub degraded_text: [u8; DEGRADED_TEXT_LEN],
 }
 
-impl Default for StatusV1 {
+/// How long after the output guard last rejected a value the status keeps
+/// [`DegradedReasons::REJECTED_OUTPUT`] set, seconds.
+pub const REJECTED_OUTPUT_HOLD_S: u64 = 10;
+
+impl Default for StatusV2 {
     fn default() -> Self {
-        StatusV1 {
+        StatusV2 {
             state: DaemonState::Starting as u32,
             calibration: CalibrationState::Pending as u32,
             timestamp_ns: 0,
@@ -335,14 +393,46 @@ impl Default for StatusV1 {
             sequence_gaps: 0,
             calibration_restarts: 0,
             flags: 0,
+            published: 0,
+            lost_overrun: 0,
+            lost_bus: 0,
+            lost_stall: 0,
+            publish_failed: 0,
+            rejected_outputs: 0,
+            stalled_transfers: 0,
+            degraded_reasons: 0,
+            reserved: 0,
             last_error: [0; LAST_ERROR_LEN],
+            degraded_text: [0; DEGRADED_TEXT_LEN],
         }
     }
 }
 
-impl StatusV1 {
+/// Copies `text` into a NUL-padded buffer, cut at a character boundary so a
+/// NUL always follows it.
+fn set_text<const N: usize>(buf: &mut [u8; N], text: &str) {
+    let mut end = text.len().min(N - 1);
+    while !text.is_char_boundary(end) {
+        end -= 1;
+    }
+    *buf = [0; N];
+    buf[..end].copy_from_slice(&text.as_bytes()[..end]);
+}
+
+/// The text of a NUL-padded buffer up to the first NUL. Bytes that are not
+/// UTF-8 (from a foreign writer) end the text there.
+fn get_text(buf: &[u8]) -> &str {
+    let len = buf.iter().position(|&b| b == 0).unwrap_or(buf.len());
+    let bytes = &buf[..len];
+    match std::str::from_utf8(bytes) {
+        Ok(s) => s,
+        Err(e) => std::str::from_utf8(&bytes[..e.valid_up_to()]).unwrap_or(""),
+    }
+}
+
+impl StatusV2 {
     /// The iceoryx2 type name, as clients must declare it.
-    pub const TYPE_NAME: &'static str = "l3gd20d::StatusV1";
+    pub const TYPE_NAME: &'static str = "l3gd20d::StatusV2";
 
     pub fn daemon_state(&self) -> Option<DaemonState> {
         DaemonState::from_u32(self.state)
@@ -352,29 +442,42 @@ impl StatusV1 {
         CalibrationState::from_u32(self.calibration)
     }
 
+    /// The degraded reasons as their type (bits this build does not know
+    /// are kept).
+    pub fn degraded(&self) -> DegradedReasons {
+        DegradedReasons::from_bits_retain(self.degraded_reasons)
+    }
+
+    /// Sets `degraded_reasons` and `degraded_text` together.
+    pub fn set_degraded(&mut self, reasons: DegradedReasons) {
+        self.degraded_reasons = reasons.bits();
+        set_text(&mut self.degraded_text, &reasons.describe());
+    }
+
+    /// The samples lost by cause, summed: `lost_overrun + lost_bus +
+    /// lost_stall + dropped + publish_failed`.
+    pub fn lost(&self) -> u64 {
+        self.lost_overrun
+            .saturating_add(self.lost_bus)
+            .saturating_add(self.lost_stall)
+            .saturating_add(self.dropped)
+            .saturating_add(self.publish_failed)
+    }
+
     /// Stores `text`, cut at a character boundary to fit with a NUL after it.
     pub fn set_last_error(&mut self, text: &str) {
-        let mut end = text.len().min(LAST_ERROR_LEN - 1);
-        while !text.is_char_boundary(end) {
-            end -= 1;
-        }
-        self.last_error = [0; LAST_ERROR_LEN];
-        self.last_error[..end].copy_from_slice(&text.as_bytes()[..end]);
+        set_text(&mut self.last_error, text);
     }
 
     /// The last error text up to the first NUL ("" when none). Bytes that are
     /// not UTF-8 (from a foreign writer) end the text there.
     pub fn last_error(&self) -> &str {
-        let len = self
-            .last_error
-            .iter()
-            .position(|&b| b == 0)
-            .unwrap_or(LAST_ERROR_LEN);
-        let bytes = &self.last_error[..len];
-        match std::str::from_utf8(bytes) {
-            Ok(s) => s,
-            Err(e) => std::str::from_utf8(&bytes[..e.valid_up_to()]).unwrap_or(""),
-        }
+        get_text(&self.last_error)
+    }
+
+    /// The degraded reasons' text up to the first NUL ("" when none).
+    pub fn degraded_text(&self) -> &str {
+        get_text(&self.degraded_text)
     }
 }
 
@@ -410,7 +513,7 @@ impl ControlRequestV1 {
     pub const TYPE_NAME: &'static str = "l3gd20d::ControlRequestV1";
 }
 
-/// `ControlResponseV1::code` values.
+/// `ControlResponseV2::code` values.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[repr(u32)]
 pub enum ControlCode {
@@ -448,26 +551,27 @@ impl ControlCode {
     }
 }
 
-/// `l3gd20d::ControlResponseV1`: the answer to one request.
+/// `l3gd20d::ControlResponseV2`: the answer to one request (V2 since it
+/// carries a [`StatusV2`]).
 ///
 /// | offset | field | type |
 /// |---|---|---|
 /// | 0 | code | u32 ([`ControlCode`]) |
 /// | 4 | reserved | u32 (0) |
-/// | 8 | status | StatusV1 (224 bytes) |
+/// | 8 | status | StatusV2 (544 bytes) |
 ///
-/// Size 232, alignment 8.
+/// Size 552, alignment 8.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("l3gd20d::ControlResponseV1")]
+#[type_name("l3gd20d::ControlResponseV2")]
 #[repr(C)]
-pub struct ControlResponseV1 {
+pub struct ControlResponseV2 {
     pub code: u32,
     pub reserved: u32,
-    pub status: StatusV1,
+    pub status: StatusV2,
 }
 
-impl ControlResponseV1 {
-    pub const TYPE_NAME: &'static str = "l3gd20d::ControlResponseV1";
+impl ControlResponseV2 {
+    pub const TYPE_NAME: &'static str = "l3gd20d::ControlResponseV2";
 }
 
 #[cfg(test)]
@@ -492,24 +596,45 @@ mod tests {
     }
 
     #[test]
-    fn status_v1_layout_is_as_documented() {
-        assert_eq!(size_of::<StatusV1>(), 224);
-        assert_eq!(align_of::<StatusV1>(), 8);
-        assert_eq!(offset_of!(StatusV1, state), 0);
-        assert_eq!(offset_of!(StatusV1, calibration), 4);
-        assert_eq!(offset_of!(StatusV1, timestamp_ns), 8);
-        assert_eq!(offset_of!(StatusV1, uptime_ns), 16);
-        assert_eq!(offset_of!(StatusV1, sample_rate_hz), 24);
-        assert_eq!(offset_of!(StatusV1, nominal_rate_hz), 32);
-        assert_eq!(offset_of!(StatusV1, samples), 40);
-        assert_eq!(offset_of!(StatusV1, heading_sequence), 48);
-        assert_eq!(offset_of!(StatusV1, overruns), 56);
-        assert_eq!(offset_of!(StatusV1, bus_errors), 64);
-        assert_eq!(offset_of!(StatusV1, dropped), 72);
-        assert_eq!(offset_of!(StatusV1, sequence_gaps), 80);
-        assert_eq!(offset_of!(StatusV1, calibration_restarts), 88);
-        assert_eq!(offset_of!(StatusV1, flags), 92);
-        assert_eq!(offset_of!(StatusV1, last_error), 96);
+    fn status_v2_layout_is_as_documented() {
+        assert_eq!(size_of::<StatusV2>(), 544);
+        assert_eq!(align_of::<StatusV2>(), 8);
+        assert_eq!(offset_of!(StatusV2, state), 0);
+        assert_eq!(offset_of!(StatusV2, calibration), 4);
+        assert_eq!(offset_of!(StatusV2, timestamp_ns), 8);
+        assert_eq!(offset_of!(StatusV2, uptime_ns), 16);
+        assert_eq!(offset_of!(StatusV2, sample_rate_hz), 24);
+        assert_eq!(offset_of!(StatusV2, nominal_rate_hz), 32);
+        assert_eq!(offset_of!(StatusV2, samples), 40);
+        assert_eq!(offset_of!(StatusV2, heading_sequence), 48);
+        assert_eq!(offset_of!(StatusV2, overruns), 56);
+        assert_eq!(offset_of!(StatusV2, bus_errors), 64);
+        assert_eq!(offset_of!(StatusV2, dropped), 72);
+        assert_eq!(offset_of!(StatusV2, sequence_gaps), 80);
+        assert_eq!(offset_of!(StatusV2, calibration_restarts), 88);
+        assert_eq!(offset_of!(StatusV2, flags), 92);
+        assert_eq!(offset_of!(StatusV2, published), 96);
+        assert_eq!(offset_of!(StatusV2, lost_overrun), 104);
+        assert_eq!(offset_of!(StatusV2, lost_bus), 112);
+        assert_eq!(offset_of!(StatusV2, lost_stall), 120);
+        assert_eq!(offset_of!(StatusV2, publish_failed), 128);
+        assert_eq!(offset_of!(StatusV2, rejected_outputs), 136);
+        assert_eq!(offset_of!(StatusV2, stalled_transfers), 144);
+        assert_eq!(offset_of!(StatusV2, degraded_reasons), 152);
+        assert_eq!(offset_of!(StatusV2, reserved), 156);
+        assert_eq!(offset_of!(StatusV2, last_error), 160);
+        assert_eq!(offset_of!(StatusV2, degraded_text), 288);
+    }
+
+    #[test]
+    fn every_degraded_reason_fits_in_degraded_text() {
+        let mut s = StatusV2::default();
+        s.set_degraded(DegradedReasons::all());
+        assert_eq!(s.degraded_text(), DegradedReasons::all().describe());
+        assert_eq!(s.degraded(), DegradedReasons::all());
+        s.set_degraded(DegradedReasons::empty());
+        assert_eq!((s.degraded_text(), s.degraded_reasons), ("", 0));
+        assert!(s.degraded_text.iter().all(|&b| b == 0));
     }
 
     #[test]
@@ -518,10 +643,10 @@ mod tests {
         assert_eq!(offset_of!(ControlRequestV1, kind), 0);
         assert_eq!(offset_of!(ControlRequestV1, reserved), 4);
         assert_eq!(offset_of!(ControlRequestV1, arg), 8);
-        assert_eq!(size_of::<ControlResponseV1>(), 232);
-        assert_eq!(offset_of!(ControlResponseV1, code), 0);
-        assert_eq!(offset_of!(ControlResponseV1, reserved), 4);
-        assert_eq!(offset_of!(ControlResponseV1, status), 8);
+        assert_eq!(size_of::<ControlResponseV2>(), 552);
+        assert_eq!(offset_of!(ControlResponseV2, code), 0);
+        assert_eq!(offset_of!(ControlResponseV2, reserved), 4);
+        assert_eq!(offset_of!(ControlResponseV2, status), 8);
     }
 
     #[test]
@@ -530,12 +655,12 @@ mod tests {
         // SAFETY: type_name is unsafe only because implementers must keep it stable.
         unsafe {
             assert_eq!(HeadingV1::type_name(), "l3gd20d::HeadingV1");
-            assert_eq!(StatusV1::type_name(), "l3gd20d::StatusV1");
+            assert_eq!(StatusV2::type_name(), "l3gd20d::StatusV2");
             assert_eq!(ControlRequestV1::type_name(), "l3gd20d::ControlRequestV1");
-            assert_eq!(ControlResponseV1::type_name(), "l3gd20d::ControlResponseV1");
+            assert_eq!(ControlResponseV2::type_name(), "l3gd20d::ControlResponseV2");
         }
         assert_eq!(HeadingV1::TYPE_NAME, "l3gd20d::HeadingV1");
-        assert_eq!(StatusV1::TYPE_NAME, "l3gd20d::StatusV1");
+        assert_eq!(StatusV2::TYPE_NAME, "l3gd20d::StatusV2");
     }
 
     #[test]
@@ -562,7 +687,7 @@ mod tests {
 
     #[test]
     fn last_error_round_trips_and_is_cut_at_a_char_boundary() {
-        let mut s = StatusV1::default();
+        let mut s = StatusV2::default();
         assert_eq!(s.last_error(), "");
         s.set_last_error("spi: bus error reading FIFO_SRC");
         assert_eq!(s.last_error(), "spi: bus error reading FIFO_SRC");

@@ -146,9 +146,9 @@ impl PublishSettings {
 pub struct ServiceNames {
     /// Publish-subscribe of `HeadingV1` and the event service that wakes subscribers.
     pub heading: ServiceName,
-    /// Publish-subscribe of `StatusV1`.
+    /// Publish-subscribe of `StatusV2`.
     pub status: ServiceName,
-    /// Request-response `ControlRequestV1` -> `ControlResponseV1`.
+    /// Request-response `ControlRequestV1` -> `ControlResponseV2`.
     pub control: ServiceName,
 }
 

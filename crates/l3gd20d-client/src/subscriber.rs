@@ -10,7 +10,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::builder::event::EventOpenError;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
 
-use super::message::{HeadingV1, StatusV1};
+use super::message::{HeadingV1, StatusV2};
 use super::services::{HEADING_SUBSCRIBER_BUFFER, PublishSettings, ServiceNames};
 
 /// What one received sequence number says about the stream.
@@ -96,8 +96,8 @@ pub struct Subscriber {
     _event_service: EventService,
     listener: Listener<ipc::Service>,
     status: Option<(
-        PubSubService<StatusV1>,
-        iceoryx2::port::subscriber::Subscriber<ipc::Service, StatusV1, ()>,
+        PubSubService<StatusV2>,
+        iceoryx2::port::subscriber::Subscriber<ipc::Service, StatusV2, ()>,
     )>,
     origin: Option<UniquePublisherId>,
     tracker: SequenceTracker,
@@ -226,12 +226,12 @@ impl Subscriber {
 
     /// The newest status, waiting up to `timeout` for one (opens
     /// `{prefix}/status` on first use; history 1 gives the last one at once).
-    pub fn latest_status(&mut self, timeout: Duration) -> Result<Option<StatusV1>, Error> {
+    pub fn latest_status(&mut self, timeout: Duration) -> Result<Option<StatusV2>, Error> {
         if self.status.is_none() {
             let service = self
                 .node
                 .service_builder(&self.names.status)
-                .publish_subscribe::<StatusV1>()
+                .publish_subscribe::<StatusV2>()
                 .open()
                 .ipc(|| format!("cannot open {}", self.names.status.as_str()))?;
             let sub = service
