@@ -9,7 +9,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
-use l3gd20d::publish::{DaemonState, PublishSettings, Publisher, StatusV2};
+use l3gd20d::publish::{DaemonState, DegradedReasons, PublishSettings, Publisher, StatusV2};
 use l3gd20d::sample::Flags;
 use l3gd20d::{HeadingOutput, MotionState};
 
@@ -66,9 +66,14 @@ fn status() -> StatusV2 {
         sample_rate_hz: 759.5,
         samples: 4242,
         bus_errors: 1,
+        published: 4100,
+        lost_overrun: 7,
+        lost_bus: 30,
+        lost_stall: 105,
         ..Default::default()
     };
     s.set_last_error("i2c: nack at 0x6b");
+    s.set_degraded(DegradedReasons::LONG_GAP | DegradedReasons::SENSOR_FAULT);
     s
 }
 
@@ -325,6 +330,19 @@ fn python_client_reads_the_status() {
     assert_eq!(json_field(line, "bus_errors"), "1");
     assert_eq!(json_field(line, "sample_rate_hz"), "759.5");
     assert_eq!(json_field(line, "last_error"), "\"i2c: nack at 0x6b\"");
+    // StatusV2: the lost counts by cause and the degraded reasons.
+    assert_eq!(json_field(line, "published"), "4100");
+    assert_eq!(json_field(line, "lost_stall"), "105");
+    assert_eq!(json_field(line, "lost"), "142");
+    assert_eq!(json_field(line, "degraded_reasons"), "34");
+    assert_eq!(
+        json_field(line, "degraded_text"),
+        "\"a long input gap was integrated blind; sensor fault\""
+    );
+    assert!(
+        line.contains("\"degraded\": [\"long-gap\", \"sensor-fault\"]"),
+        "{line}"
+    );
 }
 
 /// Field-by-field equality of a Python JSON line and the Rust sample with

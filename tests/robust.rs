@@ -11,7 +11,7 @@ use std::process::{Command, Output};
 use std::time::Duration;
 
 use common::{BIN, Env, collect, open_subscriber};
-use l3gd20d::publish::{ControlClient, ControlCode, ControlRequest, DaemonState};
+use l3gd20d::publish::{ControlClient, ControlCode, ControlRequest, DaemonState, DegradedReasons};
 use l3gd20d::sample::Flags;
 
 fn data(name: &str) -> PathBuf {
@@ -311,6 +311,40 @@ fn a_transfer_that_never_returns_is_reported_and_sigterm_still_stops_the_daemon(
     });
     let st = seen.statuses.last().unwrap();
     assert!(st.last_error().contains("mock"), "{}", st.last_error());
+    assert_eq!(st.stalled_transfers, 1);
+    assert!(
+        st.degraded().contains(DegradedReasons::SENSOR_FAULT),
+        "{:#x} {}",
+        st.degraded_reasons,
+        st.degraded_text()
+    );
+    // The same through `echo --status`, text and JSON.
+    let config = env.config.to_str().unwrap();
+    let text = run(&[
+        "echo",
+        "--status",
+        "--config",
+        config,
+        "--service-prefix",
+        &env.prefix,
+    ]);
+    let out = String::from_utf8_lossy(&text.stdout);
+    assert!(text.status.success(), "{}", stderr(&text));
+    assert!(out.starts_with("state: sensor-fault"), "{out}");
+    assert!(out.contains("1 stalled transfers"), "{out}");
+    assert!(out.contains("sensor fault"), "{out}");
+    let json = run(&[
+        "echo",
+        "--status",
+        "--json",
+        "--config",
+        config,
+        "--service-prefix",
+        &env.prefix,
+    ]);
+    let out = String::from_utf8_lossy(&json.stdout);
+    assert!(out.contains("\"stalled_transfers\":1,"), "{out}");
+    assert!(out.contains("\"state_name\":\"sensor-fault\""), "{out}");
     let log = daemon.stop_cleanly();
     assert!(log.contains("did not stop within"), "{log}");
     assert!(log.contains("stalled_transfers=1"), "{log}");
