@@ -312,6 +312,8 @@ fn a_transfer_that_never_returns_is_reported_and_sigterm_still_stops_the_daemon(
     let st = seen.statuses.last().unwrap();
     assert!(st.last_error().contains("mock"), "{}", st.last_error());
     assert_eq!(st.stalled_transfers, 1);
+    // The hole so far is in the account while the transfer is stalled ...
+    assert!(st.lost_stall > 0, "{st:?}");
     assert!(
         st.degraded().contains(DegradedReasons::SENSOR_FAULT),
         "{:#x} {}",
@@ -348,6 +350,8 @@ fn a_transfer_that_never_returns_is_reported_and_sigterm_still_stops_the_daemon(
     let log = daemon.stop_cleanly();
     assert!(log.contains("did not stop within"), "{log}");
     assert!(log.contains("stalled_transfers=1"), "{log}");
+    // ... and in the stop line once the transfer is abandoned.
+    assert!(!log.contains(" lost_stall=0 "), "{log}");
 }
 
 #[test]

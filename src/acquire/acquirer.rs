@@ -312,6 +312,9 @@ where
         // A stall that made no hole here is forgotten.
         self.pending_stall = stalled_after;
         let c = &self.counters;
+        if let Some(last) = self.last_t_ns {
+            c.last_stamp_ns.store(last, Ordering::Relaxed);
+        }
         c.samples.fetch_add(count as u64, Ordering::Relaxed);
         c.batches.fetch_add(1, Ordering::Relaxed);
         c.dropped.fetch_add(dropped as u64, Ordering::Relaxed);

@@ -50,6 +50,9 @@ pub struct Counters {
     /// Set by the control plane when it reported the transfer under way as
     /// stalled; the acquirer clears it (and the fault) when it returns.
     pub stall_reported: AtomicBool,
+    /// CLOCK_MONOTONIC stamp of the newest sample pushed, ns (0: none yet):
+    /// where the hole of a transfer still stalled begins.
+    pub last_stamp_ns: AtomicU64,
 }
 
 /// A copy of [`Counters`] at one moment.
@@ -70,6 +73,28 @@ pub struct CountersSnapshot {
     pub lost_bus: u64,
     pub lost_stall: u64,
     pub stalled_transfers: u64,
+    pub stall_reported: bool,
+    pub last_stamp_ns: u64,
+}
+
+impl CountersSnapshot {
+    /// The samples of the hole a transfer still stalled has made so far
+    /// (0 unless one is reported stalled): from the newest stamp to `now_ns`
+    /// at `rate_hz` (the measured rate, else `nominal_hz`). They are not in
+    /// `lost_stall` yet: the acquirer counts the hole when the transfer
+    /// returns (reading the FIFO's newest 32 of them), and never if it is
+    /// abandoned.
+    pub fn open_stall_loss(&self, now_ns: u64, nominal_hz: f64) -> u64 {
+        if !self.stall_reported || self.last_stamp_ns == 0 {
+            return 0;
+        }
+        let rate = if self.rate_hz > 0.0 {
+            self.rate_hz
+        } else {
+            nominal_hz
+        };
+        (now_ns.saturating_sub(self.last_stamp_ns) as f64 * 1e-9 * rate).floor() as u64
+    }
 }
 
 impl Counters {
@@ -90,6 +115,8 @@ impl Counters {
             lost_bus: self.lost_bus.load(Ordering::Relaxed),
             lost_stall: self.lost_stall.load(Ordering::Relaxed),
             stalled_transfers: self.stalled_transfers.load(Ordering::Relaxed),
+            stall_reported: self.stall_reported.load(Ordering::Relaxed),
+            last_stamp_ns: self.last_stamp_ns.load(Ordering::Relaxed),
         }
     }
 
@@ -117,5 +144,17 @@ mod tests {
         assert_eq!((s.bus_errors, s.wrong_id), (1, 1));
         assert_eq!(s.rate_hz, 95.012);
         assert!(s.last_error.unwrap().contains("0x33"));
+    }
+
+    #[test]
+    fn the_open_hole_of_a_stalled_transfer_counts_only_while_it_is_reported() {
+        let c = Counters::default();
+        c.last_stamp_ns.store(1_000_000_000, Ordering::Relaxed);
+        let now = 3_000_000_000;
+        assert_eq!(c.snapshot().open_stall_loss(now, 95.0), 0);
+        c.stall_reported.store(true, Ordering::Relaxed);
+        assert_eq!(c.snapshot().open_stall_loss(now, 95.0), 190);
+        c.rate_mhz.store(760_000, Ordering::Relaxed);
+        assert_eq!(c.snapshot().open_stall_loss(now, 95.0), 1520);
     }
 }

@@ -116,7 +116,8 @@ pub fn build_status(shared: &Shared, i: &StatusInputs<'_>) -> StatusV2 {
         published: shared.published.load(Ordering::Relaxed),
         lost_overrun: c.lost_overrun,
         lost_bus: c.lost_bus,
-        lost_stall: c.lost_stall,
+        // A transfer stalled now: its hole so far (docs/faults.md, 6).
+        lost_stall: c.lost_stall + c.open_stall_loss(now, i.nominal_rate_hz),
         publish_failed: shared.publish_failed.load(Ordering::Relaxed),
         rejected_outputs: shared.rejected_outputs.load(Ordering::Relaxed),
         stalled_transfers: c.stalled_transfers,

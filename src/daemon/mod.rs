@@ -690,6 +690,14 @@ pub fn run(job: RunJob) -> Result<(), DaemonError> {
                 dev.name,
                 ACQUIRE_STOP_TIMEOUT.as_secs()
             );
+            // Its hole will never be closed by a sample: count it now.
+            let c = shared.counters.snapshot();
+            let open =
+                c.open_stall_loss(crate::clock::MonotonicClock::now(), dev.device_info.odr_hz);
+            shared
+                .counters
+                .lost_stall
+                .fetch_add(open, Ordering::Relaxed);
             Ok(())
         }
     };
