@@ -11,7 +11,7 @@ use std::process::{Command, Output};
 use std::time::Duration;
 
 use common::{BIN, Env, collect, open_subscriber};
-use l3gd20d::publish::{ControlClient, ControlCode, ControlRequest, DaemonState};
+use l3gd20d::publish::{ControlClient, ControlCode, ControlRequest, DaemonState, DegradedReasons};
 use l3gd20d::sample::Flags;
 
 fn data(name: &str) -> PathBuf {
@@ -311,9 +311,47 @@ fn a_transfer_that_never_returns_is_reported_and_sigterm_still_stops_the_daemon(
     });
     let st = seen.statuses.last().unwrap();
     assert!(st.last_error().contains("mock"), "{}", st.last_error());
+    assert_eq!(st.stalled_transfers, 1);
+    // The hole so far is in the account while the transfer is stalled ...
+    assert!(st.lost_stall > 0, "{st:?}");
+    assert!(
+        st.degraded().contains(DegradedReasons::SENSOR_FAULT),
+        "{:#x} {}",
+        st.degraded_reasons,
+        st.degraded_text()
+    );
+    // The same through `echo --status`, text and JSON.
+    let config = env.config.to_str().unwrap();
+    let text = run(&[
+        "echo",
+        "--status",
+        "--config",
+        config,
+        "--service-prefix",
+        &env.prefix,
+    ]);
+    let out = String::from_utf8_lossy(&text.stdout);
+    assert!(text.status.success(), "{}", stderr(&text));
+    assert!(out.starts_with("state: sensor-fault"), "{out}");
+    assert!(out.contains("1 stalled transfers"), "{out}");
+    assert!(out.contains("sensor fault"), "{out}");
+    let json = run(&[
+        "echo",
+        "--status",
+        "--json",
+        "--config",
+        config,
+        "--service-prefix",
+        &env.prefix,
+    ]);
+    let out = String::from_utf8_lossy(&json.stdout);
+    assert!(out.contains("\"stalled_transfers\":1,"), "{out}");
+    assert!(out.contains("\"state_name\":\"sensor-fault\""), "{out}");
     let log = daemon.stop_cleanly();
     assert!(log.contains("did not stop within"), "{log}");
     assert!(log.contains("stalled_transfers=1"), "{log}");
+    // ... and in the stop line once the transfer is abandoned.
+    assert!(!log.contains(" lost_stall=0 "), "{log}");
 }
 
 #[test]
@@ -356,6 +394,70 @@ fn record_with_a_transfer_that_never_returns_ends_at_its_duration() {
             .unwrap()
             .starts_with("# l3gd20 recording v1")
     );
+}
+
+/// Waits (bounded by PATIENCE) for `child` to exit.
+fn wait_exit(child: &mut std::process::Child) -> std::process::ExitStatus {
+    let mut status = None;
+    common::wait_for("the process to exit", || {
+        status = child.try_wait().unwrap();
+        status.is_some()
+    });
+    status.unwrap()
+}
+
+#[test]
+fn a_stall_in_the_first_probe_is_reported_by_device_and_sigterm_stops_run() {
+    // At 0 s: the very first transfer, the start-up probe, blocks for ever.
+    let env = Env::new("stall0", "[device.mock_faults]\nstalls = [[0.0, 1e9]]\n");
+    let mut daemon = env.start("room", "d");
+    common::wait_for("the stalled probe to be reported", || {
+        daemon.log_text().contains("bus transfer blocked")
+    });
+    daemon.signal(libc::SIGTERM);
+    let status = wait_exit(&mut daemon.child);
+    let log = daemon.log_text();
+    assert_eq!(status.code(), Some(1), "{log}");
+    assert!(
+        log.contains("mock:room: the start-up probe's bus transfer blocked"),
+        "{log}"
+    );
+    assert!(log.contains("a stop signal"), "{log}");
+    assert!(!log.contains("panicked"), "{log}");
+}
+
+#[test]
+fn a_stall_in_the_first_probe_does_not_outlast_duration() {
+    let env = Env::new("stall0d", "[device.mock_faults]\nstalls = [[0.0, 1e9]]\n");
+    for cmd in ["run", "record"] {
+        let mut c = Command::new(BIN);
+        c.args([cmd, "--mock", "--duration", "2", "--config"])
+            .arg(&env.config);
+        if cmd == "run" {
+            c.args(["--service-prefix", &env.prefix]);
+        } else {
+            c.arg("--output").arg(env.dir.path().join("rec.csv"));
+        }
+        let o = c.output().unwrap();
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(1), "{cmd}: {e}");
+        assert!(e.contains("mock:room: bus transfer blocked"), "{cmd}: {e}");
+        assert!(e.contains("the --duration deadline"), "{cmd}: {e}");
+        assert!(!e.contains("panicked"), "{cmd}: {e}");
+    }
+}
+
+#[test]
+fn a_short_stall_in_the_first_probe_delays_the_start_only() {
+    let env = Env::new("stall0s", "[device.mock_faults]\nstalls = [[0.0, 1.5]]\n");
+    let daemon = env.start("room", "d");
+    let mut sub = open_subscriber(&env.settings());
+    collect(&mut sub, "headings after the stall", |s| {
+        s.headings.len() > 50
+    });
+    let log = daemon.stop_cleanly();
+    assert!(log.contains("bus transfer blocked"), "reported: {log}");
+    assert!(log.contains("gyro found"), "{log}");
 }
 
 // Case 7: a state file that is a FIFO or a symlink to /dev/zero.
