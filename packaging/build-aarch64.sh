@@ -48,7 +48,7 @@ for rec in tests/data/static_15s.csv tests/data/spin_1turn.csv tests/data/seed_t
     name=$(basename "$rec" .csv)
     "$host_bin" replay "$rec" --output "$tmp/$name.x86_64.csv"
     qemu-aarch64 -L /usr/aarch64-linux-gnu "$arm_bin" replay "$rec" --output "$tmp/$name.aarch64.csv"
-    rows=$(($(wc -l <"$tmp/$name.x86_64.csv") - 1))
+    rows=$(($(grep -vc "^#" "$tmp/$name.x86_64.csv") - 1))   # `#` lines are comments
     if cmp -s "$tmp/$name.x86_64.csv" "$tmp/$name.aarch64.csv"; then
         echo "build-aarch64: replay $rec: aarch64 (qemu) output byte-identical to x86-64 ($rows rows)"
     else

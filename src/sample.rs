@@ -6,6 +6,26 @@
 // the client crate, and used here by the pipeline.
 pub use l3gd20d_client::{Flags, MotionState};
 
+/// The short name of each output flag, in bit order: what `echo` and
+/// `--watch` print after the flags word and what the heading CSV's metadata
+/// line names (`bit0:calibrating,...`). One table, so that both agree.
+pub const FLAG_NAMES: [(Flags, &str); 6] = [
+    (Flags::CALIBRATING, "calibrating"),
+    (Flags::DEGRADED, "degraded"),
+    (Flags::SATURATED, "saturated"),
+    (Flags::GAP, "gap"),
+    (Flags::HDE_APPLIED, "hde"),
+    (Flags::SENSOR_FAULT, "sensor-fault"),
+];
+
+/// Every motion state, in the order of its number.
+pub const MOTION_STATES: [MotionState; 4] = [
+    MotionState::Calibrating,
+    MotionState::Still,
+    MotionState::Straight,
+    MotionState::Turning,
+];
+
 /// One gyro sample as it enters the pipeline: raw counts, exactly what the
 /// chip's output registers held, with the time it was taken.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
@@ -55,6 +75,16 @@ pub fn wrap_deg(a: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn flag_names_cover_every_flag_bit_in_order() {
+        let bits: Vec<u32> = FLAG_NAMES.iter().map(|(f, _)| f.bits()).collect();
+        let all: Vec<u32> = Flags::all().iter().map(|f| f.bits()).collect();
+        assert_eq!(bits, all);
+        for (i, s) in MOTION_STATES.iter().enumerate() {
+            assert_eq!(*s as usize, i, "{}", s.as_str());
+        }
+    }
 
     #[test]
     fn wrap_deg_maps_into_half_open_interval() {

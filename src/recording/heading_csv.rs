@@ -8,13 +8,40 @@
 //! temperature and vibration with 6 decimals (`{:.6}`, byte-identical to
 //! std's formatting, but with a fast path: this is the hot loop of replay);
 //! `motion_state` as its number.
+//!
+//! One `#` line comes before the header ([`heading_csv_metadata`]): it names
+//! the format and the meaning of the `motion_state` numbers and `flags`
+//! bits, so the file explains itself. As in the recording format, a line
+//! starting with `#` is a comment: every reader skips it.
 
 use std::io::{self, Write};
 
-use crate::sample::HeadingOutput;
+use crate::sample::{FLAG_NAMES, HeadingOutput, MOTION_STATES};
 
 /// The header line of the heading output CSV (without the newline).
 pub const HEADING_CSV_HEADER: &str = "t_s,heading_deg,yaw_rate_dps,bias_dps,heading_std_deg,temperature_c,vibration,motion_state,flags";
+
+/// The first words of the heading CSV's metadata line.
+pub const HEADING_CSV_MAGIC: &str = "# l3gd20d heading v1";
+
+/// The metadata line before the header (without the newline):
+/// `# l3gd20d heading v1 motion_state=0:calibrating,1:still,2:straight,3:turning
+/// flags=bit0:calibrating,bit1:degraded,...`.
+pub fn heading_csv_metadata() -> String {
+    let states: Vec<String> = MOTION_STATES
+        .iter()
+        .map(|m| format!("{}:{}", *m as u32, m.as_str()))
+        .collect();
+    let flags: Vec<String> = FLAG_NAMES
+        .iter()
+        .map(|(f, name)| format!("bit{}:{name}", f.bits().trailing_zeros()))
+        .collect();
+    format!(
+        "{HEADING_CSV_MAGIC} motion_state={} flags={}",
+        states.join(","),
+        flags.join(",")
+    )
+}
 
 /// Appends one row (with its newline) for `h` to `line`.
 pub fn write_heading_row(line: &mut Vec<u8>, h: &HeadingOutput) {
@@ -256,8 +283,9 @@ fn push_u64(line: &mut Vec<u8>, n: u64) {
     line.extend_from_slice(itoa::Buffer::new().format(n).as_bytes());
 }
 
-/// Writes the heading output CSV: the header on creation, then one row per
-/// [`HeadingOutput`]. Wrap a file or stdout in a `BufWriter` first.
+/// Writes the heading output CSV: the metadata line and the header on
+/// creation, then one row per [`HeadingOutput`]. Wrap a file or stdout in a
+/// `BufWriter` first.
 pub struct HeadingCsvWriter<W: Write> {
     out: W,
     row: Row,
@@ -265,8 +293,10 @@ pub struct HeadingCsvWriter<W: Write> {
 }
 
 impl<W: Write> HeadingCsvWriter<W> {
-    /// Writes the header line.
+    /// Writes the metadata line and the header line.
     pub fn new(mut out: W) -> io::Result<Self> {
+        out.write_all(heading_csv_metadata().as_bytes())?;
+        out.write_all(b"\n")?;
         out.write_all(HEADING_CSV_HEADER.as_bytes())?;
         out.write_all(b"\n")?;
         Ok(HeadingCsvWriter {
@@ -422,15 +452,25 @@ mod tests {
     }
 
     #[test]
-    fn writer_starts_with_the_header() {
+    fn writer_starts_with_the_metadata_line_then_the_header() {
         let mut w = HeadingCsvWriter::new(Vec::new()).unwrap();
         w.write(&HeadingOutput::default()).unwrap();
         let text = String::from_utf8(w.finish().unwrap()).unwrap();
         assert_eq!(
             text,
             format!(
-                "{HEADING_CSV_HEADER}\n0,0.000000,0.000000,0.000000,0.000000,0.000000,0.000000,0,0\n"
+                "{}\n{HEADING_CSV_HEADER}\n0,0.000000,0.000000,0.000000,0.000000,0.000000,0.000000,0,0\n",
+                heading_csv_metadata()
             )
+        );
+    }
+
+    #[test]
+    fn metadata_line_names_every_motion_state_and_flag_bit() {
+        assert_eq!(
+            heading_csv_metadata(),
+            "# l3gd20d heading v1 motion_state=0:calibrating,1:still,2:straight,3:turning \
+             flags=bit0:calibrating,bit1:degraded,bit2:saturated,bit3:gap,bit4:hde,bit5:sensor-fault"
         );
     }
 }

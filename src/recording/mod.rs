@@ -18,7 +18,10 @@ mod metadata;
 pub mod reader;
 
 pub use error::{ErrorKind, RecordingError};
-pub use heading_csv::{HEADING_CSV_HEADER, HeadingCsvWriter, write_heading_row};
+pub use heading_csv::{
+    HEADING_CSV_HEADER, HEADING_CSV_MAGIC, HeadingCsvWriter, heading_csv_metadata,
+    write_heading_row,
+};
 pub use metadata::{parse_metadata_line, sensitivity_dps};
 pub use reader::RecordingReader;
 
