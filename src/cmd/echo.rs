@@ -1,6 +1,9 @@
 //! `l3gd20d echo`: print the published heading, like gpspipe. Samples go to
 //! stdout (one line or one JSON object each); notes about waiting, gaps and
 //! restarts go to stderr, so stdout stays machine-readable.
+//!
+//! A line's `t=` is the sample's CLOCK_MONOTONIC time in seconds (since the
+//! machine booted), `dtemp=` the temperature change since start-up.
 
 use std::io::Write as _;
 use std::process::ExitCode;
@@ -11,7 +14,7 @@ use anyhow::Context;
 use crate::publish::text::{format_json, format_line};
 use crate::publish::{PublishSettings, SequenceEvent, Subscriber};
 
-/// `l3gd20d echo [--service-prefix P] [--count N] [--json] [--config FILE]`
+/// `l3gd20d echo [--service-prefix P] [--count N] [--every S] [--json] [--config FILE]`
 #[derive(Debug, clap::Args)]
 pub struct EchoArgs {
     /// Prefix of the iceoryx2 service names (default: the config's, l3gd20d).
@@ -21,9 +24,14 @@ pub struct EchoArgs {
     /// prefix (needed only when it changes them).
     #[arg(long, value_name = "FILE")]
     pub config: Option<std::path::PathBuf>,
-    /// Stop after N samples.
+    /// Stop after N printed samples.
     #[arg(long, value_name = "N")]
     pub count: Option<u64>,
+    /// Print at most one sample per S seconds of sample time (e.g. 1: one
+    /// line a second instead of every sample, 95 a second at the default
+    /// rate); the samples in between are skipped, not averaged.
+    #[arg(long, value_name = "S")]
+    pub every: Option<f64>,
     /// One JSON object per line.
     #[arg(long)]
     pub json: bool,
@@ -52,8 +60,9 @@ pub fn run(args: EchoArgs) -> anyhow::Result<ExitCode> {
     // iceoryx2 warns at length when it removes a dead daemon's resources; echo
     // says so in one line itself (IOX2_LOG_LEVEL overrides).
     iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+    let every_ns = super::duration_ns(args.every, "--every")?;
     crate::shutdown::install_stop_handlers()?;
-    match echo(&settings, args.count, args.json) {
+    match echo(&settings, args.count, every_ns, args.json) {
         Err(e) if is_broken_pipe(&e) => Ok(ExitCode::SUCCESS),
         other => other.map(|()| ExitCode::SUCCESS),
     }
@@ -70,7 +79,43 @@ fn note(text: impl std::fmt::Display) {
     eprintln!("l3gd20d echo: {text}");
 }
 
-fn echo(settings: &PublishSettings, count: Option<u64>, json: bool) -> anyhow::Result<()> {
+/// Lets through one sample per period of sample time (`--every`): the
+/// first, then the first whose stamp is at least a period after the last
+/// one let through. A stamp that goes back (a restarted daemon) starts over.
+#[derive(Debug, Default)]
+struct Every {
+    period_ns: Option<u64>,
+    last_ns: Option<u64>,
+}
+
+impl Every {
+    fn new(period_ns: Option<u64>) -> Self {
+        Every {
+            period_ns,
+            last_ns: None,
+        }
+    }
+
+    fn take(&mut self, t_ns: u64) -> bool {
+        let Some(period) = self.period_ns else {
+            return true;
+        };
+        match self.last_ns {
+            Some(last) if t_ns >= last && t_ns - last < period => false,
+            _ => {
+                self.last_ns = Some(t_ns);
+                true
+            }
+        }
+    }
+}
+
+fn echo(
+    settings: &PublishSettings,
+    count: Option<u64>,
+    every_ns: Option<u64>,
+    json: bool,
+) -> anyhow::Result<()> {
     let heading_name = format!("{}/heading", settings.service_prefix);
     let mut printed = 0u64;
     if count == Some(0) {
@@ -98,6 +143,7 @@ fn echo(settings: &PublishSettings, count: Option<u64>, json: bool) -> anyhow::R
     let mut said_gone = false;
     let mut last_activity = Instant::now();
     let mut last_sequence = None;
+    let mut every = Every::new(every_ns);
     let mut line = String::new();
     loop {
         if stopped() {
@@ -117,6 +163,9 @@ fn echo(settings: &PublishSettings, count: Option<u64>, json: bool) -> anyhow::R
                 SequenceEvent::First | SequenceEvent::Next => {}
             }
             last_sequence = Some(seq);
+            if !every.take(r.heading.timestamp_ns) {
+                continue;
+            }
             line.clear();
             if json {
                 format_json(&r.heading, &mut line);
@@ -150,5 +199,30 @@ fn echo(settings: &PublishSettings, count: Option<u64>, json: bool) -> anyhow::R
             said_gone = false;
         }
         sub.wait(POLL)?;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Every;
+
+    #[test]
+    fn every_lets_one_sample_per_period_through() {
+        let mut e = Every::new(Some(1_000_000_000));
+        // 95 Hz for 3 s: the first sample and then one a second.
+        let taken: Vec<u64> = (0..285u64)
+            .map(|i| 5_000_000_000 + i * 1_000_000_000 / 95)
+            .filter(|&t| e.take(t))
+            .collect();
+        assert_eq!(taken.len(), 3, "{taken:?}");
+        assert!(taken.windows(2).all(|w| w[1] - w[0] >= 1_000_000_000));
+        // A restart (stamps back) prints at once.
+        assert!(e.take(1_000));
+    }
+
+    #[test]
+    fn without_a_period_every_sample_goes_through() {
+        let mut e = Every::new(None);
+        assert!((0..10).all(|t| e.take(t)));
     }
 }

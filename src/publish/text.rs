@@ -4,27 +4,23 @@
 use std::fmt::Write as _;
 
 use super::message::HeadingV1;
-use crate::sample::Flags;
-
-const FLAG_NAMES: [(Flags, &str); 6] = [
-    (Flags::CALIBRATING, "calibrating"),
-    (Flags::DEGRADED, "degraded"),
-    (Flags::SATURATED, "saturated"),
-    (Flags::GAP, "gap"),
-    (Flags::HDE_APPLIED, "hde"),
-    (Flags::SENSOR_FAULT, "sensor-fault"),
-];
+use crate::sample::{FLAG_NAMES, Flags};
 
 fn motion_name(h: &HeadingV1) -> &'static str {
     h.motion().map_or("unknown", |m| m.as_str())
 }
 
-/// `t=12.345678901 seq=4 heading=40.000deg rate=5.000dps std=0.250deg state=turning flags=0x10(hde)`
+/// `t=12.345678901 seq=4 heading=40.000deg ... dtemp=+1.50C state=turning flags=0x10(hde)`
+///
+/// `t` is the sample's `timestamp_ns`: CLOCK_MONOTONIC seconds (since the
+/// machine booted, not since the daemon started). `dtemp` is the temperature
+/// change since start-up (the chip's sensor has no absolute calibration),
+/// always with its sign.
 pub fn format_line(h: &HeadingV1, out: &mut String) {
     let _ = write!(
         out,
         "t={}.{:09} seq={} heading={:.3}deg unwrapped={:.3}deg rate={:.3}dps std={:.3}deg \
-         bias={:.4}dps temp={:.2}C state={} flags=0x{:02x}",
+         bias={:.4}dps dtemp={:+.2}C state={} flags=0x{:02x}",
         h.timestamp_ns / 1_000_000_000,
         h.timestamp_ns % 1_000_000_000,
         h.sequence,
@@ -117,9 +113,23 @@ mod tests {
         );
         assert!(s.contains("rate=5.000dps std=0.250deg"), "{s}");
         assert!(
-            s.contains("temp=1.50C state=turning flags=0x18(gap,hde)"),
+            s.contains(" dtemp=+1.50C state=turning flags=0x18(gap,hde)"),
             "{s}"
         );
+    }
+
+    #[test]
+    fn temperature_is_a_signed_change() {
+        let mut s = String::new();
+        format_line(&HeadingV1::default(), &mut s);
+        assert!(s.contains(" dtemp=+0.00C "), "{s}");
+        let h = HeadingV1 {
+            temperature_c: -0.4,
+            ..HeadingV1::default()
+        };
+        s.clear();
+        format_line(&h, &mut s);
+        assert!(s.contains(" dtemp=-0.40C "), "{s}");
     }
 
     #[test]
