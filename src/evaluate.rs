@@ -80,6 +80,37 @@ impl ErrorStats {
     }
 }
 
+/// How well the stated heading std covers the error: over the running
+/// samples (CALIBRATING clear) with a truth, the share whose
+/// |error| <= 3 x heading_std_deg (a Gaussian 3-sigma band holds 99.7 %).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Coverage {
+    /// Running samples with a truth.
+    pub running: u64,
+    /// Of those, within 3 std.
+    pub covered: u64,
+    /// Of the running ones, flagged DEGRADED.
+    pub degraded: u64,
+}
+
+impl Coverage {
+    /// Adds one sample's error and output.
+    pub fn push(&mut self, error_deg: f64, h: &crate::sample::HeadingOutput) {
+        use crate::sample::Flags;
+        if h.flags.contains(Flags::CALIBRATING) {
+            return;
+        }
+        self.running += 1;
+        self.covered += u64::from(error_deg.abs() <= 3.0 * h.heading_std_deg);
+        self.degraded += u64::from(h.flags.contains(Flags::DEGRADED));
+    }
+
+    /// The covered share in percent (`None` without running samples).
+    pub fn percent(&self) -> Option<f64> {
+        (self.running > 0).then(|| 100.0 * self.covered as f64 / self.running as f64)
+    }
+}
+
 /// Where a recording's truth comes from.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Truth {
@@ -176,13 +207,16 @@ impl<T> Decimator<T> {
     }
 }
 
-/// One plotted point: time, heading, truth, error (degrees).
+/// One plotted point: time, heading, truth, error, the stated heading std
+/// (degrees) and the flags (for the shaded calibrating and degraded spans).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PlotPoint {
     pub t_s: f64,
     pub heading_deg: f64,
     pub truth_deg: f64,
     pub error_deg: f64,
+    pub heading_std_deg: f64,
+    pub flags: crate::sample::Flags,
 }
 
 /// The outcome of an evaluation.
@@ -196,6 +230,8 @@ pub struct Evaluation {
     pub stats: ErrorStats,
     /// Final heading minus the truth's total change.
     pub final_error_deg: f64,
+    /// The 3-std coverage of the error (truth column only).
+    pub coverage: Coverage,
 }
 
 impl Evaluation {
@@ -248,6 +284,7 @@ where
     F: FnMut(&crate::sample::HeadingOutput, Option<(f64, f64)>, u64) -> io::Result<()>,
 {
     let mut stats = ErrorStats::default();
+    let mut coverage = Coverage::default();
     let mut first_t = None;
     let mut last = crate::sample::HeadingOutput::default();
     let mut samples = 0;
@@ -260,6 +297,7 @@ where
         let point = match (truth, rec.truth_heading_deg) {
             (Truth::Column, Some(t)) => {
                 let e = stats.push(h.heading_deg, t);
+                coverage.push(e, &h);
                 Some((h.heading_deg - e, e))
             }
             _ => None,
@@ -277,6 +315,7 @@ where
         final_heading_deg: last.heading_deg,
         stats,
         final_error_deg,
+        coverage,
     })
 }
 
@@ -309,6 +348,26 @@ mod tests {
             s.push(0.0, t);
         }
         assert!((s.push(370.0, 180.0)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn coverage_counts_running_samples_within_three_std() {
+        use crate::sample::{Flags, HeadingOutput};
+        let h = |std: f64, flags: Flags| HeadingOutput {
+            heading_std_deg: std,
+            flags,
+            ..HeadingOutput::default()
+        };
+        let mut c = Coverage::default();
+        assert_eq!(c.percent(), None);
+        // Calibrating samples do not count, however far off.
+        c.push(50.0, &h(0.1, Flags::CALIBRATING));
+        c.push(0.3, &h(0.1, Flags::empty()));
+        c.push(-0.29, &h(0.1, Flags::DEGRADED));
+        c.push(0.31, &h(0.1, Flags::empty()));
+        c.push(0.0, &h(0.0, Flags::empty()));
+        assert_eq!((c.running, c.covered, c.degraded), (4, 3, 1));
+        assert_eq!(c.percent(), Some(75.0));
     }
 
     #[test]

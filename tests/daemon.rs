@@ -236,6 +236,14 @@ fn record_from_the_mock_then_replay_gives_a_file_per_sample() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    // It says what it records and, at the end, what it wrote.
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.lines()
+            .any(|l| l.starts_with("record: ") && l.contains(" -> ") && l.contains("for 1.5 s")),
+        "{err}"
+    );
+    assert!(err.contains(" samples in "), "{err}");
     let text = std::fs::read_to_string(&rec).unwrap();
     assert!(text.starts_with("# l3gd20 recording v1\n"));
     assert!(text.ends_with('\n'), "the last line must be whole");
@@ -249,7 +257,11 @@ fn record_from_the_mock_then_replay_gives_a_file_per_sample() {
         String::from_utf8_lossy(&replay.stderr)
     );
     let csv = String::from_utf8(replay.stdout).unwrap();
-    assert_eq!(csv.lines().count(), rows + 1, "one heading row per sample");
+    assert_eq!(
+        csv.lines().filter(|l| !l.starts_with('#')).count(),
+        rows + 1,
+        "one heading row per sample (after the header; `#` lines are comments)"
+    );
 }
 
 #[test]

@@ -22,6 +22,11 @@ fn bin() -> PathBuf {
     )
 }
 const HEADER: &str = "t_s,heading_deg,yaw_rate_dps,bias_dps,heading_std_deg,temperature_c,vibration,motion_state,flags";
+/// The heading CSV's `#` line before the header: what the numbers of
+/// `motion_state` and the bits of `flags` mean (docs/architecture.md
+/// section 4). Readers skip `#` lines.
+const META: &str = "# l3gd20d heading v1 motion_state=0:calibrating,1:still,2:straight,3:turning \
+                    flags=bit0:calibrating,bit1:degraded,bit2:saturated,bit3:gap,bit4:hde,bit5:sensor-fault";
 /// Every n-th output row (and the last) is kept in the expectations.
 const EVERY: usize = 10;
 /// Outputs have 6 decimals; allow a unit or two in the last place.
@@ -68,6 +73,7 @@ fn replay_ok(file: &Path) -> Vec<Vec<String>> {
     );
     let text = stdout(&o);
     let mut lines = text.lines();
+    assert_eq!(lines.next(), Some(META), "{}", file.display());
     assert_eq!(lines.next(), Some(HEADER), "{}", file.display());
     lines
         .map(|l| {
@@ -123,7 +129,7 @@ fn simulated_recordings_replay_to_their_expected_headings() {
             .filter(|(i, _)| i % EVERY == 0 || *i == rows.len() - 1)
             .collect();
         if blessing() {
-            let mut text = format!("# rows={} every={EVERY}\n{HEADER}\n", rows.len());
+            let mut text = format!("# rows={} every={EVERY}\n{META}\n{HEADER}\n", rows.len());
             for (_, r) in &kept {
                 text += &r.join(",");
                 text.push('\n');
@@ -144,6 +150,7 @@ fn simulated_recordings_replay_to_their_expected_headings() {
             format!("# rows={} every={EVERY}", rows.len()),
             "{name}: row count"
         );
+        assert_eq!(lines.next(), Some(META), "{name}: metadata line");
         assert_eq!(lines.next(), Some(HEADER));
         let want: Vec<Vec<String>> = lines
             .map(|l| l.split(',').map(str::to_string).collect())
@@ -360,7 +367,65 @@ fn evaluate_writes_a_two_panel_svg_and_the_heading_csv() {
     assert!(text.contains("heading vs truth: spin_1turn.csv"));
     assert!(text.contains("error = heading - truth"));
     assert!(text.matches("<polyline").count() >= 3);
+    // The +-3 std band, the calibrating span, the figures, and tick labels
+    // without a needless ".0".
+    assert!(text.contains("<polygon"), "no band");
+    assert!(text.contains("calibrating"), "no calibrating span");
+    for figure in ["final ", "max ", "RMS ", "coverage "] {
+        assert!(text.contains(figure), "no {figure:?} on the plot");
+    }
+    assert!(!text.contains(".0</text>"), "a tick label ends in .0");
     assert_eq!(std::fs::read(&csv).unwrap(), replay(&input).stdout);
+}
+
+#[test]
+fn replay_and_evaluate_end_with_a_summary_line_on_stderr() {
+    let input = data("spin_1turn.csv");
+    let o = replay(&input);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let err = stderr(&o);
+    let rows = data_rows(&input);
+    let line = err
+        .lines()
+        .find(|l| l.starts_with("replay: "))
+        .unwrap_or_else(|| panic!("no summary: {err}"));
+    for part in [
+        &format!("{rows} rows"),
+        "-> stdout",
+        "flags seen (rows): calibrating ",
+        "start-up calibration done at t = ",
+        "config defaults (no --config), no calibration",
+    ] {
+        assert!(line.contains(part), "{part:?} not in {line}");
+    }
+    let o = run(&["evaluate".as_ref(), input.as_os_str()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let err = stderr(&o);
+    let line = err
+        .lines()
+        .find(|l| l.starts_with("evaluate: "))
+        .unwrap_or_else(|| panic!("no summary: {err}"));
+    assert!(line.contains(&format!("{rows} rows")), "{line}");
+    assert!(line.contains("coverage "), "{line}");
+    assert!(line.contains("running samples"), "{line}");
+}
+
+#[test]
+fn evaluate_says_when_the_start_up_calibration_never_finished() {
+    // 5 s of a recording: shorter than the start-up window, so every row
+    // is CALIBRATING (as on a log that moves from the start).
+    let text = std::fs::read_to_string(data("spin_1turn.csv")).unwrap();
+    let short: String = text.lines().take(500).map(|l| format!("{l}\n")).collect();
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("short.csv");
+    std::fs::write(&f, short).unwrap();
+    let o = run(&["evaluate".as_ref(), f.as_os_str()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("the start-up calibration NEVER finished"),
+        "{}",
+        stderr(&o)
+    );
 }
 
 #[test]
@@ -570,8 +635,13 @@ fn rows_before_a_malformed_row_are_written() {
     assert_eq!(o.status.code(), Some(2));
     let text = std::fs::read_to_string(&out).unwrap();
     let lines: Vec<&str> = text.lines().collect();
-    assert_eq!(lines.len(), 3, "header and the two good rows: {text}");
-    assert!(lines[2].starts_with("0.01,"));
+    assert_eq!(
+        lines.len(),
+        4,
+        "metadata line, header and the two good rows: {text}"
+    );
+    assert_eq!(lines[0], META);
+    assert!(lines[3].starts_with("0.01,"));
     // Same on stdout.
     let o = replay(&f);
     assert_eq!(o.status.code(), Some(2));

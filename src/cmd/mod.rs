@@ -11,6 +11,7 @@ pub mod record;
 pub mod replay;
 pub mod run;
 pub mod simulate;
+mod summary;
 
 use std::process::ExitCode;
 

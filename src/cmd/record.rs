@@ -93,6 +93,21 @@ pub fn run(args: RecordArgs) -> anyhow::Result<ExitCode> {
 
     let started = MonotonicClock::now();
     let tty = std::io::stderr().is_terminal();
+    // Said at once, terminal or not: a log shows what is being recorded.
+    eprintln!(
+        "record: {} ({}) -> {}, {}; {}",
+        dev.name,
+        chip.name(),
+        args.output.display(),
+        match args.duration {
+            Some(d) => format!("for {d} s"),
+            None => "until Ctrl-C (SIGINT) or SIGTERM".to_string(),
+        },
+        args.config.as_ref().map_or_else(
+            || "config defaults (no --config)".to_string(),
+            |p| format!("config {}", p.display())
+        ),
+    );
     let mut next_progress = started;
     let mut next_flush = started;
     let mut t0: Option<u64> = None;
@@ -124,13 +139,23 @@ pub fn run(args: RecordArgs) -> anyhow::Result<ExitCode> {
                 writer.flush().map_err(write_err)?;
                 next_flush = now + 1_000_000_000;
             }
-            if tty && now >= next_progress {
+            if now >= next_progress {
                 let c = shared.counters.snapshot();
-                eprint!(
-                    "\r{rows} samples, {:.1} Hz, {} overruns, {} dropped, {} bus errors   ",
+                let status = format!(
+                    "{rows} samples, {:.1} Hz, {} overruns, {} dropped, {} bus errors",
                     c.rate_hz, c.overruns, c.dropped, c.bus_errors
                 );
-                next_progress = now + 500_000_000;
+                // A terminal gets one line rewritten twice a second; a log
+                // or a pipe a line every 10 s.
+                if tty {
+                    eprint!("\r{status}   ");
+                    next_progress = now + 500_000_000;
+                } else {
+                    if now > started {
+                        eprintln!("record: {status}");
+                    }
+                    next_progress = now + 10_000_000_000;
+                }
             }
         }
         // What the acquisition thread delivered before the stop is kept.
@@ -166,9 +191,10 @@ pub fn run(args: RecordArgs) -> anyhow::Result<ExitCode> {
     result?;
     acq?;
     let c = shared.counters.snapshot();
+    let span_s = (MonotonicClock::now().saturating_sub(started)) as f64 / 1e9;
     eprintln!(
-        "{}: {rows} samples, {:.1} Hz measured, {} overruns, {} dropped, {} bus errors, \
-         {} lost in overruns, {} lost to bus errors",
+        "record: {}: {rows} samples in {span_s:.1} s, {:.1} Hz measured, {} overruns, {} dropped, \
+         {} bus errors, {} lost in overruns, {} lost to bus errors",
         args.output.display(),
         c.rate_hz,
         c.overruns,

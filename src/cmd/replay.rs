@@ -14,6 +14,8 @@ use crate::pipeline::Calibration;
 use crate::recording::{HeadingCsvWriter, RecordingError, RecordingReader};
 use crate::replay::{Pacer, ReplayError, pipeline_for, replay_records};
 
+use super::summary::{ProgressLine, RowSummary, settings_used};
+
 /// `l3gd20d replay FILE [--config FILE] [--calibration FILE] [--output FILE] [--realtime] [--publish] [--service-prefix P]`
 #[derive(Debug, clap::Args)]
 pub struct ReplayArgs {
@@ -98,10 +100,19 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<ExitCode> {
         .as_ref()
         .map_or_else(|| "stdout".to_string(), |p| p.display().to_string());
 
+    let mut summary = RowSummary::default();
+    let mut progress = ProgressLine::new("replay", None);
+    let started = std::time::Instant::now();
     let result = (|| -> Result<(), ReplayError> {
         let mut csv = HeadingCsvWriter::new(out).map_err(ReplayError::Output)?;
         let mut pacer = args.realtime.then(|| Pacer::new(MonotonicClock));
         let replayed = replay_records(&mut reader, &mut pipeline, |rec, h| {
+            summary.push(h);
+            if let Some(p) = progress.as_mut()
+                && (pacer.is_some() || summary.rows.is_multiple_of(4096))
+            {
+                p.update(summary.rows, h.t_s, None);
+            }
             if let Some(p) = pacer.as_mut() {
                 p.wait(rec.t_s);
             }
@@ -124,6 +135,25 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<ExitCode> {
         replayed?;
         flushed
     })();
+    if let Some(p) = &progress {
+        p.finish();
+    }
+    // One line on stderr, whatever the output: what was done, with what.
+    eprintln!(
+        "replay: {}: {} rows, {:.1} s of samples -> {out_name} in {:.2} s; flags seen (rows): {}; \
+         {}; {}",
+        args.file.display(),
+        summary.rows,
+        summary.duration_s(),
+        started.elapsed().as_secs_f64(),
+        summary.flags_seen(),
+        summary.calibration_end(),
+        settings_used(
+            args.config.as_deref(),
+            args.calibration.as_deref(),
+            config.calibration.file.as_deref()
+        ),
+    );
     match result {
         Ok(()) => Ok(ExitCode::SUCCESS),
         // A closed pipe (`replay f | head`) is the reader's choice, not a failure.
