@@ -60,8 +60,10 @@ pub enum CalibError {
     TooFewTurnsForScale { turned_deg: f64 },
     #[error(
         "scale_z: confounded with the motion bias k0 (only {independent_pct:.1} % of the turn signal is \
-         independent of the motion time: net rotations only, all in one direction); give \
-         recordings with truth_heading_deg, turns both ways, or --fix scale_z=VALUE"
+         independent of the motion time: the turns go one way at one vibration level, so a \
+         scale error and a bias in motion look the same); add a recording that turns both ways \
+         (e.g. a driving loop or `simulate seed-test`) or a second run at another vibration \
+         level, or --fix scale_z=VALUE"
     )]
     ScaleConfounded { independent_pct: f64 },
     #[error("motion bias k0: the motion rows are degenerate")]
@@ -126,8 +128,10 @@ mod tests {
             }
             .to_string(),
             "scale_z: confounded with the motion bias k0 (only 1.3 % of the turn signal is \
-             independent of the motion time: net rotations only, all in one direction); give \
-             recordings with truth_heading_deg, turns both ways, or --fix scale_z=VALUE"
+             independent of the motion time: the turns go one way at one vibration level, so a \
+             scale error and a bias in motion look the same); add a recording that turns both \
+             ways (e.g. a driving loop or `simulate seed-test`) or a second run at another \
+             vibration level, or --fix scale_z=VALUE"
         );
     }
 

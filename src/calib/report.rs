@@ -129,10 +129,23 @@ pub struct Report<'a>(&'a Fitted);
 impl fmt::Display for Report<'_> {
     fn fmt(&self, s: &mut fmt::Formatter<'_>) -> fmt::Result {
         let f = self.0;
-        writeln!(s, "scale_z        = {}", f.scale_z.describe("", 5))?;
+        // The fit's scale_z is measured/true; the file holds its inverse
+        // (the factor the pipeline multiplies by): say both, so that the
+        // file's number is recognised.
+        writeln!(
+            s,
+            "scale_z        = {}  (measured/true; the file's scale[2] = 1/scale_z = {:.5})",
+            f.scale_z.describe("", 5),
+            1.0 / f.scale_z.value
+        )?;
         writeln!(s, "tilt_xz        = {}", f.tilt_xz.describe("", 5))?;
         writeln!(s, "tilt_yz        = {}", f.tilt_yz.describe("", 5))?;
-        writeln!(s, "k0             = {}", f.k0_dps.describe("dps", 4))?;
+        writeln!(
+            s,
+            "k0             = {}  (bias in motion; the file's motion_bias offset_dps = \
+             (k0 + k_vibration x vibration) / scale_z)",
+            f.k0_dps.describe("dps", 4)
+        )?;
         match &f.k_vibration {
             Some(e) => writeln!(s, "k_vibration    = {}", e.describe("dps/dps^2", 4))?,
             None => writeln!(s, "k_vibration    = not fitted (0)")?,
@@ -185,10 +198,10 @@ mod tests {
     fn the_report_says_each_parameter_and_how_well_it_is_known() {
         let text = fitted().report().to_string();
         let want = "\
-scale_z        = 1.01000 +- 0.00020
+scale_z        = 1.01000 +- 0.00020  (measured/true; the file's scale[2] = 1/scale_z = 0.99010)
 tilt_xz        = 0.01400 +- 0.00010
 tilt_yz        = 0.00000 (fixed)
-k0             = 0.3000 dps (no residual to estimate its error)
+k0             = 0.3000 dps (no residual to estimate its error)  (bias in motion; the file's motion_bias offset_dps = (k0 + k_vibration x vibration) / scale_z)
 k_vibration    = 0.1000 +- 0.0100 dps/dps^2
 k_temperature  = not fitted (0)
 bias_tempco    = not fitted (still data span under 2 degC or 60 s)
