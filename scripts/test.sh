@@ -8,7 +8,17 @@ cargo clippy --all-targets --locked -- -D warnings
 RUSTDOCFLAGS="-D warnings" cargo doc --no-deps --workspace --locked --quiet
 # The Python client's end-to-end test needs the venv (tests/python_client.rs).
 ./scripts/python-venv.sh
+# Includes tests/readme.rs: every shell block of README.md, run as written
+# (scripts/readme-test.sh).
 cargo test --locked
+
+# The package test (tests/packaging.rs, #[ignore]d: a release build and
+# cargo-deb, minutes) when asked for.
+if [ "${L3GD20D_PACKAGING_TEST:-0}" = 1 ]; then
+    cargo test --locked --test packaging -- --ignored --nocapture
+else
+    echo "packaging test: skipped: set L3GD20D_PACKAGING_TEST=1 to build the .deb and check it"
+fi
 
 # The boot test (tests/boot.rs, #[ignore]d): the .deb booted under systemd in
 # a Debian 12 container. Run when the host can (root, debootstrap's mirror or

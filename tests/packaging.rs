@@ -4,8 +4,10 @@
 //! install, rm, ...) that log their arguments, so their logic is tested on
 //! every `cargo test` without touching the machine.
 //!
-//! Building the .deb takes minutes (a release build), so the package itself is
-//! checked only with `L3GD20D_PACKAGING_TEST=1`: it runs
+//! Building the .deb takes minutes (a release build), so the package test is
+//! `#[ignore]`d (counted as ignored, not passed): `cargo test --test packaging
+//! -- --ignored`, or `L3GD20D_PACKAGING_TEST=1 ./scripts/test.sh`, which runs
+//! it after the suite. It runs
 //! `packaging/build-deb.sh` (or takes the .deb named by `L3GD20D_DEB`),
 //! extracts it with `dpkg -x` into a scratch root and `dpkg -e` for the
 //! control files, and checks the file list, the conffiles, the control
@@ -286,13 +288,9 @@ fn newest_glibc_compares_versions_numerically() {
 }
 
 #[test]
+#[ignore = "builds the .deb (a release build, minutes): cargo test --test packaging -- --ignored, \
+            or L3GD20D_PACKAGING_TEST=1 ./scripts/test.sh"]
 fn deb_installs_the_files_conffiles_and_maintainer_scripts() {
-    if std::env::var("L3GD20D_PACKAGING_TEST").as_deref() != Ok("1") {
-        eprintln!(
-            "note: skipped: set L3GD20D_PACKAGING_TEST=1 to build the .deb (a release build, minutes)"
-        );
-        return;
-    }
     let scratch = tempfile::tempdir().unwrap();
     let deb = match std::env::var_os("L3GD20D_DEB") {
         Some(p) => PathBuf::from(p),
