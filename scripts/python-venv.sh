@@ -22,6 +22,22 @@ if ! command -v "$PY" >/dev/null 2>&1; then
     exit 1
 fi
 
+# Debian and Ubuntu ship venv's pip bootstrap (ensurepip) in a separate
+# package, python3-venv: install it when missing and we can (root with apt),
+# else say exactly what to run.
+if [[ ! -x "$VENV/bin/python" ]] && ! "$PY" -c 'import ensurepip, venv' >/dev/null 2>&1; then
+    pkg="python3-venv"
+    if [[ "$(id -u)" == 0 ]] && command -v apt-get >/dev/null 2>&1; then
+        echo "python-venv.sh: $PY has no venv/ensurepip; installing $pkg with apt-get" >&2
+        apt-get install -y --no-install-recommends "$pkg" >&2 ||
+            { apt-get update >&2 && apt-get install -y --no-install-recommends "$pkg" >&2; }
+    else
+        echo "python-venv.sh: $PY has no venv/ensurepip module; install it with:" >&2
+        echo "    sudo apt-get install $pkg" >&2
+        exit 1
+    fi
+fi
+
 if [[ ! -x "$VENV/bin/python" ]]; then
     "$PY" -m venv "$VENV"
 fi
