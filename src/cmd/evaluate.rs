@@ -257,7 +257,7 @@ fn draw(
     let band = |p: &PlotPoint| {
         let w = 3.0 * p.heading_std_deg;
         let ok = p.error_deg.is_finite() && w.is_finite() && !p.flags.contains(Flags::CALIBRATING);
-        ok.then(|| (p.t_s, p.error_deg - w, p.error_deg + w))
+        ok.then_some((p.t_s, p.error_deg - w, p.error_deg + w))
     };
     let (e0, e1) = {
         let (a, b) = range(&mut points.iter().map(|p| p.error_deg).chain([0.0]));
