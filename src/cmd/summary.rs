@@ -68,8 +68,9 @@ pub(crate) struct RowSummary {
     last_t: f64,
     /// Rows carrying each flag of [`FLAG_NAMES`], in its order.
     flag_rows: [u64; FLAG_NAMES.len()],
-    /// Sample time of the first row without CALIBRATING.
-    calibrated_at: Option<f64>,
+    /// Sample time of the first row without CALIBRATING, and whether that
+    /// row was DEGRADED (the start-up window timed out to a fallback).
+    calibrated_at: Option<(f64, bool)>,
 }
 
 impl RowSummary {
@@ -81,7 +82,7 @@ impl RowSummary {
             *n += u64::from(h.flags.contains(flag));
         }
         if self.calibrated_at.is_none() && !h.flags.contains(Flags::CALIBRATING) {
-            self.calibrated_at = Some(h.t_s);
+            self.calibrated_at = Some((h.t_s, h.flags.contains(Flags::DEGRADED)));
         }
     }
 
@@ -110,7 +111,14 @@ impl RowSummary {
     /// run: the robot moved during the start-up window).
     pub(crate) fn calibration_end(&self) -> String {
         match (self.calibrated_at, self.first_t) {
-            (Some(t), Some(t0)) => format!("start-up calibration done at t = {:.1} s", t - t0),
+            (Some((t, false)), Some(t0)) => {
+                format!("start-up calibration done at t = {:.1} s", t - t0)
+            }
+            (Some((t, true)), Some(t0)) => format!(
+                "the start-up calibration did NOT complete: CALIBRATING until t = {:.1} s, then \
+                 DEGRADED (a fallback bias: the robot moved during the start-up window)",
+                t - t0
+            ),
             _ if self.rows == 0 => "no rows".to_string(),
             _ => "the start-up calibration NEVER finished (every row CALIBRATING: \
                   the robot moved during the start-up window, or the file is shorter than it)"
@@ -175,6 +183,21 @@ mod tests {
         assert_eq!(
             s.calibration_end(),
             "start-up calibration done at t = 10.0 s"
+        );
+    }
+
+    #[test]
+    fn summary_says_when_calibration_timed_out_to_a_fallback() {
+        let mut s = RowSummary::default();
+        s.push(&row(0.0, Flags::CALIBRATING));
+        s.push(&row(20.0, Flags::DEGRADED));
+        s.push(&row(21.0, Flags::empty()));
+        assert!(
+            s.calibration_end().starts_with(
+                "the start-up calibration did NOT complete: CALIBRATING until t = 20.0 s"
+            ),
+            "{}",
+            s.calibration_end()
         );
     }
 
