@@ -10,7 +10,8 @@
 # another test) is neither disturbed nor heard. `../shared` is the one
 # next to the repository, when there is one.
 #
-# A line right before a block's opening fence may say how to run it:
+# One line (a whole HTML comment) right before a block's opening fence may
+# say how to run it:
 #   <!-- readme-test: skip REASON -->   not run (hardware, root, systemd,
 #                                        the suite itself); reported by name
 #   <!-- readme-test: timeout S -->     a command that runs until Ctrl-C:
@@ -78,7 +79,7 @@ ran=0 skipped=0 failed=0
 while IFS=$'\t' read -r n line mode; do
     block="$scratch/block_$n.sh"
     first="$(grep -v '^[[:space:]]*#' "$block" | head -n1 | sed 's/[[:space:]]\{2,\}#.*$//' | cut -c1-70)"
-    name="README.md:$line ($first)"
+    name="$(basename "$readme"):$line ($first)"
     case "$mode" in
         skip*)
             echo "readme-test: skipped: $name: ${mode#skip }"
