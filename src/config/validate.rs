@@ -399,6 +399,16 @@ pub fn pipeline_ranges(p: &PipelineConfig) -> Vec<(&'static str, f64, f64, f64, 
             10.0,
             "deg/s",
         ),
+        // Added with issue 16 (the provisional heading); last for the same reason.
+        ("startup.sample_sigma", st.sample_sigma, 1.0, 1000.0, ""),
+        (
+            "startup.table_bias_std_dps",
+            st.table_bias_std_dps,
+            0.0,
+            100.0,
+            "deg/s",
+        ),
+        ("startup.blend_s", st.blend_s, 0.0, 600.0, "s"),
     ];
     if let Some(r) = hde.reference_deg {
         v.push(("hde.reference_deg", r, -360.0, 360.0, "deg"));

@@ -75,7 +75,7 @@ use inclination::InclinationConfig;
 use kalman::KalmanConfig;
 use motion_bias::{MotionBias, MotionBiasConfig};
 use running::Running;
-use startup::{Startup, StartupConfig, StartupResult, StartupStep};
+use startup::{Carry, Startup, StartupConfig, StartupResult, StartupStep, TableBias};
 use stillness::StillnessConfig;
 use temperature::{Temperature, TemperatureConfig};
 use timebase::{Timebase, TimebaseConfig};
@@ -138,11 +138,18 @@ pub struct DeviceInfo {
     pub odr_hz: f64,
 }
 
-/// Where the pipeline is, for the daemon's status.
+/// Where the pipeline is, for the daemon's status; [`PipelineStatus::degraded`]
+/// gives why the output is DEGRADED in either phase.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum PipelineStatus {
-    /// Start-up calibration running: seconds of still data so far, restarts.
-    Calibrating { still_s: f64, restarts: u32 },
+    /// Start-up calibration running: seconds of still data so far, restarts;
+    /// `degraded` is [`DegradedReasons::PROVISIONAL_START`] while the robot
+    /// moves and the heading is provisional (empty while it stands still).
+    Calibrating {
+        still_s: f64,
+        restarts: u32,
+        degraded: DegradedReasons,
+    },
     /// Calibrated; `degraded` holds why the output is degraded (empty when
     /// it is not): a fallback start-up bias not yet confirmed by enough
     /// stillness, a long gap, ...
@@ -153,12 +160,31 @@ pub enum PipelineStatus {
     },
 }
 
+impl PipelineStatus {
+    /// Why the output is DEGRADED now (empty when it is not), in either phase.
+    pub fn degraded(&self) -> DegradedReasons {
+        match *self {
+            PipelineStatus::Calibrating { degraded, .. }
+            | PipelineStatus::Running { degraded, .. } => degraded,
+        }
+    }
+}
+
 impl std::fmt::Display for PipelineStatus {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match *self {
-            PipelineStatus::Calibrating { still_s, restarts } => write!(
+            PipelineStatus::Calibrating {
+                still_s,
+                restarts,
+                degraded,
+            } => write!(
                 f,
-                "calibrating: {still_s:.1} s still, window restarted {restarts} times"
+                "calibrating{}: {still_s:.1} s still, window restarted {restarts} times",
+                if degraded.is_empty() {
+                    String::new()
+                } else {
+                    format!(" (degraded: {})", degraded.describe())
+                },
             ),
             PipelineStatus::Running {
                 source,
@@ -206,13 +232,48 @@ enum Phase {
 }
 
 impl Phase {
-    fn starting(config: &PipelineConfig) -> Self {
-        Phase::Starting(Box::new(Startup::new(
-            config.startup.clone(),
-            config.startup_s,
-            config.startup_timeout_s,
-        )))
+    /// `calibrated`: the unit's calibration has a motion-bias table.
+    fn starting(config: &PipelineConfig, device: &DeviceInfo, calibrated: bool) -> Self {
+        // The motion-bias stage's prior: how far the bias in motion may be
+        // from the still one (the offset and its vibration slope at the
+        // nominal vibration).
+        let mb = &config.motion_bias;
+        let motion_bias_std = if calibrated {
+            mb.refine_prior_dps.hypot(0.5 * mb.refine_prior_dps)
+        } else {
+            mb.uncalibrated_prior_dps
+                .hypot(mb.uncalibrated_vibration_prior_dps)
+        };
+        Phase::Starting(Box::new(
+            Startup::new(
+                config.startup.clone(),
+                config.startup_s,
+                config.startup_timeout_s,
+            )
+            .with_zero_rate_level(startup::datasheet_zero_rate_level_dps(
+                device.sensitivity_dps,
+            ))
+            .with_motion_bias_std(motion_bias_std),
+        ))
     }
+}
+
+/// Largest zero-rate change with temperature the datasheet gives, deg/s per
+/// degC: the table's uncertainty grows by it outside its bins.
+const TABLE_EXTRAPOLATION_DPS_PER_C: f64 = 0.03;
+
+/// The persisted table's bias at `temp_c` with its standard deviation.
+fn table_bias(temperature: &Temperature, cfg: &StartupConfig, temp_c: f64) -> Option<TableBias> {
+    let bias = temperature.lookup(temp_c)?;
+    let bins = &temperature.table().bins;
+    let outside = match (bins.first(), bins.last()) {
+        (Some(lo), Some(hi)) => (lo.temp_c - temp_c).max(temp_c - hi.temp_c).max(0.0),
+        _ => 0.0,
+    };
+    Some(TableBias {
+        bias,
+        std_dps: cfg.table_bias_std_dps + TABLE_EXTRAPOLATION_DPS_PER_C * outside,
+    })
 }
 
 /// The correction pipeline.
@@ -223,6 +284,10 @@ pub struct Pipeline {
     timebase: Timebase,
     stuck: StuckSensor,
     phase: Phase,
+    /// What a moving start hands on to the running phase (the correction
+    /// still being spread, the start-up rotation's std); `None` after a
+    /// still start.
+    carry: Option<Carry>,
     heading_offset: f64,
     device: DeviceInfo,
     guard: guard::OutputGuard,
@@ -238,7 +303,8 @@ impl Pipeline {
             decoder: Decoder::new(device.sensitivity_dps),
             timebase: Timebase::new(config.timebase.clone(), device.odr_hz),
             stuck: StuckSensor::new(config.fault.clone()),
-            phase: Phase::starting(&config),
+            phase: Phase::starting(&config, &device, !calibration.motion_bias.is_empty()),
+            carry: None,
             unit: Unit {
                 motion_bias: MotionBias::new(config.motion_bias.clone(), &calibration.motion_bias),
                 temperature: Temperature::new(
@@ -264,7 +330,12 @@ impl Pipeline {
     /// the robot must stand still again; the heading is kept.
     pub fn recalibrate(&mut self) {
         let heading = self.current_heading();
-        self.phase = Phase::starting(&self.unit.config);
+        self.phase = Phase::starting(
+            &self.unit.config,
+            &self.device,
+            !self.unit.calibration.motion_bias.is_empty(),
+        );
+        self.carry = None;
         self.heading_offset = 0.0;
         self.set_heading_deg(heading);
     }
@@ -279,11 +350,16 @@ impl Pipeline {
             Phase::Starting(startup) => PipelineStatus::Calibrating {
                 still_s: startup.still_s(),
                 restarts: startup.restarts(),
+                degraded: if startup.provisional().is_some() {
+                    DegradedReasons::PROVISIONAL_START
+                } else {
+                    DegradedReasons::empty()
+                },
             },
             Phase::Running(r) => PipelineStatus::Running {
                 source: r.startup_result().source,
                 restarts: r.startup_result().restarts,
-                degraded: r.degraded_reasons(),
+                degraded: r.degraded_reasons() | self.carry_reasons(),
             },
         }
     }
@@ -326,10 +402,19 @@ impl Pipeline {
         self.guard.rejected()
     }
 
+    /// PROVISIONAL_START while a moving start's correction is still being spread.
+    fn carry_reasons(&self) -> DegradedReasons {
+        if self.carry.is_some_and(|c| c.is_provisional()) {
+            DegradedReasons::PROVISIONAL_START
+        } else {
+            DegradedReasons::empty()
+        }
+    }
+
     fn current_heading(&self) -> f64 {
         let h = match &self.phase {
-            Phase::Starting(_) => 0.0,
-            Phase::Running(r) => r.heading(),
+            Phase::Starting(s) => s.provisional().map_or(0.0, |p| p.heading_deg),
+            Phase::Running(r) => r.heading() + self.carry.map_or(0.0, |c| c.blend.offset()),
         };
         h + self.heading_offset
     }
@@ -350,27 +435,67 @@ impl Pipeline {
         let mut out = match &mut self.phase {
             // 4. start-up calibration (this sample is in its sums).
             Phase::Starting(startup) => {
-                let table_bias = self.unit.temperature.lookup(d.temp_abs_c);
-                match startup.step(&d.w, step.dt, d.temp_abs_c, table_bias) {
-                    StartupStep::Collecting { .. } => HeadingOutput {
-                        motion_state: MotionState::Calibrating,
-                        flags: out.flags | Flags::CALIBRATING,
-                        ..out
-                    },
+                let table = table_bias(
+                    &self.unit.temperature,
+                    &self.unit.config.startup,
+                    d.temp_abs_c,
+                );
+                match startup.step(&d.w, step.dt, d.temp_abs_c, table) {
+                    StartupStep::Collecting { provisional, .. } => {
+                        let out = HeadingOutput {
+                            motion_state: MotionState::Calibrating,
+                            flags: out.flags | Flags::CALIBRATING,
+                            ..out
+                        };
+                        match provisional {
+                            // Moving during start-up: a provisional heading.
+                            Some(p) => HeadingOutput {
+                                heading_deg: p.heading_deg,
+                                heading_std_deg: p.std_deg,
+                                yaw_rate_dps: p.rate_dps,
+                                bias_dps: p.bias_z_dps,
+                                flags: out.flags | Flags::DEGRADED,
+                                ..out
+                            },
+                            None => out,
+                        }
+                    }
                     StartupStep::Done(res) => {
+                        let carry = startup.carry();
+                        self.carry = (!carry.is_empty()).then_some(carry);
                         let running = Running::start(res, &mut self.unit, self.timebase.period());
                         let out = running.first_output(out);
                         self.phase = Phase::Running(Box::new(running));
-                        out
+                        apply_carry(self.carry.as_mut(), 0.0, out)
                     }
                 }
             }
             // 5. to 13.
-            Phase::Running(r) => r.step(&mut self.unit, &d, step.dt, long_gap, out),
+            Phase::Running(r) => {
+                let out = r.step(&mut self.unit, &d, step.dt, long_gap, out);
+                apply_carry(self.carry.as_mut(), step.dt, out)
+            }
         };
         out.heading_deg += self.heading_offset;
         self.guard.check(out)
     }
+}
+
+/// A moving start's carry on a running output: the correction still being
+/// spread (advanced by `dt`) is added to the heading and counted in its std
+/// with the start-up rotation's own; DEGRADED while what is left of the
+/// correction exceeds the std without it.
+fn apply_carry(carry: Option<&mut Carry>, dt: f64, mut out: HeadingOutput) -> HeadingOutput {
+    let Some(c) = carry else {
+        return out;
+    };
+    let offset = c.blend.step(dt);
+    out.heading_deg += offset;
+    out.heading_std_deg = c.combine_std(out.heading_std_deg);
+    if c.is_provisional() {
+        out.flags |= Flags::DEGRADED;
+    }
+    out
 }
 
 /// The sample's own flags, and what decoding, the timebase and the stuck
@@ -591,6 +716,60 @@ mod tests {
         assert!(
             (last.heading_deg - expected).abs() < 0.1,
             "{} vs {expected}",
+            last.heading_deg
+        );
+    }
+
+    #[test]
+    fn a_moving_start_is_provisional_from_the_first_sample_and_refined_without_a_jump() {
+        let mut p = Pipeline::new(config(2.0), dev(), PipelineInit::default());
+        let mut n = Noise(7);
+        // Turning at 35 deg/s (4000 counts) for 4 s with a bias of 100
+        // counts (0.875 deg/s), then still.
+        let mut prev: Option<HeadingOutput> = None;
+        let mut saw_running_provisional = false;
+        let mut handed_over = false;
+        for i in 0..1500 {
+            let t = i as f64 * 0.01;
+            let z = 100.0 + if i < 400 { 4000.0 } else { 0.0 } + n.counts(20.0);
+            let o = p.push(&sample(t, [0, 0, z.round() as i16]));
+            let calibrating = o.flags.contains(Flags::CALIBRATING);
+            if i < 400 {
+                assert_eq!(
+                    o.flags & (Flags::CALIBRATING | Flags::DEGRADED),
+                    Flags::CALIBRATING | Flags::DEGRADED,
+                    "sample {i}"
+                );
+                assert_eq!(p.status().degraded(), DegradedReasons::PROVISIONAL_START);
+            }
+            if !calibrating {
+                handed_over = true;
+                if p.status()
+                    .degraded()
+                    .contains(DegradedReasons::PROVISIONAL_START)
+                {
+                    saw_running_provisional = true;
+                    assert!(o.flags.contains(Flags::DEGRADED));
+                }
+            }
+            assert!(o.heading_std_deg.is_finite());
+            if let Some(q) = prev
+                && i > 400
+            {
+                // Still: the heading moves only by the spread correction.
+                assert!((o.heading_deg - q.heading_deg).abs() < 0.03, "sample {i}");
+            }
+            prev = Some(o);
+        }
+        assert!(handed_over && saw_running_provisional);
+        let last = prev.unwrap();
+        // The blend has ended: the final estimate, not degraded.
+        assert!(p.status().degraded().is_empty(), "{}", p.status());
+        assert!(!last.flags.contains(Flags::DEGRADED));
+        let truth = 4000.0 * 8.75e-3 * 4.0;
+        assert!(
+            (last.heading_deg - truth).abs() < 0.5,
+            "{} vs {truth}",
             last.heading_deg
         );
     }

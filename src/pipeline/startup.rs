@@ -11,6 +11,21 @@
 //! calibration ends the heading starts from what the robot turned meanwhile
 //! (a bump, or a robot that drove off before the window was complete),
 //! with the final bias removed from it.
+//!
+//! **The provisional heading.** While the window is not complete and the
+//! robot moves (a sample further from the still reference than its noise
+//! allows, or a block judged not still), the same sums give a heading at
+//! once: the rotation so far less the best bias available now
+//! ([`Reference`]: the longest still stretch seen, the persisted table at
+//! this temperature, or 0 with the datasheet's zero-rate level as its
+//! uncertainty, whichever is the most certain), with a standard deviation
+//! from that bias's uncertainty (and the bias in motion's, which start-up
+//! cannot measure) times the time in motion, the noise and the scale. While the robot stands still at start nothing is integrated: the
+//! heading stays exactly 0. Whenever that estimate changes by more than the
+//! sample's own rotation (a better bias, a block judged still after all, the
+//! final bias when calibration ends), the published heading does not jump:
+//! [`Blend`] carries the difference and spreads it over `blend_s`, and the
+//! std counts what is left of it.
 
 use serde::{Deserialize, Serialize};
 
@@ -40,6 +55,19 @@ pub struct StartupConfig {
     pub min_fallback_s: f64,
     /// Noise assumed per axis when no still stretch was seen, deg/s. Default 0.2.
     pub default_noise_dps: f64,
+    /// A sample further from the still reference than this many noise
+    /// standard deviations (plus three of the reference's own) is motion:
+    /// the provisional heading starts at that sample. Default 8.
+    pub sample_sigma: f64,
+    /// Standard deviation of the persisted table's bias as this power-up's
+    /// zero-rate offset, deg/s: the turn-on repeatability (the paper: means
+    /// change "over 15 %" between runs, of order 0.1 deg/s); 0.03 deg/s per
+    /// degC outside the table's bins is added. Default 0.15.
+    pub table_bias_std_dps: f64,
+    /// A change of the heading estimate that is not rotation (a better
+    /// bias, the final bias replacing the provisional one) is spread over
+    /// this long instead of jumping, seconds. Default 5.
+    pub blend_s: f64,
 }
 
 impl Default for StartupConfig {
@@ -53,6 +81,9 @@ impl Default for StartupConfig {
             jump_abs_dps: 0.05,
             min_fallback_s: 1.0,
             default_noise_dps: 0.2,
+            sample_sigma: 8.0,
+            table_bias_std_dps: 0.15,
+            blend_s: 5.0,
         }
     }
 }
@@ -123,6 +154,8 @@ struct Acc {
     lag_sum_z: f64,
     pairs: f64,
     prev_z: Option<f64>,
+    /// Sum of dt^2 (the provisional std).
+    dt2: f64,
 }
 
 impl Acc {
@@ -130,6 +163,7 @@ impl Acc {
         self.n += 1.0;
         self.dur += dt;
         self.temp += temp;
+        self.dt2 += dt * dt;
         for i in 0..3 {
             self.sum[i] += w[i];
             self.sum2[i] += w[i] * w[i];
@@ -197,11 +231,172 @@ impl WindowAcc {
 /// What the calibrator says about a sample.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum StartupStep {
-    /// Still collecting; `restarted` is true on the sample that restarted the window.
+    /// Still collecting; `restarted` is true on the sample that restarted the
+    /// window; `provisional` is the heading published meanwhile, `None`
+    /// while the robot has stood still since the start (heading 0).
     Collecting {
         restarted: bool,
+        provisional: Option<Provisional>,
     },
     Done(StartupResult),
+}
+
+/// The heading while start-up calibration runs and the robot moves.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Provisional {
+    /// Heading since the start, deg (blend included: it does not jump).
+    pub heading_deg: f64,
+    /// Its standard deviation, deg.
+    pub std_deg: f64,
+    /// The z bias in use, deg/s.
+    pub bias_z_dps: f64,
+    /// This sample's rate less that bias, deg/s.
+    pub rate_dps: f64,
+}
+
+/// Where a provisional bias comes from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ReferenceSource {
+    /// A still stretch seen in this start-up (the current window or the longest one).
+    Still,
+    /// The persisted bias table at the current temperature.
+    Table,
+    /// Nothing: zero, with the datasheet's zero-rate level as its uncertainty.
+    Zero,
+}
+
+/// The best still reference available during start-up: a bias per axis, its
+/// standard deviation, and the per-sample noise around it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Reference {
+    pub bias: [f64; 3],
+    pub bias_std: [f64; 3],
+    pub noise: [f64; 3],
+    pub source: ReferenceSource,
+}
+
+/// The persisted table's bias at the current temperature and its standard
+/// deviation (see [`StartupConfig::table_bias_std_dps`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TableBias {
+    pub bias: [f64; 3],
+    pub std_dps: f64,
+}
+
+/// The largest zero-rate level the datasheet allows at a sensitivity, deg/s
+/// (L3GD20: +-10 at 250 dps full scale, +-15 at 500, +-75 at 2000; see
+/// DESIGN.md section 2). With no still data and no table the provisional
+/// bias is 0 with this / sqrt(3) as its standard deviation (a uniform
+/// spread over the allowed range: three of them cover every bias the
+/// datasheet allows).
+pub fn datasheet_zero_rate_level_dps(sensitivity_dps: f64) -> f64 {
+    if sensitivity_dps <= 8.75e-3 * 1.01 {
+        10.0
+    } else if sensitivity_dps <= 17.5e-3 * 1.01 {
+        15.0
+    } else {
+        75.0
+    }
+}
+
+/// Relative uncertainty of the heading's scale during start-up (no
+/// calibration known to be in force yet; the datasheet's sensitivity
+/// changes by about 2 % over temperature).
+pub const PROVISIONAL_SCALE_STD: f64 = 0.02;
+
+/// Spreads a correction of the published heading over time instead of
+/// letting it jump: `offset` is published heading minus the estimate; it
+/// shrinks to 0 linearly over `blend_s` from the last correction.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Blend {
+    offset: f64,
+    rate: f64,
+    blend_s: f64,
+}
+
+impl Blend {
+    /// Smaller changes of the estimate are rounding of its sums, deg.
+    pub const MIN_JUMP_DEG: f64 = 1e-9;
+
+    pub fn new(blend_s: f64) -> Self {
+        Blend {
+            offset: 0.0,
+            rate: 0.0,
+            blend_s: blend_s.max(0.0),
+        }
+    }
+
+    /// The estimate stepped by `jump` more than the sample's rotation: the
+    /// published heading keeps its value, the offset takes the difference.
+    /// Steps below [`Blend::MIN_JUMP_DEG`] are rounding, let through.
+    pub fn absorb(&mut self, jump: f64) {
+        if jump.abs() < Self::MIN_JUMP_DEG || !jump.is_finite() {
+            return;
+        }
+        self.offset -= jump;
+        self.rate = if self.blend_s > 0.0 {
+            self.offset.abs() / self.blend_s
+        } else {
+            f64::INFINITY
+        };
+    }
+
+    /// Advances by `dt`; returns the offset to add to the estimate.
+    pub fn step(&mut self, dt: f64) -> f64 {
+        let d = (self.rate * dt.max(0.0)).min(self.offset.abs());
+        self.offset -= d.copysign(self.offset);
+        if self.offset.abs() < 1e-12 {
+            self.offset = 0.0;
+        }
+        self.offset
+    }
+
+    pub fn offset(&self) -> f64 {
+        self.offset
+    }
+
+    /// The offset still to be spread is nonzero.
+    pub fn is_active(&self) -> bool {
+        self.offset != 0.0
+    }
+}
+
+/// What start-up hands to the running phase beyond [`StartupResult`]: the
+/// correction still being spread, and the uncertainty of the rotation kept
+/// from start-up that the running filter does not know about (the final
+/// bias's error over the time in motion, and the noise; the scale's is the
+/// running std's, which acts on the whole heading).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Carry {
+    pub blend: Blend,
+    /// Standard deviation of the rotation kept from start-up, deg.
+    pub startup_std_deg: f64,
+    /// The correction left exceeds the std without it: still provisional.
+    provisional: bool,
+}
+
+impl Carry {
+    /// Nothing carried (a still start).
+    pub fn is_empty(&self) -> bool {
+        !self.blend.is_active() && self.startup_std_deg == 0.0
+    }
+
+    /// The running filter's heading std combined with the start-up
+    /// rotation's, plus a third of the correction still being spread (three
+    /// std cover it whole). Also decides [`Carry::is_provisional`].
+    pub fn combine_std(&mut self, filter_std_deg: f64) -> f64 {
+        let std = filter_std_deg.hypot(self.startup_std_deg);
+        let o = self.blend.offset().abs();
+        self.provisional = o > std;
+        std + o / 3.0
+    }
+
+    /// The heading still differs from the final estimate by more than its
+    /// std (as of the last [`Carry::combine_std`]): DEGRADED, reason
+    /// PROVISIONAL_START, until the spread correction is within the std.
+    pub fn is_provisional(&self) -> bool {
+        self.provisional
+    }
 }
 
 /// The start-up calibrator.
@@ -216,12 +411,33 @@ pub struct Startup {
     best: WindowAcc,
     moving_wdt: f64,
     moving_dt: f64,
+    /// Sum of dt^2 of the motion sums (the provisional std's noise term).
+    moving_dt2: f64,
     block_wdt: f64,
     restarts: u32,
+    /// Zero-rate level allowed by the datasheet, deg/s.
+    zero_level_dps: f64,
+    /// How far the bias in motion may be from the still bias, deg/s (the
+    /// motion-bias stage's prior; the provisional heading cannot learn it).
+    motion_bias_std_dps: f64,
+    /// The current block holds a sample that was motion by the provisional test.
+    block_moving: bool,
+    /// ... by a test against a measured still window (or absolute): such a
+    /// block cannot be still.
+    block_motion_vs_window: bool,
+    /// The provisional estimate at the previous sample, deg.
+    target: f64,
+    blend: Blend,
+    /// Standard deviation of the provisional estimate (blend aside), deg.
+    estimate_std: f64,
+    /// ... without its scale term (what [`Carry`] hands on), deg.
+    carried_std: f64,
+    last: Option<Provisional>,
 }
 
 impl Startup {
     pub fn new(cfg: StartupConfig, startup_s: f64, timeout_s: f64) -> Self {
+        let blend = Blend::new(cfg.blend_s);
         Startup {
             cfg,
             startup_s: startup_s.max(0.0),
@@ -232,9 +448,34 @@ impl Startup {
             best: WindowAcc::default(),
             moving_wdt: 0.0,
             moving_dt: 0.0,
+            moving_dt2: 0.0,
             block_wdt: 0.0,
             restarts: 0,
+            zero_level_dps: datasheet_zero_rate_level_dps(8.75e-3),
+            motion_bias_std_dps: 0.0,
+            block_moving: false,
+            block_motion_vs_window: false,
+            target: 0.0,
+            blend,
+            estimate_std: 0.0,
+            carried_std: 0.0,
+            last: None,
         }
+    }
+
+    /// The zero-rate level the device allows (see
+    /// [`datasheet_zero_rate_level_dps`]); default that of 250 dps full scale.
+    pub fn with_zero_rate_level(mut self, dps: f64) -> Self {
+        self.zero_level_dps = dps.abs();
+        self
+    }
+
+    /// The uncertainty of the bias in motion against the still bias, deg/s
+    /// (a robot's: up to about 1; see the motion-bias stage's priors): it
+    /// widens the provisional std by this times the time in motion.
+    pub fn with_motion_bias_std(mut self, dps: f64) -> Self {
+        self.motion_bias_std_dps = if dps.is_finite() { dps.abs() } else { 0.0 };
+        self
     }
 
     pub fn restarts(&self) -> u32 {
@@ -246,29 +487,94 @@ impl Startup {
         self.window.all.dur
     }
 
+    /// The last provisional heading (`None` while the robot has stood still).
+    pub fn provisional(&self) -> Option<Provisional> {
+        self.last
+    }
+
+    /// What the running phase carries on (see [`Carry`]); call after `Done`.
+    pub fn carry(&self) -> Carry {
+        Carry {
+            blend: self.blend,
+            startup_std_deg: self.carried_std,
+            provisional: self.blend.is_active(),
+        }
+    }
+
+    /// The most certain still reference available now.
+    pub fn reference(&self, table: Option<TableBias>) -> Reference {
+        let win = if self.window.all.dur >= self.best.all.dur {
+            &self.window
+        } else {
+            &self.best
+        };
+        let mut best = Reference {
+            bias: [0.0; 3],
+            bias_std: [self.zero_level_dps / 3f64.sqrt(); 3],
+            noise: [self.cfg.default_noise_dps; 3],
+            source: ReferenceSource::Zero,
+        };
+        if let Some(t) = table {
+            best = Reference {
+                bias: t.bias,
+                bias_std: [t.std_dps; 3],
+                noise: [self.cfg.default_noise_dps; 3],
+                source: ReferenceSource::Table,
+            };
+        }
+        if win.blocks > 0.0 {
+            let n = win.all.n.max(1.0);
+            let lf = win.lf_factor_z();
+            let noise: [f64; 3] = std::array::from_fn(|i| win.pooled_var(i).sqrt());
+            let still = Reference {
+                bias: std::array::from_fn(|i| win.all.mean(i)),
+                bias_std: std::array::from_fn(|i| noise[i] * (lf / n).sqrt()),
+                noise,
+                source: ReferenceSource::Still,
+            };
+            if still.bias_std[2] <= best.bias_std[2] {
+                best = still;
+            }
+        }
+        best
+    }
+
     /// One sample: rates in deg/s, its dt, its absolute temperature, and the
-    /// persisted table's bias at this temperature (used only on timeout).
+    /// persisted table's bias at this temperature (the provisional bias when
+    /// it is the most certain, and the fallback on timeout).
     pub fn step(
         &mut self,
         w: &[f64; 3],
         dt: f64,
         temp_abs_c: f64,
-        table_bias: Option<[f64; 3]>,
+        table: Option<TableBias>,
     ) -> StartupStep {
+        let table_bias = table.map(|t| t.bias);
+        // The provisional test of this sample, against the reference before it.
+        let reference = self.reference(table);
+        let (moving, vs_window) = self.sample_is_motion(w, &reference);
+        self.block_moving |= moving;
+        self.block_motion_vs_window |= vs_window;
         self.elapsed += dt;
         self.block.add(w, dt, temp_abs_c);
         self.block_wdt += w[2] * dt;
         let mut restarted = false;
+        // Whether this sample ends in the sums the provisional heading
+        // counts, when its block was judged on it.
+        let mut own = None;
         // Lengths are met to the nearest sample (half a sample early).
         let tol = 0.5 * dt;
         if self.block.dur >= self.cfg.block_s.min(self.startup_s.max(1e-9)) - tol {
             let block = std::mem::take(&mut self.block);
             let wdt = std::mem::take(&mut self.block_wdt);
-            if self.block_is_still(&block) {
+            let block_motion = std::mem::take(&mut self.block_motion_vs_window);
+            self.block_moving = false;
+            if !block_motion && self.block_is_still(&block) {
+                own = Some(false);
                 self.window.add_block(&block);
                 if self.window.all.dur >= self.startup_s - tol {
                     let win = self.window;
-                    return StartupStep::Done(self.result(&win, BiasSource::StillWindow));
+                    return self.done(self.result(&win, BiasSource::StillWindow), w, dt, false);
                 }
             } else {
                 // Motion in the window's last block (the robot set off as the
@@ -276,10 +582,9 @@ impl Startup {
                 if self.window.blocks > 0.0
                     && self.window.all.dur >= self.startup_s - self.cfg.block_s - 1e-9
                 {
-                    self.moving_wdt += wdt;
-                    self.moving_dt += block.dur;
+                    self.add_moving(wdt, &block);
                     let win = self.window;
-                    return StartupStep::Done(self.result(&win, BiasSource::StillWindow));
+                    return self.done(self.result(&win, BiasSource::StillWindow), w, dt, true);
                 }
                 if self.window.all.dur > self.best.all.dur {
                     self.best = self.window;
@@ -289,14 +594,15 @@ impl Startup {
                     self.restarts += 1;
                 }
                 self.window = WindowAcc::default();
-                self.moving_wdt += wdt;
-                self.moving_dt += block.dur;
+                self.add_moving(wdt, &block);
+                own = Some(true);
             }
         }
         if self.elapsed >= self.timeout_s {
             // The unjudged partial block counts as motion.
-            self.moving_wdt += std::mem::take(&mut self.block_wdt);
-            self.moving_dt += std::mem::take(&mut self.block).dur;
+            let wdt = std::mem::take(&mut self.block_wdt);
+            let block = std::mem::take(&mut self.block);
+            self.add_moving(wdt, &block);
             if self.window.all.dur > self.best.all.dur {
                 self.best = self.window;
             }
@@ -316,9 +622,105 @@ impl Startup {
                 r.heading_deg = self.moving_heading(0.0);
                 r
             };
-            return StartupStep::Done(res);
+            return self.done(res, w, dt, true);
         }
-        StartupStep::Collecting { restarted }
+        let reference = self.reference(table);
+        let own = own.unwrap_or(self.block_moving || (self.moving_dt > 0.0 && self.block.n > 0.0));
+        let provisional = self.update_provisional(&reference, w, dt, own);
+        StartupStep::Collecting {
+            restarted,
+            provisional,
+        }
+    }
+
+    /// Whether a sample is motion by the provisional test, and whether by a
+    /// test that makes its block not still (against a measured still window,
+    /// or beyond any zero-rate offset).
+    fn sample_is_motion(&self, w: &[f64; 3], r: &Reference) -> (bool, bool) {
+        if w.iter().any(|v| v.abs() > self.cfg.max_bias_dps) {
+            return (true, true);
+        }
+        let off = (0..3).any(|i| {
+            (w[i] - r.bias[i]).abs() > self.cfg.sample_sigma * r.noise[i] + 3.0 * r.bias_std[i]
+        });
+        let measured = r.source == ReferenceSource::Still && self.window.blocks > 0.0;
+        (off, off && measured)
+    }
+
+    fn add_moving(&mut self, wdt: f64, block: &Acc) {
+        self.moving_wdt += wdt;
+        self.moving_dt += block.dur;
+        self.moving_dt2 += block.dt2;
+    }
+
+    /// Ends start-up: the last provisional step uses the final bias, so the
+    /// running phase starts from exactly `res.heading_deg` with the blend
+    /// carrying what the published heading differs by.
+    fn done(&mut self, res: StartupResult, w: &[f64; 3], dt: f64, moving: bool) -> StartupStep {
+        if self.last.is_some() || self.moving_dt > 0.0 {
+            let bias_std = match res.source {
+                BiasSource::Zero => self.zero_level_dps / 3f64.sqrt(),
+                BiasSource::Table => self.cfg.table_bias_std_dps,
+                BiasSource::StillWindow | BiasSource::ShortStill => res.bias_std_z,
+            };
+            let reference = Reference {
+                bias: res.bias,
+                bias_std: [bias_std; 3],
+                noise: res.noise,
+                source: ReferenceSource::Still,
+            };
+            self.update_provisional(&reference, w, dt, moving);
+        }
+        StartupStep::Done(res)
+    }
+
+    /// The provisional heading after this sample: the rotation in the motion
+    /// sums (and, once motion has been seen, the current block) less the
+    /// reference bias; changes that are not this sample's rotation go to the
+    /// blend.
+    /// `own`: this sample is rotation (in the sums the estimate counts).
+    fn update_provisional(
+        &mut self,
+        r: &Reference,
+        w: &[f64; 3],
+        dt: f64,
+        own: bool,
+    ) -> Option<Provisional> {
+        let with_block = self.block_moving || (self.moving_dt > 0.0 && self.block.n > 0.0);
+        let (wdt, t, dt2) = if with_block {
+            (
+                self.moving_wdt + self.block_wdt,
+                self.moving_dt + self.block.dur,
+                self.moving_dt2 + self.block.dt2,
+            )
+        } else {
+            (self.moving_wdt, self.moving_dt, self.moving_dt2)
+        };
+        if !with_block && t == 0.0 && self.last.is_none() {
+            // Still since the start: heading exactly 0.
+            return None;
+        }
+        let b = r.bias[2];
+        let target = wdt - b * t;
+        let rate = w[2] - b;
+        let own = if own { rate * dt } else { 0.0 };
+        self.blend.absorb(target - self.target - own);
+        self.target = target;
+        let offset = self.blend.step(dt);
+        // A scale error is a factor on the whole rotation: it acts on the
+        // net heading, not on the turns back and forth.
+        let bias_std = r.bias_std[2].hypot(self.motion_bias_std_dps);
+        let var = (bias_std * t).powi(2) + r.noise[2].powi(2) * dt2;
+        self.carried_std = var.sqrt();
+        self.estimate_std = (var + (PROVISIONAL_SCALE_STD * target).powi(2)).sqrt();
+        let p = Provisional {
+            heading_deg: target + offset,
+            std_deg: self.estimate_std + offset.abs() / 3.0,
+            bias_z_dps: b,
+            rate_dps: if own != 0.0 { rate } else { 0.0 },
+        };
+        self.last = Some(p);
+        Some(p)
     }
 
     fn block_is_still(&self, b: &Acc) -> bool {
@@ -527,11 +929,192 @@ mod tests {
             }
             out.unwrap()
         };
-        let r = run_moving(Some([0.1, 0.2, 0.3]));
+        let r = run_moving(Some(TableBias {
+            bias: [0.1, 0.2, 0.3],
+            std_dps: 0.15,
+        }));
         assert_eq!(r.source, BiasSource::Table);
         assert_eq!(r.bias, [0.1, 0.2, 0.3]);
         let r = run_moving(None);
         assert_eq!(r.source, BiasSource::Zero);
         assert_eq!(r.bias, [0.0; 3]);
+    }
+
+    /// Steps `st` over `secs` at 100 Hz with the rate `rate(t)` plus noise;
+    /// collects (t, truth, provisional) while collecting, and the result.
+    #[allow(clippy::type_complexity)]
+    fn provisional_run(
+        st: &mut Startup,
+        secs: f64,
+        rate: impl Fn(f64) -> f64,
+        bias: f64,
+        table: Option<TableBias>,
+        seed: u64,
+    ) -> (Vec<(f64, f64, Option<Provisional>)>, Option<StartupResult>) {
+        let dt = 0.01;
+        let mut n = Noise(seed);
+        let mut truth = 0.0;
+        let mut out = Vec::new();
+        for k in 0..(secs / dt).round() as usize {
+            let t = k as f64 * dt;
+            let r = rate(t);
+            // The first sample has no dt yet (as the timebase gives it).
+            let d = if k == 0 { 0.0 } else { dt };
+            truth += r * d;
+            let w = [0.2 * n.next(), 0.2 * n.next(), r + bias + 0.2 * n.next()];
+            match st.step(&w, d, 25.0, table) {
+                StartupStep::Collecting { provisional, .. } => out.push((t, truth, provisional)),
+                StartupStep::Done(res) => return (out, Some(res)),
+            }
+        }
+        (out, None)
+    }
+
+    #[test]
+    fn a_still_start_has_no_provisional_heading() {
+        let mut st = Startup::new(StartupConfig::default(), 10.0, 30.0);
+        let table = Some(TableBias {
+            bias: [0.0, 0.0, 1.5],
+            std_dps: 0.15,
+        });
+        let (out, res) = provisional_run(&mut st, 12.0, |_| 0.0, 1.5, table, 11);
+        assert!(out.iter().all(|(_, _, p)| p.is_none()));
+        assert_eq!(res.unwrap().source, BiasSource::StillWindow);
+        assert!(st.carry().is_empty());
+    }
+
+    #[test]
+    fn turning_from_the_first_sample_gives_a_provisional_heading_at_once() {
+        // Turning at 30 deg/s from the first sample, bias 2 deg/s, no table.
+        let mut st = Startup::new(StartupConfig::default(), 10.0, 20.0);
+        let (out, _) = provisional_run(&mut st, 5.0, |_| 30.0, 2.0, None, 12);
+        assert!(
+            out.iter().all(|(_, _, p)| p.is_some()),
+            "not from the first sample"
+        );
+        let level = datasheet_zero_rate_level_dps(8.75e-3) / 3f64.sqrt();
+        for &(t, truth, p) in &out {
+            let p = p.unwrap();
+            let e = p.heading_deg - truth;
+            assert!(p.std_deg.is_finite());
+            assert!(
+                e.abs() <= 3.0 * p.std_deg + 1e-9,
+                "t {t}: error {e}, std {}",
+                p.std_deg
+            );
+            // Zero bias with the datasheet's level as its uncertainty.
+            assert_eq!(p.bias_z_dps, 0.0);
+            assert!(p.std_deg >= level * t * 0.99, "t {t}: std {}", p.std_deg);
+        }
+    }
+
+    #[test]
+    fn the_table_bias_is_used_with_its_spread() {
+        let mut st = Startup::new(StartupConfig::default(), 10.0, 20.0);
+        let table = Some(TableBias {
+            bias: [0.0, 0.0, 2.1],
+            std_dps: 0.15,
+        });
+        let (out, _) = provisional_run(&mut st, 10.0, |t| 45.0 * (t * 0.7).sin(), 2.0, table, 13);
+        let (t, truth, p) = *out.last().unwrap();
+        let p = p.unwrap();
+        assert_eq!(p.bias_z_dps, 2.1);
+        // 0.1 deg/s off for 10 s.
+        assert!(
+            (p.heading_deg - truth + 1.0).abs() < 0.3,
+            "t {t}: {} vs {truth}",
+            p.heading_deg
+        );
+        assert!(p.std_deg > 1.4 && p.std_deg < 2.5, "{}", p.std_deg);
+    }
+
+    #[test]
+    fn a_still_stretch_before_moving_off_gives_the_bias() {
+        // 2 s still, then turning: the bias comes from the still stretch.
+        let mut st = Startup::new(StartupConfig::default(), 10.0, 20.0);
+        let rate = |t: f64| {
+            if t < 2.0 {
+                0.0
+            } else {
+                40.0 * ((t - 2.0) * 1.3).sin()
+            }
+        };
+        let (out, _) = provisional_run(&mut st, 12.0, rate, -0.8, None, 14);
+        assert!(
+            out.iter().take(195).all(|(_, _, p)| p.is_none()),
+            "still part"
+        );
+        let (_, truth, p) = *out.last().unwrap();
+        let p = p.unwrap();
+        assert!((p.bias_z_dps + 0.8).abs() < 0.05, "{}", p.bias_z_dps);
+        assert!(
+            (p.heading_deg - truth).abs() < 0.6,
+            "{} vs {truth}",
+            p.heading_deg
+        );
+        assert!((p.heading_deg - truth).abs() <= 3.0 * p.std_deg);
+    }
+
+    #[test]
+    fn the_published_heading_does_not_jump_when_the_final_bias_is_known() {
+        // 6 s turning with an unknown 3 deg/s bias (no table), then still:
+        // the window completes with the real bias; the estimate moves by
+        // 18 deg, the published heading by no more than its rotation.
+        let cfg = StartupConfig::default();
+        let blend_s = cfg.blend_s;
+        let mut st = Startup::new(cfg, 10.0, 30.0);
+        let rate = |t: f64| if t < 6.0 { 60.0 } else { 0.0 };
+        let (out, res) = provisional_run(&mut st, 30.0, rate, 3.0, None, 15);
+        let res = res.expect("the window completes");
+        assert_eq!(res.source, BiasSource::StillWindow);
+        assert!((res.heading_deg - 360.0).abs() < 1.0, "{}", res.heading_deg);
+        let mut prev: Option<(f64, f64)> = None;
+        for &(t, truth, p) in &out {
+            let h = p.unwrap().heading_deg;
+            if let Some((h0, tr0)) = prev {
+                // At most the bias's 3 deg/s for one sample, beyond the rotation.
+                assert!(
+                    ((h - h0) - (truth - tr0)).abs() < 0.05,
+                    "t {t}: {h0} -> {h}"
+                );
+            }
+            prev = Some((h, truth));
+        }
+        // The published heading is the last provisional one; the carry
+        // spreads what it differs from the final estimate by over blend_s.
+        let mut carry = st.carry();
+        let published = res.heading_deg + carry.blend.offset();
+        let (_, last_truth, last) = out.last().unwrap();
+        assert!((published - last.unwrap().heading_deg).abs() < 0.05);
+        // The first still blocks already gave the bias: most of the 18 deg
+        // were spread during the window, the rest is carried on.
+        let o = carry.blend.offset();
+        assert!(o != 0.0 && o.abs() < 9.0, "{o}");
+        let mut worst_step = 0.0f64;
+        let mut prev = published;
+        for _ in 0..((blend_s / 0.01) as usize + 2) {
+            let o = carry.blend.step(0.01);
+            worst_step = worst_step.max((res.heading_deg + o - prev).abs());
+            prev = res.heading_deg + o;
+            let e = prev - last_truth;
+            // The running filter's std stands in for the scale term here.
+            let filter_std = PROVISIONAL_SCALE_STD * 360.0;
+            assert!(e.abs() <= 3.0 * carry.combine_std(filter_std) + 1e-9);
+        }
+        assert_eq!(carry.blend.offset(), 0.0);
+        assert!(worst_step < 0.05, "{worst_step}");
+        assert!((prev - 360.0).abs() < 1.0);
+    }
+
+    #[test]
+    fn a_blend_spreads_its_offset_linearly_and_ends_at_zero() {
+        let mut b = Blend::new(2.0);
+        b.absorb(-4.0);
+        assert_eq!(b.offset(), 4.0);
+        assert!((b.step(1.0) - 2.0).abs() < 1e-12);
+        assert_eq!(b.step(5.0), 0.0);
+        assert!(!b.is_active());
+        b.absorb(1e-12);
+        assert!(!b.is_active(), "rounding is not absorbed");
     }
 }
