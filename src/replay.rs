@@ -6,7 +6,7 @@
 use std::io::{self, BufRead};
 
 use crate::clock::Clock;
-use crate::pipeline::{Calibration, DeviceInfo, Pipeline, PipelineConfig, PipelineInit};
+use crate::pipeline::{BiasTable, Calibration, DeviceInfo, Pipeline, PipelineConfig, PipelineInit};
 use crate::recording::{Record, RecordingError, RecordingReader};
 use crate::sample::{Flags, HeadingOutput, Sample};
 
@@ -53,9 +53,20 @@ pub fn pipeline_for<R: BufRead>(
     config: &PipelineConfig,
     calibration: Option<&Calibration>,
 ) -> Pipeline {
+    pipeline_with_state(reader, config, calibration, BiasTable::default())
+}
+
+/// [`pipeline_for`] starting from a persisted bias table (`--state FILE`),
+/// as the daemon starts from the one in its state directory.
+pub fn pipeline_with_state<R: BufRead>(
+    reader: &RecordingReader<R>,
+    config: &PipelineConfig,
+    calibration: Option<&Calibration>,
+    bias_table: BiasTable,
+) -> Pipeline {
     let init = PipelineInit {
         calibration: calibration.cloned().unwrap_or_default(),
-        ..PipelineInit::default()
+        bias_table,
     };
     Pipeline::new(config.clone(), device_info(reader), init)
 }

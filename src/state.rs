@@ -280,6 +280,34 @@ impl StateStore {
     }
 }
 
+/// A state file given by path (`replay --state FILE`) that cannot be used:
+/// unlike [`StateStore::load`], an error, naming the file and the key.
+#[derive(Debug, thiserror::Error)]
+#[error("state file {}: {reason}", path.display())]
+pub struct StateFileError {
+    pub path: PathBuf,
+    pub reason: String,
+}
+
+/// Reads one state file by its path, strictly: the envelope must hold state
+/// `name` of this format and version, and `check` must accept the value (its
+/// message names the key at fault). The file is never moved or changed.
+pub fn read_file<T: DeserializeOwned>(
+    path: &Path,
+    name: &str,
+    check: impl FnOnce(&T) -> Result<(), String>,
+) -> Result<T, StateFileError> {
+    let err = |reason: String| StateFileError {
+        path: path.to_path_buf(),
+        reason,
+    };
+    let bytes = crate::bounded::read_capped(path, crate::bounded::SMALL_FILE_MAX_BYTES)
+        .map_err(|e| err(e.to_string()))?;
+    let value = decode(name, &bytes).map_err(err)?;
+    check(&value).map_err(err)?;
+    Ok(value)
+}
+
 fn encode<T: Serialize>(name: &str, value: &T) -> Result<String, StateError> {
     let saved_unix_s = SystemTime::now()
         .duration_since(UNIX_EPOCH)
@@ -304,13 +332,13 @@ fn decode<T: DeserializeOwned>(name: &str, bytes: &[u8]) -> Result<T, String> {
         toml::from_str(text).map_err(|e| format!("not a TOML state file: {}", e.message()))?;
     if header.format.as_deref() != Some(FORMAT) {
         return Err(format!(
-            "format is {:?}, not {FORMAT:?}",
+            "key format is {:?}, not {FORMAT:?}",
             header.format.unwrap_or_default()
         ));
     }
     if header.version != Some(i64::from(VERSION)) {
         return Err(format!(
-            "version is {}, this build reads {VERSION}",
+            "key version is {}, this build reads {VERSION}",
             header
                 .version
                 .map_or_else(|| "missing".to_string(), |v| v.to_string())
@@ -318,7 +346,7 @@ fn decode<T: DeserializeOwned>(name: &str, bytes: &[u8]) -> Result<T, String> {
     }
     if header.name.as_deref() != Some(name) {
         return Err(format!(
-            "holds state {:?}, not {name:?}",
+            "key name: holds state {:?}, not {name:?}",
             header.name.unwrap_or_default()
         ));
     }

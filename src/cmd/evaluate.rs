@@ -8,12 +8,12 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
 
-use super::replay::{create_output, load_settings, open_recording, replay_error};
+use super::replay::{create_output, load_settings, load_state, open_recording, replay_error};
 use crate::evaluate::{Decimator, PlotPoint, Truth, evaluate_records, truth_of};
 use crate::recording::HeadingCsvWriter;
-use crate::replay::pipeline_for;
+use crate::replay::pipeline_with_state;
 
-/// `l3gd20d evaluate FILE [--config FILE] [--calibration FILE] [--plot FILE.svg] [--output FILE]`
+/// `l3gd20d evaluate FILE [--config FILE] [--calibration FILE] [--state FILE] [--plot FILE.svg] [--output FILE]`
 #[derive(Debug, clap::Args)]
 pub struct EvaluateArgs {
     /// A recording (format v1) with a `truth_heading_deg` column or an
@@ -25,6 +25,9 @@ pub struct EvaluateArgs {
     /// The unit's calibration (from `l3gd20d calibrate`); overrides the config's `[calibration] file`.
     #[arg(long, value_name = "FILE")]
     pub calibration: Option<PathBuf>,
+    /// A persisted bias table (`bias-table.toml` from the daemon's `[state] directory`), as `replay --state`.
+    #[arg(long, value_name = "FILE")]
+    pub state: Option<PathBuf>,
     /// Write an SVG plot: heading vs truth, and error over time.
     #[arg(long, value_name = "FILE.svg")]
     pub plot: Option<PathBuf>,
@@ -72,9 +75,11 @@ impl ProgressLine {
 
 pub fn run(args: EvaluateArgs) -> anyhow::Result<ExitCode> {
     let (config, calibration) = load_settings(args.config.as_deref(), args.calibration.as_deref())?;
+    let bias_table = load_state(args.state.as_deref())?;
     let mut reader = open_recording(&args.file)?;
     let truth = truth_of(&reader)?;
-    let mut pipeline = pipeline_for(&reader, &config.pipeline, calibration.as_ref());
+    let mut pipeline =
+        pipeline_with_state(&reader, &config.pipeline, calibration.as_ref(), bias_table);
 
     let mut csv = match &args.output {
         Some(p) => Some(HeadingCsvWriter::new(BufWriter::with_capacity(

@@ -10,11 +10,11 @@ use anyhow::Context as _;
 
 use crate::clock::MonotonicClock;
 use crate::config::Config;
-use crate::pipeline::Calibration;
+use crate::pipeline::{BiasTable, Calibration};
 use crate::recording::{HeadingCsvWriter, RecordingError, RecordingReader};
-use crate::replay::{Pacer, ReplayError, pipeline_for, replay_records};
+use crate::replay::{Pacer, ReplayError, pipeline_with_state, replay_records};
 
-/// `l3gd20d replay FILE [--config FILE] [--calibration FILE] [--output FILE] [--realtime] [--publish] [--service-prefix P]`
+/// `l3gd20d replay FILE [--config FILE] [--calibration FILE] [--state FILE] [--output FILE] [--realtime] [--publish] [--service-prefix P]`
 #[derive(Debug, clap::Args)]
 pub struct ReplayArgs {
     /// A recording in format v1.
@@ -25,6 +25,10 @@ pub struct ReplayArgs {
     /// The unit's calibration (from `l3gd20d calibrate`); overrides the config's `[calibration] file`.
     #[arg(long, value_name = "FILE")]
     pub calibration: Option<PathBuf>,
+    /// A persisted bias table (`bias-table.toml` from the daemon's `[state] directory`):
+    /// the start-up fallback and the provisional heading's bias, as the daemon would have it.
+    #[arg(long, value_name = "FILE")]
+    pub state: Option<PathBuf>,
     /// Heading output CSV (default: stdout).
     #[arg(long, short, value_name = "FILE")]
     pub output: Option<PathBuf>,
@@ -75,8 +79,24 @@ pub(crate) fn load_settings(
     Ok((config, calibration))
 }
 
+/// Loads `--state FILE`: the daemon's persisted bias table (state
+/// [`crate::daemon::BIAS_TABLE_STATE`]); a file that is not one, or whose
+/// values are out of range, exits 2 naming the file and the key.
+pub(crate) fn load_state(path: Option<&Path>) -> anyhow::Result<BiasTable> {
+    match path {
+        None => Ok(BiasTable::default()),
+        Some(p) => crate::state::read_file(
+            p,
+            crate::daemon::BIAS_TABLE_STATE,
+            crate::daemon::check_bias_table,
+        )
+        .map_err(super::usage),
+    }
+}
+
 pub fn run(args: ReplayArgs) -> anyhow::Result<ExitCode> {
     let (config, calibration) = load_settings(args.config.as_deref(), args.calibration.as_deref())?;
+    let bias_table = load_state(args.state.as_deref())?;
     // Created here, in the thread that uses it (iceoryx2 ports are not Send).
     let mut publisher = if args.publish {
         let settings = config.publish.settings(args.service_prefix.as_deref());
@@ -87,7 +107,8 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<ExitCode> {
     };
     let start_ns = MonotonicClock::now();
     let mut reader = open_recording(&args.file)?;
-    let mut pipeline = pipeline_for(&reader, &config.pipeline, calibration.as_ref());
+    let mut pipeline =
+        pipeline_with_state(&reader, &config.pipeline, calibration.as_ref(), bias_table);
 
     let out: Box<dyn Write> = match &args.output {
         Some(p) => Box::new(BufWriter::with_capacity(1 << 18, create_output(p)?)),

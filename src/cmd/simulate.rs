@@ -171,6 +171,13 @@ pub struct MotionFlags {
     /// Still window at the start (start-up calibration), s.
     #[arg(long, value_name = "S", default_value_t = 10.0)]
     pub still_s: f64,
+    /// Boot while moving: no still start, in motion at the first sample
+    /// (seed-test and spin: the first turn at full rate from the first sample).
+    #[arg(long)]
+    pub moving_start: bool,
+    /// Still time at the end of `spin`, s.
+    #[arg(long, value_name = "S", default_value_t = 10.0)]
+    pub end_still_s: f64,
     /// Driving speed of `room`, m/s [default: 0.25].
     #[arg(long, value_name = "MPS")]
     pub speed_mps: Option<f64>,
@@ -376,6 +383,8 @@ pub fn spec_from_args(a: &SimulateArgs) -> anyhow::Result<SimSpec> {
     o.turn_rate_dps = range("--turn-rate-dps", a.motion.turn_rate_dps, 0.1, 2.0 * fs)?;
     o.ramp_s = range("--ramp-s", a.motion.ramp_s, 0.0, 10.0)?;
     o.still_s = range("--still-s", a.motion.still_s, 0.0, 3600.0)?;
+    o.end_still_s = range("--end-still-s", a.motion.end_still_s, 0.0, 3600.0)?;
+    o.moving_start = a.motion.moving_start;
     o.bump_deg = range("--bump-deg", a.motion.bump_deg, -90.0, 90.0)?;
     o.bumps_s = a.motion.bump_at.clone();
     let duration = s.build_profile().duration_s;

@@ -294,7 +294,14 @@ fn metadata(spec: &SimSpec, src: &SimSource) -> Metadata {
     if spec.kind != ProfileKind::Static {
         m.set("ramp_s", o.ramp_s);
     }
-    m.set("still_s", o.still_s);
+    if o.moving_start {
+        m.set("moving_start", "true");
+    } else {
+        m.set("still_s", o.still_s);
+    }
+    if spec.kind == ProfileKind::Spin && o.end_still_s != 10.0 {
+        m.set("end_still_s", o.end_still_s);
+    }
     if !o.bumps_s.is_empty() {
         let b: Vec<String> = o.bumps_s.iter().map(|b| b.to_string()).collect();
         m.set("bump_at_s", b.join(","));

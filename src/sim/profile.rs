@@ -78,6 +78,11 @@ pub struct ProfileOptions {
     pub bumps_s: Vec<f64>,
     /// Net yaw a bump leaves behind, degrees.
     pub bump_deg: f64,
+    /// Boot while moving: no still start (`still_s` is ignored) and the
+    /// robot is in motion at the first sample: `seed-test` and `spin` begin
+    /// their first turn at full rate (no ramps on that turn), `room` its
+    /// first lane with the motors running.
+    pub moving_start: bool,
 }
 
 impl Default for ProfileOptions {
@@ -93,6 +98,7 @@ impl Default for ProfileOptions {
             speed_mps: 0.25,
             bumps_s: Vec::new(),
             bump_deg: 3.0,
+            moving_start: false,
         }
     }
 }
@@ -161,12 +167,25 @@ impl Profile {
     /// Builds the profile; `seed` chooses the room's path (other profiles
     /// do not depend on it).
     pub fn build(kind: ProfileKind, o: &ProfileOptions, seed: u64) -> Profile {
+        let moving;
+        let o = if o.moving_start {
+            moving = ProfileOptions {
+                still_s: 0.0,
+                ..o.clone()
+            };
+            &moving
+        } else {
+            o
+        };
+        // A moving start's first turn is at full rate from the first sample.
+        let first_ramp = if o.moving_start { 0.0 } else { o.ramp_s };
         let mut b = Builder::new(f64::INFINITY);
         match kind {
             ProfileKind::SeedTest => {
                 b.still(o.still_s, false);
-                for _ in 0..o.cycles {
-                    b.turn(360.0, o.turn_rate_dps, o.ramp_s);
+                for c in 0..o.cycles {
+                    let ramp = if c == 0 { first_ramp } else { o.ramp_s };
+                    b.turn(360.0, o.turn_rate_dps, ramp);
                     b.still(0.35, false);
                     b.turn(-360.0, o.turn_rate_dps, o.ramp_s);
                     b.still(0.35, false);
@@ -183,7 +202,7 @@ impl Profile {
                     b.turn(
                         dir * 360.0 * f64::from(o.turns.abs()),
                         o.turn_rate_dps,
-                        o.ramp_s,
+                        first_ramp,
                     );
                 }
                 b.still(o.end_still_s, false);
@@ -628,6 +647,29 @@ mod tests {
             Profile::build(ProfileKind::Room, &o, 3),
             Profile::build(ProfileKind::Room, &o, 4)
         );
+    }
+
+    #[test]
+    fn a_moving_start_is_in_motion_at_the_first_sample() {
+        let o = ProfileOptions {
+            minutes: 1.0,
+            moving_start: true,
+            turns: 2,
+            ..Default::default()
+        };
+        for kind in [ProfileKind::SeedTest, ProfileKind::Spin] {
+            let p = Profile::build(kind, &o, 1);
+            assert_eq!(p.at(0.0).body_rate_dps[2], 90.0, "{kind:?}");
+            assert!((p.at(1.0).heading_deg - 90.0).abs() < 1e-9, "{kind:?}");
+        }
+        let spin = Profile::build(ProfileKind::Spin, &o, 1);
+        assert!((spin.net_rotation_deg() - 720.0).abs() < 1e-9);
+        let room = Profile::build(ProfileKind::Room, &o, 1);
+        assert!(room.at(0.0).motors);
+        assert!(matches!(
+            room.segments[0].kind,
+            SegmentKind::Straight { .. }
+        ));
     }
 
     #[test]
