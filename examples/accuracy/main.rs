@@ -815,6 +815,8 @@ fn main() {
             println!("{line}");
         }
     }
+    moving_start::table(&args.real, seeds, args.threads);
 }
 
+mod moving_start;
 mod sweep;
