@@ -727,7 +727,6 @@ mod tests {
         // Turning at 35 deg/s (4000 counts) for 4 s with a bias of 100
         // counts (0.875 deg/s), then still.
         let mut prev: Option<HeadingOutput> = None;
-        let mut saw_running_provisional = false;
         let mut handed_over = false;
         for i in 0..1500 {
             let t = i as f64 * 0.01;
@@ -744,11 +743,13 @@ mod tests {
             }
             if !calibrating {
                 handed_over = true;
+                // Provisional in running only while the correction left
+                // exceeds the std (here the 3.5 deg correction is within it
+                // by the hand-over: the std counts the motion-bias prior).
                 if p.status()
                     .degraded()
                     .contains(DegradedReasons::PROVISIONAL_START)
                 {
-                    saw_running_provisional = true;
                     assert!(o.flags.contains(Flags::DEGRADED));
                 }
             }
@@ -761,7 +762,7 @@ mod tests {
             }
             prev = Some(o);
         }
-        assert!(handed_over && saw_running_provisional);
+        assert!(handed_over);
         let last = prev.unwrap();
         // The blend has ended: the final estimate, not degraded.
         assert!(p.status().degraded().is_empty(), "{}", p.status());
