@@ -934,6 +934,7 @@ fn main() {
         rows.iter()
             .map(|r| (r.label.as_str(), r.scores[full].as_slice())),
     );
+    moving_start::table(&args.real, seeds, args.threads);
 }
 
 /// The heading std's honesty table (issue 16's targets): per case, over
@@ -985,4 +986,5 @@ fn print_honesty<'a>(rows: impl Iterator<Item = (&'a str, &'a [Score])>) {
     }
 }
 
+mod moving_start;
 mod sweep;

@@ -79,10 +79,9 @@ pub fn degraded_reasons(
     last_rejected_ns: u64,
     now_ns: u64,
 ) -> DegradedReasons {
-    let mut r = match pipeline {
-        PipelineStatus::Running { degraded, .. } => degraded,
-        PipelineStatus::Calibrating { .. } => DegradedReasons::empty(),
-    };
+    // Both phases carry their reasons (a provisional heading while the
+    // start-up window is not complete).
+    let mut r = pipeline.degraded();
     if sensor_fault {
         r |= DegradedReasons::SENSOR_FAULT;
     }
@@ -423,10 +422,20 @@ mod tests {
         let calibrating = PipelineStatus::Calibrating {
             still_s: 1.0,
             restarts: 0,
+            degraded: DegradedReasons::empty(),
         };
         assert_eq!(
             degraded_reasons(calibrating, true, 0, S),
             DegradedReasons::SENSOR_FAULT
+        );
+        let provisional = PipelineStatus::Calibrating {
+            still_s: 0.0,
+            restarts: 0,
+            degraded: DegradedReasons::PROVISIONAL_START,
+        };
+        assert_eq!(
+            degraded_reasons(provisional, false, 0, S),
+            DegradedReasons::PROVISIONAL_START
         );
     }
 
