@@ -72,8 +72,11 @@ pub struct HdeStep {
     pub applied: bool,
     /// A run that had pulled just ended: total correction of that run, degrees.
     pub run_total_deg: Option<f64>,
-    /// The reference direction was learnt on this sample.
+    /// The reference direction was learnt on this sample (from the heading
+    /// at the start of the run, the sample that had `run_started`).
     pub reference_learnt: bool,
+    /// A straight run started on this sample.
+    pub run_started: bool,
     /// Within the capture band but not pulled: the heading's std leaves the
     /// nearest direction ambiguous.
     pub ambiguous: bool,
@@ -137,6 +140,7 @@ impl Hde {
             self.run_first_h = heading;
             return HdeStep {
                 run_total_deg: total,
+                run_started: true,
                 ..HdeStep::default()
             };
         }
@@ -181,6 +185,7 @@ impl Hde {
             applied: true,
             run_total_deg: None,
             reference_learnt: false,
+            run_started: false,
             ambiguous: false,
         }
     }

@@ -67,6 +67,8 @@ pub(super) struct Running {
     budget: Budget,
     /// The last output's std exceeded the DEGRADED bound.
     std_above: bool,
+    /// The heading's std when drift elimination's current run started.
+    run_start_std: f64,
     /// Sample period, s (a longer dt is a gap).
     period: f64,
     /// The z scale's standard error when a calibration gives the scale.
@@ -107,6 +109,7 @@ impl Running {
             degraded: DegradedLatch::new(res.source.is_fallback(), cfg.degraded_clear_still_s),
             budget: Budget::new(cfg.uncertainty.clone()),
             std_above: false,
+            run_start_std: 0.0,
             period,
             calibrated_scale_std: (unit.calibration.scale != [1.0; 3]
                 || !unit.calibration.motion_bias.is_empty())
@@ -398,8 +401,13 @@ impl Running {
     fn eliminate_drift(&mut self, straight: bool, unit: &mut Unit, m: &Yaw) -> bool {
         let std = self.heading_std(unit, m.vibr);
         let h = self.hde.step(straight, self.kalman.heading(), std, m.dt);
+        if h.run_started {
+            self.run_start_std = std;
+        }
         if h.reference_learnt {
-            self.budget.reference_learnt(std);
+            // The reference is the heading at the run's start: its error
+            // is what the heading carried then.
+            self.budget.reference_learnt(self.run_start_std);
         }
         if h.applied {
             self.kalman.anchor_heading(h.correction_deg, h.fraction);

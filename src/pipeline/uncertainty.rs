@@ -276,7 +276,10 @@ mod tests {
 
     #[test]
     fn a_pull_shrinks_everything_towards_the_walls_deviation() {
-        let mut b = Budget::new(UncertaintyConfig::default());
+        let mut b = Budget::new(UncertaintyConfig {
+            wall_std_deg: 1.0,
+            ..UncertaintyConfig::default()
+        });
         for _ in 0..2000 {
             b.moving(&step(true, 0.0, 0.5));
         }
