@@ -957,24 +957,22 @@ fn print_honesty<'a>(rows: impl Iterator<Item = (&'a str, &'a [Score])>) {
             continue;
         }
         let pct = |v: f64| format!("{:.1}", 100.0 * v);
-        let lo = |f: fn(&Honesty) -> f64, show: &dyn Fn(f64) -> String| {
+        // `median / worst`, the worst being the lowest (`low`) or highest.
+        let cell = |f: fn(&Honesty) -> f64, low: bool, show: &dyn Fn(f64) -> String| {
             let mut v: Vec<f64> = h.iter().map(f).collect();
-            let worst = v.iter().copied().fold(f64::INFINITY, f64::min);
+            let worst = if low {
+                v.iter().copied().fold(f64::INFINITY, f64::min)
+            } else {
+                v.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+            };
             if v.len() == 1 {
                 show(worst)
             } else {
                 format!("{} / {}", show(median(&mut v)), show(worst))
             }
         };
-        let hi = |f: fn(&Honesty) -> f64, show: &dyn Fn(f64) -> String| {
-            let mut v: Vec<f64> = h.iter().map(f).collect();
-            let worst = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-            if v.len() == 1 {
-                show(worst)
-            } else {
-                format!("{} / {}", show(median(&mut v)), show(worst))
-            }
-        };
+        let lo = |f, show: &dyn Fn(f64) -> String| cell(f, true, show);
+        let hi = |f, show: &dyn Fn(f64) -> String| cell(f, false, show);
         println!(
             "| {label} | {} | {} | {} | {} | {} |",
             lo(|x| x.coverage, &pct),

@@ -485,12 +485,7 @@ impl MotionBias {
     /// that mean (the estimate was confidently wrong: it must learn again,
     /// and the heading's std must say so) and is reported.
     fn check_innovation(&mut self, x: [f64; N], e: f64, r: f64) {
-        let mut s = r;
-        for i in 0..N {
-            for j in 0..N {
-                s += x[i] * self.p[i][j] * x[j];
-            }
-        }
+        let s = self.variance_along(x) + r;
         if !(s.is_finite() && e.is_finite()) {
             return;
         }
@@ -561,13 +556,18 @@ impl MotionBias {
     /// Standard deviation of the online offset at a vibration, deg/s.
     pub fn online_std_at(&self, vibration: f64) -> f64 {
         let x = [1.0, 1.0, 0.0, self.vibration_regressor(vibration)];
+        self.variance_along(x).max(0.0).sqrt()
+    }
+
+    /// Variance of `x . theta` under the online state's covariance.
+    fn variance_along(&self, x: [f64; N]) -> f64 {
         let mut v = 0.0;
         for i in 0..N {
             for j in 0..N {
                 v += x[i] * self.p[i][j] * x[j];
             }
         }
-        v.max(0.0).sqrt()
+        v
     }
 
     /// Corrections ignored so far as beyond the innovation gate.

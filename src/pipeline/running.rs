@@ -399,7 +399,12 @@ impl Running {
     /// heading towards the room's axes; each pulled run refines the motion
     /// bias. Returns whether this sample was pulled.
     fn eliminate_drift(&mut self, straight: bool, unit: &mut Unit, m: &Yaw) -> bool {
-        let std = self.heading_std(unit, m.vibr);
+        // Drift elimination reads the std only on straight samples.
+        let std = if straight {
+            self.heading_std(unit, m.vibr)
+        } else {
+            0.0
+        };
         let h = self.hde.step(straight, self.kalman.heading(), std, m.dt);
         if h.run_started {
             self.run_start_std = std;
