@@ -541,8 +541,13 @@ fn trace(case: Case, seed: u64, unit_seed: u64) {
     let cal = case_calibration(case, seed, unit_seed).map(|(c, _)| c);
     let mut h = Method::Full.build(&device, cal.as_ref(), 0.0);
     let outs = replay(h.as_mut(), &recs);
+    print_trace(&recs, &outs);
+}
+
+/// Per-sample output and truth as CSV on stdout.
+fn print_trace(recs: &[Record], outs: &[HeadingOutput]) {
     println!("t_s,truth_deg,heading_deg,std_deg,flags,motion_state,bias_dps,vibration");
-    for (r, o) in recs.iter().zip(&outs) {
+    for (r, o) in recs.iter().zip(outs) {
         println!(
             "{:.3},{:.4},{:.4},{:.4},{},{},{:.5},{:.4}",
             r.t_s,
@@ -748,6 +753,8 @@ struct Args {
     /// `--trace CASE:SEED:UNIT`: the full pipeline's per-sample output of
     /// one run of the main table's case number CASE, as CSV on stdout.
     trace: Option<(usize, u64, u64)>,
+    /// `--sweep-trace CASE:KIND:FAN:SHIFT:SEED:UNIT`: one sweep run's trace.
+    sweep_trace: Option<Vec<u64>>,
 }
 
 fn parse_args() -> Result<Args, String> {
@@ -758,6 +765,7 @@ fn parse_args() -> Result<Args, String> {
         threads: 2,
         sweep: false,
         trace: None,
+        sweep_trace: None,
     };
     let mut it = std::env::args().skip(1);
     while let Some(x) = it.next() {
@@ -781,6 +789,18 @@ fn parse_args() -> Result<Args, String> {
                     ));
                 }
                 a.trace = Some((p[0] as usize, p[1], p[2]));
+            }
+            "--sweep-trace" => {
+                let v = it
+                    .next()
+                    .ok_or("--sweep-trace needs CASE:KIND:FAN:SHIFT:SEED:UNIT")?;
+                let p: Vec<u64> = v.split(':').filter_map(|x| x.parse().ok()).collect();
+                if p.len() != 6 {
+                    return Err(format!(
+                        "--sweep-trace {v:?}: CASE:KIND:FAN:SHIFT:SEED:UNIT"
+                    ));
+                }
+                a.sweep_trace = Some(p);
             }
             "--real" => a.real = it.next().ok_or("--real needs a directory")?.into(),
             "--threads" => {
@@ -806,6 +826,13 @@ fn main() {
             std::process::exit(2);
         }
     };
+    if let Some(p) = &args.sweep_trace {
+        if let Err(e) = sweep::trace(p) {
+            eprintln!("accuracy: {e}");
+            std::process::exit(2);
+        }
+        return;
+    }
     if args.sweep {
         sweep::run(&args);
         return;

@@ -149,12 +149,92 @@ fn run_one(case: Case, w: &World, seed: u64, minutes: f64) -> Outcome {
     Ok(score(&recs, &outs, &metric))
 }
 
+/// `--sweep-trace CASE:KIND:FAN:SHIFT:SEED:UNIT` (indices into `Case::ALL`,
+/// [vibration power, constant], [quiet, fan], `SHIFTS`): one sweep run's
+/// per-sample output, with the calibration's motion-bias terms on stderr.
+pub(super) fn trace(p: &[u64]) -> Result<(), String> {
+    let case = *Case::ALL.get(p[0] as usize).ok_or("CASE < 4")?;
+    let kind = [Kind::VibrationPower, Kind::Constant][p[1].min(1) as usize];
+    let shift = *SHIFTS.get(p[3] as usize).ok_or("SHIFT < 6")?;
+    let w = World {
+        unit_seed: p[5],
+        shift,
+        kind,
+        fan: p[2] != 0,
+    };
+    let seed = p[4];
+    let pk = match case {
+        Case::Robot | Case::RobotCalibrated => ProfileKind::SeedTest,
+        _ => ProfileKind::Room,
+    };
+    let mut spec = w.spec(pk, seed, 30.0);
+    // Diagnosis: L3GD20D_SWEEP_OFF=gm,warmup,tempco,noise,scale,tilt,vibnoise
+    // switches error sources off in the test run (not in the calibration).
+    if let Ok(off) = std::env::var("L3GD20D_SWEEP_OFF") {
+        let u = &mut spec.unit;
+        for o in off.split(',') {
+            match o {
+                "gm" => u.bias_instability_dps = [0.0; 3],
+                "warmup" => u.warmup_degc = 0.0,
+                "tempco" => {
+                    u.temp_coeff_dps_per_c = [0.0; 3];
+                    u.temp_coeff2_dps_per_c2 = [0.0; 3];
+                }
+                "noise" => u.noise_density = [1e-4; 3],
+                "vibnoise" => u.vibration_z_noise_ratio = 0.0,
+                "tilt" => u.tilt_deg = 0.0,
+                "cross" => u.cross_axis = [[0.0; 3]; 3],
+                "" => {}
+                x => return Err(format!("L3GD20D_SWEEP_OFF: unknown {x:?}")),
+            }
+        }
+    }
+    let (recs, device, _) = records(&spec);
+    let cal = match case {
+        Case::RobotCalibrated | Case::RoomCalibrated => Some(w.calibrate(seed)?),
+        _ => None,
+    };
+    if let Some(c) = &cal {
+        eprintln!(
+            "calibration: {:?} std {:?} scale_std {:?}",
+            c.motion_bias, c.motion_bias_std_dps, c.scale_std
+        );
+    }
+    let mut h: Box<dyn Heading> = Method::Full.build(&device, cal.as_ref(), 0.0);
+    let outs = replay(h.as_mut(), &recs);
+    super::print_trace(&recs, &outs);
+    Ok(())
+}
+
 pub(super) fn run(args: &Args) {
     let started = Instant::now();
+    // The room's 30-minute runs are the cost; the paper test's 5 minutes
+    // take three times the seeds (a cell's median of 4 runs is noise).
     let seeds = if args.quick { 1 } else { args.seeds.min(2) };
+    let robot_seeds = if args.quick { 1 } else { 3 * seeds };
+    // Diagnosis: L3GD20D_SWEEP_CASES=0,1 (indices into Case::ALL) and
+    // L3GD20D_SWEEP_SEEDS=N run only those cases, with N seeds.
+    let only: Option<Vec<usize>> = std::env::var("L3GD20D_SWEEP_CASES")
+        .ok()
+        .map(|v| v.split(',').filter_map(|x| x.parse().ok()).collect());
+    let seeds = std::env::var("L3GD20D_SWEEP_SEEDS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(seeds);
+    let robot_seeds = std::env::var("L3GD20D_SWEEP_SEEDS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(robot_seeds);
     let minutes = if args.quick { 10.0 } else { 30.0 };
     let mut jobs = Vec::new();
-    for case in Case::ALL {
+    for (ci, case) in Case::ALL.into_iter().enumerate() {
+        if only.as_ref().is_some_and(|o| !o.contains(&ci)) {
+            continue;
+        }
+        let seeds = match case {
+            Case::Robot | Case::RobotCalibrated => robot_seeds,
+            Case::Room | Case::RoomCalibrated => seeds,
+        };
         for kind in [Kind::VibrationPower, Kind::Constant] {
             for fan in [false, true] {
                 for (si, &shift) in SHIFTS.iter().enumerate() {
@@ -181,9 +261,11 @@ pub(super) fn run(args: &Args) {
     .collect();
 
     println!(
-        "`cargo run --release --example accuracy -- --sweep{}` ({} seed(s) x {} units per cell, \
-         room {minutes:.0} min, {:.0} s)\n",
+        "`cargo run --release --example accuracy -- --sweep{}` ({} seed(s) x {} units per cell \
+         for the paper test, {} x {} for the room of {minutes:.0} min, {:.0} s)\n",
         if args.quick { " --quick" } else { "" },
+        robot_seeds,
+        UNIT_SEEDS.len(),
         seeds,
         UNIT_SEEDS.len(),
         started.elapsed().as_secs_f64()

@@ -453,6 +453,14 @@ pub fn pipeline_ranges(p: &PipelineConfig) -> Vec<(&'static str, f64, f64, f64, 
             "deg/s",
         ),
         ("startup.blend_s", st.blend_s, 0.0, 600.0, "s"),
+        // Added with issue 15 (the learnt zero-rate allowance); last too.
+        (
+            "motion_bias.zero_rate_path_min_dps",
+            mb.zero_rate_path_min_dps,
+            0.0,
+            10.0,
+            "deg/s",
+        ),
     ];
     if let Some(r) = hde.reference_deg {
         v.push(("hde.reference_deg", r, -360.0, 360.0, "deg"));

@@ -81,8 +81,17 @@ pub struct MotionBiasConfig {
     /// true.
     pub zero_rate: bool,
     /// How far the robot's true yaw rate over such a period may be from 0
-    /// (steering weave, a slight curve), deg/s, 1 sigma. Default 0.3.
+    /// (steering weave, a slight curve), deg/s, 1 sigma: the allowance until
+    /// the periods themselves tell (see `zero_rate_path_min_dps`), and its
+    /// upper bound. Default 0.3.
     pub zero_rate_path_dps: f64,
+    /// The allowance is learnt from the periods: once
+    /// [`PATH_WINDOW`] of them are in, it is the rms of what their
+    /// innovations spread beyond the estimate's uncertainty and their own
+    /// noise (pauses between turns in place agree to the noise; a weaving
+    /// straight run does not), bounded below by this, deg/s. Equal to
+    /// `zero_rate_path_dps`: a fixed allowance. Default 0.02.
+    pub zero_rate_path_min_dps: f64,
     /// A zero-rate period counts once this long (after its guards), s.
     /// Default 0.15.
     pub zero_rate_min_s: f64,
@@ -122,6 +131,7 @@ impl Default for MotionBiasConfig {
             uncalibrated_vibration_prior_dps: 0.5,
             zero_rate: true,
             zero_rate_path_dps: 0.3,
+            zero_rate_path_min_dps: 0.05,
             zero_rate_min_s: 0.15,
             zero_rate_guard_s: 0.1,
             zero_rate_chunk_s: 2.0,
@@ -223,7 +233,17 @@ pub struct MotionBias {
     /// A block of zero-rate innovations whose mean the estimate's stated
     /// uncertainty cannot explain: that mean, deg/s (taken by the caller).
     discrepancy: Option<f64>,
+    /// The last [`PATH_WINDOW`] zero-rate periods' excess: squared
+    /// innovation less the variance the estimate and the period's noise
+    /// explain, (deg/s)^2 (a ring, `path_n` written so far).
+    path_excess: [f64; PATH_WINDOW],
+    path_n: usize,
 }
+
+/// The path allowance of zero-rate periods is learnt over this many of them
+/// (the mean of 16 squared innovations is within about 35 % of their
+/// variance).
+pub const PATH_WINDOW: usize = 16;
 
 /// Zero-rate innovations are checked for a common offset over a growing
 /// block, from this many on: a bias in motion that the estimate misses
@@ -281,7 +301,25 @@ impl MotionBias {
             innovation_var: 0.0,
             innovation_n: 0,
             discrepancy: None,
+            path_excess: [0.0; PATH_WINDOW],
+            path_n: 0,
         }
+    }
+
+    /// The allowance for the robot's own yaw over a zero-rate period, deg/s
+    /// (1 sigma): `zero_rate_path_dps` until [`PATH_WINDOW`] periods are in,
+    /// then the rms of their excess spread, within
+    /// [`zero_rate_path_min_dps`, `zero_rate_path_dps`].
+    ///
+    /// [`zero_rate_path_min_dps`]: MotionBiasConfig::zero_rate_path_min_dps
+    pub fn zero_rate_path(&self) -> f64 {
+        let max = nonneg(self.cfg.zero_rate_path_dps);
+        if self.path_n < PATH_WINDOW {
+            return max;
+        }
+        let min = nonneg(self.cfg.zero_rate_path_min_dps).min(max);
+        let mean = self.path_excess.iter().sum::<f64>() / PATH_WINDOW as f64;
+        mean.max(0.0).sqrt().clamp(min, max)
     }
 
     /// With a calibration that states the standard error of its bias in
@@ -467,8 +505,14 @@ impl MotionBias {
         }
         let xv = self.vibration_regressor(z.vibration);
         let before = self.online_offset_at(z.vibration);
-        let r = nonneg(z.noise_var) + nonneg(self.cfg.zero_rate_path_dps).powi(2);
         let x = [1.0, 1.0, 0.0, xv];
+        let explained = self.variance_along(x) + nonneg(z.noise_var);
+        let r = nonneg(z.noise_var) + self.zero_rate_path().powi(2);
+        let excess = z.residual_dps * z.residual_dps - explained;
+        if excess.is_finite() {
+            self.path_excess[self.path_n % PATH_WINDOW] = excess;
+            self.path_n += 1;
+        }
         self.check_innovation(x, z.residual_dps, r);
         if self.update(x, z.residual_dps, r) {
             self.zero_rate_used += 1;
@@ -753,9 +797,49 @@ mod tests {
             );
             assert_eq!(m.zero_rate_counts(), (61, 0));
             // The stated uncertainty is what the path allowance leaves.
+            // The periods agree exactly: the allowance fell to its floor.
+            assert_eq!(m.zero_rate_path(), 0.05);
             let sd = m.online_std_at(2.0);
-            assert!(sd > 0.3 / 61f64.sqrt() * 0.9 && sd < 0.1, "{sd}");
+            assert!(
+                sd > 0.05f64.hypot(0.05) / 61f64.sqrt() * 0.9 && sd < 0.1,
+                "{sd}"
+            );
         }
+    }
+
+    /// Periods whose residuals scatter by `path` beyond their own noise
+    /// (0.05) about a bias in motion of 0.4 deg/s.
+    fn scattered(path: f64) -> MotionBias {
+        use rand::{Rng, SeedableRng};
+        let mut r = rand_pcg::Pcg64::seed_from_u64(7);
+        let mut g = || -> f64 { (0..12).map(|_| r.random::<f64>()).sum::<f64>() - 6.0 };
+        let mut m = MotionBias::new(MotionBiasConfig::default(), &[]);
+        for _ in 0..200 {
+            let truth = 0.4 + path * g() + 0.05 * g();
+            m.zero_rate(&zr(truth - m.online_offset_at(2.0), 2.0));
+        }
+        m
+    }
+
+    #[test]
+    fn the_path_allowance_is_learnt_from_how_the_periods_scatter() {
+        // Until 16 periods are in: the configured allowance.
+        let m = MotionBias::new(MotionBiasConfig::default(), &[]);
+        assert_eq!(m.zero_rate_path(), 0.3);
+        // Pauses between turns in place scatter by their noise alone: the floor.
+        assert_eq!(scattered(0.0).zero_rate_path(), 0.05);
+        // A weave of 0.15 deg/s is found (within the 35 % a window of 16
+        // allows), and its estimate is as good as that scatter permits.
+        let m = scattered(0.15);
+        let p = m.zero_rate_path();
+        assert!(p > 0.15 * 0.6 && p < 0.15 * 1.4, "{p}");
+        assert!(
+            (m.online_offset() - 0.4).abs() < 4.0 * 0.16 / 200f64.sqrt(),
+            "{}",
+            m.online_offset()
+        );
+        // A weave beyond the configured allowance is held at it.
+        assert_eq!(scattered(1.0).zero_rate_path(), 0.3);
     }
 
     #[test]

@@ -373,6 +373,8 @@ impl Running {
         };
         let cfg = &unit.config.motion_bias;
         let implied = z.residual_dps + unit.motion_bias.online_offset_at(z.vibration);
+        // The agreement test keeps the configured (widest) allowance: it
+        // tells curves from a bias, whatever the periods have shown.
         let path = cfg.zero_rate_path_dps.max(0.0);
         let sd = (z.noise_var + path * path).sqrt();
         let agrees = self.zero_rate_recent.iter().all(|r| {
