@@ -461,6 +461,13 @@ pub fn pipeline_ranges(p: &PipelineConfig) -> Vec<(&'static str, f64, f64, f64, 
             10.0,
             "deg/s",
         ),
+        (
+            "uncertainty.timing_periods",
+            un.timing_periods,
+            0.0,
+            100.0,
+            "periods",
+        ),
     ];
     if let Some(r) = hde.reference_deg {
         v.push(("hde.reference_deg", r, -360.0, 360.0, "deg"));

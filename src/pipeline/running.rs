@@ -216,6 +216,7 @@ impl Running {
         };
         let stepped = if verdict.is_still() {
             self.still(verdict == Still::Entered, d, &m);
+            self.budget.still();
             if gap_s > 0.0 {
                 self.budget.still_gap(gap_s);
             }

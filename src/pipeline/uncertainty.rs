@@ -15,7 +15,13 @@
 //!   `calibrated_scale_std` with a calibration) times the net angle turned
 //!   (a scale error cancels over a turn and its return);
 //! - **gaps**: the rate over a gap is integrated blind (`gap_rate_dps`
-//!   plus half the rate, times the missing time).
+//!   plus half the rate, times the missing time);
+//! - **the timebase**: each sample's rate is integrated over the period
+//!   before its stamp, so in a turn the heading runs ahead of the true one by
+//!   up to half a period, less the chip's low-pass lag, which the pipeline
+//!   does not know (a quarter of a period at 95-380 Hz with the datasheet's
+//!   bandwidths): `timing_periods` x the period x the rate, while turning
+//!   only (it does not accumulate: the lead is gone when the turn ends).
 //!
 //! Drift elimination's pull shrinks every part by the fraction it removes
 //! and leaves `wall_std_deg` (how straight a robot runs along its wall). The
@@ -48,6 +54,11 @@ pub struct UncertaintyConfig {
     pub wall_std_deg: f64,
     /// Rate uncertainty over a gap besides half the rate, deg/s. Default 2.
     pub gap_rate_dps: f64,
+    /// How far the heading's time may be from its sample's stamp, in sample
+    /// periods (the integration's half period less the chip's unknown
+    /// low-pass lag); times the rate, it is the heading's uncertainty in a
+    /// turn. Default 0.5.
+    pub timing_periods: f64,
 }
 
 impl Default for UncertaintyConfig {
@@ -58,6 +69,7 @@ impl Default for UncertaintyConfig {
             calibrated_scale_std: 0.005,
             wall_std_deg: 1.0,
             gap_rate_dps: 2.0,
+            timing_periods: 0.5,
         }
     }
 }
@@ -82,6 +94,9 @@ pub struct Budget {
     /// The heading's std when drift elimination learnt its reference
     /// direction: every pull after carries it, degrees.
     reference_std_deg: f64,
+    /// The timebase's part at this sample (rate x period x
+    /// `timing_periods`), degrees; 0 while still.
+    timing_deg: f64,
 }
 
 /// One moving sample as the budget sees it.
@@ -109,6 +124,7 @@ impl Budget {
             gap_var: 0.0,
             wall_deg: 0.0,
             reference_std_deg: 0.0,
+            timing_deg: 0.0,
         }
     }
 
@@ -135,11 +151,17 @@ impl Budget {
         if s.rate.is_finite() {
             self.turned_deg += s.rate * dt;
         }
+        self.timing_deg = finite_nonneg(self.cfg.timing_periods) * dt * finite_nonneg(s.rate.abs());
         let gap = finite_nonneg(s.gap_s);
         if gap > 0.0 {
             let r = finite_nonneg(self.cfg.gap_rate_dps) + 0.5 * s.rate.abs();
             self.gap_var += (r * gap).powi(2);
         }
+    }
+
+    /// A still sample: the heading is frozen, its time does not matter.
+    pub fn still(&mut self) {
+        self.timing_deg = 0.0;
     }
 
     /// A gap while still (the heading is frozen, but what happened in the
@@ -205,7 +227,8 @@ impl Budget {
             + mb * mb
             + sc * sc
             + self.gap_var
-            + self.wall_deg * self.wall_deg;
+            + self.wall_deg * self.wall_deg
+            + self.timing_deg * self.timing_deg;
         v.sqrt().max(MIN_STD_DEG)
     }
 }
@@ -254,17 +277,37 @@ mod tests {
     }
 
     #[test]
+    fn the_timebase_counts_while_turning_and_not_once_still() {
+        let mut b = Budget::new(UncertaintyConfig::default());
+        b.moving(&step(false, 0.0, 0.0));
+        let straight = b.heading_std(0.0, 0.0, 0.0, None);
+        b.moving(&step(false, -200.0, 0.0));
+        let turning = b.heading_std(0.0, 0.0, 0.0, None);
+        // Half of the 0.01 s period at 200 deg/s, on top of 10 ms of quiet bias.
+        assert!((turning - 1.0).abs() < 1e-6, "{turning}");
+        b.moving(&step(false, 0.0, 0.0));
+        assert!(b.heading_std(0.0, 0.0, 0.0, None) < 2.0 * straight);
+        b.moving(&step(false, 200.0, 0.0));
+        b.still();
+        assert!(b.heading_std(0.0, 0.0, 0.0, None) < 0.02);
+    }
+
+    #[test]
     fn a_scale_error_counts_the_net_turn_only() {
         let mut b = Budget::new(UncertaintyConfig::default());
         for _ in 0..400 {
             b.moving(&step(false, 90.0, 0.0));
         }
         let quiet = 0.01 * 4.0;
+        // Still turning: the timebase's half period (0.005 s) x 90 deg/s.
+        let timing = 0.5 * 0.01 * 90.0;
         let there = b.heading_std(0.0, 0.0, 0.01, None);
-        assert!((there - (3.6f64.powi(2) + quiet * quiet).sqrt()).abs() < 1e-9);
+        let want = (3.6f64.powi(2) + quiet * quiet + timing * timing).sqrt();
+        assert!((there - want).abs() < 1e-9, "{there}");
         for _ in 0..400 {
             b.moving(&step(false, -90.0, 0.0));
         }
+        b.still();
         let back = b.heading_std(0.0, 0.0, 0.01, None);
         assert!((back - 2.0 * quiet).abs() < 1e-6, "{back}");
         // A calibration bounds the scale's part.
