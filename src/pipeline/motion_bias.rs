@@ -240,6 +240,10 @@ pub struct MotionBias {
     path_n: usize,
 }
 
+/// The motion-bias table's vibration span is widened by this factor at
+/// both ends before its extrapolation counts as uncertain.
+pub const SPAN_MARGIN: f64 = 1.25;
+
 /// The path allowance of zero-rate periods is learnt over this many of them
 /// (the mean of 16 squared innovations is within about 35 % of their
 /// variance).
@@ -597,10 +601,41 @@ impl MotionBias {
         (off.max(0.0).sqrt(), self.p[S][S].max(0.0).sqrt())
     }
 
-    /// Standard deviation of the online offset at a vibration, deg/s.
+    /// Standard deviation of the bias in motion at a vibration, deg/s: the
+    /// online state's, and beyond the table's vibration span its
+    /// extrapolation's ([`Self::extrapolation_std`]).
     pub fn online_std_at(&self, vibration: f64) -> f64 {
         let x = [1.0, 1.0, 0.0, self.vibration_regressor(vibration)];
-        self.variance_along(x).max(0.0).sqrt()
+        let e = self.extrapolation_std(vibration);
+        (self.variance_along(x).max(0.0) + e * e).sqrt()
+    }
+
+    /// What the table cannot say outside the vibration span its points
+    /// cover, deg/s. A calibration at one vibration level (one point, or
+    /// two at the ends of a narrow span) does not tell a rectification,
+    /// which scales with the vibration power, from a shift while the motors
+    /// run, which does not: at vibration v beyond the span's end e, the two
+    /// readings of the same table differ by |offset| x |v / e - 1|; half of
+    /// that is the standard deviation. 0 inside the span widened by
+    /// [`SPAN_MARGIN`] (the 1 s vibration of a steady level fluctuates by
+    /// that much) and without a table (the uncalibrated priors hold then).
+    pub fn extrapolation_std(&self, vibration: f64) -> f64 {
+        if !vibration.is_finite() || self.curves.is_empty() {
+            return 0.0;
+        }
+        let pts = self.curves.iter().flat_map(|c| c.pts.iter());
+        let (lo, hi, off) = pts.fold((f64::INFINITY, 0.0f64, 0.0f64), |(lo, hi, off), p| {
+            (lo.min(p.0), hi.max(p.0), off.max(p.1.abs()))
+        });
+        let (lo, hi) = (lo / SPAN_MARGIN, hi * SPAN_MARGIN);
+        let rel = if vibration < lo && lo > 0.0 {
+            (lo - vibration) / lo
+        } else if vibration > hi && hi > 0.0 {
+            (vibration - hi) / hi
+        } else {
+            0.0
+        };
+        0.5 * off * rel.min(X_V_RANGE.1)
     }
 
     /// Variance of `x . theta` under the online state's covariance.
@@ -819,6 +854,30 @@ mod tests {
             m.zero_rate(&zr(truth - m.online_offset_at(2.0), 2.0));
         }
         m
+    }
+
+    #[test]
+    fn a_table_is_uncertain_beyond_its_vibration_span_only() {
+        let pt = |v: f64| MotionBiasPoint {
+            vibration: v,
+            temperature_c: 0.0,
+            offset_dps: -0.8,
+        };
+        let m = MotionBias::new(MotionBiasConfig::default(), &[pt(10.0), pt(12.0)]);
+        // Inside the span and its margin: nothing.
+        for v in [8.0, 10.0, 11.0, 15.0] {
+            assert_eq!(m.extrapolation_std(v), 0.0, "{v}");
+        }
+        // Half way down to no vibration below the margin's end (8): 0.4 x
+        // 0.5 = 0.2 deg/s, on top of the online state's.
+        assert!((m.extrapolation_std(4.0) - 0.2).abs() < 1e-12);
+        let inside = m.online_std_at(10.0);
+        assert!((m.online_std_at(4.0) - inside.hypot(0.2)).abs() < 1e-12);
+        // Twice the top of the margin (15): 0.4 x 1.0.
+        assert!((m.extrapolation_std(30.0) - 0.4).abs() < 1e-12);
+        // Without a table the priors cover it.
+        let u = MotionBias::new(MotionBiasConfig::default(), &[]);
+        assert_eq!(u.extrapolation_std(4.0), 0.0);
     }
 
     #[test]
