@@ -28,19 +28,19 @@ pub struct OutputGuard {
 }
 
 /// True when every number of `o` is finite and within its range.
+///
+/// Every test is evaluated, without branches (`|x| <= bound` and
+/// `0 <= x < inf` are false for a NaN and an infinity, so they test
+/// finiteness too): this runs on every sample.
 pub fn is_sane(o: &HeadingOutput) -> bool {
+    let non_negative_finite = |v: f64| (0.0..f64::INFINITY).contains(&v);
     o.t_s.is_finite()
-        && o.heading_deg.is_finite()
-        && o.heading_deg.abs() <= MAX_HEADING_DEG
-        && o.yaw_rate_dps.is_finite()
-        && o.yaw_rate_dps.abs() <= MAX_RATE_DPS
-        && o.bias_dps.is_finite()
-        && o.bias_dps.abs() <= MAX_RATE_DPS
-        && o.heading_std_deg.is_finite()
-        && o.heading_std_deg >= 0.0
-        && o.temperature_c.is_finite()
-        && o.vibration.is_finite()
-        && o.vibration >= 0.0
+        & (o.heading_deg.abs() <= MAX_HEADING_DEG)
+        & (o.yaw_rate_dps.abs() <= MAX_RATE_DPS)
+        & (o.bias_dps.abs() <= MAX_RATE_DPS)
+        & non_negative_finite(o.heading_std_deg)
+        & o.temperature_c.is_finite()
+        & non_negative_finite(o.vibration)
 }
 
 impl OutputGuard {
@@ -118,6 +118,72 @@ mod tests {
             assert!(is_sane(&o), "{o:?}");
         }
         assert_eq!(g.rejected(), 4);
+    }
+
+    /// `is_sane` as first written: a chain of finiteness and range tests.
+    fn sane_reference(o: &HeadingOutput) -> bool {
+        o.t_s.is_finite()
+            && o.heading_deg.is_finite()
+            && o.heading_deg.abs() <= MAX_HEADING_DEG
+            && o.yaw_rate_dps.is_finite()
+            && o.yaw_rate_dps.abs() <= MAX_RATE_DPS
+            && o.bias_dps.is_finite()
+            && o.bias_dps.abs() <= MAX_RATE_DPS
+            && o.heading_std_deg.is_finite()
+            && o.heading_std_deg >= 0.0
+            && o.temperature_c.is_finite()
+            && o.vibration.is_finite()
+            && o.vibration >= 0.0
+    }
+
+    #[test]
+    fn the_branch_free_test_agrees_with_the_chain_of_tests_on_every_edge() {
+        let edges = |bound: f64| {
+            [
+                0.0,
+                -0.0,
+                1.0,
+                -1.0,
+                bound,
+                -bound,
+                bound * (1.0 + f64::EPSILON),
+                -bound * (1.0 + f64::EPSILON),
+                f64::MAX,
+                f64::MIN,
+                f64::MIN_POSITIVE,
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+                f64::NAN,
+            ]
+        };
+        let base = good(1.0);
+        let mut n = 0;
+        for (field, bound) in [
+            (0, 1e300),
+            (1, MAX_HEADING_DEG),
+            (2, MAX_RATE_DPS),
+            (3, MAX_RATE_DPS),
+            (4, 1e300),
+            (5, 1e300),
+            (6, 1e300),
+        ] {
+            for v in edges(bound) {
+                let mut o = base;
+                *[
+                    &mut o.t_s,
+                    &mut o.heading_deg,
+                    &mut o.yaw_rate_dps,
+                    &mut o.bias_dps,
+                    &mut o.heading_std_deg,
+                    &mut o.temperature_c,
+                    &mut o.vibration,
+                ][field] = v;
+                assert_eq!(is_sane(&o), sane_reference(&o), "field {field} = {v}");
+                n += usize::from(!is_sane(&o));
+            }
+        }
+        // Each field has values the test rejects.
+        assert!(n >= 7 * 3, "{n}");
     }
 
     #[test]

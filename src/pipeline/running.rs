@@ -73,6 +73,8 @@ pub(super) struct Running {
     period: f64,
     /// The z scale's standard error when a calibration gives the scale.
     calibrated_scale_std: Option<f64>,
+    /// The vibration above which the motors run (see `motors_running`).
+    motors_vibration: f64,
 }
 
 impl Running {
@@ -111,6 +113,7 @@ impl Running {
             std_above: false,
             run_start_std: 0.0,
             period,
+            motors_vibration: cfg.hde.min_vibration_k * 0.5 * (noise[0].powi(2) + noise[1].powi(2)),
             calibrated_scale_std: (unit.calibration.scale != [1.0; 3]
                 || !unit.calibration.motion_bias.is_empty())
             .then(|| {
@@ -235,7 +238,10 @@ impl Running {
         out.heading_deg = self.heading();
         out.yaw_rate_dps = stepped.rate;
         out.bias_dps = self.bias.z_dps(self.kalman.bias(), stepped.motion_offset);
-        out.heading_std_deg = self.heading_std(unit, vibr);
+        out.heading_std_deg = match stepped.std {
+            Some(std) => std,
+            None => self.heading_std(unit, vibr),
+        };
         let std = out.heading_std_deg;
         self.std_above = std > self.budget.degraded_std_deg() || std.is_nan();
         if self.std_above {
@@ -318,7 +324,8 @@ impl Running {
         });
         self.learn_zero_rate(motion == Motion::Straight && motors, unit, m, rate);
         // 14. heading drift elimination.
-        let hde_applied = self.eliminate_drift(motion == Motion::Straight && motors, unit, m);
+        let (hde_applied, std) =
+            self.eliminate_drift(motion == Motion::Straight && motors, unit, m);
         Stepped {
             rate,
             motion_offset,
@@ -328,6 +335,7 @@ impl Running {
                 MotionState::Straight
             },
             hde_applied,
+            std,
         }
     }
 
@@ -347,10 +355,7 @@ impl Running {
     /// The motors run: the silent axes vibrate well above their still
     /// noise (always, with the vibration stage off).
     fn motors_running(&self, unit: &Unit, vibr: f64) -> bool {
-        let cfg = &unit.config;
-        !cfg.vibration.enabled
-            || vibr
-                > cfg.hde.min_vibration_k * 0.5 * (self.noise[0].powi(2) + self.noise[1].powi(2))
+        !unit.config.vibration.enabled || vibr > self.motors_vibration
     }
 
     /// A yaw-quiet period with the motors running measures the motion bias;
@@ -397,8 +402,10 @@ impl Running {
 
     /// On straight runs with the motors on, drift elimination pulls the
     /// heading towards the room's axes; each pulled run refines the motion
-    /// bias. Returns whether this sample was pulled.
-    fn eliminate_drift(&mut self, straight: bool, unit: &mut Unit, m: &Yaw) -> bool {
+    /// bias. Returns whether this sample was pulled, and the heading's std
+    /// when it was computed here and nothing after it changed what it is
+    /// computed from (the filter, the budget, the motion bias).
+    fn eliminate_drift(&mut self, straight: bool, unit: &mut Unit, m: &Yaw) -> (bool, Option<f64>) {
         // Drift elimination reads the std only on straight samples.
         let std = if straight {
             self.heading_std(unit, m.vibr)
@@ -406,6 +413,7 @@ impl Running {
             0.0
         };
         let h = self.hde.step(straight, self.kalman.heading(), std, m.dt);
+        let unchanged = straight && !h.reference_learnt && !h.applied && h.run_total_deg.is_none();
         if h.run_started {
             self.run_start_std = std;
         }
@@ -426,7 +434,7 @@ impl Running {
                     .refine(total, run.moving_s, run.turned_deg, run.vibration_s);
             }
         }
-        h.applied
+        (h.applied, unchanged.then_some(std))
     }
 }
 
@@ -436,6 +444,8 @@ struct Stepped {
     motion_offset: f64,
     state: MotionState,
     hde_applied: bool,
+    /// The heading's std, when the step has it already.
+    std: Option<f64>,
 }
 
 impl Stepped {
@@ -444,5 +454,6 @@ impl Stepped {
         motion_offset: 0.0,
         state: MotionState::Still,
         hde_applied: false,
+        std: None,
     };
 }

@@ -159,6 +159,11 @@ impl Stillness {
     }
 
     /// One sample of bias-corrected rates (x, y and the yaw rate), deg/s.
+    ///
+    /// The window's means and variances are read only when the verdict
+    /// depends on them: while still unless a sample is already loud, and
+    /// while moving once the samples have been quiet for a whole window
+    /// (the same tests, in the same arithmetic, as evaluating all of them).
     pub fn step(&mut self, c: &[f64; 3]) -> Still {
         if !self.cfg.enabled {
             return Still::Moving;
@@ -171,21 +176,11 @@ impl Stillness {
         let cfg = &self.cfg;
         let mut inst_quiet = true;
         let mut inst_loud = false;
-        let mut win_quiet = self.win.is_full();
-        let mut win_loud = false;
         for i in 0..3 {
             let s = self.noise[i];
             let a = c[i].abs();
             inst_quiet &= a < cfg.inst_k * s;
             inst_loud |= a > cfg.exit_inst_k * s;
-            let m = self.win.mean(i).abs();
-            let v = self.win.var(i);
-            let se = s * self.inv_sqrt_n;
-            win_quiet &= m < cfg.mean_k * se + cfg.mean_abs_dps && v < cfg.var_k * s * s;
-            if self.win.is_full() {
-                win_loud |=
-                    m > cfg.exit_mean_k * se + cfg.mean_abs_dps || v > cfg.exit_var_k * s * s;
-            }
         }
         if c[2].abs() < cfg.inst_k * self.noise[2] {
             self.yaw_quiet_run += 1;
@@ -198,18 +193,44 @@ impl Stillness {
             self.quiet_run = 0;
         }
         if self.still {
-            if inst_loud || win_loud {
+            if inst_loud || self.window_loud() {
                 self.still = false;
                 self.quiet_run = 0;
                 return Still::Exited;
             }
             Still::Still
-        } else if win_quiet && self.quiet_run >= self.win.capacity() {
+        } else if self.quiet_run >= self.win.capacity() && self.window_quiet() {
             self.still = true;
             Still::Entered
         } else {
             Still::Moving
         }
+    }
+
+    /// Entry: the window is full and its mean and variance are within the
+    /// entry bounds on every axis.
+    fn window_quiet(&self) -> bool {
+        let cfg = &self.cfg;
+        self.win.is_full()
+            && (0..3).all(|i| {
+                let s = self.noise[i];
+                let (m, v) = (self.win.mean(i).abs(), self.win.var(i));
+                let se = s * self.inv_sqrt_n;
+                m < cfg.mean_k * se + cfg.mean_abs_dps && v < cfg.var_k * s * s
+            })
+    }
+
+    /// Exit: the window is full and its mean or variance is beyond the exit
+    /// bounds on some axis.
+    fn window_loud(&self) -> bool {
+        let cfg = &self.cfg;
+        self.win.is_full()
+            && (0..3).any(|i| {
+                let s = self.noise[i];
+                let (m, v) = (self.win.mean(i).abs(), self.win.var(i));
+                let se = s * self.inv_sqrt_n;
+                m > cfg.exit_mean_k * se + cfg.mean_abs_dps || v > cfg.exit_var_k * s * s
+            })
     }
 }
 

@@ -29,8 +29,10 @@ impl<const N: usize> Window<N> {
     }
 
     pub fn push(&mut self, v: [f64; N]) {
+        // One bounds check for the slot read and written.
+        let slot = &mut self.buf[self.head];
         if self.count == self.len {
-            let old = self.buf[self.head];
+            let old = *slot;
             for i in 0..N {
                 self.sum[i] -= old[i];
                 self.sum2[i] -= old[i] * old[i];
@@ -38,7 +40,7 @@ impl<const N: usize> Window<N> {
         } else {
             self.count += 1;
         }
-        self.buf[self.head] = v;
+        *slot = v;
         for i in 0..N {
             self.sum[i] += v[i];
             self.sum2[i] += v[i] * v[i];
