@@ -25,7 +25,7 @@ use l3gd20d::pipeline::paper::{PaperConfig, PaperPipeline};
 use l3gd20d::pipeline::{Calibration, DeviceInfo, Pipeline, PipelineConfig, PipelineInit};
 use l3gd20d::recording::{Record, RecordingReader};
 use l3gd20d::replay::record_to_sample;
-use l3gd20d::sample::{Flags, HeadingOutput, Sample};
+use l3gd20d::sample::{Flags, HeadingOutput, Sample, wrap_deg};
 use l3gd20d::sim::profile::SegmentKind;
 use l3gd20d::sim::{Profile, ProfileKind, SimSpec, UnitParams, simulate_records};
 
@@ -184,9 +184,16 @@ struct Score {
     final_deg: f64,
     /// Largest |error| over the run, degrees.
     max_deg: f64,
-    /// Straight runs that drift elimination pulled and that ended more than
-    /// 3 deg further off than they began (a snap to a wrong direction).
+    /// Straight runs whose drift-elimination pulls moved the heading more
+    /// than 3 deg away from the truth by the run's end (the lane's weave and
+    /// the reference's own error are up to about 1.5 deg) (a snap to a wrong
+    /// direction): the end error against the same error without the pulls'
+    /// corrections.
     wrong_snaps: u32,
+    /// Straight runs that drift elimination pulled and that ended more than
+    /// 3 deg further off than they began (the pulls too weak for the drift,
+    /// or a wrong snap).
+    pulled_drifting: u32,
     /// How honest the stated heading std is over the running samples
     /// (CALIBRATING clear), where there is a truth per sample.
     honesty: Option<Honesty>,
@@ -281,6 +288,7 @@ fn score(recs: &[Record], outs: &[HeadingOutput], metric: &Metric) -> Score {
                 final_deg: err(n - 1).abs(),
                 max_deg: max,
                 wrong_snaps: 0,
+                pulled_drifting: 0,
                 honesty: honesty(recs, outs),
             }
         }
@@ -289,6 +297,7 @@ fn score(recs: &[Record], outs: &[HeadingOutput], metric: &Metric) -> Score {
             let max = (0..n).map(|i| err(i).abs()).fold(0.0, f64::max);
             let mut worst_end = 0.0f64;
             let mut snaps = 0;
+            let mut drifting = 0;
             for &(t0, t1) in runs {
                 let a = recs.partition_point(|r| r.t_s < t0);
                 let b = recs.partition_point(|r| r.t_s < t1);
@@ -305,6 +314,20 @@ fn score(recs: &[Record], outs: &[HeadingOutput], metric: &Metric) -> Score {
                     .any(|o| o.flags.contains(Flags::HDE_APPLIED));
                 let e0 = if a > 0 { err(a - 1).abs() } else { 0.0 };
                 if pulled && e > e0 + 3.0 {
+                    drifting += 1;
+                }
+                // What the pulls moved: the heading's step on each pulled
+                // sample less the rate's own (near 0 on a straight run).
+                let pulls: f64 = (a.max(1)..b)
+                    .filter(|&i| outs[i].flags.contains(Flags::HDE_APPLIED))
+                    .map(|i| {
+                        let dt = recs[i].t_s - recs[i - 1].t_s;
+                        wrap_deg(outs[i].heading_deg - outs[i - 1].heading_deg)
+                            - outs[i].yaw_rate_dps * dt
+                    })
+                    .sum();
+                let end = wrap_deg(err(b - 1));
+                if end.abs() > wrap_deg(end - pulls).abs() + 3.0 {
                     snaps += 1;
                 }
             }
@@ -312,6 +335,7 @@ fn score(recs: &[Record], outs: &[HeadingOutput], metric: &Metric) -> Score {
                 final_deg: worst_end,
                 max_deg: max,
                 wrong_snaps: snaps,
+                pulled_drifting: drifting,
                 honesty: honesty(recs, outs),
             }
         }
@@ -330,6 +354,7 @@ fn score(recs: &[Record], outs: &[HeadingOutput], metric: &Metric) -> Score {
                 final_deg: (d - expected_deg).abs(),
                 max_deg: (max - expected_deg.abs()).abs(),
                 wrong_snaps: 0,
+                pulled_drifting: 0,
                 honesty: None,
             }
         }
@@ -337,6 +362,7 @@ fn score(recs: &[Record], outs: &[HeadingOutput], metric: &Metric) -> Score {
             final_deg: (outs[outs.len() - 1].heading_deg - expected).abs(),
             max_deg: f64::NAN,
             wrong_snaps: 0,
+            pulled_drifting: 0,
             honesty: None,
         },
     }
@@ -942,14 +968,24 @@ fn main() {
             println!("{line}");
         }
         if row.label.starts_with("room") {
-            let mut line = format!("| {} | wrong snaps (all runs) | 0 |", row.label);
-            for s in &row.scores {
-                line.push_str(&format!(
-                    " {} |",
-                    s.iter().map(|x| x.wrong_snaps).sum::<u32>()
-                ));
+            for (what, target, pick) in [
+                (
+                    "wrong snaps: pulls that moved a run's end > 3 deg away from the truth (all runs)",
+                    "0",
+                    (|x: &Score| x.wrong_snaps) as fn(&Score) -> u32,
+                ),
+                (
+                    "pulled runs that ended > 3 deg further off than they began (all runs)",
+                    "",
+                    |x: &Score| x.pulled_drifting,
+                ),
+            ] {
+                let mut line = format!("| {} | {what} | {target} |", row.label);
+                for s in &row.scores {
+                    line.push_str(&format!(" {} |", s.iter().map(pick).sum::<u32>()));
+                }
+                println!("{line}");
             }
-            println!("{line}");
         }
     }
     let full = methods

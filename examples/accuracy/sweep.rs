@@ -282,7 +282,7 @@ pub(super) fn run(args: &Args) {
         header.push_str(&format!(" {s:+} |"));
         rule.push_str("---|");
     }
-    header.push_str(" all | wrong snaps |");
+    header.push_str(" all | wrong snaps (pulled runs > 3 deg further off) |");
     rule.push_str("---|---|");
     println!("{header}\n{rule}");
     for case in Case::ALL {
@@ -326,12 +326,10 @@ pub(super) fn run(args: &Args) {
                     line.push_str(&format!(" {} |", show(&pick(Some(si)))));
                 }
                 let all = pick(None);
-                let snaps: u32 = all
-                    .iter()
-                    .filter_map(|o| o.as_ref().ok())
-                    .map(|s| s.wrong_snaps)
-                    .sum();
-                line.push_str(&format!(" {} | {} |", show(&all), snaps));
+                let ok = || all.iter().filter_map(|o| o.as_ref().ok());
+                let snaps: u32 = ok().map(|s| s.wrong_snaps).sum();
+                let drifting: u32 = ok().map(|s| s.pulled_drifting).sum();
+                line.push_str(&format!(" {} | {snaps} ({drifting}) |", show(&all)));
                 println!("{line}");
             }
         }
