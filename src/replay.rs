@@ -6,7 +6,9 @@
 use std::io::{self, BufRead};
 
 use crate::clock::Clock;
-use crate::pipeline::{BiasTable, Calibration, DeviceInfo, Pipeline, PipelineConfig, PipelineInit};
+use crate::pipeline::{
+    BiasTable, Calibration, DeviceInfo, MotionBiasPrior, Pipeline, PipelineConfig, PipelineInit,
+};
 use crate::recording::{Record, RecordingError, RecordingReader};
 use crate::sample::{Flags, HeadingOutput, Sample};
 
@@ -53,20 +55,23 @@ pub fn pipeline_for<R: BufRead>(
     config: &PipelineConfig,
     calibration: Option<&Calibration>,
 ) -> Pipeline {
-    pipeline_with_state(reader, config, calibration, BiasTable::default())
+    pipeline_with_state(reader, config, calibration, BiasTable::default(), None)
 }
 
-/// [`pipeline_for`] starting from a persisted bias table (`--state FILE`),
-/// as the daemon starts from the one in its state directory.
+/// [`pipeline_for`] starting from a persisted bias table and bias in
+/// motion (`--state FILE`), as the daemon starts from the ones in its state
+/// directory.
 pub fn pipeline_with_state<R: BufRead>(
     reader: &RecordingReader<R>,
     config: &PipelineConfig,
     calibration: Option<&Calibration>,
     bias_table: BiasTable,
+    motion_bias: Option<MotionBiasPrior>,
 ) -> Pipeline {
     let init = PipelineInit {
         calibration: calibration.cloned().unwrap_or_default(),
         bias_table,
+        motion_bias,
     };
     Pipeline::new(config.clone(), device_info(reader), init)
 }

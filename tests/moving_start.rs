@@ -173,6 +173,7 @@ fn a_moving_start_replayed_with_a_state_file_is_provisional_then_refined_without
     assert!(end < handover);
     let e = output[end]["heading_deg"] - input[end]["truth_heading_deg"];
     assert!(e.abs() < 0.05 * 720.0, "error {e} at the end of the turn");
+    let wide = output[end]["heading_std_deg"];
 
     // Without a state file: the same flags, a std as large as the
     // datasheet's zero-rate level makes it.
@@ -188,6 +189,24 @@ fn a_moving_start_replayed_with_a_state_file_is_provisional_then_refined_without
 
     // evaluate takes the state file too.
     run_ok(&["evaluate", m, "--state", state.to_str().unwrap()]);
+
+    // The same state file with the bias in motion an earlier run learnt
+    // (`[data.motion_bias]`; the turntable has none, known to 0.05 deg/s):
+    // the provisional std no longer carries the motion-bias prior (0.86
+    // deg/s x 8.5 s in quadrature with the scale's 2 % of 720 deg), and it
+    // still covers the error, after the hand-over too.
+    let text = std::fs::read_to_string(&state).unwrap();
+    let learnt = dir.path().join("bias-table-learnt.toml");
+    std::fs::write(
+        &learnt,
+        format!("{text}\n[data.motion_bias]\noffset_dps = 0.0\nstd_dps = 0.05\n"),
+    )
+    .unwrap();
+    let out = run_ok(&["replay", m, "--state", learnt.to_str().unwrap()]);
+    let out = String::from_utf8(out.stdout).unwrap();
+    check_moving_start(&moving, &out, 1.0);
+    let narrow = rows(&out)[end]["heading_std_deg"];
+    assert!(wide - narrow > 1.0, "{narrow} vs {wide}");
 }
 
 #[test]
@@ -214,6 +233,18 @@ fn a_bad_state_file_exits_2_naming_the_file_and_the_key() {
         (
             "format = \"other\"\nversion = 1\nname = \"bias-table\"\n".to_string(),
             "key format",
+        ),
+        (
+            format!(
+                "{header}name = \"bias-table\"\n[data.motion_bias]\noffset_dps = 0.5\nstd_dps = -1.0\n"
+            ),
+            "motion_bias.std_dps",
+        ),
+        (
+            format!(
+                "{header}name = \"bias-table\"\n[data.motion_bias]\noffset_dps = 0.5\nstd_dps = 0.1\nvibration = 2.0\n"
+            ),
+            "vibration",
         ),
     ] {
         let state = dir.path().join("state.toml");

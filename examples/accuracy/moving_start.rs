@@ -10,7 +10,8 @@
 use std::path::Path;
 
 use super::{Case, UNIT_SEEDS, median, par_map, real_cases, records, replay};
-use l3gd20d::pipeline::{BiasTable, DeviceInfo, Pipeline, PipelineConfig, PipelineInit};
+use l3gd20d::daemon::BiasTableState;
+use l3gd20d::pipeline::{Calibration, DeviceInfo, Pipeline, PipelineConfig};
 use l3gd20d::recording::Record;
 use l3gd20d::sample::{Flags, HeadingOutput};
 
@@ -53,34 +54,39 @@ fn at_10s(recs: &[Record], outs: &[HeadingOutput]) -> Option<At10> {
     })
 }
 
-fn full(device: &DeviceInfo, bias_table: BiasTable) -> Pipeline {
-    let init = PipelineInit {
-        bias_table,
-        ..PipelineInit::default()
-    };
-    Pipeline::new(PipelineConfig::default(), device.clone(), init)
+fn full(device: &DeviceInfo, state: &BiasTableState) -> Pipeline {
+    Pipeline::new(
+        PipelineConfig::default(),
+        device.clone(),
+        state.init(Calibration::default()),
+    )
 }
 
-/// The bias table the daemon would have persisted after an earlier run of
-/// the unit (the paper's test on the robot with its still start).
-fn earlier_state(platform: Case, seed: u64, unit_seed: u64) -> BiasTable {
+/// The state file the daemon would have persisted after an earlier run of
+/// the unit (the paper's test on the robot with its still start): the bias
+/// table and the bias in motion the pipeline learnt online
+/// ([`BiasTableState::of`], as the correction thread copies it), through
+/// the file's text and back (as the next start reads it).
+fn earlier_state(platform: Case, seed: u64, unit_seed: u64) -> BiasTableState {
     let spec = platform.spec(seed + STATE_SEED_OFFSET, unit_seed, 0.0);
     let (recs, device, _) = records(&spec);
-    let mut p = full(&device, BiasTable::default());
+    let mut p = full(&device, &BiasTableState::default());
     replay(&mut p, &recs);
-    p.bias_table().clone()
+    let state = BiasTableState::of(&p);
+    let text = toml::to_string(&state).expect("the state serialises");
+    toml::from_str(&text).expect("the state parses back")
 }
 
 fn simulated(platform: Case, seed: u64, unit_seed: u64, with_state: bool) -> Option<At10> {
     let mut spec = platform.spec(seed, unit_seed, 0.0);
     spec.options.moving_start = true;
     let (recs, device, _) = records(&spec);
-    let table = if with_state {
+    let state = if with_state {
         earlier_state(platform, seed, unit_seed)
     } else {
-        BiasTable::default()
+        BiasTableState::default()
     };
-    let mut p = full(&device, table);
+    let mut p = full(&device, &state);
     at_10s(&recs, &replay(&mut p, &recs))
 }
 
@@ -123,7 +129,7 @@ fn row(label: &str, runs: &[At10]) {
 fn bumped(seed: u64, unit_seed: u64) -> (f64, f64) {
     let spec = Case::BumpedStartup.spec(seed, unit_seed, 0.0);
     let (recs, device, _) = records(&spec);
-    let outs = replay(&mut full(&device, BiasTable::default()), &recs);
+    let outs = replay(&mut full(&device, &BiasTableState::default()), &recs);
     let err = |i: usize| outs[i].heading_deg - recs[i].truth_heading_deg.unwrap_or(f64::NAN);
     let start = recs
         .iter()
@@ -197,7 +203,7 @@ pub(super) fn table(real_dir: &Path, seeds: u64, threads: usize) {
         ),
         (
             (Case::PaperRobot, true),
-            "simulated: the same, with the state file of an earlier run",
+            "simulated: the same, with the state file (bias table, bias in motion) of an earlier run",
         ),
     ] {
         let runs: Vec<At10> = results
@@ -214,7 +220,7 @@ pub(super) fn table(real_dir: &Path, seeds: u64, threads: usize) {
         if !name.starts_with("f1tenth") {
             continue;
         }
-        let mut p = full(&device, BiasTable::default());
+        let mut p = full(&device, &BiasTableState::default());
         if let Some(r) = at_10s(&recs, &replay(&mut p, &recs)) {
             row(&format!("real: {name} (no state file)"), &[r]);
         }

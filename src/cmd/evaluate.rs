@@ -39,11 +39,16 @@ pub struct EvaluateArgs {
 
 pub fn run(args: EvaluateArgs) -> anyhow::Result<ExitCode> {
     let (config, calibration) = load_settings(args.config.as_deref(), args.calibration.as_deref())?;
-    let bias_table = load_state(args.state.as_deref())?;
+    let state = load_state(args.state.as_deref())?;
     let mut reader = open_recording(&args.file)?;
     let truth = truth_of(&reader)?;
-    let mut pipeline =
-        pipeline_with_state(&reader, &config.pipeline, calibration.as_ref(), bias_table);
+    let mut pipeline = pipeline_with_state(
+        &reader,
+        &config.pipeline,
+        calibration.as_ref(),
+        state.table(),
+        state.motion_bias(),
+    );
 
     let mut csv = match &args.output {
         Some(p) => Some(HeadingCsvWriter::new(BufWriter::with_capacity(

@@ -10,7 +10,8 @@ use anyhow::Context as _;
 
 use crate::clock::MonotonicClock;
 use crate::config::Config;
-use crate::pipeline::{BiasTable, Calibration};
+use crate::daemon::BiasTableState;
+use crate::pipeline::Calibration;
 use crate::recording::{HeadingCsvWriter, RecordingError, RecordingReader};
 use crate::replay::{Pacer, ReplayError, pipeline_with_state, replay_records};
 
@@ -81,16 +82,16 @@ pub(crate) fn load_settings(
     Ok((config, calibration))
 }
 
-/// Loads `--state FILE`: the daemon's persisted bias table (state
-/// [`crate::daemon::BIAS_TABLE_STATE`]); a file that is not one, or whose
-/// values are out of range, exits 2 naming the file and the key.
-pub(crate) fn load_state(path: Option<&Path>) -> anyhow::Result<BiasTable> {
+/// Loads `--state FILE`: the daemon's persisted bias table and bias in
+/// motion (state [`crate::daemon::BIAS_TABLE_STATE`]); a file that is not
+/// one, or whose values are out of range, exits 2 naming the file and the key.
+pub(crate) fn load_state(path: Option<&Path>) -> anyhow::Result<BiasTableState> {
     match path {
-        None => Ok(BiasTable::default()),
+        None => Ok(BiasTableState::default()),
         Some(p) => crate::state::read_file(
             p,
             crate::daemon::BIAS_TABLE_STATE,
-            crate::daemon::check_bias_table,
+            crate::daemon::check_bias_state,
         )
         .map_err(super::usage),
     }
@@ -98,7 +99,7 @@ pub(crate) fn load_state(path: Option<&Path>) -> anyhow::Result<BiasTable> {
 
 pub fn run(args: ReplayArgs) -> anyhow::Result<ExitCode> {
     let (config, calibration) = load_settings(args.config.as_deref(), args.calibration.as_deref())?;
-    let bias_table = load_state(args.state.as_deref())?;
+    let state = load_state(args.state.as_deref())?;
     // Created here, in the thread that uses it (iceoryx2 ports are not Send).
     let mut publisher = if args.publish {
         let settings = config.publish.settings(args.service_prefix.as_deref());
@@ -109,8 +110,13 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<ExitCode> {
     };
     let start_ns = MonotonicClock::now();
     let mut reader = open_recording(&args.file)?;
-    let mut pipeline =
-        pipeline_with_state(&reader, &config.pipeline, calibration.as_ref(), bias_table);
+    let mut pipeline = pipeline_with_state(
+        &reader,
+        &config.pipeline,
+        calibration.as_ref(),
+        state.table(),
+        state.motion_bias(),
+    );
 
     let out: Box<dyn Write> = match &args.output {
         Some(p) => Box::new(BufWriter::with_capacity(1 << 18, create_output(p)?)),

@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 use crate::acquire::{Consumer, Handover};
 use crate::clock::MonotonicClock;
-use crate::pipeline::{Calibration, Pipeline, PipelineConfig, PipelineInit, PipelineStatus};
+use crate::pipeline::{Calibration, Pipeline, PipelineConfig, PipelineStatus};
 use crate::publish::message::REJECTED_OUTPUT_HOLD_S;
 use crate::publish::{
     CalibrationState, ControlRequest, ControlResponse, DaemonState, DegradedReasons, HeadingV1,
@@ -283,10 +283,10 @@ pub fn run(
                     calibration,
                 } => {
                     let heading = last.map_or(0.0, |h| h.heading_deg);
-                    let init = PipelineInit {
-                        calibration: calibration.unwrap_or_default(),
-                        ..PipelineInit::default()
-                    };
+                    // What this run has learnt (the bias table, the bias
+                    // in motion) carries over, as it would to the next run.
+                    let init =
+                        super::BiasTableState::of(&pipeline).init(calibration.unwrap_or_default());
                     let mut p = Pipeline::new(*pcfg, pipeline.device().clone(), init);
                     p.set_heading_deg(heading);
                     pipeline = p;
@@ -368,7 +368,7 @@ pub fn run(
             }
             *shared.status.lock().unwrap_or_else(|p| p.into_inner()) = st;
             *shared.bias_table.lock().unwrap_or_else(|p| p.into_inner()) =
-                Some(pipeline.bias_table().clone());
+                Some(super::BiasTableState::of(&pipeline));
             next_status = now + status_interval;
         }
     }
@@ -386,7 +386,7 @@ pub fn run(
     );
     st.state = DaemonState::Stopping as u32;
     *shared.bias_table.lock().unwrap_or_else(|p| p.into_inner()) =
-        Some(pipeline.bias_table().clone());
+        Some(super::BiasTableState::of(&pipeline));
     let _ = publisher.publish_status(&st);
     *shared.status.lock().unwrap_or_else(|p| p.into_inner()) = st;
 }

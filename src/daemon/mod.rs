@@ -26,7 +26,7 @@ use std::time::Duration;
 use crate::acquire::{self, Counters};
 use crate::calib::file::CalibFileError;
 use crate::config::{Bus, Config, ConfigError};
-use crate::pipeline::{BiasTable, Calibration, Pipeline, PipelineInit};
+use crate::pipeline::{BiasBin, BiasTable, Calibration, MotionBiasPrior, Pipeline, PipelineInit};
 use crate::publish::{PublishError, PublishSettings, StatusV2};
 use crate::state::{LoadOutcome, StateStore};
 use device::GyroError;
@@ -89,9 +89,9 @@ pub struct Shared {
     pub status: Mutex<StatusV2>,
     /// The acquisition thread's counters.
     pub counters: Arc<Counters>,
-    /// The pipeline's bias table as last copied by the correction thread,
-    /// for the control plane to persist.
-    pub bias_table: Mutex<Option<BiasTable>>,
+    /// The pipeline's bias table (and its bias in motion) as last copied by
+    /// the correction thread, for the control plane to persist.
+    pub bias_table: Mutex<Option<BiasTableState>>,
 }
 
 impl Shared {
@@ -123,12 +123,16 @@ impl Shared {
             .clone();
         if let Some(table) = table {
             // Never persist what would be refused at the next start.
-            if let Err(e) = check_bias_table(&table) {
+            if let Err(e) = check_bias_state(&table) {
                 tracing::error!("not saving the bias table: {e}");
                 return;
             }
             match store.save(BIAS_TABLE_STATE, &table) {
-                Ok(()) => tracing::debug!(bins = table.bins.len(), "bias table saved"),
+                Ok(()) => tracing::debug!(
+                    bins = table.bins.len(),
+                    motion_bias = table.motion_bias.is_some(),
+                    "bias table saved"
+                ),
                 Err(e) => tracing::warn!(
                     "cannot save the bias table in {}: {e}",
                     store.directory().display()
@@ -267,12 +271,117 @@ pub fn check_bias_table(t: &BiasTable) -> Result<(), String> {
     Ok(())
 }
 
-/// The persisted bias table, if a valid one is there; anything else is
-/// logged and ignored (never fatal).
-pub fn load_bias_table(store: &StateStore) -> Option<BiasTable> {
-    match store.load_valid::<BiasTable>(BIAS_TABLE_STATE, check_bias_table) {
+/// The data of the `bias-table` state file: the temperature-binned still
+/// bias table and, optional (files written before it load unchanged), the
+/// bias in motion the pipeline learnt online ([`Pipeline::motion_bias_estimate`]):
+///
+/// ```toml
+/// [[data.bins]]
+/// temp_c = 31.0
+/// bias_dps = [0.41, -0.22, 1.03]
+/// weight_s = 20.0
+///
+/// [data.motion_bias]
+/// offset_dps = -0.62
+/// std_dps = 0.03
+/// ```
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BiasTableState {
+    /// Bins sorted by temperature (see [`BiasTable`]).
+    pub bins: Vec<BiasBin>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub motion_bias: Option<MotionBiasState>,
+}
+
+/// `[data.motion_bias]` of the `bias-table` state file: the z bias in
+/// motion less the still bias, learnt without a calibration's motion-bias
+/// table (ignored when one is in force).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MotionBiasState {
+    /// deg/s, within +-[`MAX_MOTION_BIAS_DPS`].
+    pub offset_dps: f64,
+    /// Its standard deviation, deg/s, within 0..=[`MAX_MOTION_BIAS_DPS`].
+    pub std_dps: f64,
+}
+
+impl BiasTableState {
+    /// What the daemon persists of a pipeline.
+    pub fn of(pipeline: &Pipeline) -> Self {
+        BiasTableState {
+            bins: pipeline.bias_table().bins.clone(),
+            motion_bias: pipeline.motion_bias_estimate().map(|m| MotionBiasState {
+                offset_dps: m.offset_dps,
+                std_dps: m.std_dps,
+            }),
+        }
+    }
+
+    /// The still bias table.
+    pub fn table(&self) -> BiasTable {
+        BiasTable {
+            bins: self.bins.clone(),
+        }
+    }
+
+    /// The bias in motion for [`PipelineInit::motion_bias`].
+    pub fn motion_bias(&self) -> Option<MotionBiasPrior> {
+        self.motion_bias.map(|m| MotionBiasPrior {
+            offset_dps: m.offset_dps,
+            std_dps: m.std_dps,
+        })
+    }
+
+    /// The pipeline's start from this state and `calibration`.
+    pub fn init(&self, calibration: Calibration) -> PipelineInit {
+        PipelineInit {
+            calibration,
+            bias_table: self.table(),
+            motion_bias: self.motion_bias(),
+        }
+    }
+}
+
+/// Largest |bias in motion| and its std a state file may hold, deg/s: the
+/// online estimate's safety limit is at most this
+/// (`[pipeline.motion_bias] refine_max_dps`, 0..=10).
+pub const MAX_MOTION_BIAS_DPS: f64 = 10.0;
+
+/// The state file's values within their documented ranges
+/// ([`check_bias_table`], and `motion_bias.offset_dps` in
+/// +-[`MAX_MOTION_BIAS_DPS`], `motion_bias.std_dps` in
+/// 0..=[`MAX_MOTION_BIAS_DPS`]). The error names the key and the value.
+pub fn check_bias_state(s: &BiasTableState) -> Result<(), String> {
+    check_bias_table(&s.table())?;
+    if let Some(m) = s.motion_bias {
+        if !(m.offset_dps.is_finite() && m.offset_dps.abs() <= MAX_MOTION_BIAS_DPS) {
+            return Err(format!(
+                "motion_bias.offset_dps = {} is outside -{MAX_MOTION_BIAS_DPS}..={MAX_MOTION_BIAS_DPS} deg/s",
+                m.offset_dps
+            ));
+        }
+        if !(m.std_dps.is_finite() && (0.0..=MAX_MOTION_BIAS_DPS).contains(&m.std_dps)) {
+            return Err(format!(
+                "motion_bias.std_dps = {} is outside 0..={MAX_MOTION_BIAS_DPS} deg/s",
+                m.std_dps
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The persisted bias table (and bias in motion), if a valid one is there;
+/// anything else is logged and ignored (never fatal).
+pub fn load_bias_table(store: &StateStore) -> Option<BiasTableState> {
+    match store.load_valid::<BiasTableState>(BIAS_TABLE_STATE, check_bias_state) {
         LoadOutcome::Loaded(t) => {
-            tracing::info!(bins = t.bins.len(), dir = %store.directory().display(), "bias table loaded");
+            tracing::info!(
+                bins = t.bins.len(),
+                motion_bias = t.motion_bias.is_some(),
+                dir = %store.directory().display(),
+                "bias table loaded"
+            );
             Some(t)
         }
         LoadOutcome::Missing => None,
@@ -620,10 +729,9 @@ pub fn run(job: RunJob) -> Result<(), DaemonError> {
     let pipeline = Pipeline::new(
         cfg.pipeline.clone(),
         dev.device_info.clone(),
-        PipelineInit {
-            calibration: calibration.unwrap_or_default(),
-            bias_table: load_bias_table(&store).unwrap_or_default(),
-        },
+        load_bias_table(&store)
+            .unwrap_or_default()
+            .init(calibration.unwrap_or_default()),
     );
 
     let (ready_tx, ready_rx) = mpsc::sync_channel(1);
@@ -713,4 +821,97 @@ pub fn run(job: RunJob) -> Result<(), DaemonError> {
     acq_result?;
     tracing::info!("stopped: {}", stop_summary(&shared));
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn write(dir: &std::path::Path, data: &str) {
+        let text = format!(
+            "format = \"l3gd20d-state\"\nversion = 1\nname = \"bias-table\"\nsaved_unix_s = 0\n\n{data}"
+        );
+        std::fs::write(dir.join("bias-table.toml"), text).unwrap();
+    }
+
+    const BIN: &str =
+        "[[data.bins]]\ntemp_c = 31.0\nbias_dps = [0.1, -0.2, 1.0]\nweight_s = 20.0\n";
+
+    #[test]
+    fn a_bias_table_file_without_the_bias_in_motion_still_loads() {
+        let dir = tempfile::tempdir().unwrap();
+        write(dir.path(), BIN);
+        let s = load_bias_table(&StateStore::new(dir.path())).expect("loads");
+        assert_eq!(s.bins.len(), 1);
+        assert_eq!(s.motion_bias, None);
+        assert_eq!(s.init(Calibration::default()).motion_bias, None);
+    }
+
+    #[test]
+    fn the_bias_in_motion_round_trips_through_the_state_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = StateStore::new(dir.path());
+        let state = BiasTableState {
+            bins: vec![BiasBin {
+                temp_c: 31.0,
+                bias_dps: [0.1, -0.2, 1.0],
+                weight_s: 20.0,
+            }],
+            motion_bias: Some(MotionBiasState {
+                offset_dps: -0.62,
+                std_dps: 0.03,
+            }),
+        };
+        store.save(BIAS_TABLE_STATE, &state).unwrap();
+        let text = std::fs::read_to_string(dir.path().join("bias-table.toml")).unwrap();
+        assert!(text.contains("[data.motion_bias]"), "{text}");
+        assert_eq!(load_bias_table(&store), Some(state.clone()));
+        let init = state.init(Calibration::default());
+        assert_eq!(
+            init.motion_bias,
+            Some(MotionBiasPrior {
+                offset_dps: -0.62,
+                std_dps: 0.03
+            })
+        );
+        assert_eq!(init.bias_table.bins, state.bins);
+        // Without one, the key is left out (an older build reads the file).
+        let bare = BiasTableState {
+            motion_bias: None,
+            ..state
+        };
+        store.save(BIAS_TABLE_STATE, &bare).unwrap();
+        let text = std::fs::read_to_string(dir.path().join("bias-table.toml")).unwrap();
+        assert!(!text.contains("motion_bias"), "{text}");
+    }
+
+    #[test]
+    fn a_bias_in_motion_out_of_range_or_unknown_is_refused_naming_the_key() {
+        for (data, key) in [
+            (
+                "[data.motion_bias]\noffset_dps = 11.0\nstd_dps = 0.1\n",
+                "motion_bias.offset_dps = 11",
+            ),
+            (
+                "[data.motion_bias]\noffset_dps = 0.5\nstd_dps = nan\n",
+                "motion_bias.std_dps = NaN",
+            ),
+            ("[data.motion_bias]\noffset_dps = 0.5\n", "std_dps"),
+            (
+                "[data.motion_bias]\noffset_dps = 0.5\nstd_dps = 0.1\nscale = 1.0\n",
+                "scale",
+            ),
+        ] {
+            let dir = tempfile::tempdir().unwrap();
+            write(dir.path(), &format!("{BIN}\n{data}"));
+            match StateStore::new(dir.path())
+                .load_valid::<BiasTableState>(BIAS_TABLE_STATE, check_bias_state)
+            {
+                LoadOutcome::Corrupt { reason, .. } => {
+                    assert!(reason.contains(key), "{key}: {reason}")
+                }
+                other => panic!("{key}: {other:?}"),
+            }
+        }
+    }
 }

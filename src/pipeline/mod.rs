@@ -80,6 +80,7 @@ use inclination::InclinationConfig;
 use kalman::KalmanConfig;
 use motion_bias::{MotionBias, MotionBiasConfig};
 use running::Running;
+pub use startup::MotionBiasPrior;
 use startup::{Carry, Startup, StartupConfig, StartupResult, StartupStep, TableBias};
 use stillness::StillnessConfig;
 use temperature::{Temperature, TemperatureConfig};
@@ -220,6 +221,15 @@ pub struct PipelineInit {
     pub calibration: Calibration,
     /// The start-up fallback, and the temperature slope in motion.
     pub bias_table: BiasTable,
+    /// The bias in motion (less the still bias) an earlier run learnt
+    /// online ([`Pipeline::motion_bias_estimate`], persisted in the state
+    /// file with the bias table): the provisional heading of a moving start
+    /// removes it and counts its std (widened by
+    /// [`motion_bias::CALIBRATION_WANDER_DPS`]) instead of the motion-bias
+    /// stage's prior. It must have been learnt with a calibration's
+    /// motion-bias table in force: with one it is ignored (the online part
+    /// is only what that table missed).
+    pub motion_bias: Option<MotionBiasPrior>,
 }
 
 /// What outlives a re-calibration: the settings, the unit's calibration and
@@ -240,18 +250,15 @@ enum Phase {
 }
 
 impl Phase {
-    /// `calibrated`: the unit's calibration has a motion-bias table.
-    fn starting(config: &PipelineConfig, device: &DeviceInfo, calibrated: bool) -> Self {
-        // The motion-bias stage's prior: how far the bias in motion may be
-        // from the still one (the offset and its vibration slope at the
-        // nominal vibration).
-        let mb = &config.motion_bias;
-        let motion_bias_std = if calibrated {
-            mb.refine_prior_dps.hypot(0.5 * mb.refine_prior_dps)
-        } else {
-            mb.uncalibrated_prior_dps
-                .hypot(mb.uncalibrated_vibration_prior_dps)
-        };
+    /// `calibrated`: the unit's calibration has a motion-bias table;
+    /// `persisted`: an earlier run's bias in motion (see
+    /// [`PipelineInit::motion_bias`]).
+    fn starting(
+        config: &PipelineConfig,
+        device: &DeviceInfo,
+        calibrated: bool,
+        persisted: Option<MotionBiasPrior>,
+    ) -> Self {
         Phase::Starting(Box::new(
             Startup::new(
                 config.startup.clone(),
@@ -261,8 +268,55 @@ impl Phase {
             .with_zero_rate_level(startup::datasheet_zero_rate_level_dps(
                 device.sensitivity_dps,
             ))
-            .with_motion_bias_std(motion_bias_std),
+            .with_motion_bias(startup_motion_bias(config, calibrated, persisted)),
         ))
+    }
+}
+
+/// The motion-bias stage's prior: how far the bias in motion may be from
+/// the still one (the offset and its vibration slope at the nominal
+/// vibration), deg/s.
+fn motion_bias_prior_std(config: &PipelineConfig, calibrated: bool) -> f64 {
+    let mb = &config.motion_bias;
+    if calibrated {
+        mb.refine_prior_dps.hypot(0.5 * mb.refine_prior_dps)
+    } else {
+        mb.uncalibrated_prior_dps
+            .hypot(mb.uncalibrated_vibration_prior_dps)
+    }
+}
+
+/// The bias in motion start-up removes while the robot moves: an earlier
+/// run's estimate when it is more certain than the stage's prior (its std
+/// widened by how far a unit's bias in motion moves between runs), else 0
+/// with the prior. Only the prior when the motion-bias stage is off (the
+/// running phase removes none either) or a calibration's table is in force
+/// (the persisted estimate is learnt without one).
+fn startup_motion_bias(
+    config: &PipelineConfig,
+    calibrated: bool,
+    persisted: Option<MotionBiasPrior>,
+) -> MotionBiasPrior {
+    let prior = MotionBiasPrior {
+        offset_dps: 0.0,
+        std_dps: motion_bias_prior_std(config, calibrated),
+    };
+    if !config.motion_bias.enabled || calibrated {
+        return prior;
+    }
+    match persisted {
+        Some(p) if p.offset_dps.is_finite() && p.std_dps.is_finite() => {
+            let std_dps = p.std_dps.abs().hypot(motion_bias::CALIBRATION_WANDER_DPS);
+            if std_dps < prior.std_dps {
+                MotionBiasPrior {
+                    offset_dps: p.offset_dps,
+                    std_dps,
+                }
+            } else {
+                prior
+            }
+        }
+        _ => prior,
     }
 }
 
@@ -296,6 +350,10 @@ pub struct Pipeline {
     /// still being spread, the start-up rotation's std); `None` after a
     /// still start.
     carry: Option<Carry>,
+    /// The bias in motion this run started from ([`PipelineInit::motion_bias`]),
+    /// carried forward by [`Pipeline::motion_bias_estimate`] when this run
+    /// learns none.
+    persisted_motion_bias: Option<MotionBiasPrior>,
     heading_offset: f64,
     device: DeviceInfo,
     guard: guard::OutputGuard,
@@ -306,13 +364,16 @@ impl Pipeline {
         let PipelineInit {
             calibration,
             bias_table,
+            motion_bias,
         } = init;
+        let calibrated = !calibration.motion_bias.is_empty();
         Pipeline {
             decoder: Decoder::new(device.sensitivity_dps),
             timebase: Timebase::new(config.timebase.clone(), device.odr_hz),
             stuck: StuckSensor::new(config.fault.clone()),
-            phase: Phase::starting(&config, &device, !calibration.motion_bias.is_empty()),
+            phase: Phase::starting(&config, &device, calibrated, motion_bias),
             carry: None,
+            persisted_motion_bias: motion_bias,
             unit: Unit {
                 motion_bias: MotionBias::new(config.motion_bias.clone(), &calibration.motion_bias)
                     .with_calibrated_std(calibration.motion_bias_std_dps),
@@ -343,6 +404,7 @@ impl Pipeline {
             &self.unit.config,
             &self.device,
             !self.unit.calibration.motion_bias.is_empty(),
+            self.motion_bias_estimate(),
         );
         self.carry = None;
         self.heading_offset = 0.0;
@@ -352,6 +414,35 @@ impl Pipeline {
     /// The bias table as grown so far (for the daemon to persist).
     pub fn bias_table(&self) -> &BiasTable {
         self.unit.temperature.table()
+    }
+
+    /// The bias in motion less the still bias, for the daemon to persist
+    /// with the bias table (the next run's [`PipelineInit::motion_bias`]):
+    /// the motion-bias stage's online estimate (offset and its std, at the
+    /// vibration it learnt it at) once it has learnt one (its std under
+    /// half the stage's prior), else what this run started from. `None`
+    /// with a calibration's motion-bias table in force (the online part is
+    /// only what the table missed; start-up uses the prior then) or with
+    /// the online refinement off.
+    pub fn motion_bias_estimate(&self) -> Option<MotionBiasPrior> {
+        let cfg = &self.unit.config.motion_bias;
+        if !(cfg.enabled && cfg.refine_online) || !self.unit.calibration.motion_bias.is_empty() {
+            return None;
+        }
+        let mb = &self.unit.motion_bias;
+        let (std_dps, _) = mb.online_std();
+        let offset_dps = mb.online_offset();
+        if offset_dps.is_finite()
+            && std_dps.is_finite()
+            && std_dps < 0.5 * cfg.uncalibrated_prior_dps
+        {
+            Some(MotionBiasPrior {
+                offset_dps,
+                std_dps,
+            })
+        } else {
+            self.persisted_motion_bias
+        }
     }
 
     pub fn status(&self) -> PipelineStatus {
@@ -466,7 +557,12 @@ impl Pipeline {
                                 flags: out.flags | Flags::DEGRADED,
                                 ..out
                             },
-                            None => out,
+                            // Still since the start: held at 0, with the
+                            // rotation the noise could hide as its std.
+                            None => HeadingOutput {
+                                heading_std_deg: startup.still_std_deg(),
+                                ..out
+                            },
                         }
                     }
                     StartupStep::Done(res) => {
@@ -626,6 +722,58 @@ mod tests {
     }
 
     #[test]
+    fn the_persisted_bias_in_motion_is_used_at_start_and_carried_forward() {
+        let persisted = MotionBiasPrior {
+            offset_dps: 0.6,
+            std_dps: 0.04,
+        };
+        let cfg = config(2.0);
+        let used = startup_motion_bias(&cfg, false, Some(persisted));
+        assert_eq!(used.offset_dps, 0.6);
+        assert!((used.std_dps - 0.04f64.hypot(motion_bias::CALIBRATION_WANDER_DPS)).abs() < 1e-12);
+        // Less certain than the stage's prior: the prior.
+        let vague = MotionBiasPrior {
+            offset_dps: 0.6,
+            std_dps: 5.0,
+        };
+        let prior = startup_motion_bias(&cfg, false, Some(vague));
+        assert_eq!(prior.offset_dps, 0.0);
+        assert_eq!(prior.std_dps, motion_bias_prior_std(&cfg, false));
+        // With a calibration's motion-bias table: not used, not persisted.
+        assert_eq!(
+            startup_motion_bias(&cfg, true, Some(persisted)).offset_dps,
+            0.0
+        );
+        let cal = Calibration {
+            motion_bias: vec![MotionBiasPoint {
+                vibration: 1.0,
+                temperature_c: 0.0,
+                offset_dps: -0.5,
+            }],
+            ..Calibration::default()
+        };
+        let init = |calibration, motion_bias| PipelineInit {
+            calibration,
+            motion_bias,
+            ..PipelineInit::default()
+        };
+        let p = Pipeline::new(cfg.clone(), dev(), init(cal, Some(persisted)));
+        assert_eq!(p.motion_bias_estimate(), None);
+        // Nothing learnt in this run: what it started from goes on.
+        let mut p = Pipeline::new(
+            cfg.clone(),
+            dev(),
+            init(Calibration::default(), Some(persisted)),
+        );
+        for i in 0..300 {
+            p.push(&sample(i as f64 * 0.01, [0, 0, 50]));
+        }
+        assert_eq!(p.motion_bias_estimate(), Some(persisted));
+        let p = Pipeline::new(cfg, dev(), PipelineInit::default());
+        assert_eq!(p.motion_bias_estimate(), None);
+    }
+
+    #[test]
     fn recalibrating_restarts_start_up_and_keeps_the_heading() {
         let mut p = Pipeline::new(config(0.5), dev(), PipelineInit::default());
         let mut t = 0.0;
@@ -655,12 +803,25 @@ mod tests {
         assert_eq!(o.flags & Flags::CALIBRATING, Flags::CALIBRATING);
         assert_eq!(o.motion_state, MotionState::Calibrating);
         assert!(matches!(p.status(), PipelineStatus::Calibrating { .. }));
+        // Held at 0 with an honest std: never 0; the noise integrated over
+        // the still samples (0.175 deg/s over 200 x 0.01 s: 0.025 deg).
+        assert_eq!(o.heading_std_deg, uncertainty::MIN_STD_DEG);
         let mut n = Noise(1);
         let mut last = o;
+        let mut std = o.heading_std_deg;
         for i in 1..400 {
             let z = 100.0 + n.counts(20.0);
             last = p.push(&sample(i as f64 * 0.01, [0, 0, z.round() as i16]));
+            if last.flags.contains(Flags::CALIBRATING) {
+                assert_eq!(last.heading_deg, 0.0);
+                assert!(
+                    last.heading_std_deg >= uncertainty::MIN_STD_DEG,
+                    "sample {i}"
+                );
+                std = last.heading_std_deg;
+            }
         }
+        assert!(std > 0.02 && std < 0.03, "{std}");
         assert!(!last.flags.contains(Flags::CALIBRATING));
         assert_eq!(last.motion_state, MotionState::Still);
         assert!(matches!(

@@ -29,6 +29,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::uncertainty::MIN_STD_DEG;
+
 /// `[pipeline.startup]`
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -123,7 +125,14 @@ pub struct StartupResult {
     pub bias: [f64; 3],
     /// Per-sample noise (standard deviation) per axis, deg/s.
     pub noise: [f64; 3],
-    /// Standard error of `bias[2]`, deg/s (with the samples' correlation).
+    /// Standard error of `bias[2]`, deg/s (with the samples' correlation),
+    /// from which the running phase's Kalman filter starts its bias. For
+    /// the [`BiasSource::Table`] and [`BiasSource::Zero`] fallbacks it is
+    /// still that of the (short or empty) still stretch, not their own
+    /// spread (the table's, the datasheet's level / sqrt(3)): handing the
+    /// filter the Zero fallback's 5.8 deg/s improved the final error of
+    /// simulated moving starts but made their largest and RMS error worse
+    /// (issue 16 boot note). The provisional heading's std uses their own.
     pub bias_std_z: f64,
     /// How much more a mean of z samples varies than independent samples of
     /// the same spread would: (1 + rho) / (1 - rho) from the lag-1
@@ -283,6 +292,18 @@ pub struct TableBias {
     pub std_dps: f64,
 }
 
+/// The bias in motion relative to the still bias, as an earlier run of the
+/// unit learnt it online (the motion-bias stage's estimate, persisted in the
+/// state file) or as the stage's prior says units are: start-up removes it
+/// from the rotation while the robot moves and counts its uncertainty.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MotionBiasPrior {
+    /// Bias in motion minus the still bias, deg/s (0 when nothing is known).
+    pub offset_dps: f64,
+    /// Its standard deviation, deg/s.
+    pub std_dps: f64,
+}
+
 /// The largest zero-rate level the datasheet allows at a sensitivity, deg/s
 /// (L3GD20: +-10 at 250 dps full scale, +-15 at 500, +-75 at 2000; see
 /// DESIGN.md section 2). With no still data and no table the provisional
@@ -363,9 +384,10 @@ impl Blend {
 
 /// What start-up hands to the running phase beyond [`StartupResult`]: the
 /// correction still being spread, and the uncertainty of the rotation kept
-/// from start-up that the running filter does not know about (the final
-/// bias's error over the time in motion, and the noise; the scale's is the
-/// running std's, which acts on the whole heading).
+/// from start-up that the running filter does not know about: the final
+/// bias's (and the bias in motion's) error over the time in motion, the
+/// noise, and the scale's on the rotation kept (the running phase's scale
+/// term counts only the angle turned after the hand-over).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Carry {
     pub blend: Blend,
@@ -420,6 +442,12 @@ pub struct Startup {
     /// How far the bias in motion may be from the still bias, deg/s (the
     /// motion-bias stage's prior; the provisional heading cannot learn it).
     motion_bias_std_dps: f64,
+    /// The bias in motion less the still bias, deg/s (an earlier run's
+    /// estimate; 0 without one): removed from the rotation in motion.
+    motion_bias_dps: f64,
+    /// Sum of dt^2 over every sample (the std of the heading held at 0
+    /// while the robot stands still at start).
+    elapsed_dt2: f64,
     /// The current block holds a sample that was motion by the provisional test.
     block_moving: bool,
     /// ... by a test against a measured still window (or absolute): such a
@@ -428,10 +456,9 @@ pub struct Startup {
     /// The provisional estimate at the previous sample, deg.
     target: f64,
     blend: Blend,
-    /// Standard deviation of the provisional estimate (blend aside), deg.
+    /// Standard deviation of the provisional estimate (blend aside), deg:
+    /// what [`Carry`] hands on.
     estimate_std: f64,
-    /// ... without its scale term (what [`Carry`] hands on), deg.
-    carried_std: f64,
     last: Option<Provisional>,
 }
 
@@ -453,12 +480,13 @@ impl Startup {
             restarts: 0,
             zero_level_dps: datasheet_zero_rate_level_dps(8.75e-3),
             motion_bias_std_dps: 0.0,
+            motion_bias_dps: 0.0,
+            elapsed_dt2: 0.0,
             block_moving: false,
             block_motion_vs_window: false,
             target: 0.0,
             blend,
             estimate_std: 0.0,
-            carried_std: 0.0,
             last: None,
         }
     }
@@ -478,8 +506,32 @@ impl Startup {
         self
     }
 
+    /// The bias in motion (relative to the still bias) and its
+    /// uncertainty: an earlier run's estimate from the state file, or the
+    /// motion-bias stage's prior (offset 0). The offset is removed from the
+    /// rotation in motion; the std widens the provisional std by it times
+    /// the time in motion. Not finite: 0 and no widening.
+    pub fn with_motion_bias(mut self, prior: MotionBiasPrior) -> Self {
+        self.motion_bias_dps = if prior.offset_dps.is_finite() {
+            prior.offset_dps
+        } else {
+            0.0
+        };
+        self.with_motion_bias_std(prior.std_dps)
+    }
+
     pub fn restarts(&self) -> u32 {
         self.restarts
+    }
+
+    /// The std of the heading held at exactly 0 while the robot has stood
+    /// still since the start, deg: the rotation the noise could hide (the
+    /// z noise integrated over the samples so far, as the running phase
+    /// would integrate it), at least [`MIN_STD_DEG`]: 0 would promise a
+    /// perfect heading.
+    pub fn still_std_deg(&self) -> f64 {
+        let noise = self.reference(None).noise[2];
+        (noise * self.elapsed_dt2.sqrt()).max(MIN_STD_DEG)
     }
 
     /// Seconds of still data in the current window.
@@ -496,7 +548,7 @@ impl Startup {
     pub fn carry(&self) -> Carry {
         Carry {
             blend: self.blend,
-            startup_std_deg: self.carried_std,
+            startup_std_deg: self.estimate_std,
             provisional: self.blend.is_active(),
         }
     }
@@ -549,13 +601,13 @@ impl Startup {
         temp_abs_c: f64,
         table: Option<TableBias>,
     ) -> StartupStep {
-        let table_bias = table.map(|t| t.bias);
         // The provisional test of this sample, against the reference before it.
         let reference = self.reference(table);
         let (moving, vs_window) = self.sample_is_motion(w, &reference);
         self.block_moving |= moving;
         self.block_motion_vs_window |= vs_window;
         self.elapsed += dt;
+        self.elapsed_dt2 += dt * dt;
         self.block.add(w, dt, temp_abs_c);
         self.block_wdt += w[2] * dt;
         let mut restarted = false;
@@ -607,12 +659,17 @@ impl Startup {
                 self.best = self.window;
             }
             let best = self.best;
+            // The Table and Zero fallbacks hand the running phase's filter
+            // a still stretch's standard error (default_noise_dps without
+            // one), not their own spread: their own (the table's at this
+            // temperature, the datasheet's level / sqrt(3)) made the
+            // largest error of moving starts worse (see the field's doc).
             let res = if best.blocks > 0.0 && best.all.dur >= self.cfg.min_fallback_s {
                 self.result(&best, BiasSource::ShortStill)
-            } else if let Some(b) = table_bias {
+            } else if let Some(t) = table {
                 let mut r = self.result(&best, BiasSource::Table);
-                r.bias = b;
-                r.heading_deg = self.moving_heading(b[2]);
+                r.bias = t.bias;
+                r.heading_deg = self.moving_heading(t.bias[2]);
                 r
             } else if best.blocks > 0.0 {
                 self.result(&best, BiasSource::ShortStill)
@@ -700,7 +757,8 @@ impl Startup {
             // Still since the start: heading exactly 0.
             return None;
         }
-        let b = r.bias[2];
+        // The bias in motion: the still one and the motion offset.
+        let b = r.bias[2] + self.motion_bias_dps;
         let target = wdt - b * t;
         let rate = w[2] - b;
         let own = if own { rate * dt } else { 0.0 };
@@ -711,11 +769,12 @@ impl Startup {
         // net heading, not on the turns back and forth.
         let bias_std = r.bias_std[2].hypot(self.motion_bias_std_dps);
         let var = (bias_std * t).powi(2) + r.noise[2].powi(2) * dt2;
-        self.carried_std = var.sqrt();
         self.estimate_std = (var + (PROVISIONAL_SCALE_STD * target).powi(2)).sqrt();
         let p = Provisional {
             heading_deg: target + offset,
-            std_deg: self.estimate_std + offset.abs() / 3.0,
+            // At least the running phase's floor (the first sample, with
+            // no dt yet, would state 0).
+            std_deg: (self.estimate_std + offset.abs() / 3.0).max(MIN_STD_DEG),
             bias_z_dps: b,
             rate_dps: if own != 0.0 { rate } else { 0.0 },
         };
@@ -740,8 +799,10 @@ impl Startup {
         })
     }
 
+    /// The rotation in the motion sums less the still bias `bias_z` and
+    /// the bias in motion ([`Startup::with_motion_bias`]).
     fn moving_heading(&self, bias_z: f64) -> f64 {
-        self.moving_wdt - bias_z * self.moving_dt
+        self.moving_wdt - (bias_z + self.motion_bias_dps) * self.moving_dt
     }
 
     fn result(&self, win: &WindowAcc, source: BiasSource) -> StartupResult {
@@ -1026,6 +1087,52 @@ mod tests {
             p.heading_deg
         );
         assert!(p.std_deg > 1.4 && p.std_deg < 2.5, "{}", p.std_deg);
+    }
+
+    #[test]
+    fn an_earlier_runs_bias_in_motion_is_removed_and_its_std_replaces_the_prior() {
+        // Turning from the first sample; the table knows the still bias
+        // (2.0), the robot reads 0.8 deg/s more in motion, which an earlier
+        // run learnt to 0.03 deg/s.
+        let table = Some(TableBias {
+            bias: [0.0, 0.0, 2.0],
+            std_dps: 0.15,
+        });
+        let run = |prior: MotionBiasPrior| {
+            let mut st = Startup::new(StartupConfig::default(), 10.0, 20.0).with_motion_bias(prior);
+            let (out, _) =
+                provisional_run(&mut st, 10.0, |t| 45.0 * (t * 0.7).sin(), 2.8, table, 16);
+            let (_, truth, p) = *out.last().unwrap();
+            let p = p.unwrap();
+            (p.heading_deg - truth, p.std_deg, p.bias_z_dps)
+        };
+        let (e_known, std_known, b) = run(MotionBiasPrior {
+            offset_dps: 0.8,
+            std_dps: 0.03,
+        });
+        assert!((b - 2.8).abs() < 1e-12, "{b}");
+        let (e_prior, std_prior, _) = run(MotionBiasPrior {
+            offset_dps: 0.0,
+            std_dps: 0.86,
+        });
+        // Not removed: 0.8 deg/s too much for 10 s.
+        assert!((e_prior - 8.0).abs() < 0.6, "{e_prior}");
+        assert!(e_known.abs() < 0.6, "{e_known}");
+        assert!(e_prior.abs() <= 3.0 * std_prior, "{e_prior} vs {std_prior}");
+        assert!(e_known.abs() <= 3.0 * std_known, "{e_known} vs {std_known}");
+        assert!(std_known < 0.3 * std_prior, "{std_known} vs {std_prior}");
+    }
+
+    #[test]
+    fn the_heading_held_at_zero_while_still_states_the_noise_it_could_hide() {
+        let mut st = Startup::new(StartupConfig::default(), 10.0, 30.0);
+        assert_eq!(st.still_std_deg(), MIN_STD_DEG);
+        let (out, _) = provisional_run(&mut st, 5.0, |_| 0.0, 1.0, None, 18);
+        assert!(out.iter().all(|(_, _, p)| p.is_none()));
+        // 0.2 deg/s of noise over 500 samples of 0.01 s.
+        let want = 0.2 * (500.0f64 * 1e-4).sqrt();
+        let got = st.still_std_deg();
+        assert!((got - want).abs() < 0.2 * want, "{got} vs {want}");
     }
 
     #[test]
