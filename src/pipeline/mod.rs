@@ -426,7 +426,8 @@ impl Pipeline {
     /// the online refinement off.
     pub fn motion_bias_estimate(&self) -> Option<MotionBiasPrior> {
         let cfg = &self.unit.config.motion_bias;
-        if !(cfg.enabled && cfg.refine_online) || !self.unit.calibration.motion_bias.is_empty() {
+        let uncalibrated = self.unit.calibration.motion_bias.is_empty();
+        if !(cfg.enabled && cfg.refine_online && uncalibrated) {
             return None;
         }
         let mb = &self.unit.motion_bias;
