@@ -375,8 +375,14 @@ impl Pipeline {
             carry: None,
             persisted_motion_bias: motion_bias,
             unit: Unit {
-                motion_bias: MotionBias::new(config.motion_bias.clone(), &calibration.motion_bias)
-                    .with_calibrated_std(calibration.motion_bias_std_dps),
+                motion_bias: {
+                    let m = MotionBias::new(config.motion_bias.clone(), &calibration.motion_bias)
+                        .with_calibrated_std(calibration.motion_bias_std_dps);
+                    match motion_bias {
+                        Some(p) => m.with_persisted(p.offset_dps, p.std_dps),
+                        None => m,
+                    }
+                },
                 temperature: Temperature::new(
                     config.temperature.clone(),
                     bias_table,
@@ -430,9 +436,7 @@ impl Pipeline {
         if !(cfg.enabled && cfg.refine_online && uncalibrated) {
             return None;
         }
-        let mb = &self.unit.motion_bias;
-        let (std_dps, _) = mb.online_std();
-        let offset_dps = mb.online_offset();
+        let (offset_dps, std_dps) = self.unit.motion_bias.persistable();
         if offset_dps.is_finite()
             && std_dps.is_finite()
             && std_dps < 0.5 * cfg.uncalibrated_prior_dps
@@ -760,7 +764,9 @@ mod tests {
         };
         let p = Pipeline::new(cfg.clone(), dev(), init(cal, Some(persisted)));
         assert_eq!(p.motion_bias_estimate(), None);
-        // Nothing learnt in this run: what it started from goes on.
+        // Nothing learnt in this run: what it started from goes on (the
+        // running phase starts from it too), a little wider for the time
+        // between the runs.
         let mut p = Pipeline::new(
             cfg.clone(),
             dev(),
@@ -769,7 +775,13 @@ mod tests {
         for i in 0..300 {
             p.push(&sample(i as f64 * 0.01, [0, 0, 50]));
         }
-        assert_eq!(p.motion_bias_estimate(), Some(persisted));
+        let est = p.motion_bias_estimate().expect("carried forward");
+        assert_eq!(est.offset_dps, persisted.offset_dps);
+        let wider = persisted.std_dps.hypot(motion_bias::CALIBRATION_WANDER_DPS);
+        assert!(
+            est.std_dps >= persisted.std_dps && est.std_dps <= wider + 1e-3,
+            "{est:?}"
+        );
         let p = Pipeline::new(cfg, dev(), PipelineInit::default());
         assert_eq!(p.motion_bias_estimate(), None);
     }

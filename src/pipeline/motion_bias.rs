@@ -338,6 +338,27 @@ impl MotionBias {
         self
     }
 
+    /// Without a calibration's table, the online offset starts from what an
+    /// earlier run of this unit learnt (`offset_dps`, its std `std_dps`,
+    /// widened by [`CALIBRATION_WANDER_DPS`]) instead of the uncalibrated
+    /// prior. Non-finite values, or a table in force, change nothing.
+    pub fn with_persisted(mut self, offset_dps: f64, std_dps: f64) -> Self {
+        let usable = offset_dps.is_finite() && std_dps.is_finite() && std_dps >= 0.0;
+        if usable && self.curves.is_empty() {
+            let max = nonneg(self.cfg.refine_max_dps);
+            self.theta[K] = offset_dps.clamp(-max, max);
+            self.p[K][K] = std_dps.hypot(CALIBRATION_WANDER_DPS).powi(2);
+        }
+        self
+    }
+
+    /// What an earlier run's estimate is worth keeping for the next one: the
+    /// online motion offset and its std, deg/s, without the drift learnt in
+    /// motion (the still bias's, which the next start-up measures anew).
+    pub fn persistable(&self) -> (f64, f64) {
+        (self.theta[K], self.p[K][K].max(0.0).sqrt())
+    }
+
     /// The table's offset at a temperature and vibration, deg/s.
     fn table(&self, temperature_c: f64, vibration: f64) -> f64 {
         let c = &self.curves;
@@ -854,6 +875,26 @@ mod tests {
             m.zero_rate(&zr(truth - m.online_offset_at(2.0), 2.0));
         }
         m
+    }
+
+    #[test]
+    fn an_earlier_runs_estimate_starts_the_online_offset_without_a_table() {
+        let m = MotionBias::new(MotionBiasConfig::default(), &[]).with_persisted(-0.6, 0.01);
+        assert_eq!(m.online_offset(), -0.6);
+        let (off, sd) = m.persistable();
+        assert_eq!(off, -0.6);
+        assert!((sd - 0.01f64.hypot(CALIBRATION_WANDER_DPS)).abs() < 1e-15);
+        // A table in force, or a NaN, keeps the prior.
+        let pt = MotionBiasPoint {
+            vibration: 1.0,
+            temperature_c: 0.0,
+            offset_dps: -0.5,
+        };
+        let t = MotionBias::new(MotionBiasConfig::default(), &[pt]).with_persisted(-0.6, 0.01);
+        assert_eq!(t.online_offset(), 0.0);
+        let n = MotionBias::new(MotionBiasConfig::default(), &[]).with_persisted(f64::NAN, 0.01);
+        assert_eq!(n.online_offset(), 0.0);
+        assert_eq!(n.persistable().1, 0.7);
     }
 
     #[test]
