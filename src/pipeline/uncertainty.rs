@@ -10,7 +10,13 @@
 //!   seconds moved. A zero-rate period that moves the estimate corrects the
 //!   heading since the last correction, so what that segment leaves is the
 //!   new estimate's deviation times its length; the segments before it are
-//!   locked in (summed linearly: their errors share a sign);
+//!   locked in. Their errors are correlated, not equal: the estimate of a
+//!   bias that stays is the better the later, and the error of an earlier
+//!   estimate is the later one's plus what was learnt since, independent of
+//!   it, so two segments' errors have the later estimate's variance as their
+//!   covariance. The locked variance is the sum of T_k T_l P_max(k,l) over
+//!   the segments (lengths T, estimate variances P); with no correction at
+//!   all it is the current deviation times the time, as if summed linearly;
 //! - **the z scale**: its standard deviation (the online estimate's, or
 //!   `calibrated_scale_std` with a calibration) times the net angle turned
 //!   (a scale error cancels over a turn and its return);
@@ -78,9 +84,15 @@ impl Default for UncertaintyConfig {
 #[derive(Clone, Debug)]
 pub struct Budget {
     cfg: UncertaintyConfig,
-    /// Motion-bias error of the segments already corrected (or never
-    /// correctable), degrees, summed linearly.
+    /// Motion-bias error that never becomes correctable (without the
+    /// motors; an estimate found off by a discrepancy), degrees, summed
+    /// linearly.
     locked_deg: f64,
+    /// Variance of the motion-bias error of the segments a zero-rate period
+    /// corrected, deg^2 (the sum of T_k T_l P_max(k,l)).
+    learnt_var: f64,
+    /// Their total length, s.
+    learnt_s: f64,
     /// Seconds moved with the motors running since the last correction.
     segment_s: f64,
     /// Seconds moved with the motors running since the last discrepancy.
@@ -118,6 +130,8 @@ impl Budget {
         Budget {
             cfg,
             locked_deg: 0.0,
+            learnt_var: 0.0,
+            learnt_s: 0.0,
             segment_s: 0.0,
             since_discrepancy_s: 0.0,
             turned_deg: 0.0,
@@ -175,8 +189,17 @@ impl Budget {
     /// corrected since the last correction: that segment now carries the new
     /// estimate's deviation `std_dps` (deg/s) and is locked in.
     pub fn motion_bias_corrected(&mut self, std_dps: f64) {
-        self.locked_deg += finite_nonneg(std_dps) * self.segment_s;
+        self.learnt_var += self.segment_var(finite_nonneg(std_dps));
+        self.learnt_s += self.segment_s;
         self.segment_s = 0.0;
+    }
+
+    /// What the open segment adds to the learnt variance at the estimate's
+    /// deviation `std_dps`: its own T^2 P and its covariance with every
+    /// learnt segment, 2 T P sum(T_k), deg^2.
+    fn segment_var(&self, std_dps: f64) -> f64 {
+        let t = self.segment_s;
+        std_dps * std_dps * (t * t + 2.0 * t * self.learnt_s)
     }
 
     /// The zero-rate periods showed the bias-in-motion estimate off by
@@ -197,6 +220,8 @@ impl Budget {
         };
         let keep = 1.0 - f;
         self.locked_deg *= keep;
+        self.learnt_var *= keep * keep;
+        self.learnt_s *= keep;
         self.segment_s *= keep;
         self.since_discrepancy_s *= keep;
         self.turned_deg *= keep;
@@ -221,7 +246,8 @@ impl Budget {
             Some(c) => finite_nonneg(scale_std).min(finite_nonneg(c)),
             None => finite_nonneg(scale_std),
         };
-        let mb = self.locked_deg + finite_nonneg(motion_bias_std) * self.segment_s;
+        let open = self.segment_var(finite_nonneg(motion_bias_std));
+        let mb = self.locked_deg + (self.learnt_var + open).sqrt();
         let sc = scale * self.turned_deg.abs();
         let v = finite_nonneg(kalman_std).powi(2)
             + mb * mb
@@ -290,6 +316,34 @@ mod tests {
         b.moving(&step(false, 200.0, 0.0));
         b.still();
         assert!(b.heading_std(0.0, 0.0, 0.0, None) < 0.02);
+    }
+
+    #[test]
+    fn corrected_segments_covary_by_the_later_estimate() {
+        let mut b = Budget::new(UncertaintyConfig::default());
+        let ten_s = |b: &mut Budget| {
+            for _ in 0..1000 {
+                b.moving(&step(true, 0.0, 0.1));
+            }
+        };
+        ten_s(&mut b);
+        b.motion_bias_corrected(0.05);
+        ten_s(&mut b);
+        // Open: the second 10 s at 0.03, covarying with the first by 0.03^2.
+        let want = (0.25f64 + 0.03f64.powi(2) * (100.0 + 2.0 * 10.0 * 10.0)).sqrt();
+        assert!((b.heading_std(0.0, 0.03, 0.0, None) - want).abs() < 1e-9);
+        b.motion_bias_corrected(0.03);
+        assert!((b.heading_std(0.0, 0.03, 0.0, None) - want).abs() < 1e-9);
+        // Under the linear sum of the two (0.5 + 0.3), above either alone.
+        assert!(want < 0.8 && want > 0.5, "{want}");
+        // A pull that removes half the error halves it.
+        b.pulled(0.5);
+        let left = b.heading_std(0.0, 0.03, 0.0, None);
+        let wall = 0.5 * UncertaintyConfig::default().wall_std_deg;
+        assert!(
+            (left - (0.25 * want * want + wall * wall).sqrt()).abs() < 1e-9,
+            "{left}"
+        );
     }
 
     #[test]
