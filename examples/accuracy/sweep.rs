@@ -371,7 +371,8 @@ pub(super) fn run(args: &Args) {
             errors.len()
         );
     }
-    coverage(args);
+    coverage(args, true);
+    coverage(args, false);
 }
 
 /// Per term of one unit's fit: (value, standard error, truth); `None` when
@@ -385,7 +386,7 @@ type Terms = [Option<(f64, f64, f64)>; 4];
 /// Terms: tilt_xz, tilt_yz, scale_z (at the runs' temperature) and the bias
 /// in motion at the robot's vibration (k0 + k_vibration x the high end of
 /// the vibration the fit saw).
-pub(super) fn coverage(args: &Args) {
+pub(super) fn coverage(args: &Args, fan: bool) {
     use l3gd20d::sim::simulate_records;
     let units: u64 = if args.quick { 10 } else { 40 };
     let started = Instant::now();
@@ -396,6 +397,7 @@ pub(super) fn coverage(args: &Args) {
             s.unit = UnitParams::draw(u);
             s.unit_label = u.to_string();
             s.options.still_s = STILL_S;
+            s.fan_through_pauses = fan;
             s
         };
         let mut spin = mk(ProfileKind::Spin, 7 * CAL_SEED_OFFSET + u);
@@ -453,8 +455,13 @@ pub(super) fn coverage(args: &Args) {
     ];
     println!(
         "\ncalibrate's standard errors over {units} drawn units (spin + seed test at {CAL_LOW_VIBRATION_DPS} dps, \
-         fan through pauses; {:.0} s): share of fits within 3 standard errors of the truth, and the \
+         {}; {:.0} s): share of fits within 3 standard errors of the truth, and the \
          median |error| / standard error\n",
+        if fan {
+            "fan through pauses"
+        } else {
+            "quiet pauses: the motors stop"
+        },
         started.elapsed().as_secs_f64()
     );
     println!("| term | within 3 se | median |error|/se | refused |\n|---|---|---|---|");
