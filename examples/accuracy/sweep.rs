@@ -9,7 +9,9 @@ use super::{
 };
 use l3gd20d::calib::{FitInput, FitOptions, fit};
 use l3gd20d::pipeline::Calibration;
-use l3gd20d::sim::{ProfileKind, SimSpec, UnitParams};
+use l3gd20d::recording::Record;
+use l3gd20d::sample::HeadingOutput;
+use l3gd20d::sim::{Profile, ProfileKind, SimSpec, UnitParams};
 
 /// The robot's z shift in motion, deg/s.
 const SHIFTS: [f64; 6] = [-1.0, -0.63, -0.3, 0.3, 0.63, 1.0];
@@ -128,25 +130,51 @@ impl World {
 /// One run's score, or the calibration's refusal.
 type Outcome = Result<Score, String>;
 
-fn run_one(case: Case, w: &World, seed: u64, minutes: f64) -> Outcome {
-    let (kind, metric_room) = match case {
-        Case::Robot | Case::RobotCalibrated => (ProfileKind::SeedTest, false),
-        Case::Room | Case::RoomCalibrated => (ProfileKind::Room, true),
+/// One sweep run replayed through the full pipeline.
+struct WorldRun {
+    recs: Vec<Record>,
+    outs: Vec<HeadingOutput>,
+    profile: Profile,
+    calibration: Option<Calibration>,
+}
+
+/// Simulates `case` in world `w` (the test run edited by `edit`),
+/// calibrates when the case says so and replays the full pipeline.
+fn replay_world(
+    case: Case,
+    w: &World,
+    seed: u64,
+    minutes: f64,
+    edit: impl FnOnce(&mut SimSpec) -> Result<(), String>,
+) -> Result<WorldRun, String> {
+    let kind = match case {
+        Case::Robot | Case::RobotCalibrated => ProfileKind::SeedTest,
+        Case::Room | Case::RoomCalibrated => ProfileKind::Room,
     };
-    let spec = w.spec(kind, seed, minutes);
+    let mut spec = w.spec(kind, seed, minutes);
+    edit(&mut spec)?;
     let (recs, device, profile) = records(&spec);
-    let cal = match case {
+    let calibration = match case {
         Case::RobotCalibrated | Case::RoomCalibrated => Some(w.calibrate(seed)?),
-        _ => None,
+        Case::Robot | Case::Room => None,
     };
-    let metric = if metric_room {
-        Metric::StraightRuns(straight_runs(&profile))
-    } else {
-        Metric::Truth
-    };
-    let mut h: Box<dyn Heading> = Method::Full.build(&device, cal.as_ref(), 0.0);
+    let mut h: Box<dyn Heading> = Method::Full.build(&device, calibration.as_ref(), 0.0);
     let outs = replay(h.as_mut(), &recs);
-    Ok(score(&recs, &outs, &metric))
+    Ok(WorldRun {
+        recs,
+        outs,
+        profile,
+        calibration,
+    })
+}
+
+fn run_one(case: Case, w: &World, seed: u64, minutes: f64) -> Outcome {
+    let run = replay_world(case, w, seed, minutes, |_| Ok(()))?;
+    let metric = match case {
+        Case::Room | Case::RoomCalibrated => Metric::StraightRuns(straight_runs(&run.profile)),
+        Case::Robot | Case::RobotCalibrated => Metric::Truth,
+    };
+    Ok(score(&run.recs, &run.outs, &metric))
 }
 
 /// `--sweep-trace CASE:KIND:FAN:SHIFT:SEED:UNIT` (indices into `Case::ALL`,
@@ -162,47 +190,40 @@ pub(super) fn trace(p: &[u64]) -> Result<(), String> {
         kind,
         fan: p[2] != 0,
     };
-    let seed = p[4];
-    let pk = match case {
-        Case::Robot | Case::RobotCalibrated => ProfileKind::SeedTest,
-        _ => ProfileKind::Room,
-    };
-    let mut spec = w.spec(pk, seed, 30.0);
-    // Diagnosis: L3GD20D_SWEEP_OFF=gm,warmup,tempco,noise,scale,tilt,vibnoise
-    // switches error sources off in the test run (not in the calibration).
-    if let Ok(off) = std::env::var("L3GD20D_SWEEP_OFF") {
-        let u = &mut spec.unit;
-        for o in off.split(',') {
-            match o {
-                "gm" => u.bias_instability_dps = [0.0; 3],
-                "warmup" => u.warmup_degc = 0.0,
-                "tempco" => {
-                    u.temp_coeff_dps_per_c = [0.0; 3];
-                    u.temp_coeff2_dps_per_c2 = [0.0; 3];
-                }
-                "noise" => u.noise_density = [1e-4; 3],
-                "vibnoise" => u.vibration_z_noise_ratio = 0.0,
-                "tilt" => u.tilt_deg = 0.0,
-                "cross" => u.cross_axis = [[0.0; 3]; 3],
-                "" => {}
-                x => return Err(format!("L3GD20D_SWEEP_OFF: unknown {x:?}")),
-            }
-        }
-    }
-    let (recs, device, _) = records(&spec);
-    let cal = match case {
-        Case::RobotCalibrated | Case::RoomCalibrated => Some(w.calibrate(seed)?),
-        _ => None,
-    };
-    if let Some(c) = &cal {
+    let run = replay_world(case, &w, p[4], 30.0, switch_off)?;
+    if let Some(c) = &run.calibration {
         eprintln!(
             "calibration: {:?} std {:?} scale_std {:?}",
             c.motion_bias, c.motion_bias_std_dps, c.scale_std
         );
     }
-    let mut h: Box<dyn Heading> = Method::Full.build(&device, cal.as_ref(), 0.0);
-    let outs = replay(h.as_mut(), &recs);
-    super::print_trace(&recs, &outs);
+    super::print_trace(&run.recs, &run.outs);
+    Ok(())
+}
+
+/// Diagnosis: `L3GD20D_SWEEP_OFF=gm,warmup,tempco,noise,vibnoise,tilt,cross`
+/// switches error sources off in the test run (not in the calibration).
+fn switch_off(spec: &mut SimSpec) -> Result<(), String> {
+    let Ok(off) = std::env::var("L3GD20D_SWEEP_OFF") else {
+        return Ok(());
+    };
+    let u = &mut spec.unit;
+    for o in off.split(',') {
+        match o {
+            "gm" => u.bias_instability_dps = [0.0; 3],
+            "warmup" => u.warmup_degc = 0.0,
+            "tempco" => {
+                u.temp_coeff_dps_per_c = [0.0; 3];
+                u.temp_coeff2_dps_per_c2 = [0.0; 3];
+            }
+            "noise" => u.noise_density = [1e-4; 3],
+            "vibnoise" => u.vibration_z_noise_ratio = 0.0,
+            "tilt" => u.tilt_deg = 0.0,
+            "cross" => u.cross_axis = [[0.0; 3]; 3],
+            "" => {}
+            x => return Err(format!("L3GD20D_SWEEP_OFF: unknown {x:?}")),
+        }
+    }
     Ok(())
 }
 

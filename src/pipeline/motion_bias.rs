@@ -216,6 +216,10 @@ pub struct ZeroRateMeasurement {
 pub struct MotionBias {
     cfg: MotionBiasConfig,
     curves: Vec<Curve>,
+    /// The table's vibration span widened by [`SPAN_MARGIN`] and its largest
+    /// |offset| (low, high, offset), fixed at construction; `None` without
+    /// a table.
+    span: Option<(f64, f64, f64)>,
     /// (motion offset deg/s, drift deg/s, scale fraction, vibration slope deg/s).
     theta: [f64; N],
     p: [[f64; N]; N],
@@ -292,9 +296,17 @@ impl MotionBias {
         p[K][K] = nonneg(prior_k).powi(2);
         p[S][S] = nonneg(cfg.refine_prior_scale).powi(2);
         p[V][V] = nonneg(prior_v).powi(2);
+        let span = (!curves.is_empty()).then(|| {
+            let pts = curves.iter().flat_map(|c| c.pts.iter());
+            let (lo, hi, off) = pts.fold((f64::INFINITY, 0.0f64, 0.0f64), |(lo, hi, off), p| {
+                (lo.min(p.0), hi.max(p.0), off.max(p.1.abs()))
+            });
+            (lo / SPAN_MARGIN, hi * SPAN_MARGIN, off)
+        });
         MotionBias {
             cfg,
             curves,
+            span,
             theta: [0.0; N],
             p,
             vibration_ref: None,
@@ -641,14 +653,9 @@ impl MotionBias {
     /// [`SPAN_MARGIN`] (the 1 s vibration of a steady level fluctuates by
     /// that much) and without a table (the uncalibrated priors hold then).
     pub fn extrapolation_std(&self, vibration: f64) -> f64 {
-        if !vibration.is_finite() || self.curves.is_empty() {
+        let Some((lo, hi, off)) = self.span.filter(|_| vibration.is_finite()) else {
             return 0.0;
-        }
-        let pts = self.curves.iter().flat_map(|c| c.pts.iter());
-        let (lo, hi, off) = pts.fold((f64::INFINITY, 0.0f64, 0.0f64), |(lo, hi, off), p| {
-            (lo.min(p.0), hi.max(p.0), off.max(p.1.abs()))
-        });
-        let (lo, hi) = (lo / SPAN_MARGIN, hi * SPAN_MARGIN);
+        };
         let rel = if vibration < lo && lo > 0.0 {
             (lo - vibration) / lo
         } else if vibration > hi && hi > 0.0 {
