@@ -468,6 +468,22 @@ pub fn pipeline_ranges(p: &PipelineConfig) -> Vec<(&'static str, f64, f64, f64, 
             100.0,
             "periods",
         ),
+        // Added with issue 15 (the motors' spin-down); last too.
+        ("stillness.spin_down_s", sl.spin_down_s, 0.0, 10.0, "s"),
+        (
+            "stillness.spin_down_offset_dps",
+            sl.spin_down_offset_dps,
+            0.0,
+            100.0,
+            "deg/s",
+        ),
+        (
+            "motion_bias.zero_rate_falling_ratio",
+            mb.zero_rate_falling_ratio,
+            0.0,
+            1.0,
+            "",
+        ),
     ];
     if let Some(r) = hde.reference_deg {
         v.push(("hde.reference_deg", r, -360.0, 360.0, "deg"));

@@ -1134,6 +1134,71 @@ mod tests {
         assert!((on - off).abs() < 0.01, "settling {on}, without {off}");
     }
 
+    /// 2 s still (bias 100 counts), then per cycle a 1 s turn with the
+    /// motors rocking the silent axes and a calibrated bias in motion of
+    /// 1 deg/s (114 counts), and a 1 s pause in which the motors spin down
+    /// (rocking and bias in motion decay with 0.1 s). Returns the pipeline's
+    /// z bias at the end of the last pause.
+    fn pauses_after_motors_stop(spin_down_s: f64, cycles: usize) -> f64 {
+        let mut cfg = config(2.0);
+        cfg.stillness.spin_down_s = spin_down_s;
+        let init = PipelineInit {
+            calibration: Calibration {
+                motion_bias: vec![MotionBiasPoint {
+                    vibration: 10.0,
+                    temperature_c: 0.0,
+                    offset_dps: 114.0 * 8.75e-3,
+                }],
+                ..Calibration::default()
+            },
+            ..PipelineInit::default()
+        };
+        let mut p = Pipeline::new(cfg, dev(), init);
+        let mut n = Noise(23);
+        let mut t = 0.0;
+        let mut last = HeadingOutput::default();
+        let mut push = |p: &mut Pipeline, t: f64, x: f64, y: f64, z: f64| {
+            let raw = [x, y, z].map(|v| (v + n.counts(5.0)).round() as i16);
+            p.push(&sample(t, raw))
+        };
+        let rock = |t: f64| 400.0 * (2.0 * std::f64::consts::PI * 13.0 * t).sin();
+        for _ in 0..200 {
+            last = push(&mut p, t, 0.0, 0.0, 100.0);
+            t += 0.01;
+        }
+        for _ in 0..cycles {
+            for _ in 0..100 {
+                last = push(&mut p, t, rock(t), -rock(t), 100.0 + 5000.0 + 114.0);
+                t += 0.01;
+            }
+            for k in 0..100 {
+                let decay = (-(k as f64) * 0.01 / 0.1).exp();
+                let v = rock(t) * decay;
+                last = push(&mut p, t, v, -v, 100.0 + 114.0 * decay);
+                t += 0.01;
+            }
+        }
+        last.bias_dps
+    }
+
+    #[test]
+    fn the_motors_spin_down_does_not_go_into_the_still_bias() {
+        let truth = 100.0 * 8.75e-3;
+        let kept_out = pauses_after_motors_stop(0.25, 20);
+        let taken = pauses_after_motors_stop(0.0, 20);
+        // Without the guard, what is left of the bias in motion when the
+        // pause turns still goes into the bias: 0.012 deg/s here, against
+        // 0.004 with it.
+        assert!(
+            (kept_out - truth).abs() < 0.006,
+            "with the guard {kept_out}, truth {truth}"
+        );
+        assert!(
+            taken - truth > 2.0 * (kept_out - truth).abs(),
+            "without the guard {taken}, with {kept_out}, truth {truth}"
+        );
+    }
+
     #[test]
     fn config_rejects_unknown_keys_and_fills_defaults() {
         let c: PipelineConfig =

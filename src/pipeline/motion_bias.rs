@@ -90,7 +90,7 @@ pub struct MotionBiasConfig {
     /// innovations spread beyond the estimate's uncertainty and their own
     /// noise (pauses between turns in place agree to the noise; a weaving
     /// straight run does not), bounded below by this, deg/s. Equal to
-    /// `zero_rate_path_dps`: a fixed allowance. Default 0.02.
+    /// `zero_rate_path_dps`: a fixed allowance. Default 0.05.
     pub zero_rate_path_min_dps: f64,
     /// A zero-rate period counts once this long (after its guards), s.
     /// Default 0.15.
@@ -108,6 +108,11 @@ pub struct MotionBiasConfig {
     /// A zero-rate period that implies an online bias in motion beyond this
     /// is taken for a slow curve and ignored, deg/s. Default 1.5.
     pub zero_rate_max_dps: f64,
+    /// A period whose silent axes' rocking power, fitted over time, ends
+    /// below this share of what it starts at is the motors spinning down
+    /// (the bias in motion decays with them) and measures nothing; 0: no
+    /// such test. Default 0.3.
+    pub zero_rate_falling_ratio: f64,
     /// Largest online scale correction (fraction, safety limit). Default 0.05.
     pub refine_max_scale: f64,
 }
@@ -137,6 +142,7 @@ impl Default for MotionBiasConfig {
             zero_rate_chunk_s: 2.0,
             zero_rate_flatness: 3.0,
             zero_rate_max_dps: 1.5,
+            zero_rate_falling_ratio: 0.3,
             refine_max_scale: 0.05,
         }
     }

@@ -35,6 +35,8 @@ struct Yaw {
     noise_z2: f64,
     /// The silent axes' vibration, (deg/s)^2.
     vibr: f64,
+    /// This sample's rocking power, 0.5 (r_x^2 + r_y^2), (deg/s)^2.
+    rock: f64,
     dt: f64,
 }
 
@@ -75,6 +77,15 @@ pub(super) struct Running {
     calibrated_scale_std: Option<f64>,
     /// The vibration above which the motors run (see `motors_running`).
     motors_vibration: f64,
+    /// Seconds since the last moving sample with the motors running.
+    since_motors_s: f64,
+    /// Still samples this soon after the motors ran measure no bias, s,
+    /// when the bias in motion then was at least `spin_down_offset_dps`.
+    spin_down_s: f64,
+    spin_down_offset_dps: f64,
+    /// The bias in motion at the last moving sample with the motors
+    /// running, deg/s.
+    motors_offset_dps: f64,
 }
 
 impl Running {
@@ -114,6 +125,10 @@ impl Running {
             run_start_std: 0.0,
             period,
             motors_vibration: cfg.hde.min_vibration_k * 0.5 * (noise[0].powi(2) + noise[1].powi(2)),
+            since_motors_s: f64::INFINITY,
+            spin_down_s: cfg.stillness.spin_down_s,
+            spin_down_offset_dps: cfg.stillness.spin_down_offset_dps,
+            motors_offset_dps: 0.0,
             calibrated_scale_std: (unit.calibration.scale != [1.0; 3]
                 || !unit.calibration.motion_bias.is_empty())
             .then(|| {
@@ -203,13 +218,15 @@ impl Running {
         let y = self.inclination.yaw_rate(&c);
         let kb = self.kalman.bias();
         let cz = [c[0], c[1], c[2] - kb];
-        let vibr = self.vibration.step(self.inclination.residuals(&cz));
+        let r = self.inclination.residuals(&cz);
+        let vibr = self.vibration.step(r);
         let verdict = self.stillness.step(&[c[0], c[1], y - kb]);
         let m = Yaw {
             y,
             kb,
             noise_z2: self.noise[2] * self.noise[2],
             vibr,
+            rock: 0.5 * (r[0] * r[0] + r[1] * r[1]),
             dt,
         };
         let gap_s = if dt > 1.5 * self.period {
@@ -255,7 +272,12 @@ impl Running {
 
     /// Still: the heading is frozen; each sample, once the lookback has
     /// confirmed it, measures the bias; x and y follow their still rate.
+    /// Within `spin_down_s` of the motors running, with a bias in motion to
+    /// decay (`offset_decays`), no sample measures the z bias (the filter's
+    /// bias only ages) nor goes into the bias table.
     fn still(&mut self, entered: bool, d: &Decoded, m: &Yaw) {
+        self.since_motors_s += m.dt;
+        let spun_down = self.since_motors_s >= self.spin_down_s || !self.offset_decays();
         if entered {
             self.frozen_heading = Some(self.kalman.heading());
             // The quiet window that led here measures the bias too, at the
@@ -263,15 +285,21 @@ impl Running {
             // noise, so counting them again adds little).
             let n = self.stillness.window_count().max(1) as f64;
             let mean = self.stillness.window_mean(2) + m.kb;
-            self.kalman.measure_bias(mean, m.noise_z2 / n);
+            if spun_down {
+                self.kalman.measure_bias(mean, m.noise_z2 / n);
+            }
             self.settling.reset();
             self.still_period.start();
         }
         if let Some((y, dt)) = self.lookback.push((m.y, m.dt)) {
-            self.kalman.still(y, m.noise_z2, dt);
+            // An infinite noise: the filter steps as still, learns nothing.
+            let r = if spun_down { m.noise_z2 } else { f64::INFINITY };
+            self.kalman.still(y, r, dt);
         }
         self.bias.track_still(&d.w, m.dt);
-        self.still_period.add(&d.w, m.dt, d.temp_abs_c);
+        if spun_down {
+            self.still_period.add(&d.w, m.dt, d.temp_abs_c);
+        }
     }
 
     /// Moving: the filter integrates the yaw rate less the motion bias; a
@@ -307,7 +335,9 @@ impl Running {
         let motion = self.kalman.motion();
         let turning = matches!(motion, Motion::Turning | Motion::Accelerating);
         // 12. settling.
-        let quiet = self.stillness.yaw_quiet();
+        // Settling measures while the motors spin down: not when a bias in
+        // motion decays with them.
+        let quiet = self.stillness.yaw_quiet().filter(|_| !self.offset_decays());
         if let Some((y, var)) = self
             .settling
             .step(turning, m.dt, quiet, m.y, m.noise_z2, m.vibr)
@@ -316,6 +346,12 @@ impl Running {
         }
         // 13. zero-rate periods in motion.
         let motors = self.motors_running(unit, m.vibr);
+        if motors {
+            self.since_motors_s = 0.0;
+            self.motors_offset_dps = motion_offset;
+        } else {
+            self.since_motors_s += m.dt;
+        }
         self.budget.moving(&MovingStep {
             dt: m.dt,
             rate,
@@ -353,6 +389,12 @@ impl Running {
             .still_measured(self.still_period.duration_s());
     }
 
+    /// The bias in motion when the motors last ran is large enough that
+    /// what is left of it as they spin down would bias a still measurement.
+    fn offset_decays(&self) -> bool {
+        self.motors_offset_dps.abs() >= self.spin_down_offset_dps
+    }
+
     /// The motors run: the silent axes vibrate well above their still
     /// noise (always, with the vibration stage off).
     fn motors_running(&self, unit: &Unit, vibr: f64) -> bool {
@@ -369,7 +411,10 @@ impl Running {
     /// allowance (a bias is the same from one period to the next;
     /// curves come and go).
     fn learn_zero_rate(&mut self, quiet: bool, unit: &mut Unit, m: &Yaw, rate: f64) {
-        let Some(z) = self.zero_rate.step(quiet, rate, m.vibr, m.noise_z2, m.dt) else {
+        let Some(z) = self
+            .zero_rate
+            .step(quiet, rate, m.vibr, m.rock, m.noise_z2, m.dt)
+        else {
             return;
         };
         // The still bias the residual is relative to is uncertain too.

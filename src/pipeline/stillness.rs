@@ -47,8 +47,19 @@ pub struct StillnessConfig {
     /// silent axes' excess variance times the square of its share of the
     /// last second's vibration (motors spinning down leave little; motors
     /// still running, as in a slow turn, count in full); 0: off, seconds.
-    /// Default 0.6.
+    /// Default 0.6. Off while the bias in motion is `spin_down_offset_dps`
+    /// or more (the spin-down's yaw carries what is left of it).
     pub settle_s: f64,
+    /// Still samples within this long of the last moving sample with the
+    /// motors running measure no bias while the bias in motion is
+    /// `spin_down_offset_dps` or more: it decays with the motors, so the
+    /// first still samples after a stop still carry part of it, s.
+    /// Default 0.25.
+    pub spin_down_s: f64,
+    /// The bias in motion (calibrated and learnt, at the last motors-on
+    /// sample) from which the spin-down is kept out of the bias, deg/s.
+    /// Default 0.1.
+    pub spin_down_offset_dps: f64,
 }
 
 impl Default for StillnessConfig {
@@ -66,6 +77,8 @@ impl Default for StillnessConfig {
             exit_var_k: 5.0,
             noise_floor_dps: 0.02,
             settle_s: 0.6,
+            spin_down_s: 0.25,
+            spin_down_offset_dps: 0.1,
         }
     }
 }

@@ -25,6 +25,7 @@ const MIN_SAMPLES: f64 = 12.0;
 /// The yaw noise the vibration itself causes (not a rotation), as a ratio of
 /// the silent axes' rocking: a few percent.
 const VIBRATION_YAW_NOISE_RATIO: f64 = 0.1;
+
 use super::motion_bias::{MotionBiasConfig, ZeroRateMeasurement};
 
 /// The accumulating period (the samples past the guards).
@@ -36,16 +37,42 @@ struct Sums {
     w: f64,
     w2: f64,
     vib_dt: f64,
+    /// The rocking power's time regression: sums of p, t p, t, t^2 (t from
+    /// the period's start, at each sample's middle).
+    p: f64,
+    tp: f64,
+    ts: f64,
+    t2: f64,
 }
 
 impl Sums {
-    fn add(&mut self, w: f64, vib: f64, dt: f64) {
+    fn add(&mut self, w: f64, vib: f64, rock: f64, dt: f64) {
+        let tm = self.t + 0.5 * dt;
+        self.p += rock;
+        self.tp += tm * rock;
+        self.ts += tm;
+        self.t2 += tm * tm;
         self.n += 1.0;
         self.t += dt;
         self.w_dt += w * dt;
         self.w += w;
         self.w2 += w * w;
         self.vib_dt += vib * dt;
+    }
+
+    /// The rocking falls within the period (the motors spin down): at its
+    /// end the fitted rocking power is under `ratio` of that at its start.
+    fn falling(&self, ratio: f64) -> bool {
+        let n = self.n;
+        let den = n * self.t2 - self.ts * self.ts;
+        if n < 2.0 || den <= 0.0 {
+            return false;
+        }
+        let slope = (n * self.tp - self.ts * self.p) / den;
+        let (pm, tm) = (self.p / n, self.ts / n);
+        let start = pm - slope * tm;
+        let end = pm + slope * (self.t - tm);
+        ratio > 0.0 && start > 0.0 && end < ratio * start
     }
 
     /// The period as a measurement; `lf` widens the mean's variance for the
@@ -57,8 +84,12 @@ impl Sums {
         lf: f64,
         noise_floor_var: f64,
         max_var: f64,
+        falling_ratio: f64,
     ) -> Option<ZeroRateMeasurement> {
         if self.n < MIN_SAMPLES || self.t <= 0.0 {
+            return None;
+        }
+        if self.falling(falling_ratio) {
             return None;
         }
         let mean = self.w / self.n;
@@ -84,10 +115,11 @@ pub struct ZeroRate {
     guard_s: f64,
     chunk_s: f64,
     flatness: f64,
+    falling_ratio: f64,
     lf: f64,
     quiet_s: f64,
     /// Samples past the lead-in guard, waiting out the trailing guard.
-    held: DelayLine<(f64, f64, f64)>,
+    held: DelayLine<(f64, f64, f64, f64)>,
     sums: Sums,
 }
 
@@ -101,6 +133,7 @@ impl ZeroRate {
             guard_s,
             chunk_s: cfg.zero_rate_chunk_s.max(0.0),
             flatness: cfg.zero_rate_flatness,
+            falling_ratio: cfg.zero_rate_falling_ratio.max(0.0),
             lf,
             quiet_s: 0.0,
             held: DelayLine::new(delay_samples(guard_s, period).max(1)),
@@ -117,6 +150,7 @@ impl ZeroRate {
         quiet: bool,
         w: f64,
         vibration: f64,
+        rock: f64,
         noise_var: f64,
         dt: f64,
     ) -> Option<ZeroRateMeasurement> {
@@ -127,18 +161,19 @@ impl ZeroRate {
             let done = std::mem::take(&mut self.sums);
             let max_var = self.max_var(noise_var, vibration);
             return (done.t >= self.min_s)
-                .then(|| done.measurement(self.lf, noise_var, max_var))
+                .then(|| done.measurement(self.lf, noise_var, max_var, self.falling_ratio))
                 .flatten();
         }
         self.quiet_s += dt;
         if self.quiet_s <= self.guard_s {
             return None;
         }
-        let (w, vib, dt) = self.held.push((w, vibration, dt))?;
-        self.sums.add(w, vib, dt);
+        let (w, vib, rock, dt) = self.held.push((w, vibration, rock, dt))?;
+        self.sums.add(w, vib, rock, dt);
         if self.chunk_s > 0.0 && self.sums.t >= self.chunk_s {
             let done = std::mem::take(&mut self.sums);
-            return done.measurement(self.lf, noise_var, self.max_var(noise_var, vibration));
+            let max_var = self.max_var(noise_var, vibration);
+            return done.measurement(self.lf, noise_var, max_var, self.falling_ratio);
         }
         None
     }
@@ -165,7 +200,7 @@ mod tests {
     /// Feeds `secs` of samples at 100 Hz; returns what came out.
     fn feed(z: &mut ZeroRate, quiet: bool, w: f64, secs: f64) -> Vec<ZeroRateMeasurement> {
         (0..(secs * 100.0).round() as usize)
-            .filter_map(|_| z.step(quiet, w, 2.0, 0.01, 0.01))
+            .filter_map(|_| z.step(quiet, w, 2.0, 2.0, 0.01, 0.01))
             .collect()
     }
 
@@ -217,9 +252,43 @@ mod tests {
         // still noise (0.01) and the vibration's.
         for i in 0..100 {
             let w = 1.5 * (i as f64 * 0.0157).sin();
-            assert_eq!(z.step(true, w, 2.0, 0.01, 0.01), None);
+            assert_eq!(z.step(true, w, 2.0, 2.0, 0.01, 0.01), None);
         }
-        assert_eq!(z.step(false, 0.0, 2.0, 0.01, 0.01), None);
+        assert_eq!(z.step(false, 0.0, 2.0, 2.0, 0.01, 0.01), None);
+    }
+
+    /// A 0.5 s pause after a turn, its rocking power decaying with time
+    /// constant `tau` (s) from 4 (deg/s)^2 (`tau` infinite: the fan runs on).
+    fn pause_with_rocking(z: &mut ZeroRate, tau: f64) -> Option<ZeroRateMeasurement> {
+        for _ in 0..100 {
+            z.step(false, 90.0, 4.0, 4.0, 0.01, 0.01);
+        }
+        for i in 0..50 {
+            let rock = 4.0 * (-(i as f64) * 0.01 / tau).exp();
+            assert_eq!(z.step(true, 0.3, 4.0, rock, 0.01, 0.01), None);
+        }
+        z.step(false, 90.0, 4.0, 4.0, 0.01, 0.01)
+    }
+
+    #[test]
+    fn a_pause_whose_rocking_dies_away_is_the_motors_spinning_down_and_measures_nothing() {
+        // The motors stop: the rocking power decays (0.05 s, the power of
+        // a 0.1 s spin-down), and the bias in motion with it.
+        assert_eq!(pause_with_rocking(&mut stage(), 0.05), None);
+        // A slow spin-down still falls below 0.3 of its start over the
+        // 0.3 s the guards leave.
+        assert_eq!(pause_with_rocking(&mut stage(), 0.2), None);
+        // The fan runs on: the pause measures.
+        let m = pause_with_rocking(&mut stage(), f64::INFINITY).expect("a fan-on pause measures");
+        assert!((m.residual_dps - 0.3).abs() < 1e-9, "{m:?}");
+        // So does a slight fall (the drive motors stop, the fan runs on).
+        assert!(pause_with_rocking(&mut stage(), 1.0).is_some());
+        // With the test off, the spin-down measures too.
+        let cfg = MotionBiasConfig {
+            zero_rate_falling_ratio: 0.0,
+            ..MotionBiasConfig::default()
+        };
+        assert!(pause_with_rocking(&mut ZeroRate::new(&cfg, 0.01, 1.0), 0.05).is_some());
     }
 
     #[test]
@@ -227,9 +296,9 @@ mod tests {
         let mut z = stage();
         for i in 0..100 {
             let w = if i % 2 == 0 { 1.0 } else { -1.0 };
-            z.step(true, w, 2.0, 0.5, 0.01);
+            z.step(true, w, 2.0, 2.0, 0.5, 0.01);
         }
-        let m = z.step(false, 0.0, 2.0, 0.5, 0.01).unwrap();
+        let m = z.step(false, 0.0, 2.0, 2.0, 0.5, 0.01).unwrap();
         // About 80 samples of variance 1.
         assert!(
             m.noise_var > 1.0 / 90.0 && m.noise_var < 1.0 / 70.0,
