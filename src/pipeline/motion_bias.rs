@@ -111,7 +111,9 @@ pub struct MotionBiasConfig {
     /// A period whose silent axes' rocking power, fitted over time, ends
     /// below this share of what it starts at is the motors spinning down
     /// (the bias in motion decays with them) and measures nothing; 0: no
-    /// such test. Default 0.3.
+    /// such test. Default 0.15. A period that rocks under a tenth of the
+    /// last second's vibration, or at the still noise, is the motors
+    /// stopped and measures nothing either.
     pub zero_rate_falling_ratio: f64,
     /// Largest online scale correction (fraction, safety limit). Default 0.05.
     pub refine_max_scale: f64,
@@ -142,7 +144,7 @@ impl Default for MotionBiasConfig {
             zero_rate_chunk_s: 2.0,
             zero_rate_flatness: 3.0,
             zero_rate_max_dps: 1.5,
-            zero_rate_falling_ratio: 0.3,
+            zero_rate_falling_ratio: 0.15,
             refine_max_scale: 0.05,
         }
     }

@@ -35,8 +35,8 @@ struct Yaw {
     noise_z2: f64,
     /// The silent axes' vibration, (deg/s)^2.
     vibr: f64,
-    /// This sample's rocking power, 0.5 (r_x^2 + r_y^2), (deg/s)^2.
-    rock: f64,
+    /// The silent axes' residuals (what the vibration is the variance of), deg/s.
+    r: [f64; 2],
     dt: f64,
 }
 
@@ -102,6 +102,14 @@ impl Running {
             stillness.start_still();
         }
         let lookback = delay_samples(cfg.stillness.lookback_s, period);
+        let motors_vibration =
+            cfg.hde.min_vibration_k * 0.5 * (noise[0].powi(2) + noise[1].powi(2));
+        // Without the vibration stage the motors always run.
+        let rocking_floor = if cfg.vibration.enabled {
+            motors_vibration
+        } else {
+            0.0
+        };
         let running = Running {
             result: res,
             bias: GyroBias::new(res.bias, cfg.xy_bias_tau_s),
@@ -116,7 +124,7 @@ impl Running {
             settling: Settling::new(cfg.stillness.settle_s, lookback),
             still_period: StillPeriod::default(),
             pulled_runs: PulledRuns::default(),
-            zero_rate: ZeroRate::new(&cfg.motion_bias, period, res.lf_factor_z),
+            zero_rate: ZeroRate::new(&cfg.motion_bias, period, res.lf_factor_z, rocking_floor),
             since_correction_s: 0.0,
             zero_rate_recent: [None; 2],
             degraded: DegradedLatch::new(res.source.is_fallback(), cfg.degraded_clear_still_s),
@@ -124,7 +132,7 @@ impl Running {
             std_above: false,
             run_start_std: 0.0,
             period,
-            motors_vibration: cfg.hde.min_vibration_k * 0.5 * (noise[0].powi(2) + noise[1].powi(2)),
+            motors_vibration,
             since_motors_s: f64::INFINITY,
             spin_down_s: cfg.stillness.spin_down_s,
             spin_down_offset_dps: cfg.stillness.spin_down_offset_dps,
@@ -226,7 +234,7 @@ impl Running {
             kb,
             noise_z2: self.noise[2] * self.noise[2],
             vibr,
-            rock: 0.5 * (r[0] * r[0] + r[1] * r[1]),
+            r,
             dt,
         };
         let gap_s = if dt > 1.5 * self.period {
@@ -413,7 +421,7 @@ impl Running {
     fn learn_zero_rate(&mut self, quiet: bool, unit: &mut Unit, m: &Yaw, rate: f64) {
         let Some(z) = self
             .zero_rate
-            .step(quiet, rate, m.vibr, m.rock, m.noise_z2, m.dt)
+            .step(quiet, rate, m.vibr, m.r, m.noise_z2, m.dt)
         else {
             return;
         };

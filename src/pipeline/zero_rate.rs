@@ -28,6 +28,25 @@ const VIBRATION_YAW_NOISE_RATIO: f64 = 0.1;
 
 use super::motion_bias::{MotionBiasConfig, ZeroRateMeasurement};
 
+/// A period must rock at least this share of the last second's vibration:
+/// below it the motors stopped (their bias in motion with them) and the
+/// vibration the heading used is not the period's. A fan that runs on
+/// through the pauses at under a third of the driving level (a tenth of its
+/// power) is therefore not used.
+const OWN_VIBRATION_SHARE: f64 = 0.1;
+
+/// One sample waiting out the trailing guard.
+#[derive(Clone, Copy, Debug, Default)]
+struct Held {
+    /// Corrected yaw rate, deg/s.
+    w: f64,
+    /// The last second's vibration, (deg/s)^2.
+    vib: f64,
+    /// The silent axes' residuals, deg/s.
+    r: [f64; 2],
+    dt: f64,
+}
+
 /// The accumulating period (the samples past the guards).
 #[derive(Clone, Debug, Default)]
 struct Sums {
@@ -38,15 +57,22 @@ struct Sums {
     w2: f64,
     vib_dt: f64,
     /// The rocking power's time regression: sums of p, t p, t, t^2 (t from
-    /// the period's start, at each sample's middle).
+    /// the period's start, at each sample's middle), p = (r_x^2 + r_y^2) / 2.
     p: f64,
+    /// Sums of the silent axes' residuals r_x, r_y.
+    rx: f64,
+    ry: f64,
     tp: f64,
     ts: f64,
     t2: f64,
 }
 
 impl Sums {
-    fn add(&mut self, w: f64, vib: f64, rock: f64, dt: f64) {
+    fn add(&mut self, h: &Held) {
+        let Held { w, vib, r, dt } = *h;
+        let rock = 0.5 * (r[0] * r[0] + r[1] * r[1]);
+        self.rx += r[0];
+        self.ry += r[1];
         let tm = self.t + 0.5 * dt;
         self.p += rock;
         self.tp += tm * rock;
@@ -58,6 +84,13 @@ impl Sums {
         self.w += w;
         self.w2 += w * w;
         self.vib_dt += vib * dt;
+    }
+
+    /// The silent axes' vibration over the period, (deg/s)^2 (the mean
+    /// variance of r_x and r_y).
+    fn rocking(&self) -> f64 {
+        let n = self.n.max(1.0);
+        self.p / n - 0.5 * ((self.rx / n).powi(2) + (self.ry / n).powi(2))
     }
 
     /// The rocking falls within the period (the motors spin down): at its
@@ -85,11 +118,16 @@ impl Sums {
         noise_floor_var: f64,
         max_var: f64,
         falling_ratio: f64,
+        motors_vibration: f64,
     ) -> Option<ZeroRateMeasurement> {
         if self.n < MIN_SAMPLES || self.t <= 0.0 {
             return None;
         }
-        if self.falling(falling_ratio) {
+        // The motors stopped (the pause rocks at the still noise, or far
+        // below the last second's vibration: the bias in motion is gone
+        // while the vibration the heading used says it is on) or spin down.
+        let floor = motors_vibration.max(OWN_VIBRATION_SHARE * self.vib_dt / self.t);
+        if self.rocking() < floor || self.falling(falling_ratio) {
             return None;
         }
         let mean = self.w / self.n;
@@ -116,17 +154,19 @@ pub struct ZeroRate {
     chunk_s: f64,
     flatness: f64,
     falling_ratio: f64,
+    /// The silent axes' vibration above which the motors run, (deg/s)^2.
+    motors_vibration: f64,
     lf: f64,
     quiet_s: f64,
     /// Samples past the lead-in guard, waiting out the trailing guard.
-    held: DelayLine<(f64, f64, f64, f64)>,
+    held: DelayLine<Held>,
     sums: Sums,
 }
 
 impl ZeroRate {
     /// `period`: the sample period, s; `lf`: the still noise's correlation
     /// factor (the variance of a mean is `lf` times the white one).
-    pub fn new(cfg: &MotionBiasConfig, period: f64, lf: f64) -> Self {
+    pub fn new(cfg: &MotionBiasConfig, period: f64, lf: f64, motors_vibration: f64) -> Self {
         let guard_s = cfg.zero_rate_guard_s.max(0.0);
         ZeroRate {
             min_s: cfg.zero_rate_min_s.max(0.0),
@@ -134,6 +174,7 @@ impl ZeroRate {
             chunk_s: cfg.zero_rate_chunk_s.max(0.0),
             flatness: cfg.zero_rate_flatness,
             falling_ratio: cfg.zero_rate_falling_ratio.max(0.0),
+            motors_vibration,
             lf,
             quiet_s: 0.0,
             held: DelayLine::new(delay_samples(guard_s, period).max(1)),
@@ -150,7 +191,7 @@ impl ZeroRate {
         quiet: bool,
         w: f64,
         vibration: f64,
-        rock: f64,
+        r: [f64; 2],
         noise_var: f64,
         dt: f64,
     ) -> Option<ZeroRateMeasurement> {
@@ -161,19 +202,39 @@ impl ZeroRate {
             let done = std::mem::take(&mut self.sums);
             let max_var = self.max_var(noise_var, vibration);
             return (done.t >= self.min_s)
-                .then(|| done.measurement(self.lf, noise_var, max_var, self.falling_ratio))
+                .then(|| {
+                    done.measurement(
+                        self.lf,
+                        noise_var,
+                        max_var,
+                        self.falling_ratio,
+                        self.motors_vibration,
+                    )
+                })
                 .flatten();
         }
         self.quiet_s += dt;
         if self.quiet_s <= self.guard_s {
             return None;
         }
-        let (w, vib, rock, dt) = self.held.push((w, vibration, rock, dt))?;
-        self.sums.add(w, vib, rock, dt);
+        let h = Held {
+            w,
+            vib: vibration,
+            r,
+            dt,
+        };
+        let h = self.held.push(h)?;
+        self.sums.add(&h);
         if self.chunk_s > 0.0 && self.sums.t >= self.chunk_s {
             let done = std::mem::take(&mut self.sums);
             let max_var = self.max_var(noise_var, vibration);
-            return done.measurement(self.lf, noise_var, max_var, self.falling_ratio);
+            return done.measurement(
+                self.lf,
+                noise_var,
+                max_var,
+                self.falling_ratio,
+                self.motors_vibration,
+            );
         }
         None
     }
@@ -193,14 +254,21 @@ impl ZeroRate {
 mod tests {
     use super::*;
 
+    /// The motors run above a rocking of 0.1 (deg/s)^2.
     fn stage() -> ZeroRate {
-        ZeroRate::new(&MotionBiasConfig::default(), 0.01, 1.0)
+        ZeroRate::new(&MotionBiasConfig::default(), 0.01, 1.0, 0.1)
+    }
+
+    /// Residuals of rocking power `p`, alternating in sign from sample to sample.
+    fn rocking(p: f64, k: usize) -> [f64; 2] {
+        let a = if k % 2 == 0 { p.sqrt() } else { -p.sqrt() };
+        [a, -a]
     }
 
     /// Feeds `secs` of samples at 100 Hz; returns what came out.
     fn feed(z: &mut ZeroRate, quiet: bool, w: f64, secs: f64) -> Vec<ZeroRateMeasurement> {
         (0..(secs * 100.0).round() as usize)
-            .filter_map(|_| z.step(quiet, w, 2.0, 2.0, 0.01, 0.01))
+            .filter_map(|k| z.step(quiet, w, 2.0, rocking(2.0, k), 0.01, 0.01))
             .collect()
     }
 
@@ -252,22 +320,22 @@ mod tests {
         // still noise (0.01) and the vibration's.
         for i in 0..100 {
             let w = 1.5 * (i as f64 * 0.0157).sin();
-            assert_eq!(z.step(true, w, 2.0, 2.0, 0.01, 0.01), None);
+            assert_eq!(z.step(true, w, 2.0, rocking(2.0, i), 0.01, 0.01), None);
         }
-        assert_eq!(z.step(false, 0.0, 2.0, 2.0, 0.01, 0.01), None);
+        assert_eq!(z.step(false, 0.0, 2.0, rocking(2.0, 0), 0.01, 0.01), None);
     }
 
     /// A 0.5 s pause after a turn, its rocking power decaying with time
     /// constant `tau` (s) from 4 (deg/s)^2 (`tau` infinite: the fan runs on).
     fn pause_with_rocking(z: &mut ZeroRate, tau: f64) -> Option<ZeroRateMeasurement> {
-        for _ in 0..100 {
-            z.step(false, 90.0, 4.0, 4.0, 0.01, 0.01);
+        for k in 0..100 {
+            z.step(false, 90.0, 4.0, rocking(4.0, k), 0.01, 0.01);
         }
         for i in 0..50 {
-            let rock = 4.0 * (-(i as f64) * 0.01 / tau).exp();
-            assert_eq!(z.step(true, 0.3, 4.0, rock, 0.01, 0.01), None);
+            let p = 4.0 * (-(i as f64) * 0.01 / tau).exp();
+            assert_eq!(z.step(true, 0.3, 4.0, rocking(p, i), 0.01, 0.01), None);
         }
-        z.step(false, 90.0, 4.0, 4.0, 0.01, 0.01)
+        z.step(false, 90.0, 4.0, rocking(4.0, 0), 0.01, 0.01)
     }
 
     #[test]
@@ -275,20 +343,39 @@ mod tests {
         // The motors stop: the rocking power decays (0.05 s, the power of
         // a 0.1 s spin-down), and the bias in motion with it.
         assert_eq!(pause_with_rocking(&mut stage(), 0.05), None);
-        // A slow spin-down still falls below 0.3 of its start over the
-        // 0.3 s the guards leave.
-        assert_eq!(pause_with_rocking(&mut stage(), 0.2), None);
+        // A slower spin-down (0.2 s for the rocking's amplitude) still falls
+        // below 0.15 of its start over the 0.3 s the guards leave.
+        assert_eq!(pause_with_rocking(&mut stage(), 0.1), None);
         // The fan runs on: the pause measures.
         let m = pause_with_rocking(&mut stage(), f64::INFINITY).expect("a fan-on pause measures");
         assert!((m.residual_dps - 0.3).abs() < 1e-9, "{m:?}");
         // So does a slight fall (the drive motors stop, the fan runs on).
         assert!(pause_with_rocking(&mut stage(), 1.0).is_some());
-        // With the test off, the spin-down measures too.
+        // With the test off, that spin-down measures too (it still rocks at
+        // more than a tenth of the last second's vibration).
         let cfg = MotionBiasConfig {
             zero_rate_falling_ratio: 0.0,
             ..MotionBiasConfig::default()
         };
-        assert!(pause_with_rocking(&mut ZeroRate::new(&cfg, 0.01, 1.0), 0.05).is_some());
+        assert!(pause_with_rocking(&mut ZeroRate::new(&cfg, 0.01, 1.0, 0.0), 0.1).is_some());
+    }
+
+    #[test]
+    fn a_pause_in_which_nothing_rocks_is_not_a_zero_rate_period_with_the_motors() {
+        // The last second's vibration says the motors run, but the pause
+        // itself rocks at the still noise: the motors stopped, their bias
+        // in motion with them.
+        let mut z = stage();
+        let quiet = |k| rocking(0.05, k);
+        for k in 0..50 {
+            assert_eq!(z.step(true, 0.8, 4.0, quiet(k), 0.01, 0.01), None);
+        }
+        assert_eq!(z.step(false, 90.0, 4.0, quiet(0), 0.01, 0.01), None);
+        // A constant residual (a tilt, an offset) is not rocking either.
+        for _ in 0..50 {
+            assert_eq!(z.step(true, 0.8, 4.0, [3.0, 3.0], 0.01, 0.01), None);
+        }
+        assert_eq!(z.step(false, 90.0, 4.0, [3.0, 3.0], 0.01, 0.01), None);
     }
 
     #[test]
@@ -296,9 +383,9 @@ mod tests {
         let mut z = stage();
         for i in 0..100 {
             let w = if i % 2 == 0 { 1.0 } else { -1.0 };
-            z.step(true, w, 2.0, 2.0, 0.5, 0.01);
+            z.step(true, w, 2.0, rocking(2.0, i), 0.5, 0.01);
         }
-        let m = z.step(false, 0.0, 2.0, 2.0, 0.5, 0.01).unwrap();
+        let m = z.step(false, 0.0, 2.0, rocking(2.0, 0), 0.5, 0.01).unwrap();
         // About 80 samples of variance 1.
         assert!(
             m.noise_var > 1.0 / 90.0 && m.noise_var < 1.0 / 70.0,
