@@ -167,7 +167,7 @@ format = "journald"
             rt_priority: 40,
             cpu_affinity: vec![2, 3],
             mlockall: true,
-            handover_spin_us: 0,
+            handover_spin_us: l3gd20d::config::DEFAULT_HANDOVER_SPIN_US,
         },
         // More keys join [pipeline] as the pipeline grows; only startup_s is set here.
         #[allow(clippy::needless_update)]

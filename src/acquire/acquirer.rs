@@ -211,7 +211,8 @@ where
         Ok(chip)
     }
 
-    /// One cycle: drain the FIFO, maybe read OUT_TEMP, stamp, push to `sink`.
+    /// One cycle: drain the FIFO, maybe read OUT_TEMP, stamp, push to `sink`,
+    /// then [`SampleSink::batch_end`] (once, also for an empty FIFO).
     pub fn step(&mut self, sink: &mut impl SampleSink) -> Result<StepReport, Error<IFACE::Error>> {
         let started = self.clock.now_ns();
         if self.chip.is_none() {
@@ -259,6 +260,7 @@ where
             self.rate.reset();
         }
         if count == 0 {
+            sink.batch_end();
             return Ok(StepReport {
                 count: 0,
                 overrun,
@@ -309,6 +311,8 @@ where
                 dropped += 1;
             }
         }
+        // The whole batch at once: one wake-up of the consumer.
+        sink.batch_end();
         // A stall that made no hole here is forgotten.
         self.pending_stall = stalled_after;
         let c = &self.counters;
@@ -399,12 +403,18 @@ where
                 r
             } else {
                 let period = self.watermark_period_ns();
-                sink.batch_due(due);
                 wakeup.wait(&self.clock, due, period, stop);
                 if stop.load(Ordering::Relaxed) {
                     break;
                 }
-                self.timed(|a| a.step(sink))
+                sink.batch_start();
+                let r = self.timed(|a| a.step(sink));
+                if r.is_err() {
+                    // No batch comes: a consumer woken early must not wait
+                    // for it.
+                    sink.batch_end();
+                }
+                r
             };
             // A transfer the control plane reported stalled has returned.
             let stalled = self.counters.stall_reported.swap(false, Ordering::Relaxed);

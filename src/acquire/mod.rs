@@ -72,10 +72,15 @@ impl Stamped {
 pub trait SampleSink {
     fn push(&mut self, s: Stamped) -> bool;
 
-    /// Told before each wait when the next batch is expected (the clock's
-    /// ns; CLOCK_MONOTONIC in the daemon): the ring passes it on to its
-    /// consumer ([`Handover`]). Nothing by default.
-    fn batch_due(&mut self, _due_ns: u64) {}
+    /// A batch's bus transfer is about to start ([`Acquirer::run`], after
+    /// its wait): the ring wakes its consumer early when it spins
+    /// ([`Handover`]). Nothing by default.
+    fn batch_start(&mut self) {}
+
+    /// The batch is pushed ([`Acquirer::step`], also when it brought no
+    /// sample; [`Acquirer::run`] after a failed step too): the ring wakes
+    /// its consumer, once per batch. Nothing by default.
+    fn batch_end(&mut self) {}
 }
 
 impl SampleSink for Vec<Stamped> {

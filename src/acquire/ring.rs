@@ -4,26 +4,25 @@
 //! number, so the consumer marks [`Flags::GAP`] on exactly the first sample
 //! after a hole.
 //!
-//! The hand-over: the producer announces when its next batch is due
-//! ([`Producer::batch_due`], from the acquisition loop's schedule). With a
-//! [`Handover`] spin window the consumer ([`Consumer::pop_batch`]) sleeps
-//! until just before that time and then polls the ring (yielding the CPU
-//! between polls), so the batch is taken the moment it is pushed, without a
-//! futex wake-up of a parked thread (tens of microseconds on a loaded or
-//! virtualised machine); outside the window (no announcement, the producer
-//! late or stopped) it parks and is unparked by the push, as without a
-//! window, which is also the default (docs/performance.md, "The
-//! hand-over", has the measurements).
+//! The hand-over: the producer pushes a whole FIFO batch and then wakes the
+//! consumer once ([`Producer::batch_end`]), with no lock on either side: a
+//! parked consumer is unparked (one futex wake-up per batch), a running one
+//! is not disturbed. With a [`Handover`] spin window the producer also wakes
+//! the consumer when it starts the batch's bus transfer
+//! ([`Producer::batch_start`]), so the consumer's wake-up overlaps the
+//! transfer and it is already polling the ring ([`Consumer::pop_batch`],
+//! yielding the CPU between polls) when the batch is pushed; past the window
+//! it parks again. docs/performance.md, "The hand-over", has the
+//! measurements.
 
-use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering, fence};
+use std::sync::{Arc, OnceLock};
 use std::thread::Thread;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use crossbeam_queue::ArrayQueue;
 
-use super::{SampleSink, Stamped, lock};
-use crate::clock::MonotonicClock;
+use super::{SampleSink, Stamped};
 use crate::sample::Flags;
 
 struct Slot {
@@ -34,20 +33,36 @@ struct Slot {
 struct RingShared {
     q: ArrayQueue<Slot>,
     dropped: AtomicU64,
-    /// The consumer's thread while it waits in [`Consumer::pop_timeout`].
-    waiter: Mutex<Option<Thread>>,
-    /// When the producer's next batch is due, CLOCK_MONOTONIC ns (0: not
-    /// announced).
-    next_due_ns: AtomicU64,
+    /// The consumer's thread, set the first time it waits.
+    consumer: OnceLock<Thread>,
+    /// The consumer is parked (or about to park) and needs an unpark.
+    parked: AtomicBool,
+    /// The producer has started a batch's transfer and not pushed it yet.
+    coming: AtomicBool,
+}
+
+impl RingShared {
+    /// Unparks the consumer if it waits. The SeqCst fence pairs with the
+    /// consumer's in [`Consumer::park`]: either the producer sees `parked`
+    /// or the consumer sees what was pushed (or `coming`) before it sleeps.
+    fn wake(&self) {
+        fence(Ordering::SeqCst);
+        if self.parked.load(Ordering::Relaxed)
+            && self.parked.swap(false, Ordering::Relaxed)
+            && let Some(t) = self.consumer.get()
+        {
+            t.unpark();
+        }
+    }
 }
 
 /// How [`Consumer::pop_batch`] waits for a batch.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub struct Handover {
-    /// The spin window, nanoseconds: the consumer wakes this long before a
-    /// batch is due and spins on the ring until it comes, for at most this
-    /// long after it was due. 0: it parks until the push (a futex wake-up
-    /// per batch).
+    /// The spin window, nanoseconds: woken when the producer starts a
+    /// batch's transfer, the consumer polls the ring for at most this long
+    /// for the batch, then parks until it is pushed. 0: it parks until the
+    /// push, and the producer does not wake it early.
     pub spin_ns: u64,
 }
 
@@ -55,6 +70,8 @@ pub struct Handover {
 pub struct Producer {
     shared: Arc<RingShared>,
     next_seq: u64,
+    /// Wake the consumer at the start of a batch ([`Handover`] spin window).
+    early_wake: bool,
 }
 
 /// The correction side of the ring. Not `Clone`: one consumer.
@@ -70,13 +87,15 @@ pub fn ring(capacity: usize) -> (Producer, Consumer) {
     let shared = Arc::new(RingShared {
         q: ArrayQueue::new(capacity.max(1)),
         dropped: AtomicU64::new(0),
-        waiter: Mutex::new(None),
-        next_due_ns: AtomicU64::new(0),
+        consumer: OnceLock::new(),
+        parked: AtomicBool::new(false),
+        coming: AtomicBool::new(false),
     });
     (
         Producer {
             shared: shared.clone(),
             next_seq: 0,
+            early_wake: false,
         },
         Consumer {
             shared,
@@ -87,20 +106,14 @@ pub fn ring(capacity: usize) -> (Producer, Consumer) {
 
 impl Producer {
     /// Pushes a sample; returns true when the oldest one was dropped to make
-    /// room.
+    /// room. Does not wake the consumer: [`Producer::batch_end`] does, once
+    /// per batch.
     pub fn push(&mut self, s: Stamped) -> bool {
         let seq = self.next_seq;
         self.next_seq += 1;
         let dropped = self.shared.q.force_push(Slot { seq, s }).is_some();
         if dropped {
             self.shared.dropped.fetch_add(1, Ordering::Relaxed);
-        }
-        // try_lock: never wait on the consumer; if it is registering right
-        // now it checks the queue after registering anyway.
-        if let Ok(w) = self.shared.waiter.try_lock()
-            && let Some(t) = w.as_ref()
-        {
-            t.unpark();
         }
         dropped
     }
@@ -110,10 +123,32 @@ impl Producer {
         self.shared.dropped.load(Ordering::Relaxed)
     }
 
-    /// Announces when the next batch is expected (CLOCK_MONOTONIC ns), for
-    /// [`Consumer::pop_batch`].
-    pub fn batch_due(&mut self, due_ns: u64) {
-        self.shared.next_due_ns.store(due_ns, Ordering::Relaxed);
+    /// Wake the consumer when a batch's transfer starts too (set from the
+    /// consumer's [`Handover`]: only a consumer that spins profits).
+    pub fn set_early_wake(&mut self, on: bool) {
+        self.early_wake = on;
+    }
+
+    /// A batch's transfer starts: with early wake-up on, the consumer is
+    /// woken now, so that its wake-up overlaps the transfer.
+    pub fn batch_start(&mut self) {
+        if self.early_wake {
+            self.shared.coming.store(true, Ordering::Relaxed);
+            self.shared.wake();
+        }
+    }
+
+    /// The batch (any number of samples, none included) is pushed: wakes
+    /// the consumer if it is parked.
+    pub fn batch_end(&mut self) {
+        self.shared.coming.store(false, Ordering::Relaxed);
+        self.shared.wake();
+    }
+}
+
+impl Drop for Producer {
+    fn drop(&mut self) {
+        self.batch_end();
     }
 }
 
@@ -129,60 +164,77 @@ impl Consumer {
         Some(s)
     }
 
-    /// Like [`Consumer::pop`], but waits up to `timeout` for a sample.
+    /// Like [`Consumer::pop`], but waits up to `timeout` for a batch (no
+    /// spin window).
     pub fn pop_timeout(&mut self, timeout: Duration) -> Option<Stamped> {
-        if let Some(s) = self.pop() {
-            return Some(s);
-        }
-        *lock(&self.shared.waiter) = Some(std::thread::current());
-        let r = match self.pop() {
-            Some(s) => Some(s),
-            None => {
-                std::thread::park_timeout(timeout);
-                self.pop()
-            }
-        };
-        *lock(&self.shared.waiter) = None;
-        r
+        self.pop_batch(Handover::default(), timeout)
     }
 
-    /// Like [`Consumer::pop_timeout`], but with a spin window waits the
-    /// way [`Handover`] says: asleep until `spin_ns` before the announced
-    /// batch, then spinning until it comes or `spin_ns` after it was due,
-    /// then parked. Returns `None` after `timeout`.
+    /// Like [`Consumer::pop`], but waits up to `timeout` for a batch, the
+    /// way [`Handover`] says: parked until the producer starts or ends a
+    /// batch; with a spin window, polling the ring from the start of the
+    /// batch's transfer for at most `spin_ns`, then parked until the push.
+    /// Returns `None` after `timeout` (or earlier, on a spurious wake-up).
     pub fn pop_batch(&mut self, handover: Handover, timeout: Duration) -> Option<Stamped> {
         if let Some(s) = self.pop() {
             return Some(s);
         }
-        let spin = handover.spin_ns;
-        if spin == 0 {
-            return self.pop_timeout(timeout);
-        }
-        let deadline = MonotonicClock::now().saturating_add(timeout.as_nanos() as u64);
+        let started = Instant::now();
+        let spin = Duration::from_nanos(handover.spin_ns);
+        // Once a window has run out, wait for the push (the transfer is
+        // slow, stalled or failing): no second window for the same batch.
+        let mut window_used = false;
         loop {
-            let now = MonotonicClock::now();
-            if now >= deadline {
+            if !spin.is_zero() && !window_used && self.shared.coming.load(Ordering::Relaxed) {
+                window_used = true;
+                let until = Instant::now() + spin;
+                while self.shared.coming.load(Ordering::Relaxed) && Instant::now() < until {
+                    if let Some(s) = self.pop() {
+                        return Some(s);
+                    }
+                    // Yield rather than spin flat out: on a busy machine the
+                    // acquisition thread may need this CPU.
+                    std::thread::yield_now();
+                }
+                if let Some(s) = self.pop() {
+                    return Some(s);
+                }
+            }
+            let left = timeout.checked_sub(started.elapsed())?;
+            if left.is_zero() {
                 return None;
             }
-            let due = self.shared.next_due_ns.load(Ordering::Relaxed);
-            if now < due.saturating_sub(spin) {
-                // Early: sleep until the window opens.
-                let wake = due.saturating_sub(spin).min(deadline);
-                std::thread::sleep(Duration::from_nanos(wake - now));
-            } else if due != 0 && now < due.saturating_add(spin) {
-                // Yield rather than spin flat out: on a busy machine the
-                // acquisition thread (or anyone) may need this CPU, and a
-                // thread that burns its share waits longer when it next wakes.
-                std::thread::yield_now();
-            } else {
-                // No batch announced, or it is late beyond the window (the
-                // producer stalls, errs or has stopped): park until a push.
-                return self.pop_timeout(Duration::from_nanos(deadline - now));
-            }
+            let watch_coming = !spin.is_zero() && !window_used;
+            self.park(left, watch_coming);
             if let Some(s) = self.pop() {
                 return Some(s);
             }
+            if started.elapsed() >= timeout {
+                return None;
+            }
         }
+    }
+
+    /// Parks for at most `timeout` unless a sample is in the ring (or,
+    /// with `watch_coming`, a batch has started). The SeqCst fence pairs
+    /// with the producer's in `RingShared::wake`.
+    fn park(&mut self, timeout: Duration, watch_coming: bool) {
+        let me = std::thread::current();
+        let registered = self.shared.consumer.get_or_init(|| me.clone());
+        if registered.id() != me.id() {
+            // The consumer moved to another thread after its first wait:
+            // the producer unparks the first one, so poll here instead.
+            std::thread::sleep(timeout.min(Duration::from_millis(1)));
+            return;
+        }
+        self.shared.parked.store(true, Ordering::Relaxed);
+        fence(Ordering::SeqCst);
+        let ready = !self.shared.q.is_empty()
+            || (watch_coming && self.shared.coming.load(Ordering::Relaxed));
+        if !ready {
+            std::thread::park_timeout(timeout);
+        }
+        self.shared.parked.store(false, Ordering::Relaxed);
     }
 
     pub fn len(&self) -> usize {
@@ -208,16 +260,18 @@ impl SampleSink for Producer {
         Producer::push(self, s)
     }
 
-    fn batch_due(&mut self, due_ns: u64) {
-        Producer::batch_due(self, due_ns)
+    fn batch_start(&mut self) {
+        Producer::batch_start(self)
+    }
+
+    fn batch_end(&mut self) {
+        Producer::batch_end(self)
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::clock::Clock;
-
     fn st(t: u64, v: i16) -> Stamped {
         Stamped {
             t_ns: t,
@@ -248,36 +302,81 @@ mod tests {
     }
 
     #[test]
-    fn pop_batch_takes_an_announced_batch_and_an_unannounced_one() {
+    fn pop_batch_takes_batches_woken_early_late_or_not_at_all() {
         let spin = Handover { spin_ns: 200_000 };
         let (mut p, mut c) = ring(64);
+        p.set_early_wake(true);
         let h = std::thread::spawn(move || {
-            // Announced: the consumer sleeps, then polls until the push.
-            let due = MonotonicClock::now() + 5_000_000;
-            p.batch_due(due);
-            MonotonicClock.sleep_until_ns(due);
+            // Woken at the start: the consumer polls until the push.
+            std::thread::sleep(Duration::from_millis(5));
+            p.batch_start();
             p.push(st(1, 1));
-            // Not announced anew (the old due is past the window): the
-            // consumer parks and the push unparks it.
+            p.batch_end();
+            // A transfer longer than the window: the consumer polls, then
+            // parks, and the end of the batch unparks it.
+            std::thread::sleep(Duration::from_millis(5));
+            p.batch_start();
             std::thread::sleep(Duration::from_millis(5));
             p.push(st(2, 2));
-            p
+            p.batch_end();
+            // No start announced: parked until the end.
+            std::thread::sleep(Duration::from_millis(5));
+            p.push(st(3, 3));
+            p.batch_end();
+            // A batch that brought nothing, then the producer goes.
+            p.batch_start();
+            p.batch_end();
         });
-        let a = c
-            .pop_batch(spin, Duration::from_secs(10))
-            .expect("announced batch");
-        assert_eq!(a.raw[0], 1);
-        let b = c
-            .pop_batch(spin, Duration::from_secs(10))
-            .expect("unannounced batch");
-        assert_eq!(b.raw[0], 2);
+        for want in 1..=3 {
+            let s = c
+                .pop_batch(spin, Duration::from_secs(30))
+                .unwrap_or_else(|| panic!("batch {want} not delivered"));
+            assert_eq!(s.raw[0], want);
+        }
         h.join().unwrap();
         // Nothing more comes: None once the timeout has passed.
         assert!(c.pop_batch(spin, Duration::from_millis(5)).is_none());
-        assert!(
-            c.pop_batch(Handover::default(), Duration::from_millis(5))
-                .is_none()
-        );
+        assert!(c.pop_timeout(Duration::from_millis(5)).is_none());
+    }
+
+    #[test]
+    fn no_wake_up_is_lost_between_the_threads() {
+        // Every batch must arrive by its wake-up: a lost one would leave
+        // the consumer parked until the 30 s timeout and fail the test.
+        for spin_ns in [0, 50_000] {
+            // Room for every sample: the consumer may be descheduled a while.
+            let (mut p, mut c) = ring(8192);
+            p.set_early_wake(spin_ns > 0);
+            let batches = 2_000u64;
+            let h = std::thread::spawn(move || {
+                for i in 0..batches {
+                    p.batch_start();
+                    if i % 3 == 0 {
+                        std::thread::yield_now();
+                    }
+                    p.push(st(i, 0));
+                    p.push(st(i, 1));
+                    p.batch_end();
+                    if i % 7 == 0 {
+                        std::thread::sleep(Duration::from_micros(50));
+                    }
+                }
+            });
+            let mut got = 0u64;
+            while got < 2 * batches {
+                let s = c
+                    .pop_batch(Handover { spin_ns }, Duration::from_secs(30))
+                    .unwrap_or_else(|| panic!("spin {spin_ns}: stuck after {got} samples"));
+                assert_eq!(s.t_ns, got / 2);
+                got += 1;
+                while let Some(s) = c.pop() {
+                    assert_eq!(s.t_ns, got / 2);
+                    got += 1;
+                }
+            }
+            h.join().unwrap();
+            assert_eq!(c.dropped(), 0);
+        }
     }
 
     #[test]
@@ -293,7 +392,11 @@ mod tests {
         let h = std::thread::spawn(move || {
             for i in 0..10_000u64 {
                 p.push(st(i, 0));
+                if i % 8 == 7 {
+                    p.batch_end();
+                }
             }
+            p.batch_end();
             p
         });
         let mut got = Vec::new();

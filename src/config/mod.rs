@@ -82,7 +82,7 @@ impl Bus {
 pub const DEFAULT_SPI_PATH: &str = "/dev/spidev0.0";
 pub const DEFAULT_I2C_PATH: &str = "/dev/i2c-1";
 /// Default of `acquire.handover_spin_us` (docs/performance.md, "The hand-over").
-pub const DEFAULT_HANDOVER_SPIN_US: u32 = 0;
+pub const DEFAULT_HANDOVER_SPIN_US: u32 = 100;
 
 /// `[device]`: the chip, its bus and its settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -194,8 +194,9 @@ pub struct AcquireThreadConfig {
     pub cpu_affinity: Vec<usize>,
     /// Lock all current and future memory (`mlockall`) so page faults cannot stall sampling.
     pub mlockall: bool,
-    /// The correction thread's spin window around each batch's due time,
-    /// microseconds, 0..=2000; 0 parks it until the batch is pushed.
+    /// The correction thread's spin window, microseconds, 0..=2000: woken
+    /// when a batch's transfer starts, it polls the ring this long at most;
+    /// 0 parks it until the batch is pushed.
     pub handover_spin_us: u32,
 }
 

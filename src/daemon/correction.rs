@@ -49,9 +49,6 @@ pub type Watch = Box<dyn FnMut(&HeadingV1) + Send>;
 /// requests, commands and the stop flag.
 const WAIT: Duration = Duration::from_millis(20);
 
-/// The timer slack of both threads when the hand-over spins.
-pub const HANDOVER_TIMER_SLACK_NS: u64 = 1_000;
-
 /// What the correction thread knows that goes into the status, besides the
 /// shared counters.
 #[derive(Clone, Copy, Debug)]
@@ -201,15 +198,6 @@ pub fn run(
         );
     }
     let _ = ready.send(Ok(()));
-    if ctx.handover.spin_ns > 0 {
-        // The sleep before each batch must end on time, not up to the
-        // default 50 us slack late, or the window misses the batch.
-        if let Err(e) = super::rt::set_timer_slack_ns(HANDOVER_TIMER_SLACK_NS) {
-            tracing::warn!(
-                "acquire.handover_spin_us: cannot set the correction thread's timer slack ({e})"
-            );
-        }
-    }
 
     let shared = ctx.shared;
     let started = Instant::now();

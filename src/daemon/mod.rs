@@ -415,15 +415,6 @@ fn apply_realtime(cfg: &Config) {
             a.rt_priority
         );
     }
-    if a.handover_spin_us > 0
-        && let Err(e) = rt::set_timer_slack_ns(correction::HANDOVER_TIMER_SLACK_NS)
-    {
-        // The due time the correction thread wakes for is only as good as
-        // this thread's own wake-up.
-        tracing::warn!(
-            "acquire.handover_spin_us: cannot set the acquisition thread's timer slack ({e})"
-        );
-    }
     if !a.cpu_affinity.is_empty()
         && let Err(e) = rt::set_affinity(&a.cpu_affinity)
     {
@@ -723,7 +714,9 @@ pub fn run(job: RunJob) -> Result<(), DaemonError> {
     // --duration counts from the start, the probe included.
     let deadline_ns = deadline_ns.map(|d| d.saturating_sub(begun.elapsed().as_nanos() as u64));
 
-    let (producer, consumer) = acquire::ring(cfg.acquire.ring_capacity);
+    let (mut producer, consumer) = acquire::ring(cfg.acquire.ring_capacity);
+    // Only a correction thread that spins profits from an early wake-up.
+    producer.set_early_wake(cfg.acquire.handover_spin_us > 0);
 
     let store = state_store(&cfg);
     let pipeline = Pipeline::new(
