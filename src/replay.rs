@@ -4,6 +4,8 @@
 //! the benchmark share: rows in, one [`HeadingOutput`] per row out to a sink.
 
 use std::io::{self, BufRead};
+use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
+use std::thread::{Scope, ScopedJoinHandle};
 
 use crate::clock::Clock;
 use crate::pipeline::{
@@ -97,6 +99,320 @@ where
     Ok(n)
 }
 
+/// How [`replay_threaded`] spreads a replay over threads. The rows go
+/// through in chunks of `chunk_rows`, over bounded channels (at most
+/// [`CHANNEL_CHUNKS`] chunks in flight per hand-over), so the memory held is
+/// a few chunks whatever the file's size.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Threads {
+    /// Read and parse the recording on a thread of its own, ahead of the
+    /// pipeline.
+    pub read_ahead: bool,
+    /// Hand each row with its output to the sink (formatting, writing) on a
+    /// thread of its own, behind the pipeline.
+    pub write_behind: bool,
+    /// Rows per chunk handed between threads.
+    pub chunk_rows: usize,
+}
+
+/// Chunks in flight per hand-over (the bound of each channel).
+pub const CHANNEL_CHUNKS: usize = 4;
+
+impl Threads {
+    /// Everything on the caller's thread: [`replay_records`].
+    pub const ONE: Threads = Threads {
+        read_ahead: false,
+        write_behind: false,
+        chunk_rows: 0,
+    };
+    /// What `l3gd20d replay` does unless told otherwise.
+    pub const DEFAULT: Threads = Threads {
+        read_ahead: true,
+        write_behind: true,
+        chunk_rows: 1024,
+    };
+
+    /// True when nothing runs on another thread.
+    pub fn is_one(&self) -> bool {
+        !self.read_ahead && !self.write_behind
+    }
+}
+
+impl Default for Threads {
+    fn default() -> Self {
+        Threads::DEFAULT
+    }
+}
+
+/// [`replay_records`] with the reading and/or the sink on threads of their
+/// own (`threads`), the pipeline on the caller's thread. Same rows, same
+/// order, same outputs, and the same result: on a malformed row, every row
+/// before it has reached the sink and the reader's error is returned; when
+/// the sink fails, its error is returned and the other threads stop (no row
+/// after the failing one reaches the sink). Returns the number of rows.
+pub fn replay_threaded<R, F>(
+    reader: &mut RecordingReader<R>,
+    pipeline: &mut Pipeline,
+    threads: Threads,
+    mut sink: F,
+) -> Result<u64, ReplayError>
+where
+    R: BufRead + Send,
+    F: FnMut(&Record, &HeadingOutput) -> io::Result<()> + Send,
+{
+    if threads.is_one() {
+        return replay_records(reader, pipeline, sink);
+    }
+    let chunk_rows = threads.chunk_rows.max(1);
+    std::thread::scope(|s| {
+        let mut rows = if threads.read_ahead {
+            Rows::ahead(s, reader, chunk_rows)
+        } else {
+            Rows::Here { reader, chunk_rows }
+        };
+        let mut out = if threads.write_behind {
+            Out::behind(s, &mut sink, chunk_rows)
+        } else {
+            Out::Here {
+                sink: &mut sink,
+                error: None,
+            }
+        };
+        let mut chunk = Vec::with_capacity(chunk_rows);
+        let mut n = 0;
+        let input = loop {
+            let more = rows.next_chunk(&mut chunk);
+            for rec in &chunk {
+                let h = pipeline.push(&record_to_sample(rec));
+                if out.push(rec, h).is_err() {
+                    // The sink failed: its error is the result, whatever
+                    // the reader has found since.
+                    rows.stop();
+                    let e = out.finish().err().unwrap_or_else(|| {
+                        io::Error::other("the output's thread stopped without an error")
+                    });
+                    return Err(ReplayError::Output(e));
+                }
+                n += 1;
+            }
+            match more {
+                Ok(true) => continue,
+                Ok(false) => break Ok(()),
+                Err(e) => break Err(e),
+            }
+        };
+        rows.stop();
+        // The rows before the end (or a malformed row) reach the sink first.
+        out.finish().map_err(ReplayError::Output)?;
+        input?;
+        Ok(n)
+    })
+}
+
+/// Where the pipeline's rows come from.
+enum Rows<'s, R: BufRead> {
+    Here {
+        reader: &'s mut RecordingReader<R>,
+        chunk_rows: usize,
+    },
+    Ahead {
+        chunks: Receiver<Vec<Record>>,
+        /// Emptied chunks back to the reader (fewer allocations).
+        free: SyncSender<Vec<Record>>,
+        thread: Option<ScopedJoinHandle<'s, Result<(), RecordingError>>>,
+    },
+}
+
+/// Reads up to `chunk_rows` rows into `chunk` (emptied first). `Ok(false)` at
+/// the end of the recording; on a malformed row `chunk` holds the rows
+/// before it.
+fn fill<R: BufRead>(
+    reader: &mut RecordingReader<R>,
+    chunk: &mut Vec<Record>,
+    chunk_rows: usize,
+) -> Result<bool, RecordingError> {
+    chunk.clear();
+    while chunk.len() < chunk_rows {
+        match reader.next_record()? {
+            Some(r) => chunk.push(r),
+            None => return Ok(false),
+        }
+    }
+    Ok(true)
+}
+
+impl<'s, R: BufRead + Send> Rows<'s, R> {
+    fn ahead<'e>(
+        s: &'s Scope<'s, 'e>,
+        reader: &'s mut RecordingReader<R>,
+        chunk_rows: usize,
+    ) -> Self {
+        let (tx, chunks) = sync_channel::<Vec<Record>>(CHANNEL_CHUNKS);
+        let (free, free_rx) = sync_channel::<Vec<Record>>(CHANNEL_CHUNKS + 2);
+        let thread = s.spawn(move || {
+            loop {
+                let mut chunk = free_rx
+                    .try_recv()
+                    .unwrap_or_else(|_| Vec::with_capacity(chunk_rows));
+                let more = fill(reader, &mut chunk, chunk_rows);
+                // A closed channel: the pipeline stopped (the sink failed).
+                if !chunk.is_empty() && tx.send(chunk).is_err() {
+                    return Ok(());
+                }
+                if !more? {
+                    return Ok(());
+                }
+            }
+        });
+        Rows::Ahead {
+            chunks,
+            free,
+            thread: Some(thread),
+        }
+    }
+
+    /// The next chunk into `chunk`, as [`fill`].
+    fn next_chunk(&mut self, chunk: &mut Vec<Record>) -> Result<bool, RecordingError> {
+        match self {
+            Rows::Here { reader, chunk_rows } => fill(reader, chunk, *chunk_rows),
+            Rows::Ahead {
+                chunks,
+                free,
+                thread,
+            } => {
+                let done = std::mem::take(chunk);
+                let _ = free.try_send(done);
+                match chunks.recv() {
+                    Ok(c) => {
+                        *chunk = c;
+                        Ok(true)
+                    }
+                    // The reader has ended: at the end of the file or at a
+                    // malformed row, after sending the rows before it.
+                    Err(_) => match thread.take().map(|t| t.join()) {
+                        Some(Ok(result)) => result.map(|()| false),
+                        Some(Err(panic)) => std::panic::resume_unwind(panic),
+                        None => Ok(false),
+                    },
+                }
+            }
+        }
+    }
+
+    /// Stops the reader (it sees the closed channel at its next send) and
+    /// waits for it; its result no longer matters.
+    fn stop(self) {
+        if let Rows::Ahead {
+            chunks,
+            free,
+            thread,
+        } = self
+        {
+            drop(chunks);
+            drop(free);
+            if let Some(Err(panic)) = thread.map(|t| t.join()) {
+                std::panic::resume_unwind(panic);
+            }
+        }
+    }
+}
+/// Where the pipeline's outputs go.
+enum Out<'s, F> {
+    Here {
+        sink: &'s mut F,
+        /// The sink's first error (nothing reaches it after that).
+        error: Option<io::Error>,
+    },
+    Behind {
+        /// `None` once finished.
+        tx: Option<SyncSender<Vec<(Record, HeadingOutput)>>>,
+        /// Chunks the writer has emptied.
+        free: Receiver<Vec<(Record, HeadingOutput)>>,
+        chunk: Vec<(Record, HeadingOutput)>,
+        chunk_rows: usize,
+        thread: Option<ScopedJoinHandle<'s, io::Result<()>>>,
+    },
+}
+
+impl<'s, F> Out<'s, F>
+where
+    F: FnMut(&Record, &HeadingOutput) -> io::Result<()> + Send,
+{
+    fn behind<'e>(s: &'s Scope<'s, 'e>, sink: &'s mut F, chunk_rows: usize) -> Self {
+        let (tx, rx) = sync_channel::<Vec<(Record, HeadingOutput)>>(CHANNEL_CHUNKS);
+        let (back, free) = sync_channel(CHANNEL_CHUNKS + 2);
+        let thread = s.spawn(move || {
+            for mut chunk in rx {
+                for (rec, h) in &chunk {
+                    sink(rec, h)?;
+                }
+                chunk.clear();
+                let _ = back.try_send(chunk);
+            }
+            Ok(())
+        });
+        Out::Behind {
+            tx: Some(tx),
+            free,
+            chunk: Vec::with_capacity(chunk_rows),
+            chunk_rows,
+            thread: Some(thread),
+        }
+    }
+
+    /// Hands on one row; `Err` when the sink has failed ([`Out::finish`]
+    /// gives its error).
+    fn push(&mut self, rec: &Record, h: HeadingOutput) -> Result<(), ()> {
+        match self {
+            Out::Here { sink, error } => sink(rec, &h).map_err(|e| *error = Some(e)),
+            Out::Behind {
+                tx,
+                free,
+                chunk,
+                chunk_rows,
+                ..
+            } => {
+                chunk.push((*rec, h));
+                if chunk.len() < *chunk_rows {
+                    return Ok(());
+                }
+                let next = free
+                    .try_recv()
+                    .unwrap_or_else(|_| Vec::with_capacity(*chunk_rows));
+                let full = std::mem::replace(chunk, next);
+                // A closed channel: the writer stopped at an error.
+                match tx.as_ref().map(|tx| tx.send(full)) {
+                    Some(Ok(())) => Ok(()),
+                    _ => Err(()),
+                }
+            }
+        }
+    }
+
+    /// Hands on the last rows, waits for the sink and returns its first
+    /// error, if any.
+    fn finish(&mut self) -> io::Result<()> {
+        match self {
+            Out::Here { error, .. } => error.take().map_or(Ok(()), Err),
+            Out::Behind {
+                tx, chunk, thread, ..
+            } => {
+                if let Some(tx) = tx.take()
+                    && !chunk.is_empty()
+                {
+                    // If this fails the writer has an error to give.
+                    let _ = tx.send(std::mem::take(chunk));
+                }
+                match thread.take().map(|t| t.join()) {
+                    Some(Ok(result)) => result,
+                    Some(Err(panic)) => std::panic::resume_unwind(panic),
+                    None => Ok(()),
+                }
+            }
+        }
+    }
+}
+
 /// Paces a replay by the recording's `t_s`: sample `t_s` is released at
 /// `start + (t_s - t_first)` on the clock.
 pub struct Pacer<C: Clock> {
@@ -188,6 +504,141 @@ mod tests {
         })
         .unwrap_err();
         assert!(matches!(e, ReplayError::Output(_)));
+    }
+
+    /// A realistic recording in memory: the simulator's noisy seed test at
+    /// 760 Hz, `cycles` left/right cycles (about 7 000 rows a cycle).
+    fn seed_test(cycles: u32) -> Vec<u8> {
+        use crate::sim::{ProfileKind, SimSpec, default_bandwidth, write_recording};
+        let mut spec = SimSpec::new(ProfileKind::SeedTest, 1);
+        spec.odr_hz = 760.0;
+        spec.bandwidth_hz = default_bandwidth(760);
+        spec.options.cycles = cycles;
+        let mut text = Vec::new();
+        write_recording(&spec, &mut text, |_, _| {}).unwrap();
+        text
+    }
+
+    /// Every way to spread a replay, with chunks that do not divide the
+    /// file's rows (and 1-row chunks).
+    fn all_threads() -> Vec<Threads> {
+        let mut v = vec![Threads::ONE];
+        for (read_ahead, write_behind) in [(true, false), (false, true), (true, true)] {
+            for chunk_rows in [1, 7, 1000, Threads::DEFAULT.chunk_rows] {
+                v.push(Threads {
+                    read_ahead,
+                    write_behind,
+                    chunk_rows,
+                });
+            }
+        }
+        v
+    }
+
+    /// Replays `text` as `threads` says into a heading CSV; the CSV's bytes
+    /// (whatever reached the sink) and the result.
+    fn replay_csv(text: &[u8], threads: Threads) -> (Vec<u8>, Result<u64, String>) {
+        let mut r = RecordingReader::new(text, "seed.csv").unwrap();
+        let mut p = pipeline_for(&r, &PipelineConfig::default(), None);
+        let mut csv = crate::recording::HeadingCsvWriter::new(Vec::new()).unwrap();
+        let mut rows_seen = 0u64;
+        let result = replay_threaded(&mut r, &mut p, threads, |rec, h| {
+            assert_eq!(rec.t_s, h.t_s);
+            rows_seen += 1;
+            csv.write(h)
+        });
+        let bytes = csv.finish().unwrap();
+        if let Ok(n) = result {
+            assert_eq!(n, rows_seen);
+        }
+        (bytes, result.map_err(|e| e.to_string()))
+    }
+
+    #[test]
+    fn every_thread_split_gives_the_one_thread_bytes() {
+        let text = seed_test(2);
+        let (want, n) = replay_csv(&text, Threads::ONE);
+        let n = n.unwrap();
+        assert!(n > 10_000, "{n} rows");
+        for t in all_threads() {
+            let (got, m) = replay_csv(&text, t);
+            assert_eq!(m, Ok(n), "{t:?}");
+            assert!(got == want, "{t:?}: the heading CSV differs");
+        }
+    }
+
+    #[test]
+    fn a_bad_row_in_the_middle_stops_every_split_after_the_rows_before_it() {
+        let text = String::from_utf8(seed_test(2)).unwrap();
+        // Row 9 001 of the data (not on a chunk's edge): its gz_raw column
+        // replaced by text.
+        let lines: Vec<&str> = text.lines().collect();
+        let header = lines.iter().position(|l| l.starts_with("t_s,")).unwrap();
+        let bad = header + 9_001;
+        let mut fields: Vec<&str> = lines[bad].split(',').collect();
+        fields[3] = "1x";
+        let bad_line = fields.join(",");
+        let edited: String = lines
+            .iter()
+            .enumerate()
+            .map(|(i, l)| if i == bad { bad_line.as_str() } else { l })
+            .flat_map(|l| [l, "\n"])
+            .collect();
+        let (want, e) = replay_csv(edited.as_bytes(), Threads::ONE);
+        let e = e.unwrap_err();
+        assert_eq!(
+            e,
+            format!(
+                "seed.csv:{}: column gz_raw: expected an integer in -32768..=32767, found \"1x\"",
+                bad + 1
+            )
+        );
+        // The metadata line, the header and the 9 000 rows before it.
+        assert_eq!(want.iter().filter(|&&b| b == b'\n').count(), 2 + 9_000);
+        for t in all_threads() {
+            let (got, m) = replay_csv(edited.as_bytes(), t);
+            assert_eq!(m.as_ref(), Err(&e), "{t:?}");
+            assert!(got == want, "{t:?}: the rows before the bad one differ");
+        }
+    }
+
+    #[test]
+    fn a_failing_sink_stops_every_split_with_its_error() {
+        // A sink that fails at its 5th row (early, while the reader is far
+        // ahead) and one that fails at row 12 345, in the file and in the
+        // file with a bad row after that (row 15 001): the sink's error every
+        // time, no row after the failing one reaches the sink, and the
+        // replay returns (no deadlock).
+        let text = String::from_utf8(seed_test(2)).unwrap();
+        let header_end = text.find("\nt_s,").unwrap() + 1;
+        let body = &text[header_end..];
+        let row_15000 = body.match_indices('\n').nth(15_000).unwrap().0 + 1;
+        let mut edited = text.clone();
+        edited.insert_str(header_end + row_15000, "oops\n");
+        for input in [text.as_bytes(), edited.as_bytes()] {
+            for fail_at in [5u64, 12_345] {
+                for t in all_threads() {
+                    let mut r = RecordingReader::new(input, "seed.csv").unwrap();
+                    let mut p = pipeline_for(&r, &PipelineConfig::default(), None);
+                    let mut calls = 0u64;
+                    let e = replay_threaded(&mut r, &mut p, t, |_, _| {
+                        calls += 1;
+                        if calls == fail_at {
+                            Err(io::Error::new(io::ErrorKind::StorageFull, "disk full"))
+                        } else {
+                            Ok(())
+                        }
+                    })
+                    .unwrap_err();
+                    assert_eq!(calls, fail_at, "{t:?}");
+                    assert!(
+                        matches!(&e, ReplayError::Output(io) if io.kind() == io::ErrorKind::StorageFull),
+                        "{t:?}: {e}"
+                    );
+                    assert_eq!(e.to_string(), "writing the output: disk full");
+                }
+            }
+        }
     }
 
     #[test]

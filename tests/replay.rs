@@ -255,6 +255,119 @@ fn replaying_twice_gives_byte_identical_output() {
     assert_eq!(std::fs::read(&out).unwrap(), a.stdout);
 }
 
+/// The simulator's noisy seed test at 760 Hz, `cycles` cycles, in `dir`.
+fn simulated_seed_test_760(dir: &Path, cycles: u32) -> PathBuf {
+    let f = dir.join("seed760.csv");
+    let o = run(&[
+        "simulate".as_ref(),
+        "seed-test".as_ref(),
+        "--odr".as_ref(),
+        "760".as_ref(),
+        "--cycles".as_ref(),
+        cycles.to_string().as_ref(),
+        "--output".as_ref(),
+        f.as_os_str(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    f
+}
+
+/// The replay's last stderr line (the error, if any) and its exit code,
+/// with `extra` arguments.
+fn replay_to(file: &Path, out: &Path, extra: &[&str]) -> (Option<i32>, String) {
+    let mut args: Vec<&std::ffi::OsStr> = vec![
+        "replay".as_ref(),
+        file.as_os_str(),
+        "-o".as_ref(),
+        out.as_os_str(),
+    ];
+    args.extend(extra.iter().map(std::ffi::OsStr::new));
+    let o = run(&args);
+    let err = stderr(&o);
+    assert!(!err.contains("panicked"), "{err}");
+    (
+        o.status.code(),
+        err.lines().last().unwrap_or("").to_string(),
+    )
+}
+
+#[test]
+fn threaded_and_single_thread_replays_write_the_same_bytes() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = simulated_seed_test_760(dir.path(), 3);
+    let (a, b) = (dir.path().join("a.csv"), dir.path().join("b.csv"));
+    assert_eq!(replay_to(&f, &a, &[]).0, Some(0));
+    assert_eq!(replay_to(&f, &b, &["--single-thread"]).0, Some(0));
+    let (a, b) = (std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+    assert!(a.len() > 1_000_000, "{} bytes", a.len());
+    assert!(a == b, "the threaded replay's output differs");
+    // And on stdout.
+    assert!(replay(&f).stdout == a);
+}
+
+#[test]
+fn a_bad_row_in_the_middle_of_a_large_file_stops_the_threaded_replay_as_the_single_thread_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = simulated_seed_test_760(dir.path(), 3);
+    let text = std::fs::read_to_string(&f).unwrap();
+    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+    let header = lines.iter().position(|l| l.starts_with("t_s,")).unwrap();
+    // Data row 20 001 (line header + 20 002), well inside a chunk.
+    let bad = header + 20_001;
+    let mut fields: Vec<&str> = lines[bad].split(',').collect();
+    fields[1] = "12a";
+    lines[bad] = fields.join(",");
+    std::fs::write(&f, lines.join("\n") + "\n").unwrap();
+    let (a, b) = (dir.path().join("a.csv"), dir.path().join("b.csv"));
+    let threaded = replay_to(&f, &a, &[]);
+    let single = replay_to(&f, &b, &["--single-thread"]);
+    assert_eq!(
+        threaded.1,
+        format!(
+            "l3gd20d: error: {}:{}: column gx_raw: expected an integer in -32768..=32767, found \"12a\"",
+            f.display(),
+            bad + 1
+        )
+    );
+    assert_eq!(threaded, single);
+    assert_eq!(threaded.0, Some(2));
+    let (a, b) = (std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+    assert!(a == b, "the rows before the bad one differ");
+    // The metadata line, the header and the 20 000 rows before the bad one.
+    assert_eq!(a.iter().filter(|&&c| c == b'\n').count(), 2 + 20_000);
+}
+
+#[test]
+fn a_full_disk_is_reported_by_the_threaded_and_the_single_thread_replay() {
+    let full = Path::new("/dev/full");
+    if !full.exists() {
+        eprintln!("no /dev/full here: skipped");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let f = simulated_seed_test_760(dir.path(), 1);
+    let want = "l3gd20d: error: writing /dev/full: No space left on device (os error 28)";
+    for extra in [&[][..], &["--single-thread"]] {
+        assert_eq!(
+            replay_to(&f, full, extra),
+            (Some(1), want.to_string()),
+            "{extra:?}"
+        );
+        // stdout on a full disk.
+        let o = Command::new(bin())
+            .args(["replay".as_ref(), f.as_os_str()])
+            .args(extra)
+            .stdout(std::fs::File::create(full).unwrap())
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(1), "{extra:?}");
+        assert_eq!(
+            stderr(&o).lines().last(),
+            Some("l3gd20d: error: writing stdout: No space left on device (os error 28)")
+        );
+    }
+}
+
 #[test]
 fn realtime_replay_gives_the_same_rows() {
     let dir = tempfile::tempdir().unwrap();

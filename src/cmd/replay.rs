@@ -13,11 +13,13 @@ use crate::config::Config;
 use crate::daemon::BiasTableState;
 use crate::pipeline::Calibration;
 use crate::recording::{HeadingCsvWriter, RecordingError, RecordingReader};
-use crate::replay::{Pacer, ReplayError, pipeline_with_state, replay_records};
+use crate::replay::{
+    Pacer, ReplayError, Threads, pipeline_with_state, replay_records, replay_threaded,
+};
 
 use super::summary::{ProgressLine, RowSummary, settings_used};
 
-/// `l3gd20d replay FILE [--config FILE] [--calibration FILE] [--state FILE] [--output FILE] [--realtime] [--publish] [--service-prefix P]`
+/// `l3gd20d replay FILE [--config FILE] [--calibration FILE] [--state FILE] [--output FILE] [--realtime] [--publish] [--service-prefix P] [--single-thread]`
 #[derive(Debug, clap::Args)]
 pub struct ReplayArgs {
     /// A recording in format v1.
@@ -44,6 +46,10 @@ pub struct ReplayArgs {
     /// Prefix of the iceoryx2 service names, with --publish (default from the config: l3gd20d).
     #[arg(long, value_name = "P")]
     pub service_prefix: Option<String>,
+    /// Everything on one thread (default: reading and writing on threads of their own beside
+    /// the pipeline's, except with --realtime or --publish); the output is the same.
+    #[arg(long)]
+    pub single_thread: bool,
 }
 
 /// Opens a recording; a bad file exits 2.
@@ -118,9 +124,10 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<ExitCode> {
         state.motion_bias(),
     );
 
-    let out: Box<dyn Write> = match &args.output {
+    // Send: the output may be written on a thread of its own.
+    let out: Box<dyn Write + Send> = match &args.output {
         Some(p) => Box::new(BufWriter::with_capacity(1 << 18, create_output(p)?)),
-        None => Box::new(BufWriter::with_capacity(1 << 16, io::stdout().lock())),
+        None => Box::new(BufWriter::with_capacity(1 << 16, io::stdout())),
     };
     let out_name = args
         .output
@@ -133,30 +140,49 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<ExitCode> {
     let result = (|| -> Result<(), ReplayError> {
         let mut csv = HeadingCsvWriter::new(out).map_err(ReplayError::Output)?;
         let mut pacer = args.realtime.then(|| Pacer::new(MonotonicClock));
-        let replayed = replay_records(&mut reader, &mut pipeline, |rec, h| {
-            summary.push(h);
-            if let Some(p) = progress.as_mut()
-                && (pacer.is_some() || summary.rows.is_multiple_of(4096))
-            {
-                p.update(summary.rows, h.t_s, None);
-            }
-            if let Some(p) = pacer.as_mut() {
-                p.wait(rec.t_s);
-            }
-            if let Some(publ) = publisher.as_mut() {
-                // The sample's time on this host's monotonic clock.
-                let ts = start_ns + (rec.t_s.max(0.0) * 1e9) as u64;
-                publ.publish(h, ts).map_err(io::Error::other)?;
-                publ.notify().map_err(io::Error::other)?;
-            }
-            if pacer.is_some() {
-                csv.write(h)?;
-                // At recorded pace a consumer wants each row as it comes.
-                csv.flush()
-            } else {
+        let threads = if args.single_thread || pacer.is_some() || publisher.is_some() {
+            Threads::ONE
+        } else {
+            Threads::DEFAULT
+        };
+        let replayed = if threads.is_one() {
+            replay_records(&mut reader, &mut pipeline, |rec, h| {
+                summary.push(h);
+                if let Some(p) = progress.as_mut()
+                    && (pacer.is_some() || summary.rows.is_multiple_of(4096))
+                {
+                    p.update(summary.rows, h.t_s, None);
+                }
+                if let Some(p) = pacer.as_mut() {
+                    p.wait(rec.t_s);
+                }
+                if let Some(publ) = publisher.as_mut() {
+                    // The sample's time on this host's monotonic clock.
+                    let ts = start_ns + (rec.t_s.max(0.0) * 1e9) as u64;
+                    publ.publish(h, ts).map_err(io::Error::other)?;
+                    publ.notify().map_err(io::Error::other)?;
+                }
+                if pacer.is_some() {
+                    csv.write(h)?;
+                    // At recorded pace a consumer wants each row as it comes.
+                    csv.flush()
+                } else {
+                    csv.write(h)
+                }
+            })
+        } else {
+            // The same sink without the pacer and the publisher (iceoryx2
+            // ports are not Send), on the output's own thread.
+            replay_threaded(&mut reader, &mut pipeline, threads, |_, h| {
+                summary.push(h);
+                if let Some(p) = progress.as_mut()
+                    && summary.rows.is_multiple_of(4096)
+                {
+                    p.update(summary.rows, h.t_s, None);
+                }
                 csv.write(h)
-            }
-        });
+            })
+        };
         // Whatever happened, the rows written so far reach the output.
         let flushed = csv.finish().map(drop).map_err(ReplayError::Output);
         replayed?;
