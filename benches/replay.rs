@@ -184,24 +184,20 @@ fn bench(c: &mut Criterion) {
         ..Threads::DEFAULT
     };
     let both = Threads::DEFAULT;
+    let chunks = |chunk_rows, channel_chunks| Threads {
+        chunk_rows,
+        channel_chunks,
+        ..both
+    };
     let variants: Vec<(String, Threads)> = vec![
         ("one thread".into(), Threads::ONE),
         ("read ahead (2 threads)".into(), ahead),
         ("write behind (2 threads)".into(), behind),
         ("both (3 threads)".into(), both),
+        ("both, 1024-row chunks, 4 in flight".into(), chunks(1024, 4)),
         (
-            "both, 256-row chunks".into(),
-            Threads {
-                chunk_rows: 256,
-                ..both
-            },
-        ),
-        (
-            "both, 8192-row chunks".into(),
-            Threads {
-                chunk_rows: 8192,
-                ..both
-            },
+            "both, 16384-row chunks, 2 in flight".into(),
+            chunks(16384, 2),
         ),
     ];
     let mut best = vec![[Duration::MAX; 3]; variants.len()];
@@ -218,11 +214,11 @@ fn bench(c: &mut Criterion) {
         }
     }
     println!(
-        "replay to a file on threads, best of {} each in {rounds} interleaved rounds ({} rows/chunk unless said, \
-         channels of {} chunks; the default is both):",
+        "replay to a file on threads, best of {} each in {rounds} interleaved rounds ({}-row chunks, \
+         {} in flight per hand-over unless said; the default is both):",
         3 * rounds,
         Threads::DEFAULT.chunk_rows,
-        l3gd20d::replay::CHANNEL_CHUNKS,
+        Threads::DEFAULT.channel_chunks,
     );
     for ((what, _), [wall, cpu, main]) in variants.iter().zip(&best) {
         println!(

@@ -101,8 +101,10 @@ where
 
 /// How [`replay_threaded`] spreads a replay over threads. The rows go
 /// through in chunks of `chunk_rows`, over bounded channels (at most
-/// [`CHANNEL_CHUNKS`] chunks in flight per hand-over), so the memory held is
-/// a few chunks whatever the file's size.
+/// `channel_chunks` chunks in flight per hand-over, and as many emptied ones
+/// kept for reuse), so the memory held is a few chunks whatever the file's
+/// size: with the default, six chunks of rows (32 bytes a row) and six of
+/// rows with their outputs (96 bytes) at most, 3 MiB.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Threads {
     /// Read and parse the recording on a thread of its own, ahead of the
@@ -113,10 +115,9 @@ pub struct Threads {
     pub write_behind: bool,
     /// Rows per chunk handed between threads.
     pub chunk_rows: usize,
+    /// Chunks in flight per hand-over (the bound of each channel).
+    pub channel_chunks: usize,
 }
-
-/// Chunks in flight per hand-over (the bound of each channel).
-pub const CHANNEL_CHUNKS: usize = 4;
 
 impl Threads {
     /// Everything on the caller's thread: [`replay_records`].
@@ -124,12 +125,14 @@ impl Threads {
         read_ahead: false,
         write_behind: false,
         chunk_rows: 0,
+        channel_chunks: 0,
     };
     /// What `l3gd20d replay` does unless told otherwise.
     pub const DEFAULT: Threads = Threads {
         read_ahead: true,
         write_behind: true,
-        chunk_rows: 1024,
+        chunk_rows: 4096,
+        channel_chunks: 2,
     };
 
     /// True when nothing runs on another thread.
@@ -164,14 +167,15 @@ where
         return replay_records(reader, pipeline, sink);
     }
     let chunk_rows = threads.chunk_rows.max(1);
+    let depth = threads.channel_chunks.max(1);
     std::thread::scope(|s| {
         let mut rows = if threads.read_ahead {
-            Rows::ahead(s, reader, chunk_rows)
+            Rows::ahead(s, reader, chunk_rows, depth)
         } else {
             Rows::Here { reader, chunk_rows }
         };
         let mut out = if threads.write_behind {
-            Out::behind(s, &mut sink, chunk_rows)
+            Out::behind(s, &mut sink, chunk_rows, depth)
         } else {
             Out::Here {
                 sink: &mut sink,
@@ -246,24 +250,30 @@ impl<'s, R: BufRead + Send> Rows<'s, R> {
         s: &'s Scope<'s, 'e>,
         reader: &'s mut RecordingReader<R>,
         chunk_rows: usize,
+        depth: usize,
     ) -> Self {
-        let (tx, chunks) = sync_channel::<Vec<Record>>(CHANNEL_CHUNKS);
-        let (free, free_rx) = sync_channel::<Vec<Record>>(CHANNEL_CHUNKS + 2);
-        let thread = s.spawn(move || {
-            loop {
-                let mut chunk = free_rx
-                    .try_recv()
-                    .unwrap_or_else(|_| Vec::with_capacity(chunk_rows));
-                let more = fill(reader, &mut chunk, chunk_rows);
-                // A closed channel: the pipeline stopped (the sink failed).
-                if !chunk.is_empty() && tx.send(chunk).is_err() {
-                    return Ok(());
+        let (tx, chunks) = sync_channel::<Vec<Record>>(depth);
+        let (free, free_rx) = sync_channel::<Vec<Record>>(depth);
+        // Named for `top -H` and profiles; std's `s.spawn` panics the same
+        // way when a thread cannot be made.
+        let thread = std::thread::Builder::new()
+            .name("replay-read".into())
+            .spawn_scoped(s, move || {
+                loop {
+                    let mut chunk = free_rx
+                        .try_recv()
+                        .unwrap_or_else(|_| Vec::with_capacity(chunk_rows));
+                    let more = fill(reader, &mut chunk, chunk_rows);
+                    // A closed channel: the pipeline stopped (the sink failed).
+                    if !chunk.is_empty() && tx.send(chunk).is_err() {
+                        return Ok(());
+                    }
+                    if !more? {
+                        return Ok(());
+                    }
                 }
-                if !more? {
-                    return Ok(());
-                }
-            }
-        });
+            })
+            .expect("spawning the replay's reading thread");
         Rows::Ahead {
             chunks,
             free,
@@ -338,19 +348,22 @@ impl<'s, F> Out<'s, F>
 where
     F: FnMut(&Record, &HeadingOutput) -> io::Result<()> + Send,
 {
-    fn behind<'e>(s: &'s Scope<'s, 'e>, sink: &'s mut F, chunk_rows: usize) -> Self {
-        let (tx, rx) = sync_channel::<Vec<(Record, HeadingOutput)>>(CHANNEL_CHUNKS);
-        let (back, free) = sync_channel(CHANNEL_CHUNKS + 2);
-        let thread = s.spawn(move || {
-            for mut chunk in rx {
-                for (rec, h) in &chunk {
-                    sink(rec, h)?;
+    fn behind<'e>(s: &'s Scope<'s, 'e>, sink: &'s mut F, chunk_rows: usize, depth: usize) -> Self {
+        let (tx, rx) = sync_channel::<Vec<(Record, HeadingOutput)>>(depth);
+        let (back, free) = sync_channel(depth);
+        let thread = std::thread::Builder::new()
+            .name("replay-write".into())
+            .spawn_scoped(s, move || {
+                for mut chunk in rx {
+                    for (rec, h) in &chunk {
+                        sink(rec, h)?;
+                    }
+                    chunk.clear();
+                    let _ = back.try_send(chunk);
                 }
-                chunk.clear();
-                let _ = back.try_send(chunk);
-            }
-            Ok(())
-        });
+                Ok(())
+            })
+            .expect("spawning the replay's writing thread");
         Out::Behind {
             tx: Some(tx),
             free,
@@ -524,13 +537,19 @@ mod tests {
     fn all_threads() -> Vec<Threads> {
         let mut v = vec![Threads::ONE];
         for (read_ahead, write_behind) in [(true, false), (false, true), (true, true)] {
-            for chunk_rows in [1, 7, 1000, Threads::DEFAULT.chunk_rows] {
+            for (chunk_rows, channel_chunks) in [(1, 1), (7, 3), (1000, 2), (4096, 1)] {
                 v.push(Threads {
                     read_ahead,
                     write_behind,
                     chunk_rows,
+                    channel_chunks,
                 });
             }
+            v.push(Threads {
+                read_ahead,
+                write_behind,
+                ..Threads::DEFAULT
+            });
         }
         v
     }
