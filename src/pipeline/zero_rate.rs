@@ -261,7 +261,11 @@ mod tests {
 
     /// Residuals of rocking power `p`, alternating in sign from sample to sample.
     fn rocking(p: f64, k: usize) -> [f64; 2] {
-        let a = if k.is_multiple_of(2) { p.sqrt() } else { -p.sqrt() };
+        let a = if k.is_multiple_of(2) {
+            p.sqrt()
+        } else {
+            -p.sqrt()
+        };
         [a, -a]
     }
 
