@@ -8,9 +8,8 @@ use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::thread::{Scope, ScopedJoinHandle};
 
 use crate::clock::Clock;
-use crate::pipeline::{
-    BiasTable, Calibration, DeviceInfo, MotionBiasPrior, Pipeline, PipelineConfig, PipelineInit,
-};
+use crate::daemon::BiasTableState;
+use crate::pipeline::{Calibration, DeviceInfo, Pipeline, PipelineConfig};
 use crate::recording::{Record, RecordingError, RecordingReader};
 use crate::sample::{Flags, HeadingOutput, Sample};
 
@@ -57,7 +56,7 @@ pub fn pipeline_for<R: BufRead>(
     config: &PipelineConfig,
     calibration: Option<&Calibration>,
 ) -> Pipeline {
-    pipeline_with_state(reader, config, calibration, BiasTable::default(), None)
+    pipeline_with_state(reader, config, calibration, &BiasTableState::default())
 }
 
 /// [`pipeline_for`] starting from a persisted bias table and bias in
@@ -67,14 +66,9 @@ pub fn pipeline_with_state<R: BufRead>(
     reader: &RecordingReader<R>,
     config: &PipelineConfig,
     calibration: Option<&Calibration>,
-    bias_table: BiasTable,
-    motion_bias: Option<MotionBiasPrior>,
+    state: &BiasTableState,
 ) -> Pipeline {
-    let init = PipelineInit {
-        calibration: calibration.cloned().unwrap_or_default(),
-        bias_table,
-        motion_bias,
-    };
+    let init = state.init(calibration.cloned().unwrap_or_default());
     Pipeline::new(config.clone(), device_info(reader), init)
 }
 
@@ -450,6 +444,7 @@ impl<C: Clock> Pacer<C> {
 mod tests {
     use super::*;
     use crate::clock::VirtualClock;
+    use crate::pipeline::PipelineInit;
 
     const FILE: &str = "# l3gd20 recording v1\n# odr_hz=100 fs_dps=250\n\
         t_s,gx_raw,gy_raw,gz_raw,temp_raw\n\

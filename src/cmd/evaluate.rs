@@ -42,13 +42,7 @@ pub fn run(args: EvaluateArgs) -> anyhow::Result<ExitCode> {
     let state = load_state(args.state.as_deref())?;
     let mut reader = open_recording(&args.file)?;
     let truth = truth_of(&reader)?;
-    let mut pipeline = pipeline_with_state(
-        &reader,
-        &config.pipeline,
-        calibration.as_ref(),
-        state.table(),
-        state.motion_bias(),
-    );
+    let mut pipeline = pipeline_with_state(&reader, &config.pipeline, calibration.as_ref(), &state);
 
     let mut csv = match &args.output {
         Some(p) => Some(HeadingCsvWriter::new(BufWriter::with_capacity(

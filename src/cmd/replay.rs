@@ -116,13 +116,7 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<ExitCode> {
     };
     let start_ns = MonotonicClock::now();
     let mut reader = open_recording(&args.file)?;
-    let mut pipeline = pipeline_with_state(
-        &reader,
-        &config.pipeline,
-        calibration.as_ref(),
-        state.table(),
-        state.motion_bias(),
-    );
+    let mut pipeline = pipeline_with_state(&reader, &config.pipeline, calibration.as_ref(), &state);
 
     // Send: the output may be written on a thread of its own.
     let out: Box<dyn Write + Send> = match &args.output {
