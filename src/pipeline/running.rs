@@ -242,6 +242,7 @@ impl Running {
         } else {
             0.0
         };
+        self.since_motors_s += dt;
         let stepped = if verdict.is_still() {
             self.still(verdict == Still::Entered, d, &m);
             self.budget.still();
@@ -284,7 +285,6 @@ impl Running {
     /// decay (`offset_decays`), no sample measures the z bias (the filter's
     /// bias only ages) nor goes into the bias table.
     fn still(&mut self, entered: bool, d: &Decoded, m: &Yaw) {
-        self.since_motors_s += m.dt;
         let spun_down = self.since_motors_s >= self.spin_down_s || !self.offset_decays();
         if entered {
             self.frozen_heading = Some(self.kalman.heading());
@@ -357,8 +357,6 @@ impl Running {
         if motors {
             self.since_motors_s = 0.0;
             self.motors_offset_dps = motion_offset;
-        } else {
-            self.since_motors_s += m.dt;
         }
         self.budget.moving(&MovingStep {
             dt: m.dt,

@@ -200,17 +200,8 @@ impl ZeroRate {
             self.held.clear();
             self.quiet_s = 0.0;
             let done = std::mem::take(&mut self.sums);
-            let max_var = self.max_var(noise_var, vibration);
             return (done.t >= self.min_s)
-                .then(|| {
-                    done.measurement(
-                        self.lf,
-                        noise_var,
-                        max_var,
-                        self.falling_ratio,
-                        self.motors_vibration,
-                    )
-                })
+                .then(|| self.measure(&done, noise_var, vibration))
                 .flatten();
         }
         self.quiet_s += dt;
@@ -227,16 +218,21 @@ impl ZeroRate {
         self.sums.add(&h);
         if self.chunk_s > 0.0 && self.sums.t >= self.chunk_s {
             let done = std::mem::take(&mut self.sums);
-            let max_var = self.max_var(noise_var, vibration);
-            return done.measurement(
-                self.lf,
-                noise_var,
-                max_var,
-                self.falling_ratio,
-                self.motors_vibration,
-            );
+            return self.measure(&done, noise_var, vibration);
         }
         None
+    }
+
+    /// A finished period or chunk as a measurement, under this stage's tests.
+    fn measure(&self, done: &Sums, noise_var: f64, vibration: f64) -> Option<ZeroRateMeasurement> {
+        let max_var = self.max_var(noise_var, vibration);
+        done.measurement(
+            self.lf,
+            noise_var,
+            max_var,
+            self.falling_ratio,
+            self.motors_vibration,
+        )
     }
 
     /// The largest spread of the rates a zero-rate period may show: the
