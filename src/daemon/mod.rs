@@ -249,26 +249,32 @@ pub fn check_bias_table(t: &BiasTable) -> Result<(), String> {
     }
     for (i, b) in t.bins.iter().enumerate() {
         for (axis, &v) in b.bias_dps.iter().enumerate() {
-            if !(v.is_finite() && v.abs() <= MAX_TABLE_BIAS_DPS) {
-                return Err(format!(
-                    "bins[{i}].bias_dps[{axis}] = {v} is outside -{MAX_TABLE_BIAS_DPS}..={MAX_TABLE_BIAS_DPS} deg/s"
-                ));
-            }
+            let (key, max) = (
+                format_args!("bins[{i}].bias_dps[{axis}]"),
+                MAX_TABLE_BIAS_DPS,
+            );
+            in_range(key, v, -max, max, "deg/s")?;
         }
-        if !(b.temp_c.is_finite() && b.temp_c.abs() <= MAX_TABLE_TEMP_C) {
-            return Err(format!(
-                "bins[{i}].temp_c = {} is outside -{MAX_TABLE_TEMP_C}..={MAX_TABLE_TEMP_C} degC",
-                b.temp_c
-            ));
-        }
-        if !(b.weight_s.is_finite() && (0.0..=MAX_TABLE_WEIGHT_S).contains(&b.weight_s)) {
-            return Err(format!(
-                "bins[{i}].weight_s = {} is outside 0..={MAX_TABLE_WEIGHT_S} s",
-                b.weight_s
-            ));
-        }
+        let key = format_args!("bins[{i}].temp_c");
+        in_range(key, b.temp_c, -MAX_TABLE_TEMP_C, MAX_TABLE_TEMP_C, "degC")?;
+        in_range(
+            format_args!("bins[{i}].weight_s"),
+            b.weight_s,
+            0.0,
+            MAX_TABLE_WEIGHT_S,
+            "s",
+        )?;
     }
     Ok(())
+}
+
+/// `v` finite and within `lo..=hi`; else the error names `key` and `v`.
+fn in_range(key: std::fmt::Arguments, v: f64, lo: f64, hi: f64, unit: &str) -> Result<(), String> {
+    if v.is_finite() && (lo..=hi).contains(&v) {
+        Ok(())
+    } else {
+        Err(format!("{key} = {v} is outside {lo}..={hi} {unit}"))
+    }
 }
 
 /// The data of the `bias-table` state file: the temperature-binned still
@@ -355,18 +361,21 @@ pub const MAX_MOTION_BIAS_DPS: f64 = 10.0;
 pub fn check_bias_state(s: &BiasTableState) -> Result<(), String> {
     check_bias_table(&s.table())?;
     if let Some(m) = s.motion_bias {
-        if !(m.offset_dps.is_finite() && m.offset_dps.abs() <= MAX_MOTION_BIAS_DPS) {
-            return Err(format!(
-                "motion_bias.offset_dps = {} is outside -{MAX_MOTION_BIAS_DPS}..={MAX_MOTION_BIAS_DPS} deg/s",
-                m.offset_dps
-            ));
-        }
-        if !(m.std_dps.is_finite() && (0.0..=MAX_MOTION_BIAS_DPS).contains(&m.std_dps)) {
-            return Err(format!(
-                "motion_bias.std_dps = {} is outside 0..={MAX_MOTION_BIAS_DPS} deg/s",
-                m.std_dps
-            ));
-        }
+        let max = MAX_MOTION_BIAS_DPS;
+        in_range(
+            format_args!("motion_bias.offset_dps"),
+            m.offset_dps,
+            -max,
+            max,
+            "deg/s",
+        )?;
+        in_range(
+            format_args!("motion_bias.std_dps"),
+            m.std_dps,
+            0.0,
+            max,
+            "deg/s",
+        )?;
     }
     Ok(())
 }
