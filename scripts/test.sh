@@ -8,6 +8,12 @@ cargo clippy --all-targets --locked -- -D warnings
 RUSTDOCFLAGS="-D warnings" cargo doc --no-deps --workspace --locked --quiet
 # The Python client's end-to-end test needs the venv (tests/python_client.rs).
 ./scripts/python-venv.sh
+# The property tests (tests/proptest_*.rs and a few unit tests) draw their
+# cases from a fixed seed here: a run is reproducible, and the gate does not
+# turn red on a case no change made. PROPTEST_RNG_SEED=N draws other cases,
+# PROPTEST_CASES=N more of them; a failure found so is saved in
+# tests/*.proptest-regressions (commit it with the fix) and replayed first.
+export PROPTEST_RNG_SEED="${PROPTEST_RNG_SEED:-20261217}"
 # Includes tests/readme.rs: every shell block of README.md, run as written
 # (scripts/readme-test.sh).
 cargo test --locked

@@ -8,7 +8,8 @@
 //! output guard never had to replace one (`rejected_outputs() == 0`): the
 //! ranges are what keeps the pipeline finite, not the guard.
 //!
-//! 48 cases by default (each some thousand samples, debug build);
+//! 48 cases by default (each some thousand samples, debug build; drawn from
+//! a fixed seed under scripts/test.sh: `PROPTEST_RNG_SEED` draws others);
 //! `PROPTEST_CASES=2000 cargo test --release --test proptest_pipeline` for a
 //! long run.
 

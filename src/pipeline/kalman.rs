@@ -77,6 +77,18 @@ pub enum Motion {
     Accelerating,
 }
 
+/// Largest |bias| the filter holds, deg/s: the widest full scale. The
+/// L3GD20's zero-rate level is at most 75 deg/s (at 2000 deg/s full scale);
+/// a bias beyond full scale is a filter misled, e.g. a drift state learnt
+/// from still periods between long gaps and then carried over another gap
+/// (tests/proptest_pipeline.rs found one at -11000 deg/s). It is held at the
+/// bound; its variance is not clamped, so the heading std still says it.
+pub const MAX_BIAS_DPS: f64 = 2000.0;
+/// Largest |bias drift| the filter holds, deg/s per s: the top of
+/// `bias_drift_init_dps_per_s`'s range (a board warming fast drifts
+/// 0.002).
+pub const MAX_BIAS_DRIFT_DPS_PER_S: f64 = 1.0;
+
 /// The split Kalman filter.
 #[derive(Clone, Debug)]
 pub struct Kalman {
@@ -179,6 +191,16 @@ impl Kalman {
     /// A known change of the bias (temperature), deg/s.
     pub fn shift_bias(&mut self, db: f64) {
         self.b += db;
+        self.bound_bias();
+    }
+
+    /// Holds the bias and its drift within [`MAX_BIAS_DPS`] and
+    /// [`MAX_BIAS_DRIFT_DPS_PER_S`] (a NaN stays NaN for the output guard).
+    fn bound_bias(&mut self) {
+        self.b = self.b.clamp(-MAX_BIAS_DPS, MAX_BIAS_DPS);
+        self.d = self
+            .d
+            .clamp(-MAX_BIAS_DRIFT_DPS_PER_S, MAX_BIAS_DRIFT_DPS_PER_S);
     }
 
     /// The bias follows its trend over `dt`: b += d dt (F = [[1, dt], [0, 1]]
@@ -195,6 +217,7 @@ impl Kalman {
         self.pbb += self.lf * q * q * dt;
         let qd = self.cfg.bias_drift_rw;
         self.pdd += self.lf * qd * qd * dt;
+        self.bound_bias();
     }
 
     /// A moving sample: `y` the yaw measurement (deg/s, bias included),
@@ -266,6 +289,7 @@ impl Kalman {
         self.h += kh * innov;
         self.b += kb * innov;
         self.d += kd * innov;
+        self.bound_bias();
         // P -= K (H P), H = [0, 1, 0]: row b of P is (phb, pbb, pbd).
         let (phh, phb, pbb, phd, pbd, pdd) =
             (self.phh, self.phb, self.pbb, self.phd, self.pbd, self.pdd);
@@ -447,5 +471,28 @@ mod tests {
             seen |= k.motion() == Motion::Accelerating;
         }
         assert!(seen);
+    }
+
+    #[test]
+    fn a_trend_carried_over_a_long_gap_stops_at_the_bias_bound() {
+        let cfg = KalmanConfig {
+            bias_drift_rw: 0.6,
+            bias_drift_init_dps_per_s: 0.9,
+            ..KalmanConfig::default()
+        };
+        let mut k = Kalman::new(cfg, 0.0, 0.0, 0.01);
+        // Still for 100 s while the bias climbs 3 deg/s per s.
+        for i in 0..10_000 {
+            k.still(3.0 * f64::from(i) * 0.01, 0.04, 0.01);
+        }
+        assert_eq!(k.bias_drift(), MAX_BIAS_DRIFT_DPS_PER_S);
+        // A day's gap in motion: the trend alone would reach 86 000 deg/s.
+        k.moving(0.0, 0.04, 86_400.0);
+        assert_eq!(k.bias(), MAX_BIAS_DPS);
+        assert_eq!(k.moving(0.0, 0.04, 0.01), -MAX_BIAS_DPS);
+        k.measure_bias(-1e6, 1e-9);
+        assert_eq!(k.bias(), -MAX_BIAS_DPS);
+        k.shift_bias(f64::NAN);
+        assert!(k.bias().is_nan(), "a NaN is left for the output guard");
     }
 }
