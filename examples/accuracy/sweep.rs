@@ -193,8 +193,12 @@ pub(super) fn trace(p: &[u64]) -> Result<(), String> {
     let run = replay_world(case, &w, p[4], 30.0, switch_off)?;
     if let Some(c) = &run.calibration {
         eprintln!(
-            "calibration: {:?} std {:?} scale_std {:?}",
-            c.motion_bias, c.motion_bias_std_dps, c.scale_std
+            "calibration: {:?} std {:?} scale_std {:?} stop {:?} +- {:?} deg",
+            c.motion_bias,
+            c.motion_bias_std_dps,
+            c.scale_std,
+            c.motion_bias_stop_deg,
+            c.motion_bias_stop_std_deg
         );
     }
     super::print_trace(&run.recs, &run.outs);

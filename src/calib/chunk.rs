@@ -22,6 +22,12 @@ pub(super) struct Chunk {
     pub vib: f64,
     /// sum(temp dt).
     pub temp: f64,
+    /// How many times motion ended into a still sample here.
+    pub stops: f64,
+    /// How many times motion began here after a still sample and ended
+    /// later (a motion that runs to the end of its recording is not
+    /// counted: the pipeline corrects for a motion at its stop).
+    pub starts: f64,
     /// Index of the recording it comes from.
     pub file: usize,
 }
@@ -33,6 +39,8 @@ impl Chunk {
         self.t += o.t;
         self.vib += o.vib;
         self.temp += o.temp;
+        self.stops += o.stops;
+        self.starts += o.starts;
     }
 }
 
@@ -63,11 +71,46 @@ impl Chunks {
         }
     }
 
-    fn push(&mut self, c: &Chunk, file: usize) {
-        if c.t > 0.0 {
-            self.rows.push(Chunk { file, ..*c });
+    /// Ends `chunk` as a row (if it lasted) and starts the next; a start
+    /// of motion still open in it moves with it.
+    fn push(&mut self, chunk: &mut Chunk, file: usize, open: &mut Option<Opened>) {
+        let pushed = chunk.t > 0.0;
+        if pushed {
+            self.rows.push(Chunk { file, ..*chunk });
+        }
+        if *open == Some(Opened::Current) {
+            *open = pushed.then(|| Opened::Row(self.rows.len() - 1));
+        }
+        *chunk = Chunk::default();
+    }
+
+    /// Motion of recording `file` ended: the stop is counted on `chunk`,
+    /// or on that recording's last row when `chunk` is empty (cut at the
+    /// sample before).
+    fn stop(&mut self, chunk: &mut Chunk, file: usize) {
+        match self.rows.last_mut() {
+            Some(last) if chunk.t <= 0.0 && last.file == file => last.stops += 1.0,
+            _ => chunk.stops += 1.0,
         }
     }
+
+    /// A start that never stopped (the recording ended in motion) is
+    /// not counted.
+    fn unstart(&mut self, chunk: &mut Chunk, open: Option<Opened>) {
+        match open {
+            Some(Opened::Current) => chunk.starts -= 1.0,
+            Some(Opened::Row(i)) => self.rows[i].starts -= 1.0,
+            None => {}
+        }
+    }
+}
+
+/// Where the motion that is going on began: in the chunk being built, or
+/// in a row already pushed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) enum Opened {
+    Current,
+    Row(usize),
 }
 
 /// Cuts the motion of every recording into chunks, with the yaw rate taken
@@ -96,6 +139,10 @@ pub(super) fn cut(recordings: &[SegmentedRecording], a: [f64; 2], opts: &FitOpti
         let mut chunk = Chunk::default();
         let mut whole = Chunk::default();
         let mut prev_truth_step: Option<f64> = None;
+        // Where the motion going on began (after a still sample).
+        let mut open: Option<Opened> = None;
+        // The still start-up comes before d.start.
+        let mut was_still = true;
         for i in d.start..recs.len() {
             let w = d.w(i);
             vib.push([w[0] - a[0] * w[2], w[1] - a[1] * w[2]]);
@@ -105,9 +152,18 @@ pub(super) fn cut(recordings: &[SegmentedRecording], a: [f64; 2], opts: &FitOpti
                 _ => None,
             };
             let moving = d.moving(i, &w);
+            if !moving && !was_still {
+                open = None;
+                if with_truth {
+                    out.stop(&mut chunk, file);
+                } else {
+                    whole.stops += 1.0;
+                }
+            }
+            let started = moving && was_still;
+            was_still = !moving;
             if !moving || (with_truth && truth_step.is_none()) {
-                out.push(&chunk, file);
-                chunk = Chunk::default();
+                out.push(&mut chunk, file, &mut open);
                 prev_truth_step = None;
                 continue;
             }
@@ -130,7 +186,13 @@ pub(super) fn cut(recordings: &[SegmentedRecording], a: [f64; 2], opts: &FitOpti
                 vib: vibr * dt,
                 temp: temp * dt,
                 file,
+                ..Chunk::default()
             };
+            let target = if with_truth { &mut chunk } else { &mut whole };
+            if started {
+                target.starts += 1.0;
+                open = Some(Opened::Current);
+            }
             if with_truth {
                 chunk.add(&step);
                 out.truth_turned_deg += step.truth.abs();
@@ -141,20 +203,22 @@ pub(super) fn cut(recordings: &[SegmentedRecording], a: [f64; 2], opts: &FitOpti
                     (Some(a), Some(b)) if (b - a).abs() <= STEADY_DPS * dt
                 );
                 if chunk.t >= opts.chunk_s && steady {
-                    out.push(&chunk, file);
-                    chunk = Chunk::default();
+                    out.push(&mut chunk, file, &mut open);
                 }
                 prev_truth_step = truth_step;
             } else {
                 whole.add(&step);
             }
         }
+        // A motion running to the end is not given its lag back.
         if with_truth {
-            out.push(&chunk, file);
+            out.unstart(&mut chunk, open.take());
+            out.push(&mut chunk, file, &mut None);
         } else if let Some(net) = d.input.expected_net_rotation_deg {
+            whole.starts -= if open.is_some() { 1.0 } else { 0.0 };
             whole.truth = net;
             out.net_turned_deg += net.abs();
-            out.push(&whole, file);
+            out.push(&mut whole, file, &mut None);
         }
     }
     out
@@ -183,6 +247,27 @@ mod tests {
         );
         assert!((truth - c.truth_turned_deg).abs() < 1e-6 * truth);
         assert_eq!(c.net_turned_deg, 0.0);
+    }
+
+    #[test]
+    fn every_motion_that_ends_counts_one_start_and_one_stop() {
+        let opts = paper_opts();
+        let count = |segs: &[(f64, f64, f64)], truth: bool| {
+            let input = record(&unit(), segs, 34, truth);
+            let s = segment(&input, &opts).unwrap();
+            let c = cut(std::slice::from_ref(&s), [0.0, 0.0], &opts);
+            let sum = |f: fn(&Chunk) -> f64| c.rows.iter().map(f).sum::<f64>();
+            (sum(|r| r.starts), sum(|r| r.stops))
+        };
+        // Two cycles: four turns, each ending in a pause.
+        assert_eq!(count(&paper_test(2, 0.0), true), (4.0, 4.0));
+        // A last turn that runs to the end: its start is not counted.
+        let mut segs = paper_test(1, 0.0);
+        segs.push((2.0, 90.0, 0.0));
+        assert_eq!(count(&segs, true), (2.0, 2.0));
+        // The same in a net-rotation file's one row.
+        assert_eq!(count(&segs, false), (2.0, 2.0));
+        assert_eq!(count(&paper_test(2, 0.0), false), (4.0, 4.0));
     }
 
     #[test]

@@ -162,6 +162,8 @@ mod tests {
             }],
             motion_bias_std_dps: Some(0.02),
             scale_std: Some(0.001),
+            motion_bias_stop_deg: Some(0.26),
+            motion_bias_stop_std_deg: Some(0.01),
         };
         let text = toml::to_string(&c).unwrap();
         assert_eq!(parse(&text, Path::new("x")).unwrap(), c);

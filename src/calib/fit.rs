@@ -31,12 +31,22 @@ pub(super) const MIN_STILL_S: f64 = 60.0;
 const CORRELATION_SPAN_S: f64 = 120.0;
 
 /// Parameter columns of the chunk regression: `(scale_z - 1) * truth_change
-/// + k0 * T + k_vibration * sum(vibr dt) + k_temperature * sum(temp dt)`.
+/// + k0 * T + k_vibration * sum(vibr dt) + k_temperature * sum(temp dt)
+/// + stop_start * starts + stop_end * stops` (deg per start and stop of
+/// motion in the chunk, see `fit_stops`).
 const SCALE: usize = 0;
 const K0: usize = 1;
 const KV: usize = 2;
 const KT: usize = 3;
-const NPAR: usize = 4;
+const STARTS: usize = 4;
+const STOPS: usize = 5;
+const NPAR: usize = 6;
+
+/// The heading each motion leaves is used when it is at least this many
+/// standard errors.
+const STOP_SIGMA: f64 = 2.0;
+/// Fewest stops (motion ending in a still sample) to fit it from.
+const MIN_STOPS: f64 = 5.0;
 
 /// Fits a calibration from the recordings.
 pub fn fit(inputs: &[FitInput], opts: &FitOptions) -> Result<Fitted, CalibError> {
@@ -47,9 +57,12 @@ pub fn fit(inputs: &[FitInput], opts: &FitOptions) -> Result<Fitted, CalibError>
     let tilt = fit_tilt(&survey, &opts.fixed)?;
     let chunks = chunk::cut(&recordings, [tilt[0].value, tilt[1].value], opts);
     let rows = Rows::new(&chunks, &opts.fixed, bias_tempco.as_ref());
-    let (cols, notes) = choose_columns(&rows.normal, &chunks, &opts.fixed)?;
+    let (cols, mut notes) = choose_columns(&rows.normal, &chunks, &opts.fixed)?;
     let startup_se: Vec<f64> = recordings.iter().map(|d| d.startup_se_z).collect();
-    let r = regress(&rows, &cols, opts, &startup_se)?;
+    let mut r = regress(&rows, &cols, opts, &startup_se)?;
+    if matches!(opts.classifier, Classifier::Pipeline(_)) {
+        r = fit_stops(&rows, &chunks, opts, &cols, &startup_se, r, &mut notes)?;
+    }
     let mut fitted = Fitted {
         scale_z: r.scale_z,
         tilt_xz: tilt[0],
@@ -57,6 +70,7 @@ pub fn fit(inputs: &[FitInput], opts: &FitOptions) -> Result<Fitted, CalibError>
         k0_dps: r.k0,
         k_vibration: r.k_vibration,
         k_temperature: r.k_temperature,
+        stop_deg: r.stop_deg,
         bias_tempco,
         rows: rows.normal.rows,
         residual_rms_deg: r.residual_rms_deg,
@@ -218,9 +232,12 @@ impl Rows {
             None,
             fx.k_vibration,
             fx.k_temperature,
+            // A fixed value is all the stops'.
+            fx.stop_deg.map(|_| 0.0),
+            fx.stop_deg,
         ];
         for c in &chunks.rows {
-            let x = [c.truth, c.t, c.vib, c.temp];
+            let x = [c.truth, c.t, c.vib, c.temp, c.starts, c.stops];
             let mut y = c.meas - c.truth;
             for (xi, f) in x.iter().zip(fixed) {
                 if let Some(f) = f {
@@ -303,7 +320,82 @@ struct Regression {
     k0: Estimate,
     k_vibration: Option<Estimate>,
     k_temperature: Option<Estimate>,
+    stop_deg: Option<Estimate>,
     residual_rms_deg: f64,
+}
+
+/// Step 6b: what each motion leaves in the heading beyond the bias in
+/// motion times its duration. The motors spin up after the motion starts
+/// and down before the pipeline calls the robot still (or the other way
+/// round): the bias in motion acts for less (or more) time than the
+/// pipeline subtracts it over. On the simulator's robot, with a constant
+/// shift of 1 deg/s while the motors run, each motion leaves about 0.26
+/// deg. Without these columns, recordings with different stop rates (a
+/// spin, a paper test) give k0 different values and the fit makes up a
+/// vibration slope from it. The pipeline takes it back as it enters still
+/// ([`crate::pipeline::Calibration::motion_bias_stop_deg`]).
+///
+/// Two columns, the starts in the rows they begin in and the stops in the
+/// rows they end in (each where its part of the error arises); the file
+/// holds their sum. Fitted with the pipeline's classification only (the
+/// one that applies it), when the rows hold enough stops, the columns are
+/// independent and the sum is determined (at least [`STOP_SIGMA`]
+/// standard errors: it is taken back at every stop, so an undetermined one
+/// adds its error once per stop).
+fn fit_stops(
+    rows: &Rows,
+    chunks: &Chunks,
+    opts: &FitOptions,
+    cols: &[usize],
+    startup_se: &[f64],
+    first: Regression,
+    notes: &mut Vec<String>,
+) -> Result<Regression, CalibError> {
+    if let Some(v) = opts.fixed.stop_deg {
+        return Ok(Regression {
+            stop_deg: Some(Estimate::fixed(v)),
+            ..first
+        });
+    }
+    let stops: f64 = chunks.rows.iter().map(|c| c.stops).sum();
+    if stops < MIN_STOPS {
+        notes.push(format!(
+            "motion_bias_stop_deg not fitted: the recordings stop {stops} times in motion \
+             (at least {MIN_STOPS} needed)"
+        ));
+        return Ok(first);
+    }
+    let mut with = cols.to_vec();
+    with.extend([STARTS, STOPS]);
+    let ind = [STARTS, STOPS].map(|c| {
+        let others: Vec<usize> = with.iter().copied().filter(|&k| k != c).collect();
+        rows.normal.independence(&others, c)
+    });
+    if ind.iter().any(|&i| i < MIN_INDEPENDENCE_OPTIONAL) {
+        notes.push(format!(
+            "motion_bias_stop_deg not fitted: the starts and stops hardly vary apart from the \
+             motion time ({:.1} % and {:.1} % independent)",
+            ind[0] * 100.0,
+            ind[1] * 100.0
+        ));
+        return Ok(first);
+    }
+    let next = regress(rows, &with, opts, startup_se)?;
+    let stop = next.stop_deg.expect("stop columns fitted");
+    // Determined: a standard error, and the value at least STOP_SIGMA of
+    // them (false for a NaN).
+    let determined = stop
+        .std_err
+        .is_some_and(|se| stop.value.abs() >= STOP_SIGMA * se);
+    if !determined {
+        notes.push(format!(
+            "motion_bias_stop_deg not fitted: the stops do not determine it ({}, under \
+             {STOP_SIGMA} standard errors)",
+            stop.describe("deg", 4)
+        ));
+        return Ok(first);
+    }
+    Ok(next)
 }
 
 /// Step 7: the solve over the chosen columns, with standard errors that
@@ -342,9 +434,23 @@ fn regress(
         k0: est(K0).expect("k0 column fitted"),
         k_vibration: fx.k_vibration.map(Estimate::fixed).or_else(|| est(KV)),
         k_temperature: fx.k_temperature.map(Estimate::fixed).or_else(|| est(KT)),
+        stop_deg: stop_sum(cols, &sol.beta, cov.as_ref()),
         // Weighted residual per row, scaled back to a 1 s chunk.
         residual_rms_deg: (rss / normal.rows.max(1) as f64 * opts.chunk_s).sqrt(),
     })
+}
+
+/// What the file holds: the start's and the stop's columns added, with the
+/// standard error of the sum (their covariance counted).
+fn stop_sum(
+    cols: &[usize],
+    beta: &nalgebra::DVector<f64>,
+    cov: Option<&nalgebra::DMatrix<f64>>,
+) -> Option<Estimate> {
+    let a = cols.iter().position(|&c| c == STARTS)?;
+    let b = cols.iter().position(|&c| c == STOPS)?;
+    let se = cov.map(|c| (c[(a, a)] + c[(b, b)] + 2.0 * c[(a, b)]).max(0.0).sqrt());
+    Some(Estimate::fitted(beta[a] + beta[b], se))
 }
 
 /// The covariance of the estimates, from two sources the plain residual
@@ -430,6 +536,78 @@ fn percentile_range(mut v: Vec<f64>) -> (f64, f64) {
 mod tests {
     use super::super::testing::{Unit, paper_opts, paper_test, record, unit};
     use super::*;
+
+    /// `motions` motions of three rows each (1-2.2 s, turning 90 deg/s
+    /// either way), with a bias in motion of 0.4 deg/s and `start` / `stop`
+    /// deg left in the first and last row of each, plus 0.02 deg of noise.
+    fn stop_chunks(motions: usize, start: f64, stop: f64) -> Chunks {
+        let mut rows = Vec::new();
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
+        use rand::{Rng, SeedableRng};
+        for m in 0..motions {
+            for k in 0..3 {
+                let t = 1.0 + 1.2 * rng.random::<f64>();
+                let truth = if m % 2 == 0 { 90.0 } else { -90.0 } * t;
+                let (first, last) = (k == 0, k == 2);
+                let mut meas = truth + 0.4 * t + 0.02 * (rng.random::<f64>() - 0.5) * 3.46;
+                meas += if first { start } else { 0.0 } + if last { stop } else { 0.0 };
+                rows.push(chunk::Chunk {
+                    meas,
+                    truth,
+                    t,
+                    starts: if first { 1.0 } else { 0.0 },
+                    stops: if last { 1.0 } else { 0.0 },
+                    ..chunk::Chunk::default()
+                });
+            }
+        }
+        Chunks {
+            rows,
+            truth_turned_deg: 1e4,
+            ..Chunks::default()
+        }
+    }
+
+    fn fit_stop_chunks(c: &Chunks) -> (Regression, Vec<String>) {
+        let opts = FitOptions::default();
+        let rows = Rows::new(c, &opts.fixed, None);
+        let (cols, mut notes) = choose_columns(&rows.normal, c, &opts.fixed).unwrap();
+        let first = regress(&rows, &cols, &opts, &[0.0]).unwrap();
+        let r = fit_stops(&rows, c, &opts, &cols, &[0.0], first, &mut notes).unwrap();
+        (r, notes)
+    }
+
+    #[test]
+    fn what_each_motion_leaves_is_fitted_apart_from_the_bias_in_motion() {
+        let (r, _) = fit_stop_chunks(&stop_chunks(40, 0.1, 0.16));
+        let stop = r.stop_deg.expect("fitted");
+        let se = stop.std_err.unwrap();
+        assert!(
+            (stop.value - 0.26).abs() < 3.0 * se && se < 0.02,
+            "{stop:?}"
+        );
+        assert!((r.k0.value - 0.4).abs() < 0.01, "{:?}", r.k0);
+        // Without the columns the same rows give k0 the stops' share.
+        let rows = Rows::new(&stop_chunks(40, 0.1, 0.16), &Fixed::default(), None);
+        let plain = regress(&rows, &[K0, SCALE], &FitOptions::default(), &[0.0]).unwrap();
+        assert!(plain.k0.value > 0.45, "{:?}", plain.k0);
+    }
+
+    #[test]
+    fn what_each_motion_leaves_is_not_fitted_from_a_few_stops_nor_when_not_determined() {
+        let (r, notes) = fit_stop_chunks(&stop_chunks(3, 0.1, 0.16));
+        assert!(r.stop_deg.is_none());
+        assert!(
+            notes.iter().any(|n| n.contains("stop 3 times")),
+            "{notes:?}"
+        );
+        let (r, notes) = fit_stop_chunks(&stop_chunks(40, 0.0, 0.0));
+        assert!(r.stop_deg.is_none(), "{:?}", r.stop_deg);
+        assert!(
+            notes.iter().any(|n| n.contains("do not determine")),
+            "{notes:?}"
+        );
+    }
 
     #[test]
     fn known_motion_bias_scale_and_tilt_are_recovered_within_their_uncertainty() {
@@ -717,6 +895,7 @@ mod tests {
                 vib: 0.0,
                 temp: 0.0,
                 file: 0,
+                ..chunk::Chunk::default()
             }],
             ..chunk::Chunks::default()
         };

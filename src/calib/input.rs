@@ -52,6 +52,9 @@ pub struct Fixed {
     pub k_vibration: Option<f64>,
     pub k_temperature: Option<f64>,
     pub bias_tempco: Option<f64>,
+    /// The heading each motion leaves, deg (`motion_bias_stop_deg`; 0:
+    /// none).
+    pub stop_deg: Option<f64>,
 }
 
 impl Fixed {
@@ -86,6 +89,7 @@ impl Fixed {
                 &mut self.bias_tempco,
                 (-limits::BIAS_TEMPCO, limits::BIAS_TEMPCO),
             ),
+            "motion_bias_stop_deg" => (&mut self.stop_deg, (-limits::STOP_DEG, limits::STOP_DEG)),
             other => {
                 return Err(CalibError::FixUnknown {
                     spec: spec.to_string(),

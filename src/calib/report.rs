@@ -33,7 +33,7 @@ impl Estimate {
         }
     }
 
-    fn describe(&self, unit: &str, digits: usize) -> String {
+    pub(super) fn describe(&self, unit: &str, digits: usize) -> String {
         let unit = if unit.is_empty() {
             String::new()
         } else {
@@ -62,6 +62,9 @@ pub struct Fitted {
     pub k_vibration: Option<Estimate>,
     /// deg/s per degC of the motion bias itself; `None` when not determined (0).
     pub k_temperature: Option<Estimate>,
+    /// What each motion leaves in the heading beyond k x its duration, deg
+    /// (measured units); `None` when not determined (0).
+    pub stop_deg: Option<Estimate>,
     /// deg/s per degC of the still (zero-rate) bias, from the still samples
     /// after start-up; `None` when the still data span too little temperature.
     pub bias_tempco: Option<Estimate>,
@@ -114,6 +117,11 @@ impl Fitted {
             motion_bias,
             motion_bias_std_dps: self.motion_bias_std_dps(),
             scale_std: self.scale_z.std_err.map(|e| e / self.scale_z.value),
+            motion_bias_stop_deg: self.stop_deg.map(|e| e.value / self.scale_z.value),
+            motion_bias_stop_std_deg: self
+                .stop_deg
+                .and_then(|e| e.std_err)
+                .map(|se| se / self.scale_z.value),
             ..Calibration::default()
         }
     }
@@ -167,6 +175,15 @@ impl fmt::Display for Report<'_> {
             Some(e) => writeln!(s, "k_temperature  = {}", e.describe("dps/degC", 4))?,
             None => writeln!(s, "k_temperature  = not fitted (0)")?,
         }
+        match &f.stop_deg {
+            Some(e) => writeln!(
+                s,
+                "stop           = {}  (what each motion leaves beyond k x its duration: the \
+                 motors' lag; the file's motion_bias_stop_deg = stop / scale_z)",
+                e.describe("deg", 4)
+            )?,
+            None => writeln!(s, "stop           = not fitted (0)")?,
+        }
         match &f.bias_tempco {
             Some(e) => writeln!(s, "bias_tempco    = {}", e.describe("dps/degC", 4))?,
             None => writeln!(
@@ -198,6 +215,7 @@ mod tests {
             k0_dps: Estimate::fitted(0.3, None),
             k_vibration: Some(Estimate::fitted(0.1, Some(0.01))),
             k_temperature: None,
+            stop_deg: Some(Estimate::fitted(0.26, Some(0.01))),
             bias_tempco: None,
             rows: 42,
             residual_rms_deg: 0.1234,
@@ -217,6 +235,7 @@ tilt_yz        = 0.00000 (fixed)
 k0             = 0.3000 dps (no residual to estimate its error)  (bias in motion; the file's motion_bias offset_dps = (k0 + k_vibration x vibration) / scale_z)
 k_vibration    = 0.1000 +- 0.0100 dps/dps^2
 k_temperature  = not fitted (0)
+stop           = 0.2600 +- 0.0100 deg  (what each motion leaves beyond k x its duration: the motors' lag; the file's motion_bias_stop_deg = stop / scale_z)
 bias_tempco    = not fitted (still data span under 2 degC or 60 s)
 42 motion chunks, residual rms 0.123 deg, mean vibration 1.5000 dps^2
 note: something

@@ -21,7 +21,8 @@ pub struct CalibrateArgs {
     #[arg(long, short, value_name = "FILE")]
     pub output: PathBuf,
     /// Hold a parameter at a value instead of fitting it (repeatable):
-    /// scale_z, tilt_xz, tilt_yz, k_vibration, k_temperature, bias_tempco.
+    /// scale_z, tilt_xz, tilt_yz, k_vibration, k_temperature, bias_tempco,
+    /// motion_bias_stop_deg (0: no correction at the stops).
     #[arg(long, value_name = "NAME=VALUE")]
     pub fix: Vec<String>,
     /// Longest start-up window, seconds (the still start of each file).

@@ -10,6 +10,9 @@
 //! tilt = [0.012, -0.03]          # a_xz, a_yz (regression of w_x, w_y on w_z)
 //! bias_tempco_dps_per_c = 0.03   # z zero-rate change per degC
 //!
+//! motion_bias_stop_deg = 0.26   # heading each motion leaves beyond the bias in
+//!                                # motion times its duration (taken back at stops)
+//!
 //! [[motion_bias]]                # z bias in motion minus the still bias
 //! vibration = 0.5                # (deg/s)^2, the pipeline's `vibration`
 //! temperature_c = 0.0            # relative temperature, degC
@@ -59,6 +62,17 @@ pub struct Calibration {
     /// Standard error of the z scale (fraction); the heading's std uses it.
     /// Default: none (`[pipeline.uncertainty] calibrated_scale_std`).
     pub scale_std: Option<f64>,
+    /// What each motion leaves in the heading beyond the bias in motion
+    /// times its duration, deg: the bias in motion acts for a shorter time
+    /// than the pipeline subtracts it over (the motors spin up after the
+    /// motion starts and down before the robot is called still), or longer.
+    /// The pipeline takes it back from the heading as it enters still.
+    /// `calibrate` fits it from the starts and stops of its recordings.
+    /// Default: none (0).
+    pub motion_bias_stop_deg: Option<f64>,
+    /// Standard error of `motion_bias_stop_deg`, deg; the heading's std
+    /// counts it at every stop. Default: none (0).
+    pub motion_bias_stop_std_deg: Option<f64>,
 }
 
 impl Default for Calibration {
@@ -71,6 +85,8 @@ impl Default for Calibration {
             motion_bias: Vec::new(),
             motion_bias_std_dps: None,
             scale_std: None,
+            motion_bias_stop_deg: None,
+            motion_bias_stop_std_deg: None,
         }
     }
 }
@@ -98,6 +114,9 @@ pub mod limits {
     pub const OFFSET: f64 = 10.0;
     /// Most motion-bias points.
     pub const POINTS: usize = 10_000;
+    /// |motion_bias_stop_deg| and its standard error, deg (two seconds of
+    /// the largest bias in motion).
+    pub const STOP_DEG: f64 = 20.0;
 }
 
 /// A calibration value the pipeline cannot use: its key (`scale[2]`,
@@ -165,6 +184,12 @@ impl Calibration {
         }
         if let Some(v) = self.scale_std {
             check("scale_std", v, 0.0, 0.5)?;
+        }
+        if let Some(v) = self.motion_bias_stop_deg {
+            check("motion_bias_stop_deg", v, -STOP_DEG, STOP_DEG)?;
+        }
+        if let Some(v) = self.motion_bias_stop_std_deg {
+            check("motion_bias_stop_std_deg", v, 0.0, STOP_DEG)?;
         }
         if self.motion_bias.len() > POINTS {
             return Err(CalibrationValueError {

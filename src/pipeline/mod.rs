@@ -1199,6 +1199,74 @@ mod tests {
         );
     }
 
+    /// Turns with the motors' rocking, each followed by a pause, under a
+    /// calibration with `stop_deg` and a bias in motion; the last output and
+    /// how many times the pipeline entered still.
+    fn turns_with_stops(stop_deg: Option<f64>, motion_bias: bool) -> (HeadingOutput, usize) {
+        let mut cfg = config(2.0);
+        cfg.hde.enabled = false;
+        cfg.motion_bias.enabled = motion_bias;
+        let init = PipelineInit {
+            calibration: Calibration {
+                motion_bias: vec![MotionBiasPoint {
+                    vibration: 10.0,
+                    temperature_c: 0.0,
+                    offset_dps: 0.5,
+                }],
+                motion_bias_stop_deg: stop_deg,
+                motion_bias_stop_std_deg: stop_deg.map(|_| 0.02),
+                ..Calibration::default()
+            },
+            ..PipelineInit::default()
+        };
+        let mut p = Pipeline::new(cfg, dev(), init);
+        let mut n = Noise(29);
+        let mut t = 0.0;
+        let mut last = HeadingOutput::default();
+        let mut stills = 0;
+        let rock = |t: f64| 400.0 * (2.0 * std::f64::consts::PI * 13.0 * t).sin();
+        for i in 0..2600 {
+            // 2 s still, then 8 cycles of a 2 s turn and a 1 s pause.
+            let turning = i >= 200 && (i - 200) % 300 < 200;
+            let (x, z) = if turning {
+                (rock(t), 100.0 + 3000.0)
+            } else {
+                (0.0, 100.0)
+            };
+            let raw = [x, -x, z].map(|v| (v + n.counts(5.0)).round() as i16);
+            let o = p.push(&sample(t, raw));
+            let was_moving = matches!(
+                last.motion_state,
+                MotionState::Straight | MotionState::Turning
+            );
+            if o.motion_state == MotionState::Still && was_moving {
+                stills += 1;
+            }
+            last = o;
+            t += 0.01;
+        }
+        (last, stills)
+    }
+
+    #[test]
+    fn what_each_motion_leaves_is_taken_back_at_every_stop() {
+        let (without, n) = turns_with_stops(None, true);
+        let (with, n_with) = turns_with_stops(Some(0.3), true);
+        assert_eq!(n, n_with);
+        assert_eq!(n, 8, "one still entry per pause");
+        let taken = without.heading_deg - with.heading_deg;
+        assert!(
+            (taken - 0.3 * n as f64).abs() < 1e-9,
+            "{taken} over {n} stops"
+        );
+        // Its standard error adds up over the stops.
+        assert!(with.heading_std_deg > without.heading_std_deg);
+        // Part of the bias in motion: off with its stage.
+        let (off, _) = turns_with_stops(None, false);
+        let (off_with, _) = turns_with_stops(Some(0.3), false);
+        assert_eq!(off.heading_deg, off_with.heading_deg);
+    }
+
     #[test]
     fn config_rejects_unknown_keys_and_fills_defaults() {
         let c: PipelineConfig =

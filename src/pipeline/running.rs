@@ -86,6 +86,12 @@ pub(super) struct Running {
     /// The bias in motion at the last moving sample with the motors
     /// running, deg/s.
     motors_offset_dps: f64,
+    /// What each motion leaves in the heading and its standard error, deg
+    /// (`Calibration::motion_bias_stop_deg`; 0 without).
+    stop_deg: f64,
+    stop_std_deg: f64,
+    /// The robot has moved since it was last still.
+    moved: bool,
 }
 
 impl Running {
@@ -137,6 +143,13 @@ impl Running {
             spin_down_s: cfg.stillness.spin_down_s,
             spin_down_offset_dps: cfg.stillness.spin_down_offset_dps,
             motors_offset_dps: 0.0,
+            // Part of the bias in motion: off with its stage.
+            stop_deg: (cfg.motion_bias.enabled)
+                .then_some(unit.calibration.motion_bias_stop_deg)
+                .flatten()
+                .unwrap_or(0.0),
+            stop_std_deg: unit.calibration.motion_bias_stop_std_deg.unwrap_or(0.0),
+            moved: false,
             calibrated_scale_std: (unit.calibration.scale != [1.0; 3]
                 || !unit.calibration.motion_bias.is_empty())
             .then(|| {
@@ -287,6 +300,7 @@ impl Running {
     fn still(&mut self, entered: bool, d: &Decoded, m: &Yaw) {
         let spun_down = self.since_motors_s >= self.spin_down_s || !self.offset_decays();
         if entered {
+            self.stopped();
             self.frozen_heading = Some(self.kalman.heading());
             // The quiet window that led here measures the bias too, at the
             // still noise (settling measured its older samples at a larger
@@ -336,6 +350,7 @@ impl Running {
         let k = unit.motion_bias.scale_factor();
         let y = m.kb + (m.y - m.kb) * k - motion_offset;
         let rate = self.kalman.moving(y, r_meas, m.dt);
+        self.moved = true;
         let xv = unit.motion_bias.vibration_regressor(m.vibr);
         self.pulled_runs.moving(m.dt, xv);
         self.since_correction_s += m.dt;
@@ -379,6 +394,16 @@ impl Running {
             },
             hde_applied,
             std,
+        }
+    }
+
+    /// Motion has just ended: what the calibration says each motion leaves
+    /// beyond the bias in motion it subtracted (the motors' spin-up and
+    /// down) is taken back from the heading.
+    fn stopped(&mut self) {
+        if std::mem::take(&mut self.moved) && self.stop_deg != 0.0 {
+            self.kalman.anchor_heading(-self.stop_deg, 0.0);
+            self.budget.stopped(self.stop_std_deg);
         }
     }
 

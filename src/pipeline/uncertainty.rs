@@ -211,6 +211,16 @@ impl Budget {
         self.since_discrepancy_s = 0.0;
     }
 
+    /// Motion ended and the heading was corrected by what the calibration
+    /// says each motion leaves ([`Calibration::motion_bias_stop_deg`]):
+    /// `error_deg` is its standard error. One number for every stop, so its
+    /// errors add up linearly.
+    ///
+    /// [`Calibration::motion_bias_stop_deg`]: super::Calibration::motion_bias_stop_deg
+    pub fn stopped(&mut self, error_deg: f64) {
+        self.locked_deg += finite_nonneg(error_deg);
+    }
+
     /// Drift elimination removed `fraction` of the heading error.
     pub fn pulled(&mut self, fraction: f64) {
         let f = if fraction.is_finite() {
