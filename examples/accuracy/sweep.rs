@@ -472,6 +472,12 @@ pub(super) fn coverage(args: &Args, fan: bool) {
         };
         (u, res)
     });
+    // Diagnosis: L3GD20D_COVERAGE_UNITS=1 prints each unit's terms.
+    if std::env::var_os("L3GD20D_COVERAGE_UNITS").is_some() {
+        for (u, r) in &out {
+            eprintln!("unit {u} fan {fan}: {r:?}");
+        }
+    }
     let names = [
         "tilt_xz",
         "tilt_yz",

@@ -22,6 +22,11 @@ pub(super) struct Chunk {
     pub vib: f64,
     /// sum(temp dt).
     pub temp: f64,
+    /// The true rate's change over the chunk, deg/s (its rate at the last
+    /// sample less that at the sample before its first): times the gyro's
+    /// delay behind the truth (the chip's low-pass, the stamps), it is what
+    /// the measured heading change lags the true one by.
+    pub rate_change: f64,
     /// How many times motion ended into a still sample here.
     pub stops: f64,
     /// How many times motion began here after a still sample and ended
@@ -39,6 +44,7 @@ impl Chunk {
         self.t += o.t;
         self.vib += o.vib;
         self.temp += o.temp;
+        self.rate_change += o.rate_change;
         self.stops += o.stops;
         self.starts += o.starts;
     }
@@ -139,6 +145,8 @@ pub(super) fn cut(recordings: &[SegmentedRecording], a: [f64; 2], opts: &FitOpti
         let mut chunk = Chunk::default();
         let mut whole = Chunk::default();
         let mut prev_truth_step: Option<f64> = None;
+        // The true rate over the sample before, deg/s (0 where unknown).
+        let mut prev_rate = 0.0;
         // Where the motion going on began (after a still sample).
         let mut open: Option<Opened> = None;
         // The still start-up comes before d.start.
@@ -151,6 +159,11 @@ pub(super) fn cut(recordings: &[SegmentedRecording], a: [f64; 2], opts: &FitOpti
                 (Some(b), Some(a)) if a.is_finite() && b.is_finite() => Some(b - a),
                 _ => None,
             };
+            let rate = match truth_step {
+                Some(step) if dt > 0.0 => step / dt,
+                _ => 0.0,
+            };
+            let rate_change = rate - std::mem::replace(&mut prev_rate, rate);
             let moving = d.moving(i, &w);
             if !moving && !was_still {
                 open = None;
@@ -185,6 +198,7 @@ pub(super) fn cut(recordings: &[SegmentedRecording], a: [f64; 2], opts: &FitOpti
                 t: dt,
                 vib: vibr * dt,
                 temp: temp * dt,
+                rate_change,
                 file,
                 ..Chunk::default()
             };
@@ -261,6 +275,15 @@ mod tests {
         };
         // Two cycles: four turns, each ending in a pause.
         assert_eq!(count(&paper_test(2, 0.0), true), (4.0, 4.0));
+        // The true rate's changes add up to 0 from rest to rest, and the
+        // rows that start a turn hold its rise.
+        let input = record(&unit(), &paper_test(2, 0.0), 34, true);
+        let s = segment(&input, &opts).unwrap();
+        let c = cut(std::slice::from_ref(&s), [0.0, 0.0], &opts);
+        let total: f64 = c.rows.iter().map(|r| r.rate_change).sum();
+        assert!(total.abs() < 1e-9, "{total}");
+        let first = c.rows.iter().find(|r| r.starts > 0.0).unwrap();
+        assert!((first.rate_change - 90.0).abs() < 1.0, "{first:?}");
         // A last turn that runs to the end: its start is not counted.
         let mut segs = paper_test(1, 0.0);
         segs.push((2.0, 90.0, 0.0));

@@ -33,14 +33,16 @@ const CORRELATION_SPAN_S: f64 = 120.0;
 /// Parameter columns of the chunk regression: `(scale_z - 1) * truth_change
 /// + k0 * T + k_vibration * sum(vibr dt) + k_temperature * sum(temp dt)
 /// + stop_start * starts + stop_end * stops` (deg per start and stop of
-/// motion in the chunk, see `fit_stops`).
+/// motion in the chunk, see `fit_stops`) `- delay * rate_change` (the gyro
+/// behind the truth, see `choose_columns`).
 const SCALE: usize = 0;
 const K0: usize = 1;
 const KV: usize = 2;
 const KT: usize = 3;
 const STARTS: usize = 4;
 const STOPS: usize = 5;
-const NPAR: usize = 6;
+const DELAY: usize = 6;
+const NPAR: usize = 7;
 
 /// The heading each motion leaves is used when it is at least this many
 /// standard errors.
@@ -71,6 +73,7 @@ pub fn fit(inputs: &[FitInput], opts: &FitOptions) -> Result<Fitted, CalibError>
         k_vibration: r.k_vibration,
         k_temperature: r.k_temperature,
         stop_deg: r.stop_deg,
+        delay_s: r.delay_s,
         bias_tempco,
         rows: rows.normal.rows,
         residual_rms_deg: r.residual_rms_deg,
@@ -235,9 +238,18 @@ impl Rows {
             // A fixed value is all the stops'.
             fx.stop_deg.map(|_| 0.0),
             fx.stop_deg,
+            None,
         ];
         for c in &chunks.rows {
-            let x = [c.truth, c.t, c.vib, c.temp, c.starts, c.stops];
+            let x = [
+                c.truth,
+                c.t,
+                c.vib,
+                c.temp,
+                c.starts,
+                c.stops,
+                -c.rate_change,
+            ];
             let mut y = c.meas - c.truth;
             for (xi, f) in x.iter().zip(fixed) {
                 if let Some(f) = f {
@@ -286,6 +298,16 @@ fn choose_columns(
         }
         cols.push(SCALE);
     }
+    // The gyro runs behind the truth (the chip's low-pass, a few ms; the
+    // stamps): a row that starts a turn misses rate x delay of it, the one
+    // that ends the turn gains it. Rows ending in a turn's ramp-up and
+    // others in its ramp-down weigh those differently, and the scale took
+    // them for a 0.03-0.04 % error whenever stops cut the motion (quiet
+    // pauses). A nuisance term: fitted when the rows' rate changes say
+    // it, not written to the file (the heading lags, it does not drift).
+    if normal.independence(&cols, DELAY) >= MIN_INDEPENDENCE_OPTIONAL {
+        cols.push(DELAY);
+    }
     if fx.k_vibration.is_none() {
         let ind = normal.independence(&cols, KV);
         if ind >= MIN_INDEPENDENCE_OPTIONAL {
@@ -321,6 +343,7 @@ struct Regression {
     k_vibration: Option<Estimate>,
     k_temperature: Option<Estimate>,
     stop_deg: Option<Estimate>,
+    delay_s: Option<Estimate>,
     residual_rms_deg: f64,
 }
 
@@ -435,6 +458,7 @@ fn regress(
         k_vibration: fx.k_vibration.map(Estimate::fixed).or_else(|| est(KV)),
         k_temperature: fx.k_temperature.map(Estimate::fixed).or_else(|| est(KT)),
         stop_deg: stop_sum(cols, &sol.beta, cov.as_ref()),
+        delay_s: est(DELAY),
         // Weighted residual per row, scaled back to a 1 s chunk.
         residual_rms_deg: (rss / normal.rows.max(1) as f64 * opts.chunk_s).sqrt(),
     })
@@ -575,6 +599,42 @@ mod tests {
         let first = regress(&rows, &cols, &opts, &[0.0]).unwrap();
         let r = fit_stops(&rows, c, &opts, &cols, &[0.0], first, &mut notes).unwrap();
         (r, notes)
+    }
+
+    #[test]
+    fn the_gyros_delay_behind_the_truth_is_fitted_and_does_not_bias_the_scale() {
+        // Each motion: a row that starts the turn (rate 0 -> 90), one inside
+        // it and one that ends it (90 -> 0, slowing down: half the mean
+        // rate); the gyro runs 10 ms behind the truth. Without the delay's
+        // column the scale takes the rows' unequal share of it for an error.
+        let mut c = stop_chunks(40, 0.0, 0.0);
+        for (i, r) in c.rows.iter_mut().enumerate() {
+            let rate = r.truth / r.t;
+            let k = i % 3;
+            if k == 2 {
+                let noise = r.meas - r.truth - 0.4 * r.t;
+                r.truth *= 0.5;
+                r.meas = r.truth + 0.4 * r.t + noise;
+            }
+            r.rate_change = match k {
+                0 => rate,
+                2 => -rate,
+                _ => 0.0,
+            };
+            r.meas -= 0.01 * r.rate_change;
+        }
+        let opts = FitOptions::default();
+        let rows = Rows::new(&c, &opts.fixed, None);
+        let (cols, _) = choose_columns(&rows.normal, &c, &opts.fixed).unwrap();
+        assert!(cols.contains(&DELAY), "{cols:?}");
+        let r = regress(&rows, &cols, &opts, &[0.0]).unwrap();
+        let d = r.delay_s.expect("delay fitted");
+        assert!((d.value - 0.01).abs() < 0.001, "{d:?}");
+        let se = r.scale_z.std_err.unwrap();
+        assert!((r.scale_z.value - 1.0).abs() < 3.0 * se, "{:?}", r.scale_z);
+        let plain = regress(&rows, &[K0, SCALE], &opts, &[0.0]).unwrap();
+        let off = (plain.scale_z.value - 1.0).abs();
+        assert!(off > 10.0 * se, "{:?}", plain.scale_z);
     }
 
     #[test]
@@ -875,13 +935,14 @@ mod tests {
         let chunks = chunk::cut(&recs, [0.0, 0.0], &opts);
         let rows = Rows::new(&chunks, &opts.fixed, None);
         let (cols, notes) = choose_columns(&rows.normal, &chunks, &opts.fixed).unwrap();
-        assert_eq!(cols, [K0, SCALE]);
+        // The delay is a nuisance term the rows' rate changes determine.
+        assert_eq!(cols, [K0, SCALE, DELAY]);
         assert_eq!(notes.len(), 2, "{notes:?}");
         opts.fixed.set("scale_z=1").unwrap();
         opts.fixed.set("k_vibration=0").unwrap();
         opts.fixed.set("k_temperature=0").unwrap();
         let (cols, notes) = choose_columns(&rows.normal, &chunks, &opts.fixed).unwrap();
-        assert_eq!(cols, [K0]);
+        assert_eq!(cols, [K0, DELAY]);
         assert!(notes.is_empty());
     }
 

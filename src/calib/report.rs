@@ -65,6 +65,10 @@ pub struct Fitted {
     /// What each motion leaves in the heading beyond k x its duration, deg
     /// (measured units); `None` when not determined (0).
     pub stop_deg: Option<Estimate>,
+    /// How far the gyro runs behind the truth column, s (the chip's
+    /// low-pass, the stamps); fitted so that it does not bias the rest, not
+    /// in the file. `None`: not determined (no rate changes in the rows).
+    pub delay_s: Option<Estimate>,
     /// deg/s per degC of the still (zero-rate) bias, from the still samples
     /// after start-up; `None` when the still data span too little temperature.
     pub bias_tempco: Option<Estimate>,
@@ -184,6 +188,19 @@ impl fmt::Display for Report<'_> {
             )?,
             None => writeln!(s, "stop           = not fitted (0)")?,
         }
+        if let Some(e) = &f.delay_s {
+            let ms = Estimate {
+                value: e.value * 1e3,
+                std_err: e.std_err.map(|v| v * 1e3),
+                ..*e
+            };
+            writeln!(
+                s,
+                "delay          = {}  (the gyro behind the truth: the chip's low-pass, the \
+                 stamps; not in the file)",
+                ms.describe("ms", 2)
+            )?;
+        }
         match &f.bias_tempco {
             Some(e) => writeln!(s, "bias_tempco    = {}", e.describe("dps/degC", 4))?,
             None => writeln!(
@@ -216,6 +233,7 @@ mod tests {
             k_vibration: Some(Estimate::fitted(0.1, Some(0.01))),
             k_temperature: None,
             stop_deg: Some(Estimate::fitted(0.26, Some(0.01))),
+            delay_s: None,
             bias_tempco: None,
             rows: 42,
             residual_rms_deg: 0.1234,
