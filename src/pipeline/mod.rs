@@ -297,27 +297,32 @@ fn startup_motion_bias(
     calibrated: bool,
     persisted: Option<MotionBiasPrior>,
 ) -> MotionBiasPrior {
-    let prior = MotionBiasPrior {
+    persisted_motion_bias(config, calibrated, persisted).unwrap_or(MotionBiasPrior {
         offset_dps: 0.0,
         std_dps: motion_bias_prior_std(config, calibrated),
-    };
+    })
+}
+
+/// What an earlier run's bias in motion (the state file's) is worth at this
+/// start, for the start-up and the motion-bias stage alike: its std widened
+/// by [`motion_bias::CALIBRATION_WANDER_DPS`] (it may have moved since), its
+/// offset within `refine_max_dps`; kept only with the stage on, without a
+/// calibration's table, finite, and more certain than the stage's prior.
+fn persisted_motion_bias(
+    config: &PipelineConfig,
+    calibrated: bool,
+    persisted: Option<MotionBiasPrior>,
+) -> Option<MotionBiasPrior> {
     if !config.motion_bias.enabled || calibrated {
-        return prior;
+        return None;
     }
-    match persisted {
-        Some(p) if p.offset_dps.is_finite() && p.std_dps.is_finite() => {
-            let std_dps = p.std_dps.abs().hypot(motion_bias::CALIBRATION_WANDER_DPS);
-            if std_dps < prior.std_dps {
-                MotionBiasPrior {
-                    offset_dps: p.offset_dps,
-                    std_dps,
-                }
-            } else {
-                prior
-            }
-        }
-        _ => prior,
-    }
+    let p = persisted.filter(|p| p.offset_dps.is_finite() && p.std_dps.is_finite())?;
+    let std_dps = p.std_dps.abs().hypot(motion_bias::CALIBRATION_WANDER_DPS);
+    let max = config.motion_bias.refine_max_dps.max(0.0);
+    (std_dps < motion_bias_prior_std(config, calibrated)).then_some(MotionBiasPrior {
+        offset_dps: p.offset_dps.clamp(-max, max),
+        std_dps,
+    })
 }
 
 /// Largest zero-rate change with temperature the datasheet gives, deg/s per
@@ -375,14 +380,9 @@ impl Pipeline {
             carry: None,
             persisted_motion_bias: motion_bias,
             unit: Unit {
-                motion_bias: {
-                    let m = MotionBias::new(config.motion_bias.clone(), &calibration.motion_bias)
-                        .with_calibrated_std(calibration.motion_bias_std_dps);
-                    match motion_bias {
-                        Some(p) => m.with_persisted(p.offset_dps, p.std_dps),
-                        None => m,
-                    }
-                },
+                motion_bias: MotionBias::new(config.motion_bias.clone(), &calibration.motion_bias)
+                    .with_calibrated_std(calibration.motion_bias_std_dps)
+                    .with_persisted(persisted_motion_bias(&config, calibrated, motion_bias)),
                 temperature: Temperature::new(
                     config.temperature.clone(),
                     bias_table,
@@ -744,6 +744,28 @@ mod tests {
         let prior = startup_motion_bias(&cfg, false, Some(vague));
         assert_eq!(prior.offset_dps, 0.0);
         assert_eq!(prior.std_dps, motion_bias_prior_std(&cfg, false));
+        // Not finite: the prior; beyond the stage's limit: at the limit.
+        let nan = MotionBiasPrior {
+            offset_dps: f64::NAN,
+            std_dps: 0.04,
+        };
+        assert_eq!(startup_motion_bias(&cfg, false, Some(nan)), prior);
+        let far = MotionBiasPrior {
+            offset_dps: 9.0,
+            std_dps: 0.04,
+        };
+        let limit = cfg.motion_bias.refine_max_dps;
+        assert_eq!(
+            startup_motion_bias(&cfg, false, Some(far)).offset_dps,
+            limit
+        );
+        // The stage starts from the same.
+        assert_eq!(
+            persisted_motion_bias(&cfg, false, Some(far))
+                .unwrap()
+                .offset_dps,
+            limit
+        );
         // With a calibration's motion-bias table: not used, not persisted.
         assert_eq!(
             startup_motion_bias(&cfg, true, Some(persisted)).offset_dps,

@@ -19,6 +19,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::calibration::MotionBiasPoint;
+use super::startup::MotionBiasPrior;
 
 /// `[pipeline.motion_bias]`
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -358,16 +359,15 @@ impl MotionBias {
         self
     }
 
-    /// Without a calibration's table, the online offset starts from what an
-    /// earlier run of this unit learnt (`offset_dps`, its std `std_dps`,
-    /// widened by [`CALIBRATION_WANDER_DPS`]) instead of the uncalibrated
-    /// prior. Non-finite values, or a table in force, change nothing.
-    pub fn with_persisted(mut self, offset_dps: f64, std_dps: f64) -> Self {
-        let usable = offset_dps.is_finite() && std_dps.is_finite() && std_dps >= 0.0;
-        if usable && self.curves.is_empty() {
-            let max = nonneg(self.cfg.refine_max_dps);
-            self.theta[K] = offset_dps.clamp(-max, max);
-            self.p[K][K] = std_dps.hypot(CALIBRATION_WANDER_DPS).powi(2);
+    /// An earlier run's online offset as the start of this one's, as the
+    /// pipeline accepted it (`persisted_motion_bias` in the pipeline: finite,
+    /// widened, within the limits); a table in force keeps the prior.
+    pub fn with_persisted(mut self, persisted: Option<MotionBiasPrior>) -> Self {
+        if let Some(p) = persisted
+            && self.curves.is_empty()
+        {
+            self.theta[K] = p.offset_dps;
+            self.p[K][K] = p.std_dps * p.std_dps;
         }
         self
     }
@@ -894,20 +894,22 @@ mod tests {
 
     #[test]
     fn an_earlier_runs_estimate_starts_the_online_offset_without_a_table() {
-        let m = MotionBias::new(MotionBiasConfig::default(), &[]).with_persisted(-0.6, 0.01);
+        let earlier = Some(MotionBiasPrior {
+            offset_dps: -0.6,
+            std_dps: 0.05,
+        });
+        let m = MotionBias::new(MotionBiasConfig::default(), &[]).with_persisted(earlier);
         assert_eq!(m.online_offset(), -0.6);
-        let (off, sd) = m.persistable();
-        assert_eq!(off, -0.6);
-        assert!((sd - 0.01f64.hypot(CALIBRATION_WANDER_DPS)).abs() < 1e-15);
-        // A table in force, or a NaN, keeps the prior.
+        assert_eq!(m.persistable(), (-0.6, 0.05));
+        // A table in force, or nothing accepted, keeps the prior.
         let pt = MotionBiasPoint {
             vibration: 1.0,
             temperature_c: 0.0,
             offset_dps: -0.5,
         };
-        let t = MotionBias::new(MotionBiasConfig::default(), &[pt]).with_persisted(-0.6, 0.01);
+        let t = MotionBias::new(MotionBiasConfig::default(), &[pt]).with_persisted(earlier);
         assert_eq!(t.online_offset(), 0.0);
-        let n = MotionBias::new(MotionBiasConfig::default(), &[]).with_persisted(f64::NAN, 0.01);
+        let n = MotionBias::new(MotionBiasConfig::default(), &[]).with_persisted(None);
         assert_eq!(n.online_offset(), 0.0);
         assert_eq!(n.persistable().1, 0.7);
     }
