@@ -41,7 +41,11 @@ fn write_seed_test(dir: &Path, name: &str, unit: &UnitParams, seed: u64, cycles:
     let mut spec = SimSpec::new(ProfileKind::SeedTest, seed);
     spec.unit = unit.clone();
     spec.options.cycles = cycles;
-    let mut rows = simulate_records(&spec);
+    write_spec(dir, name, &spec)
+}
+
+fn write_spec(dir: &Path, name: &str, spec: &SimSpec) -> PathBuf {
+    let mut rows = simulate_records(spec);
     let path = dir.join(name);
     let file = std::fs::File::create(&path).unwrap();
     let mut w = RecordingWriter::new(std::io::BufWriter::new(file), rows.metadata(), true).unwrap();
@@ -178,4 +182,61 @@ fn bad_input_files_exit_2_naming_the_file() {
     ]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("scale"), "{}", stderr(&o));
+}
+
+/// Quiet pauses (the motors stop) and a shift of -1 deg/s while they run:
+/// each motion leaves what the motors' spin-up and spin-down take from it,
+/// which the fit gives as `stop` (and the file as `motion_bias_stop_deg`),
+/// and the gyro's delay behind the truth no longer passes for a scale error.
+#[test]
+fn with_quiet_pauses_the_stops_and_the_delay_are_fitted_and_k0_is_the_units() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut u = steady_unit();
+    u.rectification_z_dps = 0.0;
+    u.rectification_offset_dps = -1.0;
+    let mut spin = SimSpec::new(ProfileKind::Spin, 21);
+    spin.options.both_ways = true;
+    let mut seed = SimSpec::new(ProfileKind::SeedTest, 22);
+    seed.options.cycles = 12;
+    seed.vibration_dps = 2.0;
+    for s in [&mut spin, &mut seed] {
+        s.unit = u.clone();
+        s.fan_through_pauses = false;
+    }
+    let files = [
+        write_spec(dir.path(), "spin.csv", &spin),
+        write_spec(dir.path(), "seed.csv", &seed),
+    ];
+    let inputs: Vec<_> = files.iter().map(|f| read_input(f).unwrap()).collect();
+    let f = fit(&inputs, &FitOptions::default()).unwrap();
+    let stop = f.stop_deg.expect("24 stops determine it");
+    let se = stop.std_err.unwrap();
+    assert!(
+        stop.value > 0.1 && stop.value < 0.5 && se < 0.05,
+        "{stop:?}"
+    );
+    let k0 = f.k0_dps;
+    let k0_se = k0.std_err.unwrap();
+    assert!((k0.value + 1.0).abs() < (4.0 * k0_se).max(0.02), "{k0:?}");
+    let delay = f.delay_s.expect("the turns' rate changes determine it");
+    assert!(delay.value > 0.0 && delay.value < 0.02, "{delay:?}");
+    // Through the binary: printed, and written to the file.
+    let out = dir.path().join("cal.toml");
+    let o = run(&[
+        "calibrate",
+        files[0].to_str().unwrap(),
+        files[1].to_str().unwrap(),
+        "--output",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains("stop  ") && stdout.contains("delay "),
+        "{stdout}"
+    );
+    let cal = file::load(&out).unwrap();
+    let written = cal.motion_bias_stop_deg.expect("written");
+    assert!((written - stop.value / f.scale_z.value).abs() < 1e-9);
+    assert!(cal.motion_bias_stop_std_deg.is_some());
 }
