@@ -111,6 +111,15 @@ impl Hde {
         self.reference
     }
 
+    /// Moves a reference by `deg` (a learnt one found off by as much).
+    pub fn shift_reference(&mut self, deg: f64) {
+        if let Some(r) = self.reference.as_mut()
+            && deg.is_finite()
+        {
+            *r += deg;
+        }
+    }
+
     fn end_run(&mut self) -> Option<f64> {
         let had = self.in_run && self.run_total != 0.0;
         let total = self.run_total;
@@ -218,6 +227,23 @@ mod tests {
         let n = drive(&mut h, &mut hd, 30.0, 0.0);
         assert!(n > 0);
         assert!((hd - 100.0).abs() < 0.3, "{hd}");
+    }
+
+    #[test]
+    fn a_shifted_reference_moves_where_later_runs_are_pulled() {
+        let mut h = Hde::new(HdeConfig::default());
+        h.shift_reference(1.0);
+        assert_eq!(h.reference(), None, "nothing learnt, nothing to move");
+        let mut hd = 10.0;
+        drive(&mut h, &mut hd, 6.0, 0.0);
+        h.step(false, hd, 0.5, 0.01);
+        // The heading at the first run's start was found 1.5 deg high.
+        h.shift_reference(-1.5);
+        h.shift_reference(f64::NAN);
+        assert!((h.reference().unwrap() - 8.5).abs() < 1e-9);
+        let mut hd = 100.0;
+        drive(&mut h, &mut hd, 30.0, 0.0);
+        assert!((hd - 98.5).abs() < 0.3, "{hd}");
     }
 
     #[test]

@@ -631,6 +631,12 @@ impl MotionBias {
         self.theta[K] + self.theta[D]
     }
 
+    /// The online bias in motion proper, without the drift learnt in
+    /// motion: (offset deg/s, slope deg/s per unit of relative vibration).
+    pub fn online_motion_terms(&self) -> (f64, f64) {
+        (self.theta[K], self.theta[V])
+    }
+
     /// The online part of the offset at a vibration, deg/s.
     pub fn online_offset_at(&self, vibration: f64) -> f64 {
         self.online_offset() + self.theta[V] * self.vibration_regressor(vibration)

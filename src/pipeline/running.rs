@@ -92,6 +92,25 @@ pub(super) struct Running {
     stop_std_deg: f64,
     /// The robot has moved since it was last still.
     moved: bool,
+    /// Seconds moved since the start, and the same weighted by the
+    /// relative-vibration regressor of the online slope.
+    moved_s: f64,
+    moved_xv_s: f64,
+    /// Seconds moved with the motors running since the start.
+    moved_motors_s: f64,
+    /// Drift elimination's learnt reference is the heading at the start of
+    /// a run: the seconds moved before it, with the bias in motion as it
+    /// was then. Once learnt (`reference_span_s`), each later change of the
+    /// estimate moves the reference by what it says the heading carried
+    /// then; until then, for the run under way (`candidate`: its span and
+    /// the shift gathered since it started).
+    reference_span_s: Option<(f64, f64)>,
+    candidate: ((f64, f64), f64),
+    /// The reference's std as drift elimination learnt it, and its bias in
+    /// motion part then: (heading std at the run's start, the estimate's std
+    /// then, the motors-on seconds before); each shift replaces that part
+    /// by the estimate's std now.
+    reference_std: (f64, f64, f64),
 }
 
 impl Running {
@@ -150,6 +169,12 @@ impl Running {
                 .unwrap_or(0.0),
             stop_std_deg: unit.calibration.motion_bias_stop_std_deg.unwrap_or(0.0),
             moved: false,
+            moved_s: 0.0,
+            moved_xv_s: 0.0,
+            moved_motors_s: 0.0,
+            reference_std: (0.0, 0.0, 0.0),
+            reference_span_s: None,
+            candidate: ((0.0, 0.0), 0.0),
             calibrated_scale_std: (unit.calibration.scale != [1.0; 3]
                 || !unit.calibration.motion_bias.is_empty())
             .then(|| {
@@ -352,8 +377,10 @@ impl Running {
         let rate = self.kalman.moving(y, r_meas, m.dt);
         self.moved = true;
         let xv = unit.motion_bias.vibration_regressor(m.vibr);
+        self.moved_xv_s += xv * m.dt;
         self.pulled_runs.moving(m.dt, xv);
         self.since_correction_s += m.dt;
+        self.moved_s += m.dt;
         self.inclination.step(cz, m.dt, !d.saturated);
         let motion = self.kalman.motion();
         let turning = matches!(motion, Motion::Turning | Motion::Accelerating);
@@ -370,6 +397,7 @@ impl Running {
         // 13. zero-rate periods in motion.
         let motors = self.motors_running(unit, m.vibr);
         if motors {
+            self.moved_motors_s += m.dt;
             self.since_motors_s = 0.0;
             self.motors_offset_dps = motion_offset;
         }
@@ -466,11 +494,27 @@ impl Running {
         if implied.abs() > cfg.zero_rate_max_dps || !agrees {
             return;
         }
+        let before = unit.motion_bias.online_motion_terms();
         let used = unit.motion_bias.zero_rate(&z);
         if let Some(off) = unit.motion_bias.take_discrepancy() {
             self.budget.motion_bias_discrepancy(off);
         }
         if let Some(delta) = used {
+            // What the bias in motion proper (not the drift) now says the
+            // heading carried over the reference's span.
+            let after = unit.motion_bias.online_motion_terms();
+            let carried =
+                |(t, xt): (f64, f64)| (after.0 - before.0) * t + (after.1 - before.1) * xt;
+            match self.reference_span_s {
+                Some(span) => {
+                    self.hde.shift_reference(-carried(span));
+                    let (std0, sd0, t) = self.reference_std;
+                    let now = unit.motion_bias.online_std_at(z.vibration) * t;
+                    let rest = (std0 * std0 - (sd0 * t).powi(2)).max(0.0);
+                    self.budget.reference_learnt((rest + now * now).sqrt());
+                }
+                None => self.candidate.1 -= carried(self.candidate.0),
+            }
             self.kalman
                 .anchor_heading(-delta * self.since_correction_s, 0.0);
             self.since_correction_s = 0.0;
@@ -495,11 +539,21 @@ impl Running {
         let unchanged = straight && !h.reference_learnt && !h.applied && h.run_total_deg.is_none();
         if h.run_started {
             self.run_start_std = std;
+            if self.reference_span_s.is_none() {
+                self.candidate = ((self.moved_s, self.moved_xv_s), 0.0);
+                self.reference_std = (
+                    std,
+                    unit.motion_bias.online_std_at(m.vibr),
+                    self.moved_motors_s,
+                );
+            }
         }
         if h.reference_learnt {
             // The reference is the heading at the run's start: its error
             // is what the heading carried then.
             self.budget.reference_learnt(self.run_start_std);
+            self.reference_span_s = Some(self.candidate.0);
+            self.hde.shift_reference(self.candidate.1);
         }
         if h.applied {
             self.kalman.anchor_heading(h.correction_deg, h.fraction);
