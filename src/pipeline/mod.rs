@@ -47,6 +47,7 @@ pub mod guard;
 pub mod hde;
 pub mod inclination;
 pub mod kalman;
+pub mod learnt_reference;
 pub mod motion_bias;
 pub mod paper;
 pub mod pulled_runs;

@@ -9,6 +9,7 @@ use super::delay::{DelayLine, delay_samples};
 use super::hde::Hde;
 use super::inclination::Inclination;
 use super::kalman::{Kalman, Motion};
+use super::learnt_reference::LearntReference;
 use super::motion_bias::ZeroRateMeasurement;
 use super::pulled_runs::PulledRuns;
 use super::settling::Settling;
@@ -92,25 +93,9 @@ pub(super) struct Running {
     stop_std_deg: f64,
     /// The robot has moved since it was last still.
     moved: bool,
-    /// Seconds moved since the start, and the same weighted by the
-    /// relative-vibration regressor of the online slope.
-    moved_s: f64,
-    moved_xv_s: f64,
-    /// Seconds moved with the motors running since the start.
-    moved_motors_s: f64,
-    /// Drift elimination's learnt reference is the heading at the start of
-    /// a run: the seconds moved before it, with the bias in motion as it
-    /// was then. Once learnt (`reference_span_s`), each later change of the
-    /// estimate moves the reference by what it says the heading carried
-    /// then; until then, for the run under way (`candidate`: its span and
-    /// the shift gathered since it started).
-    reference_span_s: Option<(f64, f64)>,
-    candidate: ((f64, f64), f64),
-    /// The reference's std as drift elimination learnt it, and its bias in
-    /// motion part then: (heading std at the run's start, the estimate's std
-    /// then, the motors-on seconds before); each shift replaces that part
-    /// by the estimate's std now.
-    reference_std: (f64, f64, f64),
+    /// What drift elimination's learnt reference carries of the bias in
+    /// motion.
+    reference: LearntReference,
 }
 
 impl Running {
@@ -169,12 +154,7 @@ impl Running {
                 .unwrap_or(0.0),
             stop_std_deg: unit.calibration.motion_bias_stop_std_deg.unwrap_or(0.0),
             moved: false,
-            moved_s: 0.0,
-            moved_xv_s: 0.0,
-            moved_motors_s: 0.0,
-            reference_std: (0.0, 0.0, 0.0),
-            reference_span_s: None,
-            candidate: ((0.0, 0.0), 0.0),
+            reference: LearntReference::default(),
             calibrated_scale_std: (unit.calibration.scale != [1.0; 3]
                 || !unit.calibration.motion_bias.is_empty())
             .then(|| {
@@ -377,10 +357,8 @@ impl Running {
         let rate = self.kalman.moving(y, r_meas, m.dt);
         self.moved = true;
         let xv = unit.motion_bias.vibration_regressor(m.vibr);
-        self.moved_xv_s += xv * m.dt;
         self.pulled_runs.moving(m.dt, xv);
         self.since_correction_s += m.dt;
-        self.moved_s += m.dt;
         self.inclination.step(cz, m.dt, !d.saturated);
         let motion = self.kalman.motion();
         let turning = matches!(motion, Motion::Turning | Motion::Accelerating);
@@ -396,8 +374,8 @@ impl Running {
         }
         // 13. zero-rate periods in motion.
         let motors = self.motors_running(unit, m.vibr);
+        self.reference.moving(m.dt, xv, motors);
         if motors {
-            self.moved_motors_s += m.dt;
             self.since_motors_s = 0.0;
             self.motors_offset_dps = motion_offset;
         }
@@ -501,19 +479,15 @@ impl Running {
         }
         if let Some(delta) = used {
             // What the bias in motion proper (not the drift) now says the
-            // heading carried over the reference's span.
+            // learnt reference carried.
             let after = unit.motion_bias.online_motion_terms();
-            let carried =
-                |(t, xt): (f64, f64)| (after.0 - before.0) * t + (after.1 - before.1) * xt;
-            match self.reference_span_s {
-                Some(span) => {
-                    self.hde.shift_reference(-carried(span));
-                    let (std0, sd0, t) = self.reference_std;
-                    let now = unit.motion_bias.online_std_at(z.vibration) * t;
-                    let rest = (std0 * std0 - (sd0 * t).powi(2)).max(0.0);
-                    self.budget.reference_learnt((rest + now * now).sqrt());
-                }
-                None => self.candidate.1 -= carried(self.candidate.0),
+            let sigma = unit.motion_bias.online_std_at(z.vibration);
+            if let Some((shift, std)) =
+                self.reference
+                    .estimate_moved(after.0 - before.0, after.1 - before.1, sigma)
+            {
+                self.hde.shift_reference(shift);
+                self.budget.reference_learnt(std);
             }
             self.kalman
                 .anchor_heading(-delta * self.since_correction_s, 0.0);
@@ -539,21 +513,14 @@ impl Running {
         let unchanged = straight && !h.reference_learnt && !h.applied && h.run_total_deg.is_none();
         if h.run_started {
             self.run_start_std = std;
-            if self.reference_span_s.is_none() {
-                self.candidate = ((self.moved_s, self.moved_xv_s), 0.0);
-                self.reference_std = (
-                    std,
-                    unit.motion_bias.online_std_at(m.vibr),
-                    self.moved_motors_s,
-                );
-            }
+            self.reference
+                .run_started(std, unit.motion_bias.online_std_at(m.vibr));
         }
         if h.reference_learnt {
             // The reference is the heading at the run's start: its error
             // is what the heading carried then.
             self.budget.reference_learnt(self.run_start_std);
-            self.reference_span_s = Some(self.candidate.0);
-            self.hde.shift_reference(self.candidate.1);
+            self.hde.shift_reference(self.reference.learnt());
         }
         if h.applied {
             self.kalman.anchor_heading(h.correction_deg, h.fraction);
