@@ -1157,6 +1157,23 @@ mod tests {
         assert!((on - off).abs() < 0.01, "settling {on}, without {off}");
     }
 
+    /// A calibration whose bias in motion is `offset_dps` (one table point).
+    fn bias_in_motion(offset_dps: f64) -> Calibration {
+        Calibration {
+            motion_bias: vec![MotionBiasPoint {
+                vibration: 10.0,
+                temperature_c: 0.0,
+                offset_dps,
+            }],
+            ..Calibration::default()
+        }
+    }
+
+    /// The motors' rocking of a silent axis at time `t`, counts (13 Hz).
+    fn rocking(t: f64) -> f64 {
+        400.0 * (2.0 * std::f64::consts::PI * 13.0 * t).sin()
+    }
+
     /// 2 s still (bias 100 counts), then per cycle a 1 s turn with the
     /// motors rocking the silent axes and a calibrated bias in motion of
     /// 1 deg/s (114 counts), and a 1 s pause in which the motors spin down
@@ -1166,14 +1183,7 @@ mod tests {
         let mut cfg = config(2.0);
         cfg.stillness.spin_down_s = spin_down_s;
         let init = PipelineInit {
-            calibration: Calibration {
-                motion_bias: vec![MotionBiasPoint {
-                    vibration: 10.0,
-                    temperature_c: 0.0,
-                    offset_dps: 114.0 * 8.75e-3,
-                }],
-                ..Calibration::default()
-            },
+            calibration: bias_in_motion(114.0 * 8.75e-3),
             ..PipelineInit::default()
         };
         let mut p = Pipeline::new(cfg, dev(), init);
@@ -1184,19 +1194,18 @@ mod tests {
             let raw = [x, y, z].map(|v| (v + n.counts(5.0)).round() as i16);
             p.push(&sample(t, raw))
         };
-        let rock = |t: f64| 400.0 * (2.0 * std::f64::consts::PI * 13.0 * t).sin();
         for _ in 0..200 {
             last = push(&mut p, t, 0.0, 0.0, 100.0);
             t += 0.01;
         }
         for _ in 0..cycles {
             for _ in 0..100 {
-                last = push(&mut p, t, rock(t), -rock(t), 100.0 + 5000.0 + 114.0);
+                last = push(&mut p, t, rocking(t), -rocking(t), 100.0 + 5000.0 + 114.0);
                 t += 0.01;
             }
             for k in 0..100 {
                 let decay = (-(k as f64) * 0.01 / 0.1).exp();
-                let v = rock(t) * decay;
+                let v = rocking(t) * decay;
                 last = push(&mut p, t, v, -v, 100.0 + 114.0 * decay);
                 t += 0.01;
             }
@@ -1231,14 +1240,9 @@ mod tests {
         cfg.motion_bias.enabled = motion_bias;
         let init = PipelineInit {
             calibration: Calibration {
-                motion_bias: vec![MotionBiasPoint {
-                    vibration: 10.0,
-                    temperature_c: 0.0,
-                    offset_dps: 0.5,
-                }],
                 motion_bias_stop_deg: stop_deg,
                 motion_bias_stop_std_deg: stop_deg.map(|_| 0.02),
-                ..Calibration::default()
+                ..bias_in_motion(0.5)
             },
             ..PipelineInit::default()
         };
@@ -1247,12 +1251,11 @@ mod tests {
         let mut t = 0.0;
         let mut last = HeadingOutput::default();
         let mut stills = 0;
-        let rock = |t: f64| 400.0 * (2.0 * std::f64::consts::PI * 13.0 * t).sin();
         for i in 0..2600 {
             // 2 s still, then 8 cycles of a 2 s turn and a 1 s pause.
             let turning = i >= 200 && (i - 200) % 300 < 200;
             let (x, z) = if turning {
-                (rock(t), 100.0 + 3000.0)
+                (rocking(t), 100.0 + 3000.0)
             } else {
                 (0.0, 100.0)
             };
