@@ -56,12 +56,7 @@ pub fn run(args: EvaluateArgs) -> anyhow::Result<ExitCode> {
     let mut summary = RowSummary::default();
     let started = std::time::Instant::now();
     let result = evaluate_records(&mut reader, &mut pipeline, truth, |h, point, bytes| {
-        summary.push(h);
-        if let Some(p) = progress.as_mut()
-            && summary.rows.is_multiple_of(4096)
-        {
-            p.update(summary.rows, h.t_s, Some(bytes));
-        }
+        summary.push_with_progress(h, progress.as_mut(), false, Some(bytes));
         if let Some(d) = plot.as_mut() {
             // Without a truth column only the heading is plotted.
             let (truth_deg, error_deg) = point.unwrap_or((f64::NAN, f64::NAN));

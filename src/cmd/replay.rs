@@ -141,12 +141,7 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<ExitCode> {
         };
         let replayed = if threads.is_one() {
             replay_records(&mut reader, &mut pipeline, |rec, h| {
-                summary.push(h);
-                if let Some(p) = progress.as_mut()
-                    && (pacer.is_some() || summary.rows.is_multiple_of(4096))
-                {
-                    p.update(summary.rows, h.t_s, None);
-                }
+                summary.push_with_progress(h, progress.as_mut(), pacer.is_some(), None);
                 if let Some(p) = pacer.as_mut() {
                     p.wait(rec.t_s);
                 }
@@ -168,12 +163,7 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<ExitCode> {
             // The same sink without the pacer and the publisher (iceoryx2
             // ports are not Send), on the output's own thread.
             replay_threaded(&mut reader, &mut pipeline, threads, |_, h| {
-                summary.push(h);
-                if let Some(p) = progress.as_mut()
-                    && summary.rows.is_multiple_of(4096)
-                {
-                    p.update(summary.rows, h.t_s, None);
-                }
+                summary.push_with_progress(h, progress.as_mut(), false, None);
                 csv.write(h)
             })
         };

@@ -58,6 +58,9 @@ impl ProgressLine {
     }
 }
 
+/// Rows between two updates of the progress line.
+pub(crate) const PROGRESS_ROWS: u64 = 4096;
+
 /// What a run's heading rows showed: how many, over what time, which flags
 /// and when the start-up calibration ended (the first row without
 /// CALIBRATING).
@@ -83,6 +86,24 @@ impl RowSummary {
         }
         if self.calibrated_at.is_none() && !h.flags.contains(Flags::CALIBRATING) {
             self.calibrated_at = Some((h.t_s, h.flags.contains(Flags::DEGRADED)));
+        }
+    }
+
+    /// [`Self::push`], and the progress line brought up to date every
+    /// [`PROGRESS_ROWS`] rows (every row with `each_row`: at recorded pace);
+    /// `bytes`: the input read so far, when known.
+    pub(crate) fn push_with_progress(
+        &mut self,
+        h: &HeadingOutput,
+        progress: Option<&mut ProgressLine>,
+        each_row: bool,
+        bytes: Option<u64>,
+    ) {
+        self.push(h);
+        if let Some(p) = progress
+            && (each_row || self.rows.is_multiple_of(PROGRESS_ROWS))
+        {
+            p.update(self.rows, h.t_s, bytes);
         }
     }
 
