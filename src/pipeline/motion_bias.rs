@@ -220,6 +220,16 @@ pub struct ZeroRateMeasurement {
     pub duration_s: f64,
 }
 
+/// What a zero-rate period that was used changed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ZeroRateUpdate {
+    /// The online offset's change at the period's vibration, deg/s.
+    pub offset_change_dps: f64,
+    /// The heading error the motion so far carries by the updated estimate,
+    /// deg (to be taken from the heading).
+    pub heading_error_deg: f64,
+}
+
 /// The motion-bias model.
 #[derive(Clone, Debug)]
 pub struct MotionBias {
@@ -251,6 +261,24 @@ pub struct MotionBias {
     /// explain, (deg/s)^2 (a ring, `path_n` written so far).
     path_excess: [f64; PATH_WINDOW],
     path_n: usize,
+    /// Covariance of the heading's error (what the online state's error
+    /// put into it over the motion so far) with the online state, deg times
+    /// each term's unit: a zero-rate period that moves the estimate also
+    /// says how much of the past motion's heading was wrong, as far as that
+    /// motion's bias is still the one measured (the random walks decorrelate
+    /// it). Kept up to date lazily: `pending` is the heading's sensitivity
+    /// to the state over the motion since it was last folded in (s for the
+    /// offset and the drift, vibration regressor x s for the slope).
+    heading_cov: [f64; N],
+    pending: [f64; N],
+    /// Motion since the state last took its random walks, s.
+    unwalked_s: f64,
+    /// The path allowance the last zero-rate period was weighed with.
+    last_path: Option<f64>,
+    /// The covariance the state would have without the zero-rate periods
+    /// (the priors, the random walks, the pulls): what they taught is the
+    /// difference of the two informations.
+    p0: [[f64; N]; N],
 }
 
 /// The motion-bias table's vibration span is widened by this factor at
@@ -328,6 +356,11 @@ impl MotionBias {
             discrepancy: None,
             path_excess: [0.0; PATH_WINDOW],
             path_n: 0,
+            heading_cov: [0.0; N],
+            pending: [0.0; N],
+            unwalked_s: 0.0,
+            last_path: None,
+            p0: p,
         }
     }
 
@@ -355,6 +388,7 @@ impl MotionBias {
             && !self.curves.is_empty()
         {
             self.p[K][K] = s.hypot(CALIBRATION_WANDER_DPS).powi(2);
+            self.p0[K][K] = self.p[K][K];
         }
         self
     }
@@ -368,6 +402,7 @@ impl MotionBias {
         {
             self.theta[K] = p.offset_dps;
             self.p[K][K] = p.std_dps * p.std_dps;
+            self.p0[K][K] = self.p[K][K];
         }
         self
     }
@@ -419,23 +454,31 @@ impl MotionBias {
         }
     }
 
-    /// One Kalman step on the online state for a measurement `e = x . d_theta
-    /// + noise(r)`; false when gated out or degenerate.
-    fn update(&mut self, x: [f64; N], e: f64, r: f64) -> bool {
+    /// One Kalman step on the online state for a measurement
+    /// `e = x . d_theta + noise(r)`: returns the heading error it says the
+    /// past motion left (deg, from the heading's covariance with the state),
+    /// `None` when gated out or degenerate. A zero-rate period's information
+    /// is kept apart (`p0` does not take it, see [`Self::rescale`]).
+    fn update(&mut self, x: [f64; N], e: f64, r: f64, zero_rate: bool) -> Option<f64> {
+        self.fold();
         let mut px = [0.0; N];
         for (i, v) in px.iter_mut().enumerate() {
             *v = (0..N).map(|j| self.p[i][j] * x[j]).sum();
         }
         let s = (0..N).map(|i| x[i] * px[i]).sum::<f64>() + r;
         if !(s > 0.0 && s.is_finite()) {
-            return false;
+            return None;
         }
         let gate = self.cfg.refine_gate_sigma;
         if gate > 0.0 && e * e > gate * gate * s {
-            return false;
+            return None;
         }
         for i in 0..N {
             self.theta[i] += px[i] / s * e;
+        }
+        let cx: f64 = (0..N).map(|i| self.heading_cov[i] * x[i]).sum();
+        for i in 0..N {
+            self.heading_cov[i] -= cx * px[i] / s;
         }
         // P - (P x)(P x)^T / s: symmetric by construction.
         for i in 0..N {
@@ -445,8 +488,87 @@ impl MotionBias {
             // Rounding must not make a variance negative.
             self.p[i][i] = self.p[i][i].max(0.0);
         }
+        if !zero_rate {
+            covariance_update(&mut self.p0, x, r);
+        }
         self.limit();
-        true
+        Some(cx / s * e)
+    }
+
+    /// The periods used so far were weighed with a path allowance that is
+    /// now known to be another: what they taught is worth `1 / f` times the
+    /// information it was given (`f`: the new measurement variance over the
+    /// old). The state's covariance is rebuilt from the information without
+    /// them plus theirs rescaled; the heading's covariance with the state
+    /// keeps its sensitivity (`P^-1 c`).
+    fn rescale(&mut self, f: f64) {
+        if !(f.is_finite() && f > 0.0) {
+            return;
+        }
+        self.fold();
+        // The states both covariances leave free (a drift just reset is
+        // not).
+        let idx: Vec<usize> = (0..N)
+            .filter(|&i| self.p[i][i] > 1e-15 && self.p0[i][i] > 1e-15)
+            .collect();
+        let (Some(ip), Some(ip0)) = (invert(&self.p, &idx), invert(&self.p0, &idx)) else {
+            return;
+        };
+        let mut info = [[0.0; N]; N];
+        for &i in &idx {
+            for &j in &idx {
+                info[i][j] = ip0[i][j] + (ip[i][j] - ip0[i][j]) / f;
+            }
+        }
+        let Some(p_new) = invert(&info, &idx) else {
+            return;
+        };
+        // Sensitivity of the heading to the state, kept.
+        let mut t = [0.0; N];
+        for &i in &idx {
+            t[i] = idx.iter().map(|&j| ip[i][j] * self.heading_cov[j]).sum();
+        }
+        for &i in &idx {
+            for &j in &idx {
+                self.p[i][j] = p_new[i][j];
+            }
+            self.p[i][i] = self.p[i][i].max(0.0);
+            self.heading_cov[i] = idx.iter().map(|&j| p_new[i][j] * t[j]).sum();
+        }
+    }
+
+    /// Brings the heading's covariance with the state up to date with the
+    /// motion since (before the state's covariance changes).
+    fn fold(&mut self) {
+        if self.pending == [0.0; N] {
+            return;
+        }
+        for i in 0..N {
+            self.heading_cov[i] += (0..N).map(|j| self.p[i][j] * self.pending[j]).sum::<f64>();
+        }
+        self.pending = [0.0; N];
+    }
+
+    /// `dt` s of motion at relative vibration regressor `xv`: the heading
+    /// integrated the online state's error over it.
+    pub fn moving(&mut self, dt: f64, xv: f64) {
+        if dt.is_finite() && xv.is_finite() && dt > 0.0 {
+            self.pending[K] += dt;
+            self.pending[D] += dt;
+            self.pending[V] += xv * dt;
+            self.unwalked_s += dt;
+        }
+    }
+
+    /// Drift elimination pulled the heading `fraction` of the way to its
+    /// reference: that share of what the state's error had put into it is
+    /// gone.
+    pub fn heading_pulled(&mut self, fraction: f64) {
+        self.fold();
+        let keep = (1.0 - fraction).clamp(0.0, 1.0);
+        for c in &mut self.heading_cov {
+            *c *= keep;
+        }
     }
 
     /// The safety limits of the online state.
@@ -468,10 +590,13 @@ impl MotionBias {
 
     /// The random walks of the online state over `t` s of motion.
     fn walk(&mut self, t: f64) {
-        self.p[K][K] += nonneg(self.cfg.refine_offset_walk).powi(2) * t;
-        self.p[D][D] += nonneg(self.cfg.refine_drift_walk).powi(2) * t;
-        self.p[S][S] += nonneg(self.cfg.refine_scale_walk).powi(2) * t;
-        self.p[V][V] += nonneg(self.cfg.refine_offset_walk).powi(2) * t;
+        self.fold();
+        for p in [&mut self.p, &mut self.p0] {
+            p[K][K] += nonneg(self.cfg.refine_offset_walk).powi(2) * t;
+            p[D][D] += nonneg(self.cfg.refine_drift_walk).powi(2) * t;
+            p[S][S] += nonneg(self.cfg.refine_scale_walk).powi(2) * t;
+            p[V][V] += nonneg(self.cfg.refine_offset_walk).powi(2) * t;
+        }
     }
 
     /// Online refinement: drift elimination removed `correction_deg` of
@@ -501,6 +626,7 @@ impl MotionBias {
         }
         let t = moving_s.max(0.0);
         // Whatever happens to this correction, the truth may have moved.
+        self.unwalked_s = 0.0;
         self.walk(t);
         if t < 1.0 {
             return;
@@ -522,7 +648,7 @@ impl MotionBias {
         } else {
             [t, t, turned_deg, 0.0]
         };
-        if !self.update(x, -correction_deg, r) {
+        if self.update(x, -correction_deg, r, false).is_none() {
             self.rejected += 1;
         }
     }
@@ -530,13 +656,14 @@ impl MotionBias {
     /// A zero-rate period in motion (motors running, yaw quiet: a pause with
     /// the fan on, an idle stop, a straight run) measured the bias in motion
     /// directly: its mean residual rate is what the estimate misses, at the
-    /// period's vibration. Returns the change of the online offset at that
-    /// vibration (deg/s) when the measurement was used.
+    /// period's vibration. Returns, when the measurement was used, the
+    /// change of the online offset at that vibration and the heading error
+    /// the past motion carries by what the estimate now knows.
     ///
     /// The measurement noise is the mean's own (from the rate noise) plus
     /// `zero_rate_path_dps`: how far the robot's true yaw rate over such a
     /// period is from 0 (steering weave, a slight curve).
-    pub fn zero_rate(&mut self, z: &ZeroRateMeasurement) -> Option<f64> {
+    pub fn zero_rate(&mut self, z: &ZeroRateMeasurement) -> Option<ZeroRateUpdate> {
         let usable = z.residual_dps.is_finite()
             && z.noise_var.is_finite()
             && z.vibration.is_finite()
@@ -544,7 +671,8 @@ impl MotionBias {
         if !(self.cfg.enabled && self.cfg.refine_online && self.cfg.zero_rate && usable) {
             return None;
         }
-        self.walk(z.duration_s.max(0.0));
+        let unwalked = std::mem::take(&mut self.unwalked_s);
+        self.walk(z.duration_s.max(unwalked).max(0.0));
         if self.vibration_ref.is_none() && z.vibration > 0.0 {
             self.vibration_ref = Some(z.vibration);
         }
@@ -552,19 +680,35 @@ impl MotionBias {
         let before = self.online_offset_at(z.vibration);
         let x = [1.0, 1.0, 0.0, xv];
         let explained = self.variance_along(x) + nonneg(z.noise_var);
-        let r = nonneg(z.noise_var) + self.zero_rate_path().powi(2);
+        let path = self.zero_rate_path();
+        if let Some(last) = self.last_path
+            && last != path
+            && self.zero_rate_used > 0
+        {
+            let noise = nonneg(z.noise_var);
+            self.rescale((noise + path * path) / (noise + last * last));
+        }
+        self.last_path = Some(path);
+        let r = nonneg(z.noise_var) + path * path;
         let excess = z.residual_dps * z.residual_dps - explained;
         if excess.is_finite() {
             self.path_excess[self.path_n % PATH_WINDOW] = excess;
             self.path_n += 1;
         }
         self.check_innovation(x, z.residual_dps, r);
-        if self.update(x, z.residual_dps, r) {
-            self.zero_rate_used += 1;
-            Some(self.online_offset_at(z.vibration) - before)
-        } else {
-            self.zero_rate_rejected += 1;
-            None
+        let res = self.update(x, z.residual_dps, r, true);
+        match res {
+            Some(heading_error_deg) => {
+                self.zero_rate_used += 1;
+                Some(ZeroRateUpdate {
+                    offset_change_dps: self.online_offset_at(z.vibration) - before,
+                    heading_error_deg,
+                })
+            }
+            None => {
+                self.zero_rate_rejected += 1;
+                None
+            }
         }
     }
 
@@ -589,6 +733,7 @@ impl MotionBias {
         if found {
             let mean = self.innovation_sum / n;
             self.p[K][K] += mean * mean;
+            self.p0[K][K] += mean * mean;
             self.discrepancy = Some(mean.abs());
         } else if self.innovation_n < INNOVATION_BLOCK {
             return;
@@ -608,10 +753,14 @@ impl MotionBias {
     /// the bias, drift included, so the drift learnt in motion is dropped.
     pub fn still_measured(&mut self, still_s: f64) {
         if still_s >= self.cfg.refine_still_s {
+            self.fold();
+            self.heading_cov[D] = 0.0;
             self.theta[D] = 0.0;
             for i in 0..N {
                 self.p[D][i] = 0.0;
                 self.p[i][D] = 0.0;
+                self.p0[D][i] = 0.0;
+                self.p0[i][D] = 0.0;
             }
         }
     }
@@ -700,6 +849,65 @@ impl MotionBias {
     pub fn zero_rate_counts(&self) -> (usize, usize) {
         (self.zero_rate_used, self.zero_rate_rejected)
     }
+}
+
+/// The Kalman covariance update `P - (P x)(P x)^T / (x P x + r)`.
+fn covariance_update(p: &mut [[f64; N]; N], x: [f64; N], r: f64) {
+    let mut px = [0.0; N];
+    for (i, v) in px.iter_mut().enumerate() {
+        *v = (0..N).map(|j| p[i][j] * x[j]).sum();
+    }
+    let s = (0..N).map(|i| x[i] * px[i]).sum::<f64>() + r;
+    if !(s > 0.0 && s.is_finite()) {
+        return;
+    }
+    for i in 0..N {
+        for j in 0..N {
+            p[i][j] -= px[i] * px[j] / s;
+        }
+        p[i][i] = p[i][i].max(0.0);
+    }
+}
+
+/// The inverse of `m` restricted to the rows and columns `idx` (zero
+/// elsewhere), by Gauss-Jordan with partial pivoting; `None` when singular.
+fn invert(m: &[[f64; N]; N], idx: &[usize]) -> Option<[[f64; N]; N]> {
+    let n = idx.len();
+    let mut a = [[0.0; 2 * N]; N];
+    for (r, &i) in idx.iter().enumerate() {
+        for (c, &j) in idx.iter().enumerate() {
+            a[r][c] = m[i][j];
+        }
+        a[r][n + r] = 1.0;
+    }
+    for col in 0..n {
+        let piv = (col..n).max_by(|&x, &y| a[x][col].abs().total_cmp(&a[y][col].abs()))?;
+        if !(a[piv][col].abs() > 0.0 && a[piv][col].is_finite()) {
+            return None;
+        }
+        a.swap(col, piv);
+        let d = a[col][col];
+        for v in a[col].iter_mut().take(2 * n) {
+            *v /= d;
+        }
+        for r in 0..n {
+            if r != col {
+                let k = a[r][col];
+                if k != 0.0 {
+                    for c in 0..2 * n {
+                        a[r][c] -= k * a[col][c];
+                    }
+                }
+            }
+        }
+    }
+    let mut out = [[0.0; N]; N];
+    for (r, &i) in idx.iter().enumerate() {
+        for (c, &j) in idx.iter().enumerate() {
+            out[i][j] = a[r][n + c];
+        }
+    }
+    Some(out)
 }
 
 /// A configured deviation: negative or NaN counts as 0.
@@ -882,6 +1090,99 @@ mod tests {
                 "{sd}"
             );
         }
+    }
+
+    /// A robot whose bias in motion is `k` turns for `turn_s` between
+    /// zero-rate periods whose means scatter by `noise` (a fixed pattern):
+    /// the heading error the motion leaves, with the heading corrected by
+    /// what each period says the past motion carries (`retro`) or only the
+    /// segment since the last period by the estimate's change (the lock-in
+    /// of each segment).
+    fn heading_left(k: f64, noise: &[f64], turn_s: f64, retro: bool) -> f64 {
+        let mut m = MotionBias::new(MotionBiasConfig::default(), &[]);
+        let mut h = 0.0;
+        for &n in noise {
+            let used = m.online_offset_at(2.0);
+            for _ in 0..(turn_s * 100.0) as usize {
+                m.moving(0.01, 0.0);
+                h += (k - used) * 0.01;
+            }
+            let u = m.zero_rate(&zr(k - used + n, 2.0)).expect("used");
+            h -= if retro {
+                u.heading_error_deg
+            } else {
+                u.offset_change_dps * turn_s
+            };
+        }
+        h
+    }
+
+    #[test]
+    fn each_period_corrects_all_the_past_motion_by_what_the_estimate_learnt() {
+        // The first period takes most of the bias but not all of it (its
+        // noise and path allowance weigh against the prior): the first
+        // segments carry what the early estimates missed, for good, unless
+        // each later period corrects them too.
+        let exact = [0.0; 40];
+        for k in [-1.0, 0.6] {
+            let retro = heading_left(k, &exact, 4.0, true);
+            let locked = heading_left(k, &exact, 4.0, false);
+            // (Not all of it: the model lets the bias walk, so the oldest
+            // motion's bias is not quite today's.)
+            assert!(locked.abs() > 1.5 * k.abs(), "{k}: {locked}");
+            assert!(
+                retro.abs() < 0.35 * locked.abs(),
+                "{k}: {retro} vs {locked}"
+            );
+        }
+        // With noisy periods the final estimate's error, over all the motion,
+        // is what is left: less than what each segment locks in of its own
+        // estimate's error.
+        let noise: Vec<f64> = (0..60)
+            .map(|i| 0.1 * ((i * 7 % 11) as f64 - 5.0) / 5.0)
+            .collect();
+        let retro = heading_left(0.5, &noise, 4.0, true);
+        let locked = heading_left(0.5, &noise, 4.0, false);
+        assert!(retro.abs() < locked.abs(), "{retro} vs {locked}");
+    }
+
+    #[test]
+    fn a_pull_leaves_the_heading_less_to_correct_and_a_stop_no_drift_to_correct() {
+        let mut m = MotionBias::new(MotionBiasConfig::default(), &[]);
+        for _ in 0..1000 {
+            m.moving(0.01, 0.0);
+        }
+        let mut pulled = m.clone();
+        pulled.heading_pulled(1.0);
+        let a = m.zero_rate(&zr(0.5, 2.0)).unwrap();
+        let b = pulled.zero_rate(&zr(0.5, 2.0)).unwrap();
+        // 10 s at the first estimate's change.
+        assert!(
+            (a.heading_error_deg - 10.0 * a.offset_change_dps).abs() < 0.05,
+            "{a:?}"
+        );
+        // Drift elimination took the whole heading error: nothing is left.
+        assert!(b.heading_error_deg.abs() < 1e-9, "{b:?}");
+        assert_eq!(a.offset_change_dps, b.offset_change_dps);
+    }
+
+    #[test]
+    fn a_narrower_path_allowance_learnt_later_does_not_make_the_next_period_jump() {
+        // Sixteen exact periods at the configured allowance (0.3 deg/s),
+        // then it is learnt (the floor, 0.05): the periods so far are worth
+        // that much more, so one more period moves the estimate by about its
+        // share among 17, not by what a prior inflated by the wide allowance
+        // would give it.
+        let mut m = MotionBias::new(MotionBiasConfig::default(), &[]);
+        zero_rate_periods(&mut m, 0.4, 0.0, &[2.0; 16]);
+        assert_eq!(m.zero_rate_path(), 0.05);
+        let before = m.online_offset();
+        m.zero_rate(&zr(0.4 - before + 0.1, 2.0));
+        let moved = m.online_offset() - before;
+        assert!(moved > 0.0 && moved < 0.1 * 2.0 / 17.0, "{moved}");
+        // Its std says as much: about the allowance and noise over 17.
+        let sd = m.online_std_at(2.0);
+        assert!(sd < 2.0 * 0.05f64.hypot(0.05) / 17f64.sqrt(), "{sd}");
     }
 
     /// Periods whose residuals scatter by `path` beyond their own noise

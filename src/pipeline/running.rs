@@ -59,9 +59,6 @@ pub(super) struct Running {
     still_period: StillPeriod,
     pulled_runs: PulledRuns,
     zero_rate: ZeroRate,
-    /// Seconds of motion since the heading was last corrected for the
-    /// motion bias (a zero-rate update or a drift-elimination pull).
-    since_correction_s: f64,
     /// The bias in motion the last two zero-rate periods implied (online
     /// part, deg/s) and its standard deviation.
     zero_rate_recent: [Option<(f64, f64)>; 2],
@@ -135,7 +132,6 @@ impl Running {
             still_period: StillPeriod::default(),
             pulled_runs: PulledRuns::default(),
             zero_rate: ZeroRate::new(&cfg.motion_bias, period, res.lf_factor_z, rocking_floor),
-            since_correction_s: 0.0,
             zero_rate_recent: [None; 2],
             degraded: DegradedLatch::new(res.source.is_fallback(), cfg.degraded_clear_still_s),
             budget: Budget::new(cfg.uncertainty.clone()),
@@ -358,7 +354,7 @@ impl Running {
         self.moved = true;
         let xv = unit.motion_bias.vibration_regressor(m.vibr);
         self.pulled_runs.moving(m.dt, xv);
-        self.since_correction_s += m.dt;
+        unit.motion_bias.moving(m.dt, xv);
         self.inclination.step(cz, m.dt, !d.saturated);
         let motion = self.kalman.motion();
         let turning = matches!(motion, Motion::Turning | Motion::Accelerating);
@@ -439,8 +435,9 @@ impl Running {
     }
 
     /// A yaw-quiet period with the motors running measures the motion bias;
-    /// when the estimate moves, the heading is corrected for what the old
-    /// one left in it since the last correction.
+    /// when the estimate moves, the heading is corrected for what the motion
+    /// so far carries by the new estimate (the motion-bias model keeps the
+    /// heading's covariance with its state).
     ///
     /// A quiet period may also be a slow curve. Two guards: the bias in
     /// motion it implies must be plausible (`zero_rate_max_dps`), and it
@@ -477,7 +474,7 @@ impl Running {
         if let Some(off) = unit.motion_bias.take_discrepancy() {
             self.budget.motion_bias_discrepancy(off);
         }
-        if let Some(delta) = used {
+        if let Some(update) = used {
             // What the bias in motion proper (not the drift) now says the
             // learnt reference carried.
             let after = unit.motion_bias.online_motion_terms();
@@ -489,9 +486,7 @@ impl Running {
                 self.hde.shift_reference(shift);
                 self.budget.reference_learnt(std);
             }
-            self.kalman
-                .anchor_heading(-delta * self.since_correction_s, 0.0);
-            self.since_correction_s = 0.0;
+            self.kalman.anchor_heading(-update.heading_error_deg, 0.0);
             self.budget
                 .motion_bias_corrected(unit.motion_bias.online_std_at(z.vibration));
         }
@@ -524,7 +519,7 @@ impl Running {
         }
         if h.applied {
             self.kalman.anchor_heading(h.correction_deg, h.fraction);
-            self.since_correction_s = 0.0;
+            unit.motion_bias.heading_pulled(h.fraction);
             self.budget.pulled(h.fraction);
         }
         if let Some(total) = h.run_total_deg {
