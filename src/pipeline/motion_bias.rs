@@ -97,7 +97,9 @@ pub struct MotionBiasConfig {
     /// Default 0.15.
     pub zero_rate_min_s: f64,
     /// The first and last this much of each quiet period are left out (the
-    /// ends of the turns around it, the filter's lag), s. Default 0.1.
+    /// ends of the turns around it, the filter's lag), s. Default 0.05: the
+    /// chip's low-pass settles in a few samples, and a longer guard leaves
+    /// little of a 0.35 s pause (0.1 left 0.15 s of it).
     pub zero_rate_guard_s: f64,
     /// A long zero-rate period (a straight run) is measured in pieces this
     /// long, so it teaches while it lasts, s. Default 2.
@@ -141,7 +143,7 @@ impl Default for MotionBiasConfig {
             zero_rate_path_dps: 0.3,
             zero_rate_path_min_dps: 0.05,
             zero_rate_min_s: 0.15,
-            zero_rate_guard_s: 0.1,
+            zero_rate_guard_s: 0.05,
             zero_rate_chunk_s: 2.0,
             zero_rate_flatness: 3.0,
             zero_rate_max_dps: 1.5,

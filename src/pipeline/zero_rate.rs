@@ -251,8 +251,16 @@ mod tests {
     use super::*;
 
     /// The motors run above a rocking of 0.1 (deg/s)^2.
+    /// Guards of 0.1 s at each end, as the tests below count them.
     fn stage() -> ZeroRate {
-        ZeroRate::new(&MotionBiasConfig::default(), 0.01, 1.0, 0.1)
+        ZeroRate::new(&guarded(), 0.01, 1.0, 0.1)
+    }
+
+    fn guarded() -> MotionBiasConfig {
+        MotionBiasConfig {
+            zero_rate_guard_s: 0.1,
+            ..MotionBiasConfig::default()
+        }
     }
 
     /// Residuals of rocking power `p`, alternating in sign from sample to sample.
@@ -355,7 +363,7 @@ mod tests {
         // more than a tenth of the last second's vibration).
         let cfg = MotionBiasConfig {
             zero_rate_falling_ratio: 0.0,
-            ..MotionBiasConfig::default()
+            ..guarded()
         };
         assert!(pause_with_rocking(&mut ZeroRate::new(&cfg, 0.01, 1.0, 0.0), 0.1).is_some());
     }
