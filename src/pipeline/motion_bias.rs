@@ -273,6 +273,9 @@ pub struct MotionBias {
     /// offset and the drift, vibration regressor x s for the slope).
     heading_cov: [f64; N],
     pending: [f64; N],
+    /// Variance of that heading error, deg^2 (what the zero-rate periods
+    /// have not taken out of it).
+    heading_var: f64,
     /// Motion since the state last took its random walks, s.
     unwalked_s: f64,
     /// The path allowance the last zero-rate period was weighed with.
@@ -360,6 +363,7 @@ impl MotionBias {
             path_n: 0,
             heading_cov: [0.0; N],
             pending: [0.0; N],
+            heading_var: 0.0,
             unwalked_s: 0.0,
             last_path: None,
             p0: p,
@@ -482,6 +486,7 @@ impl MotionBias {
         for i in 0..N {
             self.heading_cov[i] -= cx * px[i] / s;
         }
+        self.heading_var = (self.heading_var - cx * cx / s).max(0.0);
         // P - (P x)(P x)^T / s: symmetric by construction.
         for i in 0..N {
             for j in 0..N {
@@ -535,8 +540,12 @@ impl MotionBias {
                 self.p[i][j] = p_new[i][j];
             }
             self.p[i][i] = self.p[i][i].max(0.0);
-            self.heading_cov[i] = idx.iter().map(|&j| p_new[i][j] * t[j]).sum();
+            let c = idx.iter().map(|&j| p_new[i][j] * t[j]).sum();
+            // Var(h) = t P t + what no state explains: t P t follows P.
+            self.heading_var += t[i] * (c - self.heading_cov[i]);
+            self.heading_cov[i] = c;
         }
+        self.heading_var = self.heading_var.max(0.0);
     }
 
     /// Brings the heading's covariance with the state up to date with the
@@ -545,10 +554,37 @@ impl MotionBias {
         if self.pending == [0.0; N] {
             return;
         }
+        self.heading_var = self.heading_var_now();
         for i in 0..N {
             self.heading_cov[i] += (0..N).map(|j| self.p[i][j] * self.pending[j]).sum::<f64>();
         }
         self.pending = [0.0; N];
+    }
+
+    /// Variance of the heading error the online state's error put into it
+    /// over the motion so far, deg^2: `Var(h + X . d) = Var(h) + 2 c . X +
+    /// X P X` with the motion not yet folded in (`X`).
+    fn heading_var_now(&self) -> f64 {
+        let x = &self.pending;
+        let mut v = self.heading_var;
+        for i in 0..N {
+            v += 2.0 * self.heading_cov[i] * x[i];
+            for j in 0..N {
+                v += x[i] * self.p[i][j] * x[j];
+            }
+        }
+        v.max(0.0)
+    }
+
+    /// Standard deviation of the heading error the bias in motion left,
+    /// as the online state knows it, deg (the table's extrapolation beyond
+    /// its span is not in it: [`Self::extrapolation_std`]).
+    pub fn heading_std(&self) -> f64 {
+        if self.cfg.enabled {
+            self.heading_var_now().sqrt()
+        } else {
+            0.0
+        }
     }
 
     /// `dt` s of motion at relative vibration regressor `xv`: the heading
@@ -571,6 +607,7 @@ impl MotionBias {
         for c in &mut self.heading_cov {
             *c *= keep;
         }
+        self.heading_var *= keep * keep;
     }
 
     /// The safety limits of the online state.
@@ -1166,6 +1203,44 @@ mod tests {
         // Drift elimination took the whole heading error: nothing is left.
         assert!(b.heading_error_deg.abs() < 1e-9, "{b:?}");
         assert_eq!(a.offset_change_dps, b.offset_change_dps);
+    }
+
+    #[test]
+    fn the_heading_std_is_what_the_periods_have_not_taken_out_of_the_motion() {
+        let mut m = MotionBias::new(MotionBiasConfig::default(), &[]);
+        assert_eq!(m.heading_std(), 0.0);
+        for _ in 0..1000 {
+            m.moving(0.01, 0.0);
+        }
+        // 10 s at the uncalibrated prior, 0.7 deg/s.
+        assert!((m.heading_std() - 7.0).abs() < 1e-9, "{}", m.heading_std());
+        // A period measures the bias in motion to about its noise and path
+        // allowance (0.3 deg/s until they are learnt): the heading's share
+        // of it is corrected and its std falls with it, to that times 10 s.
+        m.zero_rate(&zr(0.5, 2.0)).unwrap();
+        let after = m.heading_std();
+        let sd = m.online_std_at(2.0);
+        assert!(
+            after < 0.5 * 7.0 && (after - 10.0 * sd).abs() < 0.1 * after,
+            "{after} {sd}"
+        );
+        // More motion at the better estimate adds less than before.
+        for _ in 0..1000 {
+            m.moving(0.01, 0.0);
+        }
+        let later = m.heading_std();
+        assert!(later < after + 10.0 * 0.7 * 0.5, "{later}");
+        // A pull that takes the whole heading error takes its std too.
+        m.heading_pulled(1.0);
+        assert_eq!(m.heading_std(), 0.0);
+        // Switched off, the stage says nothing.
+        let cfg = MotionBiasConfig {
+            enabled: false,
+            ..MotionBiasConfig::default()
+        };
+        let mut off = MotionBias::new(cfg, &[]);
+        off.moving(10.0, 0.0);
+        assert_eq!(off.heading_std(), 0.0);
     }
 
     #[test]

@@ -189,9 +189,10 @@ impl Running {
     /// parts, at vibration `vibr`).
     fn heading_std(&self, unit: &Unit, vibr: f64) -> f64 {
         let (_, scale_std) = unit.motion_bias.online_std();
-        self.budget.heading_std(
+        self.budget.heading_std_with(
             self.kalman.heading_std(),
-            unit.motion_bias.online_std_at(vibr),
+            unit.motion_bias.extrapolation_std(vibr),
+            unit.motion_bias.heading_std(),
             scale_std,
             self.calibrated_scale_std,
         )
@@ -354,7 +355,6 @@ impl Running {
         self.moved = true;
         let xv = unit.motion_bias.vibration_regressor(m.vibr);
         self.pulled_runs.moving(m.dt, xv);
-        unit.motion_bias.moving(m.dt, xv);
         self.inclination.step(cz, m.dt, !d.saturated);
         let motion = self.kalman.motion();
         let turning = matches!(motion, Motion::Turning | Motion::Accelerating);
@@ -372,6 +372,9 @@ impl Running {
         let motors = self.motors_running(unit, m.vibr);
         self.reference.moving(m.dt, xv, motors);
         if motors {
+            // The bias in motion applies: the heading integrates the online
+            // estimate's error (as the budget counts it, motors on only).
+            unit.motion_bias.moving(m.dt, xv);
             self.since_motors_s = 0.0;
             self.motors_offset_dps = motion_offset;
         }
@@ -487,8 +490,10 @@ impl Running {
                 self.budget.reference_learnt(std);
             }
             self.kalman.anchor_heading(-update.heading_error_deg, 0.0);
+            // The budget's segments keep what the online state does not
+            // know: the table's extrapolation beyond its span.
             self.budget
-                .motion_bias_corrected(unit.motion_bias.online_std_at(z.vibration));
+                .motion_bias_corrected(unit.motion_bias.extrapolation_std(z.vibration));
         }
     }
 

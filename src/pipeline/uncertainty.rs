@@ -4,13 +4,16 @@
 //! errors, which grow with time moved or angle turned instead of with its
 //! square root:
 //!
-//! - **the bias in motion** (stage 10): its estimate's standard deviation
-//!   (the motion-bias model's own, at the current vibration, while the
-//!   motors run; `quiet_motion_bias_dps` while they do not) times the
-//!   seconds moved. A zero-rate period that moves the estimate corrects the
-//!   heading since the last correction, so what that segment leaves is the
-//!   new estimate's deviation times its length; the segments before it are
-//!   locked in. Their errors are correlated, not equal: the estimate of a
+//! - **the bias in motion** (stage 10): what the online estimate's error
+//!   put into the heading while the motors ran, as the motion-bias model
+//!   tracks it (the heading's variance from its state, less what each
+//!   zero-rate period took out of all the past motion: `model_std_deg`);
+//!   `quiet_motion_bias_dps` times the seconds moved while the motors do
+//!   not run. What the model does not know, the table's extrapolation
+//!   beyond its vibration span, counts segment by segment: its deviation
+//!   times the seconds moved. A zero-rate period that moves the estimate
+//!   locks that segment in at the new deviation; the segments before it
+//!   stay. Their errors are correlated, not equal: the estimate of a
 //!   bias that stays is the better the later, and the error of an earlier
 //!   estimate is the later one's plus what was learnt since, independent of
 //!   it, so two segments' errors have the later estimate's variance as their
@@ -252,12 +255,35 @@ impl Budget {
         scale_std: f64,
         calibrated_scale_std: Option<f64>,
     ) -> f64 {
+        self.heading_std_with(
+            kalman_std,
+            motion_bias_std,
+            0.0,
+            scale_std,
+            calibrated_scale_std,
+        )
+    }
+
+    /// [`Self::heading_std`] with the part of the bias in motion the online
+    /// estimate accounts for itself: `model_std_deg`, the heading error its
+    /// state's error left (the zero-rate periods correct that part of all
+    /// past motion, not segment by segment); `motion_bias_std` is then what
+    /// it does not know (the table's extrapolation).
+    pub fn heading_std_with(
+        &self,
+        kalman_std: f64,
+        motion_bias_std: f64,
+        model_std_deg: f64,
+        scale_std: f64,
+        calibrated_scale_std: Option<f64>,
+    ) -> f64 {
         let scale = match calibrated_scale_std {
             Some(c) => finite_nonneg(scale_std).min(finite_nonneg(c)),
             None => finite_nonneg(scale_std),
         };
         let open = self.segment_var(finite_nonneg(motion_bias_std));
-        let mb = self.locked_deg + (self.learnt_var + open).sqrt();
+        let mb = self.locked_deg
+            + (self.learnt_var + open + finite_nonneg(model_std_deg).powi(2)).sqrt();
         let sc = scale * self.turned_deg.abs();
         let v = finite_nonneg(kalman_std).powi(2)
             + mb * mb
