@@ -208,7 +208,13 @@ pub(super) fn trace(p: &[u64]) -> Result<(), String> {
 /// Diagnosis: `L3GD20D_SWEEP_OFF=gm,warmup,tempco,noise,vibnoise,tilt,cross`
 /// switches error sources off in the test run (not in the calibration).
 fn switch_off(spec: &mut SimSpec) -> Result<(), String> {
-    let Ok(off) = std::env::var("L3GD20D_SWEEP_OFF") else {
+    switch_off_by("L3GD20D_SWEEP_OFF", spec)
+}
+
+/// The error sources the environment variable `var` names, switched off in
+/// `spec`'s unit.
+fn switch_off_by(var: &str, spec: &mut SimSpec) -> Result<(), String> {
+    let Ok(off) = std::env::var(var) else {
         return Ok(());
     };
     let u = &mut spec.unit;
@@ -225,7 +231,7 @@ fn switch_off(spec: &mut SimSpec) -> Result<(), String> {
             "tilt" => u.tilt_deg = 0.0,
             "cross" => u.cross_axis = [[0.0; 3]; 3],
             "" => {}
-            x => return Err(format!("L3GD20D_SWEEP_OFF: unknown {x:?}")),
+            x => return Err(format!("{var}: unknown {x:?}")),
         }
     }
     Ok(())
@@ -423,6 +429,11 @@ pub(super) fn coverage(args: &Args, fan: bool) {
             s.unit_label = u.to_string();
             s.options.still_s = STILL_S;
             s.fan_through_pauses = fan;
+            // Diagnosis: L3GD20D_COVERAGE_OFF (the names of
+            // L3GD20D_SWEEP_OFF) switches them off in the calibration runs.
+            if let Err(e) = switch_off_by("L3GD20D_COVERAGE_OFF", &mut s) {
+                panic!("{e}");
+            }
             s
         };
         let mut spin = mk(ProfileKind::Spin, 7 * CAL_SEED_OFFSET + u);
