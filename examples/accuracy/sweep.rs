@@ -415,8 +415,11 @@ type Terms = [Option<(f64, f64, f64)>; 4];
 /// one seed test at half the vibration, the fan through the pauses), the
 /// share of fitted terms within 3 standard errors of the simulator's truth.
 /// Terms: tilt_xz, tilt_yz, scale_z (at the runs' temperature) and the bias
-/// in motion at the robot's vibration (k0 + k_vibration x the high end of
-/// the vibration the fit saw).
+/// in motion at the robot's vibration (k0 + k_vibration x the spin's mean
+/// vibration while turning, its standard error with the two terms'
+/// correlation counted; until 2026-12-18 the high end of the rows'
+/// vibration, which sits above the robot's level: the fit looked twice as
+/// far off as it is, and the terms were added as if independent).
 pub(super) fn coverage(args: &Args, fan: bool) {
     use l3gd20d::sim::simulate_records;
     let units: u64 = if args.quick { 10 } else { 40 };
@@ -463,12 +466,13 @@ pub(super) fn coverage(args: &Args, fan: bool) {
                 let temp = temps.iter().map(|t| t.0 * t.1).sum::<f64>() / w;
                 let (txz, tyz, sz) = truth_geometry(&spin.unit, temp);
                 let shift = spin.unit.motion_bias_shift_dps();
-                let v = f.vibration_range.1;
-                let (kv, kv_se) = f
-                    .k_vibration
-                    .map_or((0.0, 0.0), |e| (e.value, e.std_err.unwrap_or(0.0)));
+                // The simulator's shift is defined at the robot's rocking
+                // level, which the spin runs at.
+                let v = turning_vibration(&inputs[0], spin.odr_hz);
+                let kv = f.k_vibration.map_or(0.0, |e| e.value);
                 let mb = f.k0_dps.value + kv * v;
-                let mb_se = f.k0_dps.std_err.unwrap_or(0.0).hypot(kv_se * v);
+                // k0's and k_vibration's correlation counted.
+                let mb_se = f.motion_bias_se_at(v).unwrap_or(0.0);
                 let t = |e: &l3gd20d::calib::Estimate, truth: f64| {
                     e.std_err.map(|se| (e.value, se, truth))
                 };
@@ -535,6 +539,27 @@ pub(super) fn coverage(args: &Args, fan: bool) {
         "| all | {all_in} / {all_n} ({:.0} %) | | |",
         100.0 * all_in as f64 / all_n.max(1) as f64
     );
+}
+
+/// The mean vibration the default pipeline measures while `input` turns,
+/// (deg/s)^2: the level the fit's k_vibration is per unit of.
+fn turning_vibration(input: &FitInput, odr_hz: f64) -> f64 {
+    use l3gd20d::pipeline::{DeviceInfo, Pipeline, PipelineConfig, PipelineInit};
+    use l3gd20d::sample::MotionState;
+    let device = DeviceInfo {
+        sensitivity_dps: input.sensitivity_dps,
+        odr_hz,
+    };
+    let mut p = Pipeline::new(PipelineConfig::default(), device, PipelineInit::default());
+    let (mut sum, mut n) = (0.0f64, 0.0f64);
+    for r in &input.records {
+        let o = p.push(&l3gd20d::replay::record_to_sample(r));
+        if o.motion_state == MotionState::Turning && o.vibration.is_finite() {
+            sum += o.vibration;
+            n += 1.0;
+        }
+    }
+    if n > 0.0 { sum / n } else { 0.0 }
 }
 
 /// The fit's tilt (x and y on z) and scale_z (the projected yaw over the

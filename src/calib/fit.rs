@@ -71,6 +71,7 @@ pub fn fit(inputs: &[FitInput], opts: &FitOptions) -> Result<Fitted, CalibError>
         tilt_yz: tilt[1],
         k0_dps: r.k0,
         k_vibration: r.k_vibration,
+        k0_kv_correlation: r.k0_kv_correlation,
         k_temperature: r.k_temperature,
         stop_deg: r.stop_deg,
         delay_s: r.delay_s,
@@ -341,6 +342,8 @@ struct Regression {
     scale_z: Estimate,
     k0: Estimate,
     k_vibration: Option<Estimate>,
+    /// Correlation of the k0 and k_vibration estimates (both fitted).
+    k0_kv_correlation: Option<f64>,
     k_temperature: Option<Estimate>,
     stop_deg: Option<Estimate>,
     delay_s: Option<Estimate>,
@@ -452,9 +455,21 @@ fn regress(
             }
         }
     };
+    let k0_kv_correlation = match (
+        cov.as_ref(),
+        cols.iter().position(|&c| c == K0),
+        cols.iter().position(|&c| c == KV),
+    ) {
+        (Some(c), Some(a), Some(b)) if fx.k_vibration.is_none() => {
+            let d = (c[(a, a)] * c[(b, b)]).sqrt();
+            (d > 0.0).then(|| (c[(a, b)] / d).clamp(-1.0, 1.0))
+        }
+        _ => None,
+    };
     Ok(Regression {
         scale_z,
         k0: est(K0).expect("k0 column fitted"),
+        k0_kv_correlation,
         k_vibration: fx.k_vibration.map(Estimate::fixed).or_else(|| est(KV)),
         k_temperature: fx.k_temperature.map(Estimate::fixed).or_else(|| est(KT)),
         stop_deg: stop_sum(cols, &sol.beta, cov.as_ref()),

@@ -60,6 +60,10 @@ pub struct Fitted {
     pub k0_dps: Estimate,
     /// deg/s per (deg/s)^2 of vibration; `None` when not determined (0).
     pub k_vibration: Option<Estimate>,
+    /// Correlation of the k0 and k_vibration estimates in the regression
+    /// (`None` unless both are fitted): the bias in motion at a vibration
+    /// near the data is known better than the two terms apart.
+    pub k0_kv_correlation: Option<f64>,
     /// deg/s per degC of the motion bias itself; `None` when not determined (0).
     pub k_temperature: Option<Estimate>,
     /// What each motion leaves in the heading beyond k x its duration, deg
@@ -131,14 +135,31 @@ impl Fitted {
     }
 
     /// Standard error of the bias in motion the table gives, deg/s: k0's
-    /// and k_vibration's at the high end of the vibration the runs saw
-    /// (added as if independent: their covariance is not kept).
+    /// and k_vibration's at the high end of the vibration the runs saw,
+    /// added as if independent (true units). That is conservative: with
+    /// their correlation counted ([`Self::motion_bias_se_at`]) it is about
+    /// half, and the online estimate, starting from it, then leans on the
+    /// table more than the runs after a calibration bear out (the
+    /// motion-bias sweep's robot after `calibrate` with the fan: 0.1-0.3 deg
+    /// worse at the median).
     fn motion_bias_std_dps(&self) -> Option<f64> {
         let k0 = self.k0_dps.std_err?;
         let kv = self
             .k_vibration
             .map_or(Some(0.0), |e| e.std_err.map(|s| s * self.vibration_range.1))?;
         Some(k0.hypot(kv) / self.scale_z.value)
+    }
+
+    /// Standard error of `k0 + k_vibration x vibration`, deg/s (measured
+    /// units), their correlation counted (k0's standard error may have been
+    /// widened by the refinement; the correlation is the regression's).
+    pub fn motion_bias_se_at(&self, vibration: f64) -> Option<f64> {
+        let k0 = self.k0_dps.std_err?;
+        let kv = self
+            .k_vibration
+            .map_or(Some(0.0), |e| e.std_err.map(|s| s * vibration))?;
+        let rho = self.k0_kv_correlation.unwrap_or(0.0);
+        Some((k0 * k0 + kv * kv + 2.0 * rho * k0 * kv).max(0.0).sqrt())
     }
 
     /// A human summary, one parameter a line (each line ends in a newline).
@@ -231,6 +252,7 @@ mod tests {
             tilt_yz: Estimate::fixed(0.0),
             k0_dps: Estimate::fitted(0.3, None),
             k_vibration: Some(Estimate::fitted(0.1, Some(0.01))),
+            k0_kv_correlation: None,
             k_temperature: None,
             stop_deg: Some(Estimate::fitted(0.26, Some(0.01))),
             delay_s: None,
@@ -262,6 +284,31 @@ note: something
     }
 
     #[test]
+    fn the_bias_in_motion_at_a_vibration_counts_the_terms_correlation() {
+        let f = Fitted {
+            k0_dps: Estimate::fitted(0.3, Some(0.03)),
+            k_vibration: Some(Estimate::fitted(0.1, Some(0.01))),
+            ..fitted()
+        };
+        // Independent: added in quadrature (0.03 and 0.01 x 4).
+        assert!((f.motion_bias_se_at(4.0).unwrap() - 0.05).abs() < 1e-12);
+        // Anticorrelated, as k0 and the slope are when the runs' vibration
+        // is far from 0: known better near the data than either term.
+        let g = Fitted {
+            k0_kv_correlation: Some(-0.9),
+            ..f.clone()
+        };
+        let se = g.motion_bias_se_at(4.0).unwrap();
+        assert!((se - (0.0025f64 - 2.0 * 0.9 * 0.03 * 0.04).sqrt()).abs() < 1e-12);
+        assert!(se < 0.03);
+        // The file's statement stays the conservative one.
+        assert_eq!(
+            g.calibration().motion_bias_std_dps,
+            f.calibration().motion_bias_std_dps
+        );
+    }
+
+    #[test]
     fn a_fitted_vibration_term_gives_a_line_from_the_low_end_to_twice_the_high_end() {
         let f = fitted();
         let c = f.calibration();
@@ -278,6 +325,7 @@ note: something
     fn without_a_vibration_term_the_table_is_one_point_at_the_mean() {
         let f = Fitted {
             k_vibration: None,
+            k0_kv_correlation: None,
             bias_tempco: Some(Estimate::fitted(0.02, Some(0.001))),
             k_temperature: Some(Estimate::fixed(0.01)),
             ..fitted()
