@@ -1186,7 +1186,7 @@ mod tests {
     }
 
     #[test]
-    fn a_pull_leaves_the_heading_less_to_correct_and_a_stop_no_drift_to_correct() {
+    fn a_pull_leaves_the_heading_less_to_correct() {
         let mut m = MotionBias::new(MotionBiasConfig::default(), &[]);
         for _ in 0..1000 {
             m.moving(0.01, 0.0);
