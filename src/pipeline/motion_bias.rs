@@ -565,12 +565,15 @@ impl MotionBias {
     /// over the motion so far, deg^2: `Var(h + X . d) = Var(h) + 2 c . X +
     /// X P X` with the motion not yet folded in (`X`).
     fn heading_var_now(&self) -> f64 {
-        let x = &self.pending;
+        let (x, p, c) = (&self.pending, &self.p, &self.heading_cov);
+        // The motion never moves the scale's entry (its heading error is
+        // the turned angle's, which the budget counts): its terms are 0 and
+        // left out (the others in the same order).
         let mut v = self.heading_var;
-        for i in 0..N {
-            v += 2.0 * self.heading_cov[i] * x[i];
-            for j in 0..N {
-                v += x[i] * self.p[i][j] * x[j];
+        for i in [K, D, V] {
+            v += 2.0 * c[i] * x[i];
+            for j in [K, D, V] {
+                v += x[i] * p[i][j] * x[j];
             }
         }
         v.max(0.0)
