@@ -467,14 +467,7 @@ impl MotionBias {
     /// is kept apart (`p0` does not take it, see [`Self::rescale`]).
     fn update(&mut self, x: [f64; N], e: f64, r: f64, zero_rate: bool) -> Option<f64> {
         self.fold();
-        let mut px = [0.0; N];
-        for (i, v) in px.iter_mut().enumerate() {
-            *v = (0..N).map(|j| self.p[i][j] * x[j]).sum();
-        }
-        let s = (0..N).map(|i| x[i] * px[i]).sum::<f64>() + r;
-        if !(s > 0.0 && s.is_finite()) {
-            return None;
-        }
+        let (px, s) = gain(&self.p, x, r)?;
         let gate = self.cfg.refine_gate_sigma;
         if gate > 0.0 && e * e > gate * gate * s {
             return None;
@@ -487,16 +480,9 @@ impl MotionBias {
             self.heading_cov[i] -= cx * px[i] / s;
         }
         self.heading_var = (self.heading_var - cx * cx / s).max(0.0);
-        // P - (P x)(P x)^T / s: symmetric by construction.
-        for i in 0..N {
-            for j in 0..N {
-                self.p[i][j] -= px[i] * px[j] / s;
-            }
-            // Rounding must not make a variance negative.
-            self.p[i][i] = self.p[i][i].max(0.0);
-        }
-        if !zero_rate {
-            covariance_update(&mut self.p0, x, r);
+        downdate(&mut self.p, &px, s);
+        if !zero_rate && let Some((px0, s0)) = gain(&self.p0, x, r) {
+            downdate(&mut self.p0, &px0, s0);
         }
         self.limit();
         Some(cx / s * e)
@@ -893,20 +879,25 @@ impl MotionBias {
     }
 }
 
-/// The Kalman covariance update `P - (P x)(P x)^T / (x P x + r)`.
-fn covariance_update(p: &mut [[f64; N]; N], x: [f64; N], r: f64) {
+/// `P x` and the innovation variance `x P x + r` of a measurement along
+/// `x`; `None` when that is not positive and finite.
+fn gain(p: &[[f64; N]; N], x: [f64; N], r: f64) -> Option<([f64; N], f64)> {
     let mut px = [0.0; N];
     for (i, v) in px.iter_mut().enumerate() {
         *v = (0..N).map(|j| p[i][j] * x[j]).sum();
     }
     let s = (0..N).map(|i| x[i] * px[i]).sum::<f64>() + r;
-    if !(s > 0.0 && s.is_finite()) {
-        return;
-    }
+    (s > 0.0 && s.is_finite()).then_some((px, s))
+}
+
+/// The Kalman covariance update `P - (P x)(P x)^T / s`: symmetric by
+/// construction.
+fn downdate(p: &mut [[f64; N]; N], px: &[f64; N], s: f64) {
     for i in 0..N {
         for j in 0..N {
             p[i][j] -= px[i] * px[j] / s;
         }
+        // Rounding must not make a variance negative.
         p[i][i] = p[i][i].max(0.0);
     }
 }
