@@ -382,7 +382,6 @@ impl Running {
             dt: m.dt,
             rate,
             motors: motors && unit.config.motion_bias.enabled,
-            motion_bias_std: unit.motion_bias.online_std_at(m.vibr),
             gap_s,
         });
         self.learn_zero_rate(motion == Motion::Straight && motors, unit, m, rate);

@@ -122,8 +122,6 @@ pub struct MovingStep {
     pub rate: f64,
     /// The motors run (the bias in motion applies).
     pub motors: bool,
-    /// Standard deviation of the bias in motion now, deg/s (motors running).
-    pub motion_bias_std: f64,
     /// Time missing before this sample beyond one period, s (0 without a gap).
     pub gap_s: f64,
 }
@@ -247,7 +245,9 @@ impl Budget {
     /// with the systematic parts at the current motion-bias deviation
     /// `motion_bias_std` (deg/s) and the online scale deviation `scale_std`
     /// (fraction), bounded by `calibrated_scale_std` when a calibration
-    /// gives the scale.
+    /// gives the scale: [`Self::heading_std_with`] without the online
+    /// model's part (the tests of the budget's own parts use it).
+    #[cfg(test)]
     pub fn heading_std(
         &self,
         kalman_std: f64,
@@ -264,11 +264,14 @@ impl Budget {
         )
     }
 
-    /// [`Self::heading_std`] with the part of the bias in motion the online
-    /// estimate accounts for itself: `model_std_deg`, the heading error its
-    /// state's error left (the zero-rate periods correct that part of all
-    /// past motion, not segment by segment); `motion_bias_std` is then what
-    /// it does not know (the table's extrapolation).
+    /// The heading's standard deviation, degrees: the filter's `kalman_std`
+    /// with the systematic parts. The bias in motion's part is what the
+    /// online estimate accounts for itself, `model_std_deg` (the heading
+    /// error its state's error left: the zero-rate periods correct that part
+    /// of all past motion, not segment by segment), plus the segments at
+    /// `motion_bias_std` (deg/s), what it does not know (the table's
+    /// extrapolation). The online scale deviation `scale_std` (fraction) is
+    /// bounded by `calibrated_scale_std` when a calibration gives the scale.
     pub fn heading_std_with(
         &self,
         kalman_std: f64,
@@ -303,12 +306,11 @@ fn finite_nonneg(v: f64) -> f64 {
 mod tests {
     use super::*;
 
-    fn step(motors: bool, rate: f64, mb: f64) -> MovingStep {
+    fn step(motors: bool, rate: f64) -> MovingStep {
         MovingStep {
             dt: 0.01,
             rate,
             motors,
-            motion_bias_std: mb,
             gap_s: 0.0,
         }
     }
@@ -317,12 +319,12 @@ mod tests {
     fn the_bias_in_motion_grows_the_std_linearly_with_time_moved() {
         let mut b = Budget::new(UncertaintyConfig::default());
         for _ in 0..1000 {
-            b.moving(&step(true, 0.0, 0.5));
+            b.moving(&step(true, 0.0));
         }
         // 10 s at 0.5 deg/s.
         assert!((b.heading_std(0.0, 0.5, 0.0, None) - 5.0).abs() < 1e-9);
         for _ in 0..1000 {
-            b.moving(&step(true, 0.0, 0.5));
+            b.moving(&step(true, 0.0));
         }
         assert!((b.heading_std(0.0, 0.5, 0.0, None) - 10.0).abs() < 1e-9);
     }
@@ -331,7 +333,7 @@ mod tests {
     fn a_correction_locks_the_segment_at_the_new_deviation() {
         let mut b = Budget::new(UncertaintyConfig::default());
         for _ in 0..1000 {
-            b.moving(&step(true, 0.0, 0.7));
+            b.moving(&step(true, 0.0));
         }
         b.motion_bias_corrected(0.05);
         // 10 s at the new 0.05: 0.5 deg, whatever the deviation now.
@@ -341,15 +343,15 @@ mod tests {
     #[test]
     fn the_timebase_counts_while_turning_and_not_once_still() {
         let mut b = Budget::new(UncertaintyConfig::default());
-        b.moving(&step(false, 0.0, 0.0));
+        b.moving(&step(false, 0.0));
         let straight = b.heading_std(0.0, 0.0, 0.0, None);
-        b.moving(&step(false, -200.0, 0.0));
+        b.moving(&step(false, -200.0));
         let turning = b.heading_std(0.0, 0.0, 0.0, None);
         // Half of the 0.01 s period at 200 deg/s, on top of 10 ms of quiet bias.
         assert!((turning - 1.0).abs() < 1e-6, "{turning}");
-        b.moving(&step(false, 0.0, 0.0));
+        b.moving(&step(false, 0.0));
         assert!(b.heading_std(0.0, 0.0, 0.0, None) < 2.0 * straight);
-        b.moving(&step(false, 200.0, 0.0));
+        b.moving(&step(false, 200.0));
         b.still();
         assert!(b.heading_std(0.0, 0.0, 0.0, None) < 0.02);
     }
@@ -359,7 +361,7 @@ mod tests {
         let mut b = Budget::new(UncertaintyConfig::default());
         let ten_s = |b: &mut Budget| {
             for _ in 0..1000 {
-                b.moving(&step(true, 0.0, 0.1));
+                b.moving(&step(true, 0.0));
             }
         };
         ten_s(&mut b);
@@ -386,7 +388,7 @@ mod tests {
     fn a_scale_error_counts_the_net_turn_only() {
         let mut b = Budget::new(UncertaintyConfig::default());
         for _ in 0..400 {
-            b.moving(&step(false, 90.0, 0.0));
+            b.moving(&step(false, 90.0));
         }
         let quiet = 0.01 * 4.0;
         // Still turning: the timebase's half period (0.005 s) x 90 deg/s.
@@ -395,14 +397,14 @@ mod tests {
         let want = (3.6f64.powi(2) + quiet * quiet + timing * timing).sqrt();
         assert!((there - want).abs() < 1e-9, "{there}");
         for _ in 0..400 {
-            b.moving(&step(false, -90.0, 0.0));
+            b.moving(&step(false, -90.0));
         }
         b.still();
         let back = b.heading_std(0.0, 0.0, 0.01, None);
         assert!((back - 2.0 * quiet).abs() < 1e-6, "{back}");
         // A calibration bounds the scale's part.
         for _ in 0..400 {
-            b.moving(&step(false, 90.0, 0.0));
+            b.moving(&step(false, 90.0));
         }
         assert!(b.heading_std(0.0, 0.0, 0.01, Some(0.005)) < there);
     }
@@ -414,7 +416,7 @@ mod tests {
             ..UncertaintyConfig::default()
         });
         for _ in 0..2000 {
-            b.moving(&step(true, 0.0, 0.5));
+            b.moving(&step(true, 0.0));
         }
         assert!(b.heading_std(0.0, 0.5, 0.0, None) > 9.0);
         for _ in 0..2000 {
@@ -436,12 +438,12 @@ mod tests {
         let mut b = Budget::new(UncertaintyConfig::default());
         b.moving(&MovingStep {
             gap_s: 1.0,
-            ..step(false, 10.0, 0.0)
+            ..step(false, 10.0)
         });
         let s = b.heading_std(3.0, f64::NAN, f64::INFINITY, None);
         assert!(s.is_finite());
         assert!(s >= (9.0f64 + 49.0).sqrt() - 1e-9, "{s}");
-        b.moving(&step(true, f64::NAN, f64::NAN));
+        b.moving(&step(true, f64::NAN));
         b.pulled(f64::NAN);
         assert!(b.heading_std(0.0, 0.0, 0.0, None).is_finite());
     }
