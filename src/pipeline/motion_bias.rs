@@ -903,41 +903,17 @@ fn downdate(p: &mut [[f64; N]; N], px: &[f64; N], s: f64) {
 }
 
 /// The inverse of `m` restricted to the rows and columns `idx` (zero
-/// elsewhere), by Gauss-Jordan with partial pivoting; `None` when singular.
+/// elsewhere); `None` when singular.
 fn invert(m: &[[f64; N]; N], idx: &[usize]) -> Option<[[f64; N]; N]> {
     let n = idx.len();
-    let mut a = [[0.0; 2 * N]; N];
-    for (r, &i) in idx.iter().enumerate() {
-        for (c, &j) in idx.iter().enumerate() {
-            a[r][c] = m[i][j];
-        }
-        a[r][n + r] = 1.0;
-    }
-    for col in 0..n {
-        let piv = (col..n).max_by(|&x, &y| a[x][col].abs().total_cmp(&a[y][col].abs()))?;
-        if !(a[piv][col].abs() > 0.0 && a[piv][col].is_finite()) {
-            return None;
-        }
-        a.swap(col, piv);
-        let d = a[col][col];
-        for v in a[col].iter_mut().take(2 * n) {
-            *v /= d;
-        }
-        for r in 0..n {
-            if r != col {
-                let k = a[r][col];
-                if k != 0.0 {
-                    for c in 0..2 * n {
-                        a[r][c] -= k * a[col][c];
-                    }
-                }
-            }
-        }
+    let inv = nalgebra::DMatrix::from_fn(n, n, |r, c| m[idx[r]][idx[c]]).try_inverse()?;
+    if inv.iter().any(|v| !v.is_finite()) {
+        return None;
     }
     let mut out = [[0.0; N]; N];
     for (r, &i) in idx.iter().enumerate() {
         for (c, &j) in idx.iter().enumerate() {
-            out[i][j] = a[r][n + c];
+            out[i][j] = inv[(r, c)];
         }
     }
     Some(out)
