@@ -120,6 +120,9 @@ impl World {
         spin.options.both_ways = true;
         let mut low = self.spec(ProfileKind::SeedTest, seed + 2 * CAL_SEED_OFFSET, 0.0);
         low.vibration_dps = CAL_LOW_VIBRATION_DPS;
+        // Diagnosis: the same names in the calibration runs.
+        switch_off_by("L3GD20D_CAL_OFF", &mut spin)?;
+        switch_off_by("L3GD20D_CAL_OFF", &mut low)?;
         let inputs = [input(&spin, "spin"), input(&low, "seed test")];
         fit(&inputs, &FitOptions::default())
             .map(|f| f.calibration())
@@ -180,10 +183,21 @@ fn run_one(case: Case, w: &World, seed: u64, minutes: f64) -> Outcome {
 /// `--sweep-trace CASE:KIND:FAN:SHIFT:SEED:UNIT` (indices into `Case::ALL`,
 /// [vibration power, constant], [quiet, fan], `SHIFTS`): one sweep run's
 /// per-sample output, with the calibration's motion-bias terms on stderr.
+///
+/// Diagnosis: `L3GD20D_SWEEP_SHIFT=DPS` replaces the shift (0: a unit
+/// without a bias in motion), `L3GD20D_TRACE_RUNS=FILE` writes the profile's
+/// straight runs as `start_s,end_s` lines (the room's metric is taken at
+/// their ends), `L3GD20D_SWEEP_OFF` / `L3GD20D_CAL_OFF` switch error
+/// sources off in the test run / the calibration runs.
 pub(super) fn trace(p: &[u64]) -> Result<(), String> {
     let case = *Case::ALL.get(p[0] as usize).ok_or("CASE < 4")?;
     let kind = [Kind::VibrationPower, Kind::Constant][p[1].min(1) as usize];
-    let shift = *SHIFTS.get(p[3] as usize).ok_or("SHIFT < 6")?;
+    let mut shift = *SHIFTS.get(p[3] as usize).ok_or("SHIFT < 6")?;
+    if let Ok(v) = std::env::var("L3GD20D_SWEEP_SHIFT") {
+        shift = v
+            .parse()
+            .map_err(|e| format!("L3GD20D_SWEEP_SHIFT={v:?}: {e}"))?;
+    }
     let w = World {
         unit_seed: p[5],
         shift,
@@ -201,12 +215,20 @@ pub(super) fn trace(p: &[u64]) -> Result<(), String> {
             c.motion_bias_stop_std_deg
         );
     }
+    if let Ok(f) = std::env::var("L3GD20D_TRACE_RUNS") {
+        let runs: String = straight_runs(&run.profile)
+            .iter()
+            .map(|r| format!("{},{}\n", r.0, r.1))
+            .collect();
+        std::fs::write(&f, runs).map_err(|e| format!("L3GD20D_TRACE_RUNS={f}: {e}"))?;
+    }
     super::print_trace(&run.recs, &run.outs);
     Ok(())
 }
 
-/// Diagnosis: `L3GD20D_SWEEP_OFF=gm,warmup,tempco,noise,vibnoise,tilt,cross`
-/// switches error sources off in the test run (not in the calibration).
+/// Diagnosis: `L3GD20D_SWEEP_OFF=gm,warmup,tempco,noise,vibnoise,tilt,cross,
+/// odr,scale,rectxy,jitter` switches error sources off in the test run
+/// (`L3GD20D_CAL_OFF` in the sweep's calibration runs).
 fn switch_off(spec: &mut SimSpec) -> Result<(), String> {
     switch_off_by("L3GD20D_SWEEP_OFF", spec)
 }
@@ -230,6 +252,13 @@ fn switch_off_by(var: &str, spec: &mut SimSpec) -> Result<(), String> {
             "vibnoise" => u.vibration_z_noise_ratio = 0.0,
             "tilt" => u.tilt_deg = 0.0,
             "cross" => u.cross_axis = [[0.0; 3]; 3],
+            "odr" => u.odr_error_pct = 0.0,
+            "scale" => {
+                u.scale_error = [0.0; 3];
+                u.scale_temp_coeff_per_c = [0.0; 3];
+            }
+            "rectxy" => u.rectification_xy_dps = [0.0; 2],
+            "jitter" => spec.stamp_jitter_us = 0.0,
             "" => {}
             x => return Err(format!("{var}: unknown {x:?}")),
         }
