@@ -155,11 +155,20 @@ fn replay_world(
         Case::Room | Case::RoomCalibrated => ProfileKind::Room,
     };
     let mut spec = w.spec(kind, seed, minutes);
+    if let Ok(v) = std::env::var("L3GD20D_SWEEP_VIBRATION") {
+        spec.vibration_dps = v
+            .parse()
+            .map_err(|e| format!("L3GD20D_SWEEP_VIBRATION={v:?}: {e}"))?;
+    }
     edit(&mut spec)?;
     let (recs, device, profile) = records(&spec);
     let calibration = match case {
         Case::RobotCalibrated | Case::RoomCalibrated => Some(w.calibrate(seed)?),
         Case::Robot | Case::Room => None,
+    };
+    let calibration = match (calibration, std::env::var("L3GD20D_SWEEP_EXACT_TABLE")) {
+        (Some(c), Ok(v)) => Some(exact_table(c, w, &v)?),
+        (c, _) => c,
     };
     let mut h: Box<dyn Heading> = Method::Full.build(&device, calibration.as_ref(), 0.0);
     let outs = replay(h.as_mut(), &recs);
@@ -169,6 +178,27 @@ fn replay_world(
         profile,
         calibration,
     })
+}
+
+/// Diagnosis (`L3GD20D_SWEEP_EXACT_TABLE`): the fitted table's bias in
+/// motion replaced by the truth, which a table can state only for a shift
+/// constant while the motors run; `nostop` drops the fitted stop term too.
+/// What is left of the error is the pipeline's, not the calibration's.
+fn exact_table(mut c: Calibration, w: &World, how: &str) -> Result<Calibration, String> {
+    if w.kind != Kind::Constant {
+        return Err(
+            "L3GD20D_SWEEP_EXACT_TABLE: only for KIND 1 (constant while motors run)".into(),
+        );
+    }
+    for p in &mut c.motion_bias {
+        p.offset_dps = w.shift;
+    }
+    match how {
+        "nostop" => c.motion_bias_stop_deg = None,
+        "1" | "" => {}
+        x => return Err(format!("L3GD20D_SWEEP_EXACT_TABLE={x:?}: 1 or nostop")),
+    }
+    Ok(c)
 }
 
 fn run_one(case: Case, w: &World, seed: u64, minutes: f64) -> Outcome {
@@ -188,7 +218,10 @@ fn run_one(case: Case, w: &World, seed: u64, minutes: f64) -> Outcome {
 /// without a bias in motion), `L3GD20D_TRACE_RUNS=FILE` writes the profile's
 /// straight runs as `start_s,end_s` lines (the room's metric is taken at
 /// their ends), `L3GD20D_SWEEP_OFF` / `L3GD20D_CAL_OFF` switch error
-/// sources off in the test run / the calibration runs.
+/// sources off in the test run / the calibration runs,
+/// `L3GD20D_SWEEP_VIBRATION=DPS` sets the test run's vibration level and
+/// `L3GD20D_SWEEP_EXACT_TABLE=1|nostop` gives the pipeline the true table
+/// ([`exact_table`]).
 pub(super) fn trace(p: &[u64]) -> Result<(), String> {
     let case = *Case::ALL.get(p[0] as usize).ok_or("CASE < 4")?;
     let kind = [Kind::VibrationPower, Kind::Constant][p[1].min(1) as usize];
