@@ -142,33 +142,26 @@ struct WorldRun {
 }
 
 /// Simulates `case` in world `w` (the test run edited by `edit`),
-/// calibrates when the case says so and replays the full pipeline.
+/// calibrates when the case says so (the calibration edited by `edit_cal`)
+/// and replays the full pipeline.
 fn replay_world(
     case: Case,
     w: &World,
     seed: u64,
     minutes: f64,
     edit: impl FnOnce(&mut SimSpec) -> Result<(), String>,
+    edit_cal: impl FnOnce(Calibration) -> Result<Calibration, String>,
 ) -> Result<WorldRun, String> {
     let kind = match case {
         Case::Robot | Case::RobotCalibrated => ProfileKind::SeedTest,
         Case::Room | Case::RoomCalibrated => ProfileKind::Room,
     };
     let mut spec = w.spec(kind, seed, minutes);
-    if let Ok(v) = std::env::var("L3GD20D_SWEEP_VIBRATION") {
-        spec.vibration_dps = v
-            .parse()
-            .map_err(|e| format!("L3GD20D_SWEEP_VIBRATION={v:?}: {e}"))?;
-    }
     edit(&mut spec)?;
     let (recs, device, profile) = records(&spec);
     let calibration = match case {
-        Case::RobotCalibrated | Case::RoomCalibrated => Some(w.calibrate(seed)?),
+        Case::RobotCalibrated | Case::RoomCalibrated => Some(edit_cal(w.calibrate(seed)?)?),
         Case::Robot | Case::Room => None,
-    };
-    let calibration = match (calibration, std::env::var("L3GD20D_SWEEP_EXACT_TABLE")) {
-        (Some(c), Ok(v)) => Some(exact_table(c, w, &v)?),
-        (c, _) => c,
     };
     let mut h: Box<dyn Heading> = Method::Full.build(&device, calibration.as_ref(), 0.0);
     let outs = replay(h.as_mut(), &recs);
@@ -202,7 +195,7 @@ fn exact_table(mut c: Calibration, w: &World, how: &str) -> Result<Calibration, 
 }
 
 fn run_one(case: Case, w: &World, seed: u64, minutes: f64) -> Outcome {
-    let run = replay_world(case, w, seed, minutes, |_| Ok(()))?;
+    let run = replay_world(case, w, seed, minutes, |_| Ok(()), Ok)?;
     let metric = match case {
         Case::Room | Case::RoomCalibrated => Metric::StraightRuns(straight_runs(&run.profile)),
         Case::Robot | Case::RobotCalibrated => Metric::Truth,
@@ -225,19 +218,30 @@ fn run_one(case: Case, w: &World, seed: u64, minutes: f64) -> Outcome {
 pub(super) fn trace(p: &[u64]) -> Result<(), String> {
     let case = *Case::ALL.get(p[0] as usize).ok_or("CASE < 4")?;
     let kind = [Kind::VibrationPower, Kind::Constant][p[1].min(1) as usize];
-    let mut shift = *SHIFTS.get(p[3] as usize).ok_or("SHIFT < 6")?;
-    if let Ok(v) = std::env::var("L3GD20D_SWEEP_SHIFT") {
-        shift = v
-            .parse()
-            .map_err(|e| format!("L3GD20D_SWEEP_SHIFT={v:?}: {e}"))?;
-    }
+    let shift = match env_f64("L3GD20D_SWEEP_SHIFT")? {
+        Some(s) => s,
+        None => *SHIFTS.get(p[3] as usize).ok_or("SHIFT < 6")?,
+    };
     let w = World {
         unit_seed: p[5],
         shift,
         kind,
         fan: p[2] != 0,
     };
-    let run = replay_world(case, &w, p[4], 30.0, switch_off)?;
+    let vibration = env_f64("L3GD20D_SWEEP_VIBRATION")?;
+    let exact = std::env::var("L3GD20D_SWEEP_EXACT_TABLE").ok();
+    let edit = |spec: &mut SimSpec| {
+        switch_off(spec)?;
+        if let Some(v) = vibration {
+            spec.vibration_dps = v;
+        }
+        Ok(())
+    };
+    let edit_cal = |c: Calibration| match &exact {
+        Some(how) => exact_table(c, &w, how),
+        None => Ok(c),
+    };
+    let run = replay_world(case, &w, p[4], 30.0, edit, edit_cal)?;
     if let Some(c) = &run.calibration {
         eprintln!(
             "calibration: {:?} std {:?} scale_std {:?} stop {:?} +- {:?} deg",
@@ -257,6 +261,14 @@ pub(super) fn trace(p: &[u64]) -> Result<(), String> {
     }
     super::print_trace(&run.recs, &run.outs);
     Ok(())
+}
+
+/// The number in the environment variable `var`, if it is set.
+fn env_f64(var: &str) -> Result<Option<f64>, String> {
+    match std::env::var(var) {
+        Ok(v) => v.parse().map(Some).map_err(|e| format!("{var}={v:?}: {e}")),
+        Err(_) => Ok(None),
+    }
 }
 
 /// Diagnosis: `L3GD20D_SWEEP_OFF=gm,warmup,tempco,noise,vibnoise,tilt,cross,
