@@ -1,6 +1,6 @@
 //! Issue 16, item 3: drift elimination never snaps the heading to a wrong
 //! direction. A robot whose bias in motion is far beyond what units are
-//! (2 dps, the pipeline's prior is 0.7) and that cannot learn it online
+//! (2 dps, the pipeline's prior is 0.8) and that cannot learn it online
 //! (zero-rate periods off, quiet pauses) drives its heading 45 deg and more
 //! off in a rectangular room; every sample that drift elimination pulls
 //! must be pulled towards the truth's own direction, and a heading that far

@@ -223,10 +223,20 @@ impl Kalman {
     /// A moving sample: `y` the yaw measurement (deg/s, bias included),
     /// `r_meas` its noise variance, `dt` seconds. Returns the corrected rate.
     pub fn moving(&mut self, y: f64, r_meas: f64, dt: f64) -> f64 {
+        self.moving_with(y, r_meas, r_meas, dt)
+    }
+
+    /// [`Self::moving`] with the heading's random walk integrating
+    /// `r_heading` (the z noise the gyro carries, e.g. measured by
+    /// [`MotionNoise`]) instead of the rate filter's `r_meas`, which may
+    /// be larger so that the rate follows the gyro loosely under vibration.
+    ///
+    /// [`MotionNoise`]: super::motion_noise::MotionNoise
+    pub fn moving_with(&mut self, y: f64, r_meas: f64, r_heading: f64, dt: f64) -> f64 {
         let w = y - self.b;
         // (heading, bias, drift): gyro as input, h += (y - b) dt.
         self.h += w * dt;
-        self.phh += dt * (-2.0 * self.phb + dt * (self.pbb + self.lf * r_meas));
+        self.phh += dt * (-2.0 * self.phb + dt * (self.pbb + self.lf * r_heading));
         self.phb -= dt * self.pbb;
         self.phd -= dt * self.pbd;
         self.grow_bias(dt);
@@ -316,6 +326,36 @@ mod tests {
         assert!((k.rate() - 90.0).abs() < 1.0, "{}", k.rate());
         assert_eq!(k.bias(), 1.0);
         assert_eq!(k.motion(), Motion::Turning);
+    }
+
+    #[test]
+    fn the_heading_integrates_its_own_noise_and_the_rate_filter_the_vibration() {
+        // 100 s on a vibrating robot: the rate filter's noise counts the
+        // vibration (10 (deg/s)^2), the heading only the z noise measured in
+        // motion (0.04): angle random walk 0.04 x 0.01 x 100 = 0.04 deg^2,
+        // plus the bias's 0.01 deg/s x 100 s.
+        let cfg = KalmanConfig {
+            bias_rw_dps_per_sqrt_s: 0.0,
+            ..KalmanConfig::default()
+        };
+        let mut loose = Kalman::new(cfg.clone(), 0.0, 1.0, 0.01);
+        let mut tight = Kalman::new(cfg, 0.0, 1.0, 0.01);
+        for i in 0..10_000 {
+            let y = 1.0 + if i % 2 == 0 { 3.0 } else { -3.0 };
+            loose.moving(y, 10.0, 0.01);
+            tight.moving_with(y, 10.0, 0.04, 0.01);
+        }
+        let want = (0.04f64 + 1.0).sqrt();
+        assert!(
+            (tight.heading_std() - want).abs() < 1e-9,
+            "{}",
+            tight.heading_std()
+        );
+        assert!(loose.heading_std() > 3.0, "{}", loose.heading_std());
+        // The rate, heading and bias are the same: only the std differs.
+        assert_eq!(tight.heading(), loose.heading());
+        assert_eq!(tight.rate(), loose.rate());
+        assert_eq!(tight.bias(), loose.bias());
     }
 
     #[test]

@@ -49,6 +49,7 @@ pub mod inclination;
 pub mod kalman;
 pub mod learnt_reference;
 pub mod motion_bias;
+pub mod motion_noise;
 pub mod paper;
 pub mod pulled_runs;
 mod running;

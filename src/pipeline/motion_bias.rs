@@ -69,7 +69,9 @@ pub struct MotionBiasConfig {
     pub refine_max_dps: f64,
     /// Prior standard deviation of the online motion offset without a
     /// calibration, deg/s: a robot unit's bias in motion is up to about 1
-    /// deg/s from its still bias (the paper's robot: 0.6). Default 0.7.
+    /// deg/s from its still bias (the paper's robot: 0.6), and the heading's
+    /// std takes this prior as the unit's bias in motion until it is learnt:
+    /// 0.8 covers a unit of 2 deg/s at 2.5 standard deviations. Default 0.8.
     pub uncalibrated_prior_dps: f64,
     /// Prior standard deviation of the online offset's slope against the
     /// relative vibration without a calibration, deg/s per unit of relative
@@ -137,7 +139,7 @@ impl Default for MotionBiasConfig {
             refine_scale_walk: 0.00005,
             refine_gate_sigma: 4.0,
             refine_max_dps: 2.5,
-            uncalibrated_prior_dps: 0.7,
+            uncalibrated_prior_dps: 0.8,
             uncalibrated_vibration_prior_dps: 0.5,
             zero_rate: true,
             zero_rate_path_dps: 0.3,
@@ -1050,7 +1052,8 @@ mod tests {
         );
         // Without a table the statement means nothing.
         let m = MotionBias::new(MotionBiasConfig::default(), &[]).with_calibrated_std(Some(0.01));
-        assert!((m.online_std().0 - 0.7).abs() < 1e-12);
+        let prior = MotionBiasConfig::default().uncalibrated_prior_dps;
+        assert!((m.online_std().0 - prior).abs() < 1e-12);
     }
 
     fn zr(residual_dps: f64, vibration: f64) -> ZeroRateMeasurement {
@@ -1182,8 +1185,8 @@ mod tests {
         for _ in 0..1000 {
             m.moving(0.01, 0.0);
         }
-        // 10 s at the uncalibrated prior, 0.7 deg/s.
-        assert!((m.heading_std() - 7.0).abs() < 1e-9, "{}", m.heading_std());
+        // 10 s at the uncalibrated prior, 0.8 deg/s.
+        assert!((m.heading_std() - 8.0).abs() < 1e-9, "{}", m.heading_std());
         // A period measures the bias in motion to about its noise and path
         // allowance (0.3 deg/s until they are learnt): the heading's share
         // of it is corrected and its std falls with it, to that times 10 s.
@@ -1191,7 +1194,7 @@ mod tests {
         let after = m.heading_std();
         let sd = m.online_std_at(2.0);
         assert!(
-            after < 0.5 * 7.0 && (after - 10.0 * sd).abs() < 0.1 * after,
+            after < 0.5 * 8.0 && (after - 10.0 * sd).abs() < 0.1 * after,
             "{after} {sd}"
         );
         // More motion at the better estimate adds less than before.
@@ -1265,7 +1268,10 @@ mod tests {
         assert_eq!(t.online_offset(), 0.0);
         let n = MotionBias::new(MotionBiasConfig::default(), &[]).with_persisted(None);
         assert_eq!(n.online_offset(), 0.0);
-        assert_eq!(n.persistable().1, 0.7);
+        assert_eq!(
+            n.persistable().1,
+            MotionBiasConfig::default().uncalibrated_prior_dps
+        );
     }
 
     #[test]

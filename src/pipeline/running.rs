@@ -11,6 +11,7 @@ use super::inclination::Inclination;
 use super::kalman::{Kalman, Motion};
 use super::learnt_reference::LearntReference;
 use super::motion_bias::ZeroRateMeasurement;
+use super::motion_noise::MotionNoise;
 use super::pulled_runs::PulledRuns;
 use super::settling::Settling;
 use super::startup::{BiasSource, StartupResult};
@@ -51,6 +52,8 @@ pub(super) struct Running {
     inclination: Inclination,
     vibration: Vibration,
     kalman: Kalman,
+    /// The z noise in motion that the heading's random walk integrates.
+    motion_noise: MotionNoise,
     hde: Hde,
     frozen_heading: Option<f64>,
     /// Still samples (yaw measurement, dt) waiting for confirmation.
@@ -125,6 +128,7 @@ impl Running {
             inclination: Inclination::new(cfg.inclination.clone(), unit.calibration.tilt),
             vibration: Vibration::new(&cfg.vibration, period),
             kalman,
+            motion_noise: MotionNoise::new(noise[2] * noise[2], res.lf_factor_z, period),
             hde: Hde::new(cfg.hde.clone()),
             frozen_heading: still_now.then_some(res.heading_deg),
             lookback: DelayLine::new(lookback),
@@ -345,19 +349,26 @@ impl Running {
         // 10. motion bias, 11. the Kalman filter.
         let motion_offset = unit.motion_bias.offset(d.temp_rel_c, m.vibr);
         let r_meas = m.noise_z2 + m.vibr;
+        let r_heading = self.motion_noise.variance(m.vibr);
+        if exited || gap_s > 0.0 {
+            self.motion_noise.reset();
+        }
         // Unconfirmed still samples were the onset of this motion.
         while let Some((y, dt)) = self.lookback.pop() {
-            self.kalman.moving(y - motion_offset, r_meas, dt);
+            self.kalman
+                .moving_with(y - motion_offset, r_meas, r_heading, dt);
         }
         let k = unit.motion_bias.scale_factor();
         let y = m.kb + (m.y - m.kb) * k - motion_offset;
-        let rate = self.kalman.moving(y, r_meas, m.dt);
+        let rate = self.kalman.moving_with(y, r_meas, r_heading, m.dt);
         self.moved = true;
         let xv = unit.motion_bias.vibration_regressor(m.vibr);
         self.pulled_runs.moving(m.dt, xv);
         self.inclination.step(cz, m.dt, !d.saturated);
         let motion = self.kalman.motion();
         let turning = matches!(motion, Motion::Turning | Motion::Accelerating);
+        self.motion_noise
+            .moving(m.y, m.vibr, motion == Motion::Straight);
         // 12. settling.
         // Settling measures while the motors spin down: not when a bias in
         // motion decays with them.
