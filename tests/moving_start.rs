@@ -175,16 +175,21 @@ fn a_moving_start_replayed_with_a_state_file_is_provisional_then_refined_without
     assert!(e.abs() < 0.05 * 720.0, "error {e} at the end of the turn");
     let wide = output[end]["heading_std_deg"];
 
-    // Without a state file: the same flags, a std as large as the
-    // datasheet's zero-rate level makes it.
+    // Without a state file: the same flags, and while the robot turns a
+    // std as large as the datasheet's zero-rate level makes it; once it has
+    // stood still for a pause (0.2 s, at 8.5 s) the pause's bias narrows it.
     let without = run_ok(&["replay", m]);
     let out = String::from_utf8(without.stdout).unwrap();
     check_moving_start(&moving, &out, 1.0);
     let output = rows(&out);
+    let turning = input.iter().position(|r| r["t_s"] >= 7.9).unwrap();
+    let std = |i: usize| output[i]["heading_std_deg"];
+    assert!(std(turning) > 20.0, "{}", std(turning));
     assert!(
-        output[end]["heading_std_deg"] > 20.0,
-        "{}",
-        output[end]["heading_std_deg"]
+        std(end) < 0.5 * std(turning),
+        "{} vs {}",
+        std(end),
+        std(turning)
     );
 
     // evaluate takes the state file too.

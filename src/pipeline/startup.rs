@@ -4,8 +4,9 @@
 //! exceeds what a still gyro allows, or whose mean jumps away from the
 //! window's, restarts the window (never calibrate on motion). After
 //! `startup_timeout_s` the longest still stretch seen is used if it is long
-//! enough, else the persisted bias table, else zero, and the result says it
-//! is a fallback (the output is flagged degraded).
+//! enough, else the persisted bias table, else the longest still stretch or
+//! pause (whichever is longer), else zero, and the result says it is a
+//! fallback (the output is flagged degraded).
 //!
 //! Rotation during blocks judged not still is kept (as sums, O(1)), so when
 //! calibration ends the heading starts from what the robot turned meanwhile
@@ -16,7 +17,8 @@
 //! robot moves (a sample further from the still reference than its noise
 //! allows, or a block judged not still), the same sums give a heading at
 //! once: the rotation so far less the best bias available now
-//! ([`Reference`]: the longest still stretch seen, the persisted table at
+//! ([`Reference`]: the longest still stretch seen, or the longest pause
+//! shorter than a block (`Pauses`), the persisted table at
 //! this temperature, or 0 with the datasheet's zero-rate level as its
 //! uncertainty, whichever is the most certain), with a standard deviation
 //! from that bias's uncertainty (and the bias in motion's, which start-up
@@ -237,6 +239,133 @@ impl WindowAcc {
     }
 }
 
+/// Pauses shorter than a block (the paper's test stops 0.35 s between
+/// turns; a robot that boots while moving may stop for no longer): a window
+/// of the last [`PAUSE_WINDOW_S`] slides over the samples, and while it is
+/// still (each axis's spread within `var_ratio` times its noise, neither a
+/// trend nor a bend, a plausible offset: `window_is_still`)
+/// its samples form a stretch; the longest stretch seen is a still
+/// reference for the provisional heading and, with no still block and no
+/// table, the timeout's fallback. The first half of the window that opened
+/// a stretch is left out (the end of the motion before it: a decelerating
+/// turn's tail).
+#[derive(Clone, Debug, Default)]
+struct Pauses {
+    /// The window's samples, oldest first.
+    buf: std::collections::VecDeque<([f64; 3], f64, f64)>,
+    buf_dur: f64,
+    stretch: Option<Acc>,
+    best: Option<Acc>,
+}
+
+/// The sliding window of [`Pauses`], seconds.
+pub const PAUSE_WINDOW_S: f64 = 0.2;
+/// A pause's window may trend or bend by this many standard errors of the
+/// noise (plus `jump_abs_dps`).
+pub const PAUSE_SIGMA: f64 = 3.0;
+
+impl Pauses {
+    /// One sample `w` (deg/s) of `dt` s at temperature `temp`; `noise`:
+    /// the per-sample noise the window is judged against.
+    fn push(
+        &mut self,
+        w: &[f64; 3],
+        dt: f64,
+        temp: f64,
+        noise: &[f64; 3],
+        cfg: &StartupConfig,
+        zero_level: f64,
+    ) {
+        if !w.iter().all(|v| v.is_finite()) || !dt.is_finite() {
+            self.end_stretch();
+            self.buf.clear();
+            self.buf_dur = 0.0;
+            return;
+        }
+        self.buf.push_back((*w, dt, temp));
+        self.buf_dur += dt;
+        while self.buf.len() > 2
+            && self.buf_dur - self.buf.front().map_or(0.0, |s| s.1) >= PAUSE_WINDOW_S
+        {
+            let (_, d, _) = self.buf.pop_front().expect("not empty");
+            self.buf_dur -= d;
+        }
+        if self.buf_dur < PAUSE_WINDOW_S - 0.5 * dt || self.buf.len() < 6 {
+            return;
+        }
+        if !self.window_is_still(noise, cfg, zero_level) {
+            self.end_stretch();
+            return;
+        }
+        match &mut self.stretch {
+            Some(acc) => acc.add(w, dt, temp),
+            None => {
+                let mut acc = Acc::default();
+                let half = self.buf.len() / 2;
+                for (s, d, t) in self.buf.iter().skip(half) {
+                    acc.add(s, *d, *t);
+                }
+                self.stretch = Some(acc);
+            }
+        }
+    }
+
+    /// Each axis: the spread within `var_ratio` times the noise's, a mean
+    /// within the plausible offsets, and neither a trend (the halves'
+    /// means) nor a bend (the outer thirds' against the middle one's) beyond
+    /// [`PAUSE_SIGMA`] standard errors of the noise plus `jump_abs_dps`: the
+    /// bottom of a slow turn's rate is round, a stop's is flat.
+    fn window_is_still(&self, noise: &[f64; 3], cfg: &StartupConfig, zero_level: f64) -> bool {
+        let n = self.buf.len();
+        let (half, third) = (n / 2, n / 3);
+        let cut = [third, n - third];
+        (0..3).all(|i| {
+            let (mut h, mut t, mut q) = ([0.0; 2], [0.0; 3], 0.0);
+            for (k, (w, _, _)) in self.buf.iter().enumerate() {
+                h[usize::from(k >= half)] += w[i];
+                t[usize::from(k >= cut[0]) + usize::from(k >= cut[1])] += w[i];
+                q += w[i] * w[i];
+            }
+            let nf = n as f64;
+            let mean = (h[0] + h[1]) / nf;
+            let var = (q / nf - mean * mean).max(0.0);
+            let nz = noise[i].max(1e-6);
+            let plausible = if i == 2 { zero_level } else { cfg.max_bias_dps };
+            let (nh, nt) = (
+                [half as f64, (n - half) as f64],
+                [third as f64, (n - 2 * third) as f64],
+            );
+            let trend = h[1] / nh[1] - h[0] / nh[0];
+            let trend_se = nz * (1.0 / nh[0] + 1.0 / nh[1]).sqrt();
+            let bend = 0.5 * (t[0] + t[2]) / nt[0] - t[1] / nt[1];
+            let bend_se = nz * (0.5 / nt[0] + 1.0 / nt[1]).sqrt();
+            var <= cfg.var_ratio * nz * nz
+                && mean.abs() <= plausible
+                && trend.abs() <= PAUSE_SIGMA * trend_se + cfg.jump_abs_dps
+                && bend.abs() <= PAUSE_SIGMA * bend_se + cfg.jump_abs_dps
+        })
+    }
+
+    fn end_stretch(&mut self) {
+        if let Some(s) = self.stretch.take()
+            && self.best.is_none_or(|b| s.dur > b.dur)
+        {
+            self.best = Some(s);
+        }
+    }
+
+    /// The longest stretch so far (the open one included), as a window.
+    fn best(&self) -> Option<WindowAcc> {
+        let s = match (self.stretch, self.best) {
+            (Some(s), Some(b)) => Some(if s.dur > b.dur { s } else { b }),
+            (s, b) => s.or(b),
+        }?;
+        let mut win = WindowAcc::default();
+        win.add_block(&s);
+        Some(win)
+    }
+}
+
 /// What the calibrator says about a sample.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum StartupStep {
@@ -268,6 +397,8 @@ pub struct Provisional {
 pub enum ReferenceSource {
     /// A still stretch seen in this start-up (the current window or the longest one).
     Still,
+    /// A pause shorter than a block (see `Pauses`).
+    Pause,
     /// The persisted bias table at the current temperature.
     Table,
     /// Nothing: zero, with the datasheet's zero-rate level as its uncertainty.
@@ -460,6 +591,8 @@ pub struct Startup {
     /// what [`Carry`] hands on.
     estimate_std: f64,
     last: Option<Provisional>,
+    /// Pauses shorter than a block.
+    pauses: Pauses,
 }
 
 impl Startup {
@@ -488,6 +621,7 @@ impl Startup {
             blend,
             estimate_std: 0.0,
             last: None,
+            pauses: Pauses::default(),
         }
     }
 
@@ -575,20 +709,32 @@ impl Startup {
             };
         }
         if win.blocks > 0.0 {
-            let n = win.all.n.max(1.0);
-            let lf = win.lf_factor_z();
-            let noise: [f64; 3] = std::array::from_fn(|i| win.pooled_var(i).sqrt());
-            let still = Reference {
-                bias: std::array::from_fn(|i| win.all.mean(i)),
-                bias_std: std::array::from_fn(|i| noise[i] * (lf / n).sqrt()),
-                noise,
-                source: ReferenceSource::Still,
-            };
+            let still = Self::still_reference(win, ReferenceSource::Still);
             if still.bias_std[2] <= best.bias_std[2] {
                 best = still;
             }
         }
+        if let Some(p) = self.pauses.best() {
+            let still = Self::still_reference(&p, ReferenceSource::Pause);
+            if still.bias_std[2] < best.bias_std[2] {
+                best = still;
+            }
+        }
         best
+    }
+
+    /// A still stretch as a reference: its means, their standard errors
+    /// (with the samples' correlation) and its spread.
+    fn still_reference(win: &WindowAcc, source: ReferenceSource) -> Reference {
+        let n = win.all.n.max(1.0);
+        let lf = win.lf_factor_z();
+        let noise: [f64; 3] = std::array::from_fn(|i| win.pooled_var(i).sqrt());
+        Reference {
+            bias: std::array::from_fn(|i| win.all.mean(i)),
+            bias_std: std::array::from_fn(|i| noise[i] * (lf / n).sqrt()),
+            noise,
+            source,
+        }
     }
 
     /// One sample: rates in deg/s, its dt, its absolute temperature, and the
@@ -610,6 +756,14 @@ impl Startup {
         self.elapsed_dt2 += dt * dt;
         self.block.add(w, dt, temp_abs_c);
         self.block_wdt += w[2] * dt;
+        self.pauses.push(
+            w,
+            dt,
+            temp_abs_c,
+            &reference.noise,
+            &self.cfg,
+            self.zero_level_dps,
+        );
         let mut restarted = false;
         // Whether this sample ends in the sums the provisional heading
         // counts, when its block was judged on it.
@@ -671,6 +825,10 @@ impl Startup {
                 r.bias = t.bias;
                 r.heading_deg = self.moving_heading(t.bias[2]);
                 r
+            } else if let Some(p) = self.pauses.best()
+                && p.all.dur > best.all.dur
+            {
+                self.result(&p, BiasSource::ShortStill)
             } else if best.blocks > 0.0 {
                 self.result(&best, BiasSource::ShortStill)
             } else {
@@ -1067,6 +1225,82 @@ mod tests {
             assert_eq!(p.bias_z_dps, 0.0);
             assert!(p.std_deg >= level * t * 0.99, "t {t}: std {}", p.std_deg);
         }
+    }
+
+    /// The paper's test from the first sample at 100 Hz: 90 deg/s turns
+    /// with 0.15 s ramps, a `pause_s` stop every 4.5 s.
+    fn turns_with_pauses(pause_s: f64) -> impl Fn(f64) -> f64 {
+        move |t: f64| {
+            let cycle = 4.0 + 2.0 * 0.15 + pause_s;
+            let c = t % cycle;
+            let sign = if ((t / cycle) as u64).is_multiple_of(2) {
+                1.0
+            } else {
+                -1.0
+            };
+            let r = if c < 0.15 {
+                c / 0.15
+            } else if c < 4.15 {
+                1.0
+            } else if c < 4.3 {
+                (4.3 - c) / 0.15
+            } else {
+                0.0
+            };
+            sign * 90.0 * r
+        }
+    }
+
+    #[test]
+    fn a_pause_shorter_than_a_block_gives_the_provisional_bias() {
+        // Bias 1.3 deg/s, no table: before the first pause the bias is 0
+        // with the datasheet's level; after the 0.35 s pause at 4.3 s it
+        // is that pause's mean, and the heading 10 s in is within a degree
+        // or so (13 deg off with the zero bias).
+        let mut st = Startup::new(StartupConfig::default(), 10.0, 20.0);
+        let (out, _) = provisional_run(&mut st, 10.0, turns_with_pauses(0.35), 1.3, None, 21);
+        let at = |t0: f64| {
+            out.iter()
+                .find(|(t, _, _)| *t >= t0)
+                .and_then(|(_, truth, p)| p.map(|p| (*truth, p)))
+                .unwrap()
+        };
+        assert_eq!(at(4.0).1.bias_z_dps, 0.0);
+        let (_, p) = at(4.7);
+        assert!((p.bias_z_dps - 1.3).abs() < 0.1, "{}", p.bias_z_dps);
+        let (truth, p) = at(9.99);
+        let e = p.heading_deg - truth;
+        assert!(e.abs() < 1.5, "error {e} deg, std {}", p.std_deg);
+        assert!(
+            e.abs() <= 3.0 * p.std_deg,
+            "error {e} deg, std {}",
+            p.std_deg
+        );
+        assert_eq!(st.reference(None).source, ReferenceSource::Pause);
+    }
+
+    #[test]
+    fn a_slowing_turn_is_no_pause_and_the_timeout_falls_back_on_a_pause() {
+        // A turn that slows from 3 deg/s to 0 over 0.4 s and turns again:
+        // the ramp is motion, never a reference.
+        let slowing = |t: f64| {
+            let c = t % 2.0;
+            if c < 1.6 { 30.0 } else { 3.0 * (2.0 - c) / 0.4 }
+        };
+        let mut st = Startup::new(StartupConfig::default(), 10.0, 20.0);
+        let (out, _) = provisional_run(&mut st, 8.0, slowing, 0.0, None, 22);
+        assert!(
+            out.iter()
+                .all(|(_, _, p)| p.is_none_or(|p| p.bias_z_dps == 0.0))
+        );
+        assert_eq!(st.reference(None).source, ReferenceSource::Zero);
+        // With pauses, the timeout uses the longest one (no block, no table).
+        let mut st = Startup::new(StartupConfig::default(), 10.0, 20.0);
+        let (_, res) = provisional_run(&mut st, 25.0, turns_with_pauses(0.35), -0.8, None, 23);
+        let res = res.unwrap();
+        assert_eq!(res.source, BiasSource::ShortStill);
+        assert!((res.bias[2] + 0.8).abs() < 0.1, "{:?}", res.bias);
+        assert!(res.still_s > 0.15 && res.still_s < 0.35, "{}", res.still_s);
     }
 
     #[test]
