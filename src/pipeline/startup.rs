@@ -258,7 +258,7 @@ struct Pauses {
     best: Option<Acc>,
 }
 
-/// The sliding window of [`Pauses`], seconds.
+/// The sliding window of start-up's pause detection (`Pauses`), seconds.
 pub const PAUSE_WINDOW_S: f64 = 0.2;
 /// A pause's window may trend or bend by this many standard errors of the
 /// noise (plus `jump_abs_dps`).
