@@ -194,6 +194,10 @@ fn invalid_flags_exit_2_naming_the_flag() {
         (&["static", "--noise-density", "-0.1"], "--noise-density"),
         (&["static", "--fifo-batch", "40"], "--fifo-batch"),
         (&["spin", "--cycles", "3"], "--cycles"),
+        (
+            &["spin", "--vibration-z-noise", "1.5"],
+            "--vibration-z-noise",
+        ),
     ];
     for (args, needle) in cases {
         let out = simulate(args, &f);
@@ -202,6 +206,33 @@ fn invalid_flags_exit_2_naming_the_flag() {
         assert!(err.contains(needle), "{args:?}: {err}");
         assert!(!f.exists(), "{args:?} left a file");
     }
+}
+
+#[test]
+fn the_vibration_noise_on_z_is_an_option_and_the_truth_says_it() {
+    let d = tempfile::tempdir().unwrap();
+    let f = d.path().join("z.csv");
+    let args = ["seed-test", "--cycles", "1", "--unit-seed", "3"];
+    let noisy = [&args[..], &["--vibration-z-noise", "0.3"]].concat();
+    assert!(simulate(&noisy, &f).status.success());
+    let p = parse(&std::fs::read_to_string(&f).unwrap());
+    assert_eq!(p.get("sim_vibration_z_noise_ratio"), "0.3");
+    // Driving (not turning): the z counts spread far more than the drawn
+    // unit's few percent make them.
+    let spread = |p: &Parsed| {
+        let z: Vec<f64> = p
+            .rows
+            .iter()
+            .filter(|r| r.0 > 11.0 && r.0 < 11.3)
+            .map(|r| f64::from(r.1[2]))
+            .collect();
+        let m = z.iter().sum::<f64>() / z.len() as f64;
+        (z.iter().map(|v| (v - m).powi(2)).sum::<f64>() / z.len() as f64).sqrt()
+    };
+    let loud = spread(&p);
+    assert!(simulate(&args, &f).status.success());
+    let drawn = parse(&std::fs::read_to_string(&f).unwrap());
+    assert!(loud > 2.0 * spread(&drawn), "{loud} vs {}", spread(&drawn));
 }
 
 #[test]

@@ -150,6 +150,10 @@ pub struct ModelFlags {
     /// Real ODR error against nominal, percent.
     #[arg(long, value_name = "PCT")]
     pub odr_error_pct: Option<f64>,
+    /// Broadband noise the vibration puts on the z output (not a rotation),
+    /// as a ratio of the silent axes' rocking [default: drawn, 0.01-0.05].
+    #[arg(long, value_name = "RATIO")]
+    pub vibration_z_noise: Option<f64>,
 }
 
 /// Profile options (`simulate` flags).
@@ -331,6 +335,9 @@ pub fn spec_from_args(a: &SimulateArgs) -> anyhow::Result<SimSpec> {
     }
     if let Some(e) = opt_range("--odr-error-pct", a.model.odr_error_pct, -10.0, 10.0)? {
         u.odr_error_pct = e;
+    }
+    if let Some(r) = opt_range("--vibration-z-noise", a.model.vibration_z_noise, 0.0, 1.0)? {
+        u.vibration_z_noise_ratio = r;
     }
 
     // Profile options, each only where it applies.
