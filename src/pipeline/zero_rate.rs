@@ -35,6 +35,14 @@ use super::motion_bias::{MotionBiasConfig, ZeroRateMeasurement};
 /// power) is therefore not used.
 const OWN_VIBRATION_SHARE: f64 = 0.1;
 
+/// The rates' high-frequency noise widens the spread test only at output
+/// rates of at least 1 / this, s (the L3GD20's, 95 Hz and up): at 95 Hz a
+/// driving robot's yaw jerk (~100 deg/s^3) puts 0.01 deg/s into a second
+/// difference, at 22 Hz (a decimated log) 0.2, and there the measure takes
+/// the robot's own steering for noise (f1tenth DS3 / DS4 ended 64-68 deg
+/// off with it).
+const HIGH_FREQUENCY_MAX_PERIOD_S: f64 = 1.0 / 80.0;
+
 /// One sample waiting out the trailing guard.
 #[derive(Clone, Copy, Debug, Default)]
 struct Held {
@@ -65,11 +73,22 @@ struct Sums {
     tp: f64,
     ts: f64,
     t2: f64,
+    /// The rates' second differences: the last two rates, the sum of
+    /// squares and its count (the period's high-frequency noise).
+    prev: [Option<f64>; 2],
+    d2: f64,
+    d2_n: f64,
 }
 
 impl Sums {
     fn add(&mut self, h: &Held) {
         let Held { w, vib, r, dt } = *h;
+        if let [Some(w1), Some(w2)] = self.prev {
+            let d = w - 2.0 * w1 + w2;
+            self.d2 += d * d;
+            self.d2_n += 1.0;
+        }
+        self.prev = [Some(w), self.prev[0]];
         let rock = 0.5 * (r[0] * r[0] + r[1] * r[1]);
         self.rx += r[0];
         self.ry += r[1];
@@ -108,15 +127,31 @@ impl Sums {
         ratio > 0.0 && start > 0.0 && end < ratio * start
     }
 
+    /// The variance of the rates' high-frequency noise, (deg/s)^2: their
+    /// second differences' mean square over what a second difference of
+    /// AR(1) noise with the still noise's correlation (`lf`) has,
+    /// 2 (1 - rho) (3 - rho). A weave or a curve hardly shows in it; a
+    /// vibration's noise on the yaw does. 0 with too few differences.
+    fn high_frequency_var(&self, lf: f64) -> f64 {
+        if self.d2_n < MIN_SAMPLES - 2.0 {
+            return 0.0;
+        }
+        let lf = if lf.is_finite() { lf.max(1.0) } else { 1.0 };
+        let rho = (lf - 1.0) / (lf + 1.0);
+        self.d2 / self.d2_n / (2.0 * (1.0 - rho) * (3.0 - rho))
+    }
+
     /// The period as a measurement; `lf` widens the mean's variance for the
     /// samples' correlation. `None` when its rates spread more than
     /// `max_var` (the robot was turning a little, not standing or holding a
-    /// heading: a steering weave, a curve).
+    /// heading: a steering weave, a curve) and more than `flatness` times
+    /// their own high-frequency noise (a unit whose vibration puts more
+    /// noise on its yaw than `max_var` allows: the spread is that noise).
     fn measurement(
         &self,
         lf: f64,
         noise_floor_var: f64,
-        max_var: f64,
+        (max_var, flatness): (f64, f64),
         falling_ratio: f64,
         motors_vibration: f64,
     ) -> Option<ZeroRateMeasurement> {
@@ -133,7 +168,8 @@ impl Sums {
         let mean = self.w / self.n;
         let spread = (self.w2 - self.n * mean * mean) / (self.n - 1.0);
         // NaN spreads fail too.
-        if spread.is_nan() || spread > max_var {
+        if spread.is_nan() || (spread > max_var && spread > flatness * self.high_frequency_var(lf))
+        {
             return None;
         }
         let var = spread.max(noise_floor_var);
@@ -157,6 +193,9 @@ pub struct ZeroRate {
     /// The silent axes' vibration above which the motors run, (deg/s)^2.
     motors_vibration: f64,
     lf: f64,
+    /// The output rate is high enough for the high-frequency noise test
+    /// ([`HIGH_FREQUENCY_MAX_PERIOD_S`]).
+    high_frequency_ok: bool,
     quiet_s: f64,
     /// Samples past the lead-in guard, waiting out the trailing guard.
     held: DelayLine<Held>,
@@ -176,6 +215,7 @@ impl ZeroRate {
             falling_ratio: cfg.zero_rate_falling_ratio.max(0.0),
             motors_vibration,
             lf,
+            high_frequency_ok: period > 0.0 && period <= HIGH_FREQUENCY_MAX_PERIOD_S,
             quiet_s: 0.0,
             held: DelayLine::new(delay_samples(guard_s, period).max(1)),
             sums: Sums::default(),
@@ -226,10 +266,15 @@ impl ZeroRate {
     /// A finished period or chunk as a measurement, under this stage's tests.
     fn measure(&self, done: &Sums, noise_var: f64, vibration: f64) -> Option<ZeroRateMeasurement> {
         let max_var = self.max_var(noise_var, vibration);
+        let hf = if self.high_frequency_ok {
+            self.flatness
+        } else {
+            0.0
+        };
         done.measurement(
             self.lf,
             noise_var,
-            max_var,
+            (max_var, hf),
             self.falling_ratio,
             self.motors_vibration,
         )
@@ -297,6 +342,40 @@ mod tests {
         assert_eq!(m.vibration, 2.0);
         // A constant rate has no spread: the noise floor's variance, over n.
         assert!((m.noise_var - 0.01 / 30.0).abs() < 0.001, "{m:?}");
+    }
+
+    /// A 1 s period at `period` s per sample, vibration 2 (deg/s)^2, still
+    /// noise 0.01: `rate(k)` for sample k.
+    fn one_period(period: f64, rate: impl Fn(usize) -> f64) -> Vec<ZeroRateMeasurement> {
+        let mut z = ZeroRate::new(&guarded(), period, 1.0, 0.1);
+        let n = (1.0 / period).round() as usize;
+        let mut out: Vec<_> = (0..n)
+            .filter_map(|k| z.step(true, rate(k), 2.0, rocking(2.0, k), 0.01, period))
+            .collect();
+        out.extend(z.step(false, 90.0, 2.0, rocking(2.0, n), 0.01, period));
+        out
+    }
+
+    #[test]
+    fn a_pause_whose_yaw_carries_the_vibrations_noise_counts_and_a_weave_does_not() {
+        use crate::pipeline::testing::Noise;
+        // Noise of 0.5 deg/s on the yaw (a quarter of the rocking's 2 deg/s
+        // rms): its spread is beyond the still noise plus a tenth of the
+        // rocking (0.01 + 0.02, x 3), but it is all high-frequency noise.
+        let mut n = Noise(9);
+        let noise: Vec<f64> = (0..100).map(|_| 0.5 * n.next()).collect();
+        let out = one_period(0.01, |k| 0.3 + noise[k]);
+        assert_eq!(out.len(), 1, "{out:?}");
+        assert!((out[0].residual_dps - 0.3).abs() < 0.15, "{out:?}");
+        assert!(out[0].noise_var > 0.2 / 100.0, "{out:?}");
+        // A weave of the same spread (0.7 deg/s peak, 1 s period) is a
+        // curve: not measured.
+        let weave = |k: usize| 0.3 + 0.7 * (std::f64::consts::TAU * k as f64 / 100.0).sin();
+        assert!(one_period(0.01, weave).is_empty());
+        // At a decimated 20 Hz the second differences carry the robot's own
+        // yaw changes: the noise does not widen the test there.
+        let slow: Vec<f64> = (0..20).map(|_| 0.5 * n.next()).collect();
+        assert!(one_period(0.05, |k| 0.3 + slow[k]).is_empty());
     }
 
     #[test]
