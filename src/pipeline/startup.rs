@@ -256,6 +256,11 @@ struct Pauses {
     buf_dur: f64,
     stretch: Option<Acc>,
     best: Option<Acc>,
+    /// The same with the silent axes rocking (the motors run: a pause with
+    /// the fan on): z alone is judged, and such a stretch measures the
+    /// still bias plus the bias in motion. The last two finished ones.
+    rocking: Option<Acc>,
+    rocking_done: [Option<Acc>; 2],
 }
 
 /// The sliding window of start-up's pause detection (`Pauses`), seconds.
@@ -263,6 +268,9 @@ pub const PAUSE_WINDOW_S: f64 = 0.2;
 /// A pause's window may trend or bend by this many standard errors of the
 /// noise (plus `jump_abs_dps`).
 pub const PAUSE_SIGMA: f64 = 3.0;
+/// A rocking stretch (a pause with the motors on) counts from this many
+/// samples.
+const ROCKING_MIN_SAMPLES: f64 = 10.0;
 
 impl Pauses {
     /// One sample `w` (deg/s) of `dt` s at temperature `temp`; `noise`:
@@ -293,33 +301,103 @@ impl Pauses {
         if self.buf_dur < PAUSE_WINDOW_S - 0.5 * dt || self.buf.len() < 6 {
             return;
         }
-        if !self.window_is_still(noise, cfg, zero_level) {
+        let still: [bool; 3] =
+            std::array::from_fn(|i| self.axis_is_still(i, noise, cfg, zero_level));
+        if still.iter().all(|s| *s) {
+            self.end_rocking();
+            Self::extend(&mut self.stretch, &self.buf, w, dt, temp);
+        } else if still[2] && !(still[0] && still[1]) && self.rocks(noise, cfg) {
             self.end_stretch();
-            return;
+            Self::extend(&mut self.rocking, &self.buf, w, dt, temp);
+        } else {
+            self.end_stretch();
+            self.end_rocking();
         }
-        match &mut self.stretch {
+    }
+
+    /// Adds the sample to the open stretch, or opens one with the newer
+    /// half of the window.
+    fn extend(
+        stretch: &mut Option<Acc>,
+        buf: &std::collections::VecDeque<([f64; 3], f64, f64)>,
+        w: &[f64; 3],
+        dt: f64,
+        temp: f64,
+    ) {
+        match stretch {
             Some(acc) => acc.add(w, dt, temp),
             None => {
                 let mut acc = Acc::default();
-                let half = self.buf.len() / 2;
-                for (s, d, t) in self.buf.iter().skip(half) {
+                let half = buf.len() / 2;
+                for (s, d, t) in buf.iter().skip(half) {
                     acc.add(s, *d, *t);
                 }
-                self.stretch = Some(acc);
+                *stretch = Some(acc);
             }
         }
     }
 
-    /// Each axis: the spread within `var_ratio` times the noise's, a mean
-    /// within the plausible offsets, and neither a trend (the halves'
-    /// means) nor a bend (the outer thirds' against the middle one's) beyond
-    /// [`PAUSE_SIGMA`] standard errors of the noise plus `jump_abs_dps`: the
-    /// bottom of a slow turn's rate is round, a stop's is flat.
-    fn window_is_still(&self, noise: &[f64; 3], cfg: &StartupConfig, zero_level: f64) -> bool {
+    /// The silent axes rock beyond their noise's allowance (the motors run).
+    fn rocks(&self, noise: &[f64; 3], cfg: &StartupConfig) -> bool {
+        let n = self.buf.len() as f64;
+        (0..2).any(|i| {
+            let (s, q) = self
+                .buf
+                .iter()
+                .fold((0.0, 0.0), |(s, q), (w, _, _)| (s + w[i], q + w[i] * w[i]));
+            let m = s / n;
+            q / n - m * m > cfg.var_ratio * noise[i].max(1e-6).powi(2)
+        })
+    }
+
+    fn end_rocking(&mut self) {
+        if let Some(s) = self.rocking.take()
+            && s.n >= ROCKING_MIN_SAMPLES
+        {
+            self.rocking_done = [Some(s), self.rocking_done[0]];
+        }
+    }
+
+    /// The last two rocking stretches merged, when they agree: their z means
+    /// within [`PAUSE_SIGMA`] standard errors of their difference plus
+    /// `jump_abs_dps` (a slow turn with the motors on is as quiet, but two
+    /// of them seldom turn at the same rate).
+    fn rocking_agreed(&self, cfg: &StartupConfig) -> Option<WindowAcc> {
+        let [Some(a), Some(b)] = self.rocking_done else {
+            return None;
+        };
+        let se2 = |x: &Acc| {
+            let mut w = WindowAcc::default();
+            w.add_block(x);
+            x.var(2) * w.lf_factor_z() / x.n.max(1.0)
+        };
+        let d = (a.mean(2) - b.mean(2)).abs();
+        if d > PAUSE_SIGMA * (se2(&a) + se2(&b)).sqrt() + cfg.jump_abs_dps {
+            return None;
+        }
+        let mut win = WindowAcc::default();
+        win.add_block(&a);
+        win.add_block(&b);
+        Some(win)
+    }
+
+    /// An axis of the window: the spread within `var_ratio` times the
+    /// noise's, a mean within the plausible offsets, and neither a trend
+    /// (the halves' means) nor a bend (the outer thirds' against the middle
+    /// one's) beyond [`PAUSE_SIGMA`] standard errors of the noise plus
+    /// `jump_abs_dps`: the bottom of a slow turn's rate is round, a stop's
+    /// is flat.
+    fn axis_is_still(
+        &self,
+        i: usize,
+        noise: &[f64; 3],
+        cfg: &StartupConfig,
+        zero_level: f64,
+    ) -> bool {
         let n = self.buf.len();
         let (half, third) = (n / 2, n / 3);
         let cut = [third, n - third];
-        (0..3).all(|i| {
+        {
             let (mut h, mut t, mut q) = ([0.0; 2], [0.0; 3], 0.0);
             for (k, (w, _, _)) in self.buf.iter().enumerate() {
                 h[usize::from(k >= half)] += w[i];
@@ -343,7 +421,7 @@ impl Pauses {
                 && mean.abs() <= plausible
                 && trend.abs() <= PAUSE_SIGMA * trend_se + cfg.jump_abs_dps
                 && bend.abs() <= PAUSE_SIGMA * bend_se + cfg.jump_abs_dps
-        })
+        }
     }
 
     fn end_stretch(&mut self) {
@@ -399,6 +477,9 @@ pub enum ReferenceSource {
     Still,
     /// A pause shorter than a block (see `Pauses`).
     Pause,
+    /// Two agreeing pauses with the motors on (the silent axes rocking):
+    /// their z mean is the still bias plus the bias in motion.
+    PauseInMotion,
     /// The persisted bias table at the current temperature.
     Table,
     /// Nothing: zero, with the datasheet's zero-rate level as its uncertainty.
@@ -720,6 +801,16 @@ impl Startup {
                 best = still;
             }
         }
+        if let Some(p) = self.pauses.rocking_agreed(&self.cfg) {
+            let mut moving = Self::still_reference(&p, ReferenceSource::PauseInMotion);
+            // The silent axes' spread there is their rocking, not their
+            // noise: it must not become the stillness allowance.
+            moving.noise[0] = self.cfg.default_noise_dps;
+            moving.noise[1] = self.cfg.default_noise_dps;
+            if moving.bias_std[2] < best.bias_std[2] {
+                best = moving;
+            }
+        }
         best
     }
 
@@ -829,6 +920,18 @@ impl Startup {
                 && p.all.dur > best.all.dur
             {
                 self.result(&p, BiasSource::ShortStill)
+            } else if best.blocks == 0.0
+                && let Some(p) = self.pauses.rocking_agreed(&self.cfg)
+            {
+                // The still bias is the pauses' z mean less the bias in
+                // motion start-up assumes; the silent axes' spread there is
+                // their rocking, not their noise.
+                let mut r = self.result(&p, BiasSource::ShortStill);
+                r.bias[2] -= self.motion_bias_dps;
+                r.noise[0] = self.cfg.default_noise_dps;
+                r.noise[1] = self.cfg.default_noise_dps;
+                r.heading_deg = self.moving_heading(r.bias[2]);
+                r
             } else if best.blocks > 0.0 {
                 self.result(&best, BiasSource::ShortStill)
             } else {
@@ -916,7 +1019,11 @@ impl Startup {
             return None;
         }
         // The bias in motion: the still one and the motion offset.
-        let b = r.bias[2] + self.motion_bias_dps;
+        let b = if r.source == ReferenceSource::PauseInMotion {
+            r.bias[2]
+        } else {
+            r.bias[2] + self.motion_bias_dps
+        };
         let target = wdt - b * t;
         let rate = w[2] - b;
         let own = if own { rate * dt } else { 0.0 };
@@ -1277,6 +1384,84 @@ mod tests {
             p.std_deg
         );
         assert_eq!(st.reference(None).source, ReferenceSource::Pause);
+    }
+
+    /// Like [`provisional_run`], the silent axes rocking at 3 deg/s rms
+    /// throughout (the motors and the fan run), `rate(t)` and `bias` on z.
+    #[allow(clippy::type_complexity)]
+    fn rocking_run(
+        st: &mut Startup,
+        secs: f64,
+        rate: impl Fn(f64) -> f64,
+        bias: f64,
+    ) -> (Vec<(f64, f64, Option<Provisional>)>, Option<StartupResult>) {
+        let dt = 0.01;
+        let mut n = Noise(31);
+        let (mut truth, mut out) = (0.0, Vec::new());
+        for k in 0..(secs / dt).round() as usize {
+            let t = k as f64 * dt;
+            let d = if k == 0 { 0.0 } else { dt };
+            truth += rate(t) * d;
+            let rock = if k % 2 == 0 { 3.0 } else { -3.0 };
+            let w = [rock, -rock, rate(t) + bias + 0.2 * n.next()];
+            match st.step(&w, d, 25.0, None) {
+                StartupStep::Collecting { provisional, .. } => out.push((t, truth, provisional)),
+                StartupStep::Done(res) => return (out, Some(res)),
+            }
+        }
+        (out, None)
+    }
+
+    #[test]
+    fn two_agreeing_pauses_with_the_motors_on_give_the_bias_in_motion() {
+        // Still bias 1.3, bias in motion +0.6: the fan's pauses measure 1.9.
+        // After the first pause nothing yet (one could be a slow turn);
+        // after the second (8.8 s) the provisional bias is theirs.
+        let mut st = Startup::new(StartupConfig::default(), 10.0, 20.0);
+        let (out, _) = rocking_run(&mut st, 10.0, turns_with_pauses(0.35), 1.9);
+        let at = |t0: f64| out.iter().find(|(t, _, _)| *t >= t0).unwrap();
+        assert_eq!(at(5.0).2.unwrap().bias_z_dps, 0.0);
+        let (_, truth, p) = *at(9.99);
+        let p = p.unwrap();
+        assert!((p.bias_z_dps - 1.9).abs() < 0.1, "{}", p.bias_z_dps);
+        assert_eq!(st.reference(None).source, ReferenceSource::PauseInMotion);
+        let e = p.heading_deg - truth;
+        assert!(e.abs() <= 3.0 * p.std_deg, "error {e}, std {}", p.std_deg);
+        // The timeout hands on the still bias (the pauses' mean less the
+        // bias in motion assumed, 0 here) and the silent axes' default noise.
+        let mut st = Startup::new(StartupConfig::default(), 10.0, 20.0);
+        let (_, res) = rocking_run(&mut st, 25.0, turns_with_pauses(0.35), 1.9);
+        let res = res.unwrap();
+        assert_eq!(res.source, BiasSource::ShortStill);
+        assert!((res.bias[2] - 1.9).abs() < 0.1, "{:?}", res.bias);
+        assert_eq!(res.noise[0], StartupConfig::default().default_noise_dps);
+    }
+
+    #[test]
+    fn two_slow_turns_at_different_rates_with_the_motors_on_are_no_bias() {
+        // Plateaus of 3 and 5 deg/s between fast turns, rocking: each is as
+        // quiet as a pause, but they disagree.
+        let plateaus = |t: f64| {
+            let c = t % 6.0;
+            if c < 2.0 {
+                60.0
+            } else if c < 2.5 {
+                3.0
+            } else if c < 4.5 {
+                -60.0
+            } else if c < 5.0 {
+                5.0
+            } else {
+                60.0
+            }
+        };
+        let mut st = Startup::new(StartupConfig::default(), 10.0, 20.0);
+        let (out, _) = rocking_run(&mut st, 6.0, plateaus, 0.0);
+        assert!(
+            out.iter()
+                .all(|(_, _, p)| p.is_none_or(|p| p.bias_z_dps == 0.0))
+        );
+        assert_ne!(st.reference(None).source, ReferenceSource::PauseInMotion);
     }
 
     #[test]
