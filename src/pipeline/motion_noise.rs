@@ -55,6 +55,9 @@ pub struct MotionNoise {
     vibr: f64,
     min_n: f64,
     keep: f64,
+    /// [`Self::share`], recomputed when a sample is measured (the output
+    /// reads it every moving sample).
+    share: f64,
 }
 
 impl MotionNoise {
@@ -82,6 +85,7 @@ impl MotionNoise {
             excess2: 0.0,
             vibr: 0.0,
             min_n: MIN_S / period,
+            share: 1.0,
             keep: 1.0 - period / MEMORY_S,
         }
     }
@@ -95,6 +99,10 @@ impl MotionNoise {
 
     /// The share of `vibr` on z, in [0, 1].
     pub fn share(&self) -> f64 {
+        self.share
+    }
+
+    fn compute_share(&self) -> f64 {
         if self.n < self.min_n || self.vibr <= 0.0 {
             return 1.0;
         }
@@ -129,6 +137,7 @@ impl MotionNoise {
             self.excess = self.excess * self.keep + excess;
             self.excess2 = self.excess2 * self.keep + excess * excess;
             self.vibr = self.vibr * self.keep + vibr;
+            self.share = self.compute_share();
         }
         self.prev = [Some(y), self.prev[0]];
     }

@@ -847,14 +847,19 @@ impl Startup {
         self.elapsed_dt2 += dt * dt;
         self.block.add(w, dt, temp_abs_c);
         self.block_wdt += w[2] * dt;
-        self.pauses.push(
-            w,
-            dt,
-            temp_abs_c,
-            &reference.noise,
-            &self.cfg,
-            self.zero_level_dps,
-        );
+        // Pauses matter once the robot has moved (a still start fills
+        // blocks); before that they would cost their window's sums for
+        // nothing on every sample of the start-up window.
+        if self.block_moving || self.moving_dt > 0.0 {
+            self.pauses.push(
+                w,
+                dt,
+                temp_abs_c,
+                &reference.noise,
+                &self.cfg,
+                self.zero_level_dps,
+            );
+        }
         let mut restarted = false;
         // Whether this sample ends in the sums the provisional heading
         // counts, when its block was judged on it.
