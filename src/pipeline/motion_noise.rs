@@ -60,12 +60,20 @@ pub struct MotionNoise {
     share: f64,
 }
 
+/// How much more a second difference `y[n] - 2 y[n-1] + y[n-2]` of AR(1)
+/// noise varies than the noise itself: 2 (1 - rho) (3 - rho), rho from the
+/// low-frequency factor `lf = (1 + rho) / (1 - rho)` (not finite or under 1:
+/// white noise, 6).
+pub fn second_difference_gain(lf: f64) -> f64 {
+    let lf = if lf.is_finite() { lf.max(1.0) } else { 1.0 };
+    let rho = (lf - 1.0) / (lf + 1.0);
+    2.0 * (1.0 - rho) * (3.0 - rho)
+}
+
 impl MotionNoise {
     /// `noise_z2`: the still noise variance of z, (deg/s)^2; `lf`: its
     /// low-frequency factor (1 + rho) / (1 - rho); `period`: sample period, s.
     pub fn new(noise_z2: f64, lf: f64, period: f64) -> Self {
-        let lf = if lf.is_finite() { lf.max(1.0) } else { 1.0 };
-        let rho = (lf - 1.0) / (lf + 1.0);
         let period = if period.is_finite() && period > 0.0 {
             period
         } else {
@@ -77,7 +85,7 @@ impl MotionNoise {
             } else {
                 0.0
             },
-            d2_gain: 2.0 * (1.0 - rho) * (3.0 - rho),
+            d2_gain: second_difference_gain(lf),
             prev: [None; 2],
             straight_run: 0,
             n: 0.0,

@@ -243,7 +243,7 @@ impl WindowAcc {
 /// turns; a robot that boots while moving may stop for no longer): a window
 /// of the last [`PAUSE_WINDOW_S`] slides over the samples, and while it is
 /// still (each axis's spread within `var_ratio` times its noise, neither a
-/// trend nor a bend, a plausible offset: `window_is_still`)
+/// trend nor a bend, a plausible offset: `AxisWindow::is_still`)
 /// its samples form a stretch; the longest stretch seen is a still
 /// reference for the provisional heading and, with no still block and no
 /// table, the timeout's fallback. The first half of the window that opened
@@ -271,6 +271,36 @@ pub const PAUSE_SIGMA: f64 = 3.0;
 /// A rocking stretch (a pause with the motors on) counts from this many
 /// samples.
 const ROCKING_MIN_SAMPLES: f64 = 10.0;
+
+/// One axis of the pause window (see `Pauses::axis`).
+#[derive(Clone, Copy, Debug)]
+struct AxisWindow {
+    mean: f64,
+    var: f64,
+    /// Mean of the newer half less that of the older, deg/s; its standard
+    /// error per unit of the noise's standard deviation.
+    trend: f64,
+    trend_k: f64,
+    /// Mean of the outer thirds less that of the middle one, deg/s; the
+    /// same.
+    bend: f64,
+    bend_k: f64,
+}
+
+impl AxisWindow {
+    /// Still: the spread within `var_ratio` times the noise's (`noise`, a
+    /// standard deviation), a mean within `plausible`, and neither a trend
+    /// nor a bend beyond [`PAUSE_SIGMA`] standard errors of the noise plus
+    /// `jump_abs_dps`: the bottom of a slow turn's rate is round, a stop's
+    /// is flat.
+    fn is_still(&self, noise: f64, plausible: f64, cfg: &StartupConfig) -> bool {
+        let nz = noise.max(1e-6);
+        self.var <= cfg.var_ratio * nz * nz
+            && self.mean.abs() <= plausible
+            && self.trend.abs() <= PAUSE_SIGMA * (nz * self.trend_k) + cfg.jump_abs_dps
+            && self.bend.abs() <= PAUSE_SIGMA * (nz * self.bend_k) + cfg.jump_abs_dps
+    }
+}
 
 impl Pauses {
     /// One sample `w` (deg/s) of `dt` s at temperature `temp`; `noise`:
@@ -301,12 +331,17 @@ impl Pauses {
         if self.buf_dur < PAUSE_WINDOW_S - 0.5 * dt || self.buf.len() < 6 {
             return;
         }
-        let still: [bool; 3] =
-            std::array::from_fn(|i| self.axis_is_still(i, noise, cfg, zero_level));
+        let axes: [AxisWindow; 3] = std::array::from_fn(|i| self.axis(i));
+        let still: [bool; 3] = std::array::from_fn(|i| {
+            let plausible = if i == 2 { zero_level } else { cfg.max_bias_dps };
+            axes[i].is_still(noise[i], plausible, cfg)
+        });
+        // The silent axes rock beyond their noise's allowance: the motors run.
+        let rocks = (0..2).any(|i| axes[i].var > cfg.var_ratio * noise[i].max(1e-6).powi(2));
         if still.iter().all(|s| *s) {
             self.end_rocking();
             Self::extend(&mut self.stretch, &self.buf, w, dt, temp);
-        } else if still[2] && !(still[0] && still[1]) && self.rocks(noise, cfg) {
+        } else if still[2] && !(still[0] && still[1]) && rocks {
             self.end_stretch();
             Self::extend(&mut self.rocking, &self.buf, w, dt, temp);
         } else {
@@ -335,19 +370,6 @@ impl Pauses {
                 *stretch = Some(acc);
             }
         }
-    }
-
-    /// The silent axes rock beyond their noise's allowance (the motors run).
-    fn rocks(&self, noise: &[f64; 3], cfg: &StartupConfig) -> bool {
-        let n = self.buf.len() as f64;
-        (0..2).any(|i| {
-            let (s, q) = self
-                .buf
-                .iter()
-                .fold((0.0, 0.0), |(s, q), (w, _, _)| (s + w[i], q + w[i] * w[i]));
-            let m = s / n;
-            q / n - m * m > cfg.var_ratio * noise[i].max(1e-6).powi(2)
-        })
     }
 
     fn end_rocking(&mut self) {
@@ -381,46 +403,32 @@ impl Pauses {
         Some(win)
     }
 
-    /// An axis of the window: the spread within `var_ratio` times the
-    /// noise's, a mean within the plausible offsets, and neither a trend
-    /// (the halves' means) nor a bend (the outer thirds' against the middle
-    /// one's) beyond [`PAUSE_SIGMA`] standard errors of the noise plus
-    /// `jump_abs_dps`: the bottom of a slow turn's rate is round, a stop's
-    /// is flat.
-    fn axis_is_still(
-        &self,
-        i: usize,
-        noise: &[f64; 3],
-        cfg: &StartupConfig,
-        zero_level: f64,
-    ) -> bool {
+    /// Axis `i` of the window in one pass: its mean, spread, the trend
+    /// between its halves and the bend of its outer thirds against the
+    /// middle one.
+    fn axis(&self, i: usize) -> AxisWindow {
         let n = self.buf.len();
         let (half, third) = (n / 2, n / 3);
         let cut = [third, n - third];
-        {
-            let (mut h, mut t, mut q) = ([0.0; 2], [0.0; 3], 0.0);
-            for (k, (w, _, _)) in self.buf.iter().enumerate() {
-                h[usize::from(k >= half)] += w[i];
-                t[usize::from(k >= cut[0]) + usize::from(k >= cut[1])] += w[i];
-                q += w[i] * w[i];
-            }
-            let nf = n as f64;
-            let mean = (h[0] + h[1]) / nf;
-            let var = (q / nf - mean * mean).max(0.0);
-            let nz = noise[i].max(1e-6);
-            let plausible = if i == 2 { zero_level } else { cfg.max_bias_dps };
-            let (nh, nt) = (
-                [half as f64, (n - half) as f64],
-                [third as f64, (n - 2 * third) as f64],
-            );
-            let trend = h[1] / nh[1] - h[0] / nh[0];
-            let trend_se = nz * (1.0 / nh[0] + 1.0 / nh[1]).sqrt();
-            let bend = 0.5 * (t[0] + t[2]) / nt[0] - t[1] / nt[1];
-            let bend_se = nz * (0.5 / nt[0] + 1.0 / nt[1]).sqrt();
-            var <= cfg.var_ratio * nz * nz
-                && mean.abs() <= plausible
-                && trend.abs() <= PAUSE_SIGMA * trend_se + cfg.jump_abs_dps
-                && bend.abs() <= PAUSE_SIGMA * bend_se + cfg.jump_abs_dps
+        let (mut h, mut t, mut q) = ([0.0; 2], [0.0; 3], 0.0);
+        for (k, (w, _, _)) in self.buf.iter().enumerate() {
+            h[usize::from(k >= half)] += w[i];
+            t[usize::from(k >= cut[0]) + usize::from(k >= cut[1])] += w[i];
+            q += w[i] * w[i];
+        }
+        let nf = n as f64;
+        let mean = (h[0] + h[1]) / nf;
+        let (nh, nt) = (
+            [half as f64, (n - half) as f64],
+            [third as f64, (n - 2 * third) as f64],
+        );
+        AxisWindow {
+            mean,
+            var: (q / nf - mean * mean).max(0.0),
+            trend: h[1] / nh[1] - h[0] / nh[0],
+            trend_k: (1.0 / nh[0] + 1.0 / nh[1]).sqrt(),
+            bend: 0.5 * (t[0] + t[2]) / nt[0] - t[1] / nt[1],
+            bend_k: (0.5 / nt[0] + 1.0 / nt[1]).sqrt(),
         }
     }
 
@@ -1282,6 +1290,23 @@ mod tests {
         table: Option<TableBias>,
         seed: u64,
     ) -> (Vec<(f64, f64, Option<Provisional>)>, Option<StartupResult>) {
+        run_with_silent(st, secs, rate, bias, table, seed, |_, n| {
+            [0.2 * n.next(), 0.2 * n.next()]
+        })
+    }
+
+    /// [`provisional_run`] with the silent axes' rates `silent(k, noise)` at
+    /// sample k (z: the rate, the bias and 0.2 deg/s of noise).
+    #[allow(clippy::type_complexity)]
+    fn run_with_silent(
+        st: &mut Startup,
+        secs: f64,
+        rate: impl Fn(f64) -> f64,
+        bias: f64,
+        table: Option<TableBias>,
+        seed: u64,
+        silent: impl Fn(usize, &mut Noise) -> [f64; 2],
+    ) -> (Vec<(f64, f64, Option<Provisional>)>, Option<StartupResult>) {
         let dt = 0.01;
         let mut n = Noise(seed);
         let mut truth = 0.0;
@@ -1292,7 +1317,8 @@ mod tests {
             // The first sample has no dt yet (as the timebase gives it).
             let d = if k == 0 { 0.0 } else { dt };
             truth += r * d;
-            let w = [0.2 * n.next(), 0.2 * n.next(), r + bias + 0.2 * n.next()];
+            let [x, y] = silent(k, &mut n);
+            let w = [x, y, r + bias + 0.2 * n.next()];
             match st.step(&w, d, 25.0, table) {
                 StartupStep::Collecting { provisional, .. } => out.push((t, truth, provisional)),
                 StartupStep::Done(res) => return (out, Some(res)),
@@ -1400,21 +1426,10 @@ mod tests {
         rate: impl Fn(f64) -> f64,
         bias: f64,
     ) -> (Vec<(f64, f64, Option<Provisional>)>, Option<StartupResult>) {
-        let dt = 0.01;
-        let mut n = Noise(31);
-        let (mut truth, mut out) = (0.0, Vec::new());
-        for k in 0..(secs / dt).round() as usize {
-            let t = k as f64 * dt;
-            let d = if k == 0 { 0.0 } else { dt };
-            truth += rate(t) * d;
+        run_with_silent(st, secs, rate, bias, None, 31, |k, _| {
             let rock = if k % 2 == 0 { 3.0 } else { -3.0 };
-            let w = [rock, -rock, rate(t) + bias + 0.2 * n.next()];
-            match st.step(&w, d, 25.0, None) {
-                StartupStep::Collecting { provisional, .. } => out.push((t, truth, provisional)),
-                StartupStep::Done(res) => return (out, Some(res)),
-            }
-        }
-        (out, None)
+            [rock, -rock]
+        })
     }
 
     #[test]

@@ -27,6 +27,7 @@ const MIN_SAMPLES: f64 = 12.0;
 const VIBRATION_YAW_NOISE_RATIO: f64 = 0.1;
 
 use super::motion_bias::{MotionBiasConfig, ZeroRateMeasurement};
+use super::motion_noise::second_difference_gain;
 
 /// A period must rock at least this share of the last second's vibration:
 /// below it the motors stopped (their bias in motion with them) and the
@@ -128,17 +129,14 @@ impl Sums {
     }
 
     /// The variance of the rates' high-frequency noise, (deg/s)^2: their
-    /// second differences' mean square over what a second difference of
-    /// AR(1) noise with the still noise's correlation (`lf`) has,
-    /// 2 (1 - rho) (3 - rho). A weave or a curve hardly shows in it; a
+    /// second differences' mean square over [`second_difference_gain`] at
+    /// the still noise's correlation (`lf`). A weave or a curve hardly shows in it; a
     /// vibration's noise on the yaw does. 0 with too few differences.
     fn high_frequency_var(&self, lf: f64) -> f64 {
         if self.d2_n < MIN_SAMPLES - 2.0 {
             return 0.0;
         }
-        let lf = if lf.is_finite() { lf.max(1.0) } else { 1.0 };
-        let rho = (lf - 1.0) / (lf + 1.0);
-        self.d2 / self.d2_n / (2.0 * (1.0 - rho) * (3.0 - rho))
+        self.d2 / self.d2_n / second_difference_gain(lf)
     }
 
     /// The period as a measurement; `lf` widens the mean's variance for the
