@@ -27,6 +27,13 @@ use crate::sample::{Flags, HeadingOutput, MotionState};
 /// most this many standard deviations of the difference (noise and path).
 const AGREE_SIGMA: f64 = 2.0;
 
+/// A zero-rate period implying a bias in motion beyond `zero_rate_max_dps`
+/// is still plausible when it is within this many standard deviations of
+/// what the online estimate predicts (its uncertainty, the period's noise
+/// and the path allowance): a unit's bias in motion may be larger than the
+/// band, and while it is unknown the estimate's prior says how large.
+const PLAUSIBLE_SIGMA: f64 = 3.0;
+
 /// What one sample gives the still and moving steps.
 struct Yaw {
     /// The yaw measurement (bias and scale corrected, projected on the vertical), deg/s.
@@ -453,10 +460,13 @@ impl Running {
     /// heading's covariance with its state).
     ///
     /// A quiet period may also be a slow curve. Two guards: the bias in
-    /// motion it implies must be plausible (`zero_rate_max_dps`), and it
-    /// must agree with both periods before it within their noise and path
-    /// allowance (a bias is the same from one period to the next;
-    /// curves come and go).
+    /// motion it implies must be plausible (within `zero_rate_max_dps`, or
+    /// within [`PLAUSIBLE_SIGMA`] of what the online estimate predicts with
+    /// its uncertainty: a unit whose bias in motion is beyond the band is
+    /// learnt while the prior allows it, and a curve beyond the band is
+    /// refused once the estimate knows better), and it must agree with both
+    /// periods before it within their noise and path allowance (a bias is
+    /// the same from one period to the next; curves come and go).
     fn learn_zero_rate(&mut self, quiet: bool, unit: &mut Unit, m: &Yaw, rate: f64) {
         let Some(z) = self
             .zero_rate
@@ -479,7 +489,10 @@ impl Running {
             r.is_some_and(|(v, s)| (v - implied).abs() <= AGREE_SIGMA * (sd * sd + s * s).sqrt())
         });
         self.zero_rate_recent = [self.zero_rate_recent[1], Some((implied, sd))];
-        if implied.abs() > cfg.zero_rate_max_dps || !agrees {
+        let predicted = unit.motion_bias.online_std_at(z.vibration);
+        let plausible = implied.abs() <= cfg.zero_rate_max_dps
+            || z.residual_dps.abs() <= PLAUSIBLE_SIGMA * (sd * sd + predicted * predicted).sqrt();
+        if !plausible || !agrees {
             return;
         }
         let before = unit.motion_bias.online_motion_terms();

@@ -1,0 +1,69 @@
+//! Issue 15, item 3: a unit whose bias in motion lies beyond the band every
+//! zero-rate period is believed in (`zero_rate_max_dps`, 1.5 deg/s) is
+//! still learnt online. The simulated robot's shift scales with the
+//! vibration power (the rectification kind), so at the room's faster runs a
+//! unit of 1.2-1.6 deg/s at the robot's level implies well beyond the band.
+//! Refusing every such period left the motion bias unlearnt: the heading
+//! went 110-180 deg off (and its std covered only 35-86 % of the samples).
+
+use l3gd20d::pipeline::{DeviceInfo, Pipeline, PipelineConfig, PipelineInit};
+use l3gd20d::recording::Record;
+use l3gd20d::replay::record_to_sample;
+use l3gd20d::sample::{Flags, wrap_deg};
+use l3gd20d::sim::{ProfileKind, SimSpec, UnitParams, simulate_records};
+
+struct Run {
+    final_error_deg: f64,
+    /// Share of the running samples (CALIBRATING clear) with
+    /// |error| <= 3 std.
+    coverage: f64,
+}
+
+/// A room run of `minutes` whose z shift at the robot's vibration is
+/// `shift_dps` (vibration-power kind, the fan through the pauses).
+fn room(unit_seed: u64, seed: u64, shift_dps: f64, minutes: f64) -> Run {
+    let mut spec = SimSpec::new(ProfileKind::Room, seed);
+    spec.unit = UnitParams::draw(unit_seed);
+    spec.unit.rectification_z_dps = shift_dps;
+    spec.unit.rectification_offset_dps = 0.0;
+    spec.options.minutes = minutes;
+    let device = DeviceInfo {
+        sensitivity_dps: spec.sensitivity_dps(),
+        odr_hz: spec.odr_hz,
+    };
+    let recs: Vec<Record> = simulate_records(&spec).collect();
+    let mut p = Pipeline::new(PipelineConfig::default(), device, PipelineInit::default());
+    let (mut running, mut covered, mut last) = (0usize, 0usize, 0.0);
+    for r in &recs {
+        let o = p.push(&record_to_sample(r));
+        let truth = r.truth_heading_deg.expect("the simulator writes the truth");
+        let e = wrap_deg(o.heading_deg - truth);
+        assert!(e.is_finite() && o.heading_std_deg.is_finite());
+        if !o.flags.contains(Flags::CALIBRATING) {
+            running += 1;
+            covered += usize::from(e.abs() <= 3.0 * o.heading_std_deg);
+        }
+        last = e;
+    }
+    Run {
+        final_error_deg: last,
+        coverage: covered as f64 / running.max(1) as f64,
+    }
+}
+
+#[test]
+fn a_bias_in_motion_beyond_the_band_is_learnt_from_the_fans_pauses() {
+    for (unit, seed, shift) in [(101, 9, -1.6), (55, 9, 1.2), (202, 4, -1.2)] {
+        let r = room(unit, seed, shift, 20.0);
+        assert!(
+            r.final_error_deg.abs() < 3.0,
+            "unit {unit}, seed {seed}, shift {shift}: final error {:.2} deg",
+            r.final_error_deg
+        );
+        assert!(
+            r.coverage >= 0.99,
+            "unit {unit}, seed {seed}, shift {shift}: coverage {:.1} %",
+            100.0 * r.coverage
+        );
+    }
+}
