@@ -6,26 +6,28 @@
 //! heading by then, while its estimate was still being learnt. Each later
 //! change of the online estimate (offset and vibration slope, not the drift:
 //! that is the still bias moving) says how much that was; the reference is
-//! moved by it, and its std's bias-in-motion part becomes the estimate's std
-//! now times the seconds before. Changes during the first run, before it is
-//! learnt, are gathered for it.
+//! moved by it, and its std's bias-in-motion part becomes what the
+//! estimate's uncertainty now leaves along the motion before (its seconds
+//! and their relative vibration: an offset learnt at one vibration and a
+//! slope learnt at another leave the motion at a third uncertain, whatever
+//! the estimate's std at the latest period's vibration). Changes during the
+//! first run, before it is learnt, are gathered for it.
 
-/// Seconds moved: in all, weighted by the online slope's relative-vibration
-/// regressor, and with the motors running.
+/// Seconds moved: in all, and weighted by the online slope's
+/// relative-vibration regressor.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 struct Moved {
     s: f64,
     xv_s: f64,
-    motors_s: f64,
 }
 
-/// The motion before a reference's run, the heading's std and the
-/// estimate's std at the run's start.
+/// The motion before a reference's run, the heading's std and its
+/// bias-in-motion part at the run's start.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 struct RunStart {
     before: Moved,
     std_deg: f64,
-    sigma_dps: f64,
+    motion_std_deg: f64,
 }
 
 /// The learnt reference's account of the bias in motion it carries.
@@ -40,24 +42,23 @@ pub struct LearntReference {
 }
 
 impl LearntReference {
-    /// One moving sample: `dt` s, the online slope's regressor `xv`, whether
-    /// the motors run.
-    pub fn moving(&mut self, dt: f64, xv: f64, motors: bool) {
+    /// One moving sample: `dt` s, the online slope's regressor `xv`.
+    pub fn moving(&mut self, dt: f64, xv: f64) {
         self.moved.s += dt;
         self.moved.xv_s += xv * dt;
-        if motors {
-            self.moved.motors_s += dt;
-        }
     }
 
-    /// A straight run starts, at heading std `std_deg` and estimate std
-    /// `sigma_dps`: while no reference is learnt, it may become it.
-    pub fn run_started(&mut self, std_deg: f64, sigma_dps: f64) {
+    /// A straight run starts, at heading std `std_deg`; `along(s, xv_s)` is
+    /// the std (deg) the estimate's uncertainty leaves along a motion of
+    /// `s` seconds whose regressor integrates to `xv_s`: while no reference
+    /// is learnt, the run may become it.
+    pub fn run_started(&mut self, std_deg: f64, along: impl FnOnce(f64, f64) -> f64) {
         if !self.learnt {
+            let before = self.moved;
             self.run = RunStart {
-                before: self.moved,
+                before,
                 std_deg,
-                sigma_dps,
+                motion_std_deg: along(before.s, before.xv_s),
             };
             self.pending_deg = 0.0;
         }
@@ -71,14 +72,15 @@ impl LearntReference {
     }
 
     /// The online estimate moved by `d_offset_dps` (offset) and
-    /// `d_slope_dps` (vibration slope), its std now `sigma_dps`. Once a
+    /// `d_slope_dps` (vibration slope); `along` as for
+    /// [`Self::run_started`], with the estimate's uncertainty now. Once a
     /// reference is learnt: the shift to give it, deg, and its new std,
     /// deg; before, the shift is gathered for the run under way.
     pub fn estimate_moved(
         &mut self,
         d_offset_dps: f64,
         d_slope_dps: f64,
-        sigma_dps: f64,
+        along: impl FnOnce(f64, f64) -> f64,
     ) -> Option<(f64, f64)> {
         let before = self.run.before;
         let shift = -(d_offset_dps * before.s + d_slope_dps * before.xv_s);
@@ -86,9 +88,8 @@ impl LearntReference {
             self.pending_deg += shift;
             return None;
         }
-        let t = before.motors_s;
-        let rest = (self.run.std_deg.powi(2) - (self.run.sigma_dps * t).powi(2)).max(0.0);
-        let now = sigma_dps * t;
+        let rest = (self.run.std_deg.powi(2) - self.run.motion_std_deg.powi(2)).max(0.0);
+        let now = along(before.s, before.xv_s);
         Some((shift, (rest + now * now).sqrt()))
     }
 }
@@ -97,37 +98,55 @@ impl LearntReference {
 mod tests {
     use super::*;
 
+    /// An estimate of offset std `k` and slope std `v`, independent.
+    fn along(k: f64, v: f64) -> impl Fn(f64, f64) -> f64 {
+        move |s, xv_s| ((k * s).powi(2) + (v * xv_s).powi(2)).sqrt()
+    }
+
     #[test]
     fn a_later_estimate_moves_the_reference_by_what_it_carried_and_its_std_with_it() {
         let mut r = LearntReference::default();
-        // 20 s moved, 15 with the motors, regressor 0.5 over the last 10 s.
+        // 20 s moved, regressor 0.5 over the last 10 s.
         for i in 0..2000 {
-            r.moving(0.01, if i >= 1000 { 0.5 } else { 0.0 }, i >= 500);
+            r.moving(0.01, if i >= 1000 { 0.5 } else { 0.0 });
         }
-        r.run_started(3.0, 0.1);
+        r.run_started(3.0, along(0.1, 0.0));
         // During the first run, before it is learnt: gathered.
-        assert_eq!(r.estimate_moved(0.02, 0.0, 0.08), None);
-        r.moving(0.01, 0.5, true);
+        assert_eq!(r.estimate_moved(0.02, 0.0, along(0.08, 0.0)), None);
+        r.moving(0.01, 0.5);
         assert!((r.learnt() + 0.02 * 20.0).abs() < 1e-9);
         // A later run does not move the span: it is the reference's.
-        r.run_started(1.0, 0.01);
-        let (shift, std) = r.estimate_moved(0.01, 0.04, 0.05).unwrap();
+        r.run_started(1.0, along(0.01, 0.0));
+        let (shift, std) = r.estimate_moved(0.01, 0.04, along(0.05, 0.2)).unwrap();
         assert!((shift + 0.01 * 20.0 + 0.04 * 5.0).abs() < 1e-9, "{shift}");
-        // 3 deg at the run's start, of which 0.1 x 15 s the bias in motion;
-        // now 0.05 x 15 s.
-        let want = (9.0 - 1.5f64.powi(2) + 0.75f64.powi(2)).sqrt();
+        // 3 deg at the run's start, of which 0.1 x 20 s the bias in motion;
+        // now 0.05 x 20 s and 0.2 x 5 s.
+        let want = (9.0 - 2.0f64.powi(2) + 1.0 + 1.0).sqrt();
         assert!((std - want).abs() < 1e-9, "{std} {want}");
+    }
+
+    #[test]
+    fn the_std_is_the_estimates_along_the_motion_before_not_at_the_latest_vibration() {
+        // The reference's motion was at the offset's vibration (regressor
+        // 0); the estimate has since learnt its slope at another level, so
+        // its std there is small while the offset's stays large.
+        let mut r = LearntReference::default();
+        r.moving(20.0, 0.0);
+        r.run_started(5.0, along(0.3, 0.5));
+        r.learnt();
+        let (_, std) = r.estimate_moved(0.0, 0.1, along(0.2, 0.01)).unwrap();
+        assert!((std - 4.0).abs() < 1e-9, "{std}");
     }
 
     #[test]
     fn a_run_that_is_not_learnt_leaves_nothing_behind() {
         let mut r = LearntReference::default();
-        r.moving(10.0, 0.0, true);
-        r.run_started(2.0, 0.1);
-        r.estimate_moved(0.05, 0.0, 0.05);
+        r.moving(10.0, 0.0);
+        r.run_started(2.0, along(0.1, 0.0));
+        r.estimate_moved(0.05, 0.0, along(0.05, 0.0));
         // It ended short; the next run starts afresh.
-        r.moving(5.0, 0.0, true);
-        r.run_started(2.0, 0.05);
+        r.moving(5.0, 0.0);
+        r.run_started(2.0, along(0.05, 0.0));
         assert_eq!(r.learnt(), 0.0);
     }
 }

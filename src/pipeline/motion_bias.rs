@@ -836,6 +836,15 @@ impl MotionBias {
         (self.variance_along(x).max(0.0) + e * e).sqrt()
     }
 
+    /// Standard deviation of the heading error the online state's error
+    /// leaves over a span of motion, deg: `s` seconds moved and `xv_s` the
+    /// relative-vibration regressor integrated over them (offset, drift and
+    /// slope with their covariances, as [`Self::online_std_at`] for one
+    /// vibration).
+    pub fn std_along_motion(&self, s: f64, xv_s: f64) -> f64 {
+        self.variance_along([s, s, 0.0, xv_s]).max(0.0).sqrt()
+    }
+
     /// What the table cannot say outside the vibration span its points
     /// cover, deg/s. A calibration at one vibration level (one point, or
     /// two at the ends of a narrow span) does not tell a rectification,

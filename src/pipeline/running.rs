@@ -388,7 +388,7 @@ impl Running {
         }
         // 13. zero-rate periods in motion.
         let motors = self.motors_running(unit, m.vibr);
-        self.reference.moving(m.dt, xv, motors);
+        self.reference.moving(m.dt, xv);
         if motors {
             // The bias in motion applies: the heading integrates the online
             // estimate's error (as the budget counts it, motors on only).
@@ -504,10 +504,12 @@ impl Running {
             // What the bias in motion proper (not the drift) now says the
             // learnt reference carried.
             let after = unit.motion_bias.online_motion_terms();
-            let sigma = unit.motion_bias.online_std_at(z.vibration);
+            let mb = &unit.motion_bias;
             if let Some((shift, std)) =
                 self.reference
-                    .estimate_moved(after.0 - before.0, after.1 - before.1, sigma)
+                    .estimate_moved(after.0 - before.0, after.1 - before.1, |s, xv_s| {
+                        mb.std_along_motion(s, xv_s)
+                    })
             {
                 self.hde.shift_reference(shift);
                 self.budget.reference_learnt(std);
@@ -536,8 +538,9 @@ impl Running {
         let unchanged = straight && !h.reference_learnt && !h.applied && h.run_total_deg.is_none();
         if h.run_started {
             self.run_start_std = std;
+            let mb = &unit.motion_bias;
             self.reference
-                .run_started(std, unit.motion_bias.online_std_at(m.vibr));
+                .run_started(std, |s, xv_s| mb.std_along_motion(s, xv_s));
         }
         if h.reference_learnt {
             // The reference is the heading at the run's start: its error
