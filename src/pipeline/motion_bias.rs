@@ -278,6 +278,11 @@ pub struct MotionBias {
     /// Variance of that heading error, deg^2 (what the zero-rate periods
     /// have not taken out of it).
     heading_var: f64,
+    /// Seconds of motion whose bias-in-motion error the heading still
+    /// carries (the pulls take their share of it out).
+    carried_s: f64,
+    /// [`Self::beyond_prior`] has widened the offset once.
+    reopened: bool,
     /// Motion since the state last took its random walks, s.
     unwalked_s: f64,
     /// The path allowance the last zero-rate period was weighed with.
@@ -366,6 +371,8 @@ impl MotionBias {
             heading_cov: [0.0; N],
             pending: [0.0; N],
             heading_var: 0.0,
+            carried_s: 0.0,
+            reopened: false,
             unwalked_s: 0.0,
             last_path: None,
             p0: p,
@@ -586,7 +593,46 @@ impl MotionBias {
             self.pending[D] += dt;
             self.pending[V] += xv * dt;
             self.unwalked_s += dt;
+            self.carried_s += dt;
         }
+    }
+
+    /// Zero-rate periods agree on a bias in motion `offset_dps` away from
+    /// what the estimate predicts, beyond what its uncertainty allows: the
+    /// prior was wrong (a unit beyond it), as `check_innovation`
+    /// finds a confidently wrong estimate. The offset's variance is widened
+    /// by its square, as if it had been that wide over all the motion the
+    /// heading still carries: the heading's covariance with the offset and
+    /// its variance grow with it, so the periods that follow are learnt
+    /// and correct that motion too, and the heading's std says so until
+    /// they have.
+    ///
+    /// Only while no zero-rate period has been used (it is the prior that
+    /// was wrong), so once, and never with the offset at its safety limit:
+    /// periods beyond an estimate that has learnt are not a prior's error
+    /// but a bias the model cannot follow (a vibration it cannot see, the
+    /// vibration stage off, a bias beyond `refine_max_dps`), and widening
+    /// then would rotate the heading by the period's residual times all
+    /// the motion it carries. Returns whether it widened (otherwise the
+    /// caller counts the discrepancy in the heading's std).
+    pub fn beyond_prior(&mut self, offset_dps: f64) -> bool {
+        let at_limit = (self.theta[K] + self.theta[D]).abs() >= nonneg(self.cfg.refine_max_dps);
+        if !(self.cfg.enabled && self.cfg.refine_online && offset_dps.is_finite())
+            || self.reopened
+            || self.zero_rate_used > 0
+            || at_limit
+        {
+            return false;
+        }
+        self.reopened = true;
+        self.fold();
+        let w2 = offset_dps * offset_dps;
+        let t = self.carried_s;
+        self.p[K][K] += w2;
+        self.p0[K][K] += w2;
+        self.heading_cov[K] += w2 * t;
+        self.heading_var += w2 * t * t;
+        true
     }
 
     /// Drift elimination pulled the heading `fraction` of the way to its
@@ -599,6 +645,7 @@ impl MotionBias {
             *c *= keep;
         }
         self.heading_var *= keep * keep;
+        self.carried_s *= keep;
     }
 
     /// The safety limits of the online state.
@@ -1136,6 +1183,43 @@ mod tests {
             };
         }
         h
+    }
+
+    #[test]
+    fn periods_beyond_the_prior_widen_it_once_and_the_motion_before_is_corrected() {
+        // No calibration (prior 0.8 deg/s) and a unit at 2.2 deg/s: 100 s
+        // of motion carry 220 deg before the first period.
+        let run = |widen: bool| {
+            let mut m = MotionBias::new(MotionBiasConfig::default(), &[]);
+            m.moving(100.0, 0.0);
+            if widen {
+                assert!(m.beyond_prior(2.2));
+                // The heading's std says what the motion carries.
+                assert!(m.heading_std() > 220.0, "{}", m.heading_std());
+            }
+            let u = m.zero_rate(&zr(2.2, 2.0)).expect("used");
+            (220.0 - u.heading_error_deg, m)
+        };
+        let (left_prior, _) = run(false);
+        let (left, mut m) = run(true);
+        assert!(left_prior > 20.0, "{left_prior}");
+        assert!(left.abs() < 5.0, "{left}");
+        assert!(
+            (m.online_offset() - 2.2).abs() < 0.05,
+            "{}",
+            m.online_offset()
+        );
+        // Once only, before any period is used: a finding after that is
+        // the caller's to count.
+        assert!(!m.beyond_prior(2.2));
+        let mut capped = MotionBias::new(MotionBiasConfig::default(), &[]);
+        for _ in 0..20 {
+            capped.moving(5.0, 0.0);
+            let r = 4.0 - capped.online_offset_at(2.0);
+            capped.zero_rate(&zr(r, 2.0));
+        }
+        assert_eq!(capped.online_offset(), 2.5);
+        assert!(!capped.beyond_prior(1.5));
     }
 
     #[test]

@@ -492,7 +492,19 @@ impl Running {
         let predicted = unit.motion_bias.online_std_at(z.vibration);
         let plausible = implied.abs() <= cfg.zero_rate_max_dps
             || z.residual_dps.abs() <= PLAUSIBLE_SIGMA * (sd * sd + predicted * predicted).sqrt();
-        if !plausible || !agrees {
+        if !plausible && agrees && cfg.enabled && cfg.refine_online {
+            // Periods that agree on a bias in motion beyond what the
+            // estimate allows: not a curve (those come and go) but a unit
+            // beyond the prior. Its uncertainty is widened to say so, over
+            // all the motion the heading carries, and this period is
+            // learnt; or, when that was done already, the heading has
+            // carried the difference since the last such finding, and its
+            // std says so (the estimate cannot follow it).
+            if !unit.motion_bias.beyond_prior(z.residual_dps) {
+                self.budget.motion_bias_discrepancy(z.residual_dps.abs());
+                return;
+            }
+        } else if !plausible || !agrees {
             return;
         }
         let before = unit.motion_bias.online_motion_terms();
