@@ -14,7 +14,12 @@ use l3gd20d::sample::HeadingOutput;
 use l3gd20d::sim::{Profile, ProfileKind, SimSpec, UnitParams};
 
 /// The robot's z shift in motion, deg/s.
-const SHIFTS: [f64; 6] = [-1.0, -0.63, -0.3, 0.3, 0.63, 1.0];
+const SHIFTS: [f64; 8] = [-2.0, -1.0, -0.63, -0.3, 0.3, 0.63, 1.0, 2.0];
+
+/// The range of the bias in motion, deg/s: the `all` column and the
+/// targets; the shifts beyond it (the paper's robot and beyond, calibrate's
+/// range) get columns of their own.
+const TARGET_SHIFT_DPS: f64 = 1.0;
 /// The calibration's second run is at this vibration level, dps rms (half the
 /// robot's: a quarter of its power).
 const CAL_LOW_VIBRATION_DPS: f64 = 2.0;
@@ -220,7 +225,7 @@ pub(super) fn trace(p: &[u64]) -> Result<(), String> {
     let kind = [Kind::VibrationPower, Kind::Constant][p[1].min(1) as usize];
     let shift = match env_f64("L3GD20D_SWEEP_SHIFT")? {
         Some(s) => s,
-        None => *SHIFTS.get(p[3] as usize).ok_or("SHIFT < 6")?,
+        None => *SHIFTS.get(p[3] as usize).ok_or("SHIFT < 8")?,
     };
     let w = World {
         unit_seed: p[5],
@@ -384,10 +389,16 @@ pub(super) fn run(args: &Args) {
     let mut header = String::from("| case | shift | pauses | target |");
     let mut rule = String::from("|---|---|---|---|");
     for s in SHIFTS {
-        header.push_str(&format!(" {s:+} |"));
+        if s.abs() > TARGET_SHIFT_DPS {
+            header.push_str(&format!(" {s:+} (beyond) |"));
+        } else {
+            header.push_str(&format!(" {s:+} |"));
+        }
         rule.push_str("---|");
     }
-    header.push_str(" all | wrong snaps (pulled runs > 3 deg further off) |");
+    header.push_str(&format!(
+        " all within +-{TARGET_SHIFT_DPS} | wrong snaps (pulled runs > 3 deg further off, all shifts) |"
+    ));
     rule.push_str("---|---|");
     println!("{header}\n{rule}");
     for case in Case::ALL {
@@ -401,7 +412,7 @@ pub(super) fn run(args: &Args) {
                             *c == case
                                 && w.kind == kind
                                 && w.fan == fan
-                                && si.is_none_or(|si| *s == si)
+                                && si.map_or(SHIFTS[*s].abs() <= TARGET_SHIFT_DPS, |si| *s == si)
                         })
                         .map(|(_, o)| o)
                         .collect()
@@ -431,7 +442,9 @@ pub(super) fn run(args: &Args) {
                     line.push_str(&format!(" {} |", show(&pick(Some(si)))));
                 }
                 let all = pick(None);
-                let ok = || all.iter().filter_map(|o| o.as_ref().ok());
+                let every: Vec<&Outcome> =
+                    (0..SHIFTS.len()).flat_map(|si| pick(Some(si))).collect();
+                let ok = || every.iter().filter_map(|o| o.as_ref().ok());
                 let snaps: u32 = ok().map(|s| s.wrong_snaps).sum();
                 let drifting: u32 = ok().map(|s| s.pulled_drifting).sum();
                 line.push_str(&format!(" {} | {snaps} ({drifting}) |", show(&all)));
