@@ -524,6 +524,16 @@ pub(super) fn coverage(args: &Args, fan: bool) {
             if let Err(e) = switch_off_by("L3GD20D_COVERAGE_OFF", &mut s) {
                 panic!("{e}");
             }
+            // Diagnosis: L3GD20D_COVERAGE_SHIFT_SCALE=F multiplies both
+            // parts of each unit's bias in motion (2: up to 2 dps).
+            match env_f64("L3GD20D_COVERAGE_SHIFT_SCALE") {
+                Ok(Some(f)) => {
+                    s.unit.rectification_z_dps *= f;
+                    s.unit.rectification_offset_dps *= f;
+                }
+                Ok(None) => {}
+                Err(e) => panic!("{e}"),
+            }
             s
         };
         let mut spin = mk(ProfileKind::Spin, 7 * CAL_SEED_OFFSET + u);
