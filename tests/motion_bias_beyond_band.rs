@@ -51,13 +51,11 @@ fn room(unit_seed: u64, seed: u64, shift_dps: f64, minutes: f64) -> Run {
     }
 }
 
-#[test]
-fn a_bias_in_motion_beyond_the_prior_is_learnt_and_the_motion_before_corrected() {
-    // 2 deg/s at the robot's vibration: the fast first run of room seed 2
-    // implies about 3 deg/s, beyond the prior's 3 standard deviations, and
-    // drift elimination locked the heading 45 deg off (std 2.7 deg).
-    for (unit, seed, shift) in [(202, 2, -2.0), (101, 2, -2.0)] {
-        let r = room(unit, seed, shift, 30.0);
+/// Each (unit, seed, shift) room run of `minutes` ends within 3 deg of the
+/// truth, its std covering 99 % of the running samples.
+fn learnt(cases: &[(u64, u64, f64)], minutes: f64) {
+    for &(unit, seed, shift) in cases {
+        let r = room(unit, seed, shift, minutes);
         assert!(
             r.final_error_deg.abs() < 3.0,
             "unit {unit}, seed {seed}, shift {shift}: final error {:.2} deg",
@@ -72,18 +70,14 @@ fn a_bias_in_motion_beyond_the_prior_is_learnt_and_the_motion_before_corrected()
 }
 
 #[test]
+fn a_bias_in_motion_beyond_the_prior_is_learnt_and_the_motion_before_corrected() {
+    // 2 deg/s at the robot's vibration: the fast first run of room seed 2
+    // implies about 3 deg/s, beyond the prior's 3 standard deviations, and
+    // drift elimination locked the heading 45 deg off (std 2.7 deg).
+    learnt(&[(202, 2, -2.0), (101, 2, -2.0)], 30.0);
+}
+
+#[test]
 fn a_bias_in_motion_beyond_the_band_is_learnt_from_the_fans_pauses() {
-    for (unit, seed, shift) in [(101, 9, -1.6), (55, 9, 1.2), (202, 4, -1.2)] {
-        let r = room(unit, seed, shift, 20.0);
-        assert!(
-            r.final_error_deg.abs() < 3.0,
-            "unit {unit}, seed {seed}, shift {shift}: final error {:.2} deg",
-            r.final_error_deg
-        );
-        assert!(
-            r.coverage >= 0.99,
-            "unit {unit}, seed {seed}, shift {shift}: coverage {:.1} %",
-            100.0 * r.coverage
-        );
-    }
+    learnt(&[(101, 9, -1.6), (55, 9, 1.2), (202, 4, -1.2)], 20.0);
 }
