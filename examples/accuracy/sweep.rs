@@ -129,9 +129,25 @@ impl World {
         switch_off_by("L3GD20D_CAL_OFF", &mut spin)?;
         switch_off_by("L3GD20D_CAL_OFF", &mut low)?;
         let inputs = [input(&spin, "spin"), input(&low, "seed test")];
-        fit(&inputs, &FitOptions::default())
-            .map(|f| f.calibration())
-            .map_err(|e| e.to_string())
+        let f = fit(&inputs, &FitOptions::default()).map_err(|e| e.to_string())?;
+        // Diagnosis: L3GD20D_SWEEP_CAL_Z=1 prints the fit's bias in motion at
+        // the spin's turning vibration against the truth, in its standard
+        // errors (as `coverage` does for its own units).
+        if std::env::var_os("L3GD20D_SWEEP_CAL_Z").is_some() {
+            let v = turning_vibration(&inputs[0], spin.odr_hz);
+            let kv = f.k_vibration.map_or(0.0, |e| e.value);
+            let mb = f.k0_dps.value + kv * v;
+            let se = f.motion_bias_se_at(v).unwrap_or(0.0);
+            let truth = self.shift;
+            let kv_se = f.k_vibration.and_then(|e| e.std_err).unwrap_or(f64::NAN);
+            eprintln!(
+                "cal-z unit={} seed={seed} vibration={v:.2} bias={mb:.4} se={se:.4} truth={truth} \
+                 z={:.2} k_vibration={kv:.5}+-{kv_se:.5}",
+                self.unit_seed,
+                (mb - truth) / se,
+            );
+        }
+        Ok(f.calibration())
     }
 }
 
@@ -165,7 +181,16 @@ fn replay_world(
     edit(&mut spec)?;
     let (recs, device, profile) = records(&spec);
     let calibration = match case {
-        Case::RobotCalibrated | Case::RoomCalibrated => Some(edit_cal(w.calibrate(seed)?)?),
+        Case::RobotCalibrated | Case::RoomCalibrated => Some(edit_cal({
+            let mut c = w.calibrate(seed)?;
+            // Diagnosis: L3GD20D_SWEEP_TABLE_STD_SCALE=F multiplies the
+            // table's stated std (how far the pipeline trusts it against
+            // what it learns online).
+            if let Some(f) = env_f64("L3GD20D_SWEEP_TABLE_STD_SCALE")? {
+                c.motion_bias_std_dps = c.motion_bias_std_dps.map(|s| s * f);
+            }
+            c
+        })?),
         Case::Robot | Case::Room => None,
     };
     let mut h: Box<dyn Heading> = Method::Full.build(&device, calibration.as_ref(), 0.0);
@@ -219,7 +244,9 @@ fn run_one(case: Case, w: &World, seed: u64, minutes: f64) -> Outcome {
 /// sources off in the test run / the calibration runs,
 /// `L3GD20D_SWEEP_VIBRATION=DPS` sets the test run's vibration level and
 /// `L3GD20D_SWEEP_EXACT_TABLE=1|nostop` gives the pipeline the true table
-/// ([`exact_table`]).
+/// ([`exact_table`]); `L3GD20D_SWEEP_TABLE_STD_SCALE=F` multiplies the
+/// fitted table's std and `L3GD20D_SWEEP_CAL_Z=1` prints the fit's bias in
+/// motion against the truth in standard errors (both in the sweep too).
 pub(super) fn trace(p: &[u64]) -> Result<(), String> {
     let case = *Case::ALL.get(p[0] as usize).ok_or("CASE < 4")?;
     let kind = [Kind::VibrationPower, Kind::Constant][p[1].min(1) as usize];

@@ -35,6 +35,10 @@ pub(super) struct Chunk {
     pub starts: f64,
     /// Index of the recording it comes from.
     pub file: usize,
+    /// Time of its last sample after the middle of its recording's
+    /// start-up window, s: how long the still bias has had to wander from
+    /// the start-up mean every row is measured against.
+    pub at_s: f64,
 }
 
 impl Chunk {
@@ -47,6 +51,7 @@ impl Chunk {
         self.rate_change += o.rate_change;
         self.stops += o.stops;
         self.starts += o.starts;
+        self.at_s = self.at_s.max(o.at_s);
     }
 }
 
@@ -151,6 +156,7 @@ pub(super) fn cut(recordings: &[SegmentedRecording], a: [f64; 2], opts: &FitOpti
         let mut open: Option<Opened> = None;
         // The still start-up comes before d.start.
         let mut was_still = true;
+        let startup_mid_s = 0.5 * (recs[0].t_s + recs[d.start.saturating_sub(1)].t_s);
         for i in d.start..recs.len() {
             let w = d.w(i);
             vib.push([w[0] - a[0] * w[2], w[1] - a[1] * w[2]]);
@@ -200,6 +206,7 @@ pub(super) fn cut(recordings: &[SegmentedRecording], a: [f64; 2], opts: &FitOpti
                 temp: temp * dt,
                 rate_change,
                 file,
+                at_s: (recs[i].t_s - startup_mid_s).max(0.0),
                 ..Chunk::default()
             };
             let target = if with_truth { &mut chunk } else { &mut whole };

@@ -222,6 +222,8 @@ struct Row {
     w: f64,
     file: usize,
     t: f64,
+    /// When the row ends after its recording's start-up mean, s.
+    at: f64,
 }
 
 impl Rows {
@@ -270,6 +272,7 @@ impl Rows {
                 w: 1.0 / c.t,
                 file: c.file,
                 t: c.t,
+                at: c.at_s,
             });
         }
         rows
@@ -437,7 +440,7 @@ fn regress(
     let sol = normal.solve(cols).ok_or(CalibError::DegenerateRows)?;
     let rss = normal.residual(cols, sol.beta.as_slice());
     let dof = normal.rows as f64 - cols.len() as f64;
-    let cov = (dof > 0.0).then(|| covariance(rows, cols, &sol, startup_se));
+    let cov = (dof > 0.0).then(|| covariance(rows, cols, &sol, startup_se, wander_q(opts)));
     let est = |col: usize| -> Option<Estimate> {
         let k = cols.iter().position(|&c| c == col)?;
         Some(Estimate::fitted(
@@ -492,7 +495,20 @@ fn stop_sum(
     Some(Estimate::fitted(beta[a] + beta[b], se))
 }
 
-/// The covariance of the estimates, from two sources the plain residual
+/// How fast the still bias wanders from a recording's start-up mean,
+/// (deg/s)^2 per s: the pipeline's own bias random walk
+/// (`[pipeline.kalman] bias_rw_dps_per_sqrt_s`, squared).
+fn wander_q(opts: &FitOptions) -> f64 {
+    let rw = match &opts.classifier {
+        Classifier::Pipeline(cfg) => cfg.kalman.bias_rw_dps_per_sqrt_s,
+        Classifier::Paper => {
+            crate::pipeline::kalman::KalmanConfig::default().bias_rw_dps_per_sqrt_s
+        }
+    };
+    if rw.is_finite() { rw * rw } else { 0.0 }
+}
+
+/// The covariance of the estimates, from three sources the plain residual
 /// formula misses:
 /// - the rows of one recording are correlated (the still bias wanders over
 ///   minutes, so neighbouring chunks err alike): a heteroscedasticity and
@@ -500,12 +516,23 @@ fn stop_sum(
 ///   [`CORRELATION_SPAN_S`]) sandwich within each recording;
 /// - every row of a recording is relative to its start-up mean, whose own
 ///   error `startup_se` (deg/s) shifts all of them by se x T: its effect on
-///   the estimates is exact, A^-1 (sum of that recording's w x T) se.
+///   the estimates is exact, A^-1 (sum of that recording's w x T) se;
+/// - after the start-up the still bias wanders away from that mean (a
+///   random walk of `q` (deg/s)^2 per s: variance q x t at t s after it),
+///   and a wander slow against a recording's length leaves no trace in its
+///   residuals, since the fit takes it for motion bias (on the simulator's
+///   units, whose bias wanders by 0.01-0.02 dps over minutes, the
+///   standard errors of the bias in motion were 2.3 times too small without
+///   it, over the accuracy sweep's calibrations). Row i of a recording errs
+///   by b(at_i) T_i, and cov(b(s), b(t)) = q min(s, t), so the recording
+///   adds A^-1 (q sum_k (at_k - at_(k-1)) S_k S_k^T) A^-1, S_k the sum of
+///   w x T x the row over the rows from k on (in time order).
 fn covariance(
     rows: &Rows,
     cols: &[usize],
     sol: &super::lsq::Solution,
     startup_se: &[f64],
+    q: f64,
 ) -> nalgebra::DMatrix<f64> {
     use nalgebra::{DMatrix, DVector};
     let n = cols.len();
@@ -513,6 +540,7 @@ fn covariance(
     // Scores g = w x e per row, in order.
     let mut meat = DMatrix::<f64>::zeros(n, n);
     let mut shift: Vec<DVector<f64>> = vec![DVector::zeros(n); startup_se.len()];
+    let mut wander = DMatrix::<f64>::zeros(n, n);
     let mut start = 0;
     let each = &rows.each;
     while start < each.len() {
@@ -541,6 +569,21 @@ fn covariance(
                 meat += (gi * gj.transpose() + gj * gi.transpose()) * k;
             }
         }
+        if q > 0.0 {
+            let mut tail = DVector::<f64>::zeros(n);
+            let mut later = f64::INFINITY;
+            for r in block.iter().rev() {
+                // Going back in time: the rows from this one on.
+                if later.is_finite() {
+                    wander += &tail * tail.transpose() * (q * (later - r.at).max(0.0));
+                }
+                for k in 0..n {
+                    tail[k] += r.w * r.x[cols[k]] * r.t;
+                }
+                later = r.at;
+            }
+            wander += &tail * tail.transpose() * (q * later.max(0.0));
+        }
         if let Some(s) = shift.get_mut(file) {
             for r in block {
                 for k in 0..n {
@@ -558,6 +601,7 @@ fn covariance(
         let d = ainv * s * *se;
         cov += &d * d.transpose();
     }
+    cov += ainv * wander * ainv;
     cov
 }
 
@@ -614,6 +658,42 @@ mod tests {
         let first = regress(&rows, &cols, &opts, &[0.0]).unwrap();
         let r = fit_stops(&rows, c, &opts, &cols, &[0.0], first, &mut notes).unwrap();
         (r, notes)
+    }
+
+    #[test]
+    fn the_still_bias_wander_after_start_up_widens_k0_as_a_random_walks_mean() {
+        // N rows of 1 s at 1..N s after the start-up mean, k0 alone: a
+        // random walk of q per s adds q (N + 1)(2N + 1) / 6N to k0's
+        // variance (the variance of its mean over the rows), whatever the
+        // residuals say; rows all at 0 s add nothing.
+        let n = 50;
+        let mut c = Chunks::default();
+        for i in 0..n {
+            c.rows.push(chunk::Chunk {
+                meas: 0.3 + 0.01 * ((i * 7) % 5) as f64,
+                t: 1.0,
+                at_s: (i + 1) as f64,
+                ..chunk::Chunk::default()
+            });
+        }
+        let opts = FitOptions::default();
+        let rows = Rows::new(&c, &opts.fixed, None);
+        let sol = rows.normal.solve(&[K0]).unwrap();
+        let q = 1e-6;
+        let with = covariance(&rows, &[K0], &sol, &[0.0], q)[(0, 0)];
+        let without = covariance(&rows, &[K0], &sol, &[0.0], 0.0)[(0, 0)];
+        let nf = n as f64;
+        let expected = q * (nf + 1.0) * (2.0 * nf + 1.0) / (6.0 * nf);
+        let ratio = (with - without) / expected;
+        assert!((ratio - 1.0).abs() < 1e-9, "{ratio}");
+        for r in &mut c.rows {
+            r.at_s = 0.0;
+        }
+        let rows = Rows::new(&c, &opts.fixed, None);
+        let at_start = covariance(&rows, &[K0], &sol, &[0.0], q)[(0, 0)];
+        assert!((at_start - without).abs() < 1e-15, "{at_start} {without}");
+        // The default options take the pipeline's bias random walk.
+        assert_eq!(wander_q(&opts), 1e-6);
     }
 
     #[test]
