@@ -484,6 +484,14 @@ pub fn pipeline_ranges(p: &PipelineConfig) -> Vec<(&'static str, f64, f64, f64, 
             1.0,
             "",
         ),
+        // Added with issue 16 (a saturated z axis); last too.
+        (
+            "uncertainty.saturation_excess_share",
+            un.saturation_excess_share,
+            0.0,
+            100.0,
+            "",
+        ),
     ];
     if let Some(r) = hde.reference_deg {
         v.push(("hde.reference_deg", r, -360.0, 360.0, "deg"));

@@ -15,6 +15,8 @@ pub struct Decoded {
     pub temp_rel_c: f64,
     /// At least one axis at full scale (+32767 or -32768).
     pub saturated: bool,
+    /// The z axis at full scale: the yaw rate read is a bound, not the rate.
+    pub saturated_z: bool,
 }
 
 /// Counts x sensitivity; the first temperature reading is the reference.
@@ -46,6 +48,7 @@ impl Decoder {
             temp_abs_c,
             temp_rel_c: temp_abs_c - temp0,
             saturated: s.raw.iter().any(|&c| c == i16::MAX || c == i16::MIN),
+            saturated_z: s.raw[2] == i16::MAX || s.raw[2] == i16::MIN,
         }
     }
 }
@@ -89,5 +92,7 @@ mod tests {
         assert!(d.step(&sample([0, i16::MIN, 0], 0)).saturated);
         assert!(d.step(&sample([0, 0, i16::MAX], 0)).saturated);
         assert!(!d.step(&sample([0, 0, i16::MAX - 1], 0)).saturated);
+        assert!(d.step(&sample([0, 0, i16::MIN], 0)).saturated_z);
+        assert!(!d.step(&sample([i16::MAX, 0, 0], 0)).saturated_z);
     }
 }

@@ -401,6 +401,7 @@ impl Running {
             rate,
             motors: motors && unit.config.motion_bias.enabled,
             gap_s,
+            saturated_dps: if d.saturated_z { d.w[2].abs() } else { 0.0 },
         });
         self.learn_zero_rate(motion == Motion::Straight && motors, unit, m, rate);
         // 14. heading drift elimination.

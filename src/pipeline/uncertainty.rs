@@ -30,7 +30,15 @@
 //!   up to half a period, less the chip's low-pass lag, which the pipeline
 //!   does not know (a quarter of a period at 95-380 Hz with the datasheet's
 //!   bandwidths): `timing_periods` x the period x the rate, while turning
-//!   only (it does not accumulate: the lead is gone when the turn ends).
+//!   only (it does not accumulate: the lead is gone when the turn ends);
+//! - **saturation**: while z reads full scale the robot turns faster than
+//!   the chip measures, and the bias subtracted from a clipped reading is
+//!   not in it either: the rotation beyond the reading, up to
+//!   `saturation_excess_share` of it (default 1: a true rate up to twice the
+//!   full scale), at 3 sigma, summed linearly (one sign through a turn).
+//!   Nothing measures it afterwards but a pull. On the paper's test at 300
+//!   deg/s (250 dps full scale) the heading ended 23-193 deg off with the
+//!   std covering 2-26 % of the samples; now 99-100 %, DEGRADED.
 //!
 //! Drift elimination's pull shrinks every part by the fraction it removes
 //! and leaves `wall_std_deg` (how straight a robot runs along its wall). The
@@ -68,6 +76,11 @@ pub struct UncertaintyConfig {
     /// low-pass lag); times the rate, it is the heading's uncertainty in a
     /// turn. Default 0.5.
     pub timing_periods: f64,
+    /// While the z axis reads full scale the robot turns faster than the
+    /// chip measures, by an unknown amount: the std covers (at 3 sigma) a
+    /// true rate beyond the reading by this share of it. Default 1 (up to
+    /// twice the full scale).
+    pub saturation_excess_share: f64,
 }
 
 impl Default for UncertaintyConfig {
@@ -79,6 +92,7 @@ impl Default for UncertaintyConfig {
             wall_std_deg: 1.0,
             gap_rate_dps: 2.0,
             timing_periods: 0.5,
+            saturation_excess_share: 1.0,
         }
     }
 }
@@ -112,6 +126,10 @@ pub struct Budget {
     /// The timebase's part at this sample (rate x period x
     /// `timing_periods`), degrees; 0 while still.
     timing_deg: f64,
+    /// The rotation the chip may not have measured while z read full scale
+    /// (the reading x `saturation_excess_share` x the time, over 3: one
+    /// sign through a turn, so summed linearly), degrees.
+    saturated_deg: f64,
 }
 
 /// One moving sample as the budget sees it.
@@ -124,6 +142,9 @@ pub struct MovingStep {
     pub motors: bool,
     /// Time missing before this sample beyond one period, s (0 without a gap).
     pub gap_s: f64,
+    /// |z rate| read at full scale, deg/s (0 when z is not saturated): the
+    /// true rate is beyond it.
+    pub saturated_dps: f64,
 }
 
 impl Budget {
@@ -140,6 +161,7 @@ impl Budget {
             wall_deg: 0.0,
             reference_std_deg: 0.0,
             timing_deg: 0.0,
+            saturated_deg: 0.0,
         }
     }
 
@@ -172,6 +194,9 @@ impl Budget {
             let r = finite_nonneg(self.cfg.gap_rate_dps) + 0.5 * s.rate.abs();
             self.gap_var += (r * gap).powi(2);
         }
+        self.saturated_deg +=
+            finite_nonneg(self.cfg.saturation_excess_share) * finite_nonneg(s.saturated_dps) * dt
+                / 3.0;
     }
 
     /// A still sample: the heading is frozen, its time does not matter.
@@ -237,6 +262,7 @@ impl Budget {
         self.since_discrepancy_s *= keep;
         self.turned_deg *= keep;
         self.gap_var *= keep * keep;
+        self.saturated_deg *= keep;
         let wall = finite_nonneg(self.cfg.wall_std_deg).hypot(self.reference_std_deg);
         self.wall_deg = keep * self.wall_deg + f * wall;
     }
@@ -292,6 +318,7 @@ impl Budget {
             + mb * mb
             + sc * sc
             + self.gap_var
+            + self.saturated_deg * self.saturated_deg
             + self.wall_deg * self.wall_deg
             + self.timing_deg * self.timing_deg;
         v.sqrt().max(MIN_STD_DEG)
@@ -312,6 +339,7 @@ mod tests {
             rate,
             motors,
             gap_s: 0.0,
+            saturated_dps: 0.0,
         }
     }
 
@@ -431,6 +459,42 @@ mod tests {
         }
         let s = b.heading_std(0.0, 0.5, 0.0, None);
         assert!((s - 5f64.sqrt()).abs() < 0.02, "{s}");
+    }
+
+    #[test]
+    fn a_saturated_z_covers_a_rate_beyond_the_reading_linearly_until_a_pull() {
+        let mut b = Budget::new(UncertaintyConfig::default());
+        // 0.3 s at a full-scale reading of 286.7 deg/s: a true rate up to
+        // twice it leaves up to 86 deg unmeasured, covered at 3 sigma (the
+        // steps' rate 0 keeps the timebase's part out).
+        for _ in 0..30 {
+            b.moving(&MovingStep {
+                saturated_dps: 286.7,
+                ..step(true, 0.0)
+            });
+        }
+        let s = b.heading_std(0.0, 0.0, 0.0, None);
+        assert!((3.0 * s - 286.7 * 0.3).abs() < 1e-6, "{s}");
+        // One sign through a turn: a second turn adds linearly.
+        for _ in 0..30 {
+            b.moving(&MovingStep {
+                saturated_dps: 286.7,
+                ..step(true, 0.0)
+            });
+        }
+        let s2 = b.heading_std(0.0, 0.0, 0.0, None);
+        assert!((s2 - 2.0 * s).abs() < 1e-6, "{s2}");
+        b.pulled(0.75);
+        assert!((b.heading_std(0.0, 0.0, 0.0, None) - 0.25 * s2).abs() < 0.3);
+        let mut trust = Budget::new(UncertaintyConfig {
+            saturation_excess_share: 0.0,
+            ..UncertaintyConfig::default()
+        });
+        trust.moving(&MovingStep {
+            saturated_dps: 286.7,
+            ..step(true, 0.0)
+        });
+        assert!(trust.heading_std(0.0, 0.0, 0.0, None) < 0.1);
     }
 
     #[test]
