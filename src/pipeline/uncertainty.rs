@@ -177,6 +177,7 @@ impl Budget {
     }
 
     /// One moving sample.
+    #[inline]
     pub fn moving(&mut self, s: &MovingStep) {
         let dt = finite_nonneg(s.dt);
         if s.motors {
@@ -194,9 +195,11 @@ impl Budget {
             let r = finite_nonneg(self.cfg.gap_rate_dps) + 0.5 * s.rate.abs();
             self.gap_var += (r * gap).powi(2);
         }
-        self.saturated_deg +=
-            finite_nonneg(self.cfg.saturation_excess_share) * finite_nonneg(s.saturated_dps) * dt
-                / 3.0;
+        // Rare: a clipped z (false for a NaN).
+        if s.saturated_dps > 0.0 {
+            let share = finite_nonneg(self.cfg.saturation_excess_share);
+            self.saturated_deg += share * finite_nonneg(s.saturated_dps) * dt / 3.0;
+        }
     }
 
     /// A still sample: the heading is frozen, its time does not matter.
