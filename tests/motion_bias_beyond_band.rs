@@ -6,10 +6,11 @@
 //! Refusing every such period left the motion bias unlearnt: the heading
 //! went 110-180 deg off (and its std covered only 35-86 % of the samples).
 
+use l3gd20d::evaluate::Coverage;
 use l3gd20d::pipeline::{DeviceInfo, Pipeline, PipelineConfig, PipelineInit};
 use l3gd20d::recording::Record;
 use l3gd20d::replay::record_to_sample;
-use l3gd20d::sample::{Flags, wrap_deg};
+use l3gd20d::sample::wrap_deg;
 use l3gd20d::sim::{ProfileKind, SimSpec, UnitParams, simulate_records};
 
 struct Run {
@@ -33,21 +34,18 @@ fn room(unit_seed: u64, seed: u64, shift_dps: f64, minutes: f64) -> Run {
     };
     let recs: Vec<Record> = simulate_records(&spec).collect();
     let mut p = Pipeline::new(PipelineConfig::default(), device, PipelineInit::default());
-    let (mut running, mut covered, mut last) = (0usize, 0usize, 0.0);
+    let (mut coverage, mut last) = (Coverage::default(), 0.0);
     for r in &recs {
         let o = p.push(&record_to_sample(r));
         let truth = r.truth_heading_deg.expect("the simulator writes the truth");
         let e = wrap_deg(o.heading_deg - truth);
         assert!(e.is_finite() && o.heading_std_deg.is_finite());
-        if !o.flags.contains(Flags::CALIBRATING) {
-            running += 1;
-            covered += usize::from(e.abs() <= 3.0 * o.heading_std_deg);
-        }
+        coverage.push(e, &o);
         last = e;
     }
     Run {
         final_error_deg: last,
-        coverage: covered as f64 / running.max(1) as f64,
+        coverage: coverage.covered as f64 / coverage.running.max(1) as f64,
     }
 }
 

@@ -8,6 +8,7 @@
 //! rate up to twice the reading while z is clipped
 //! (`saturation_excess_share`), so the heading is DEGRADED and covered.
 
+use l3gd20d::evaluate::Coverage;
 use l3gd20d::pipeline::{DeviceInfo, Pipeline, PipelineConfig, PipelineInit};
 use l3gd20d::replay::record_to_sample;
 use l3gd20d::sample::{Flags, wrap_deg};
@@ -34,7 +35,8 @@ fn paper_test(unit_seed: u64, rate_dps: f64, cfg: PipelineConfig) -> Run {
         odr_hz: spec.odr_hz,
     };
     let mut p = Pipeline::new(cfg, device, PipelineInit::default());
-    let (mut running, mut covered, mut after, mut degraded, mut saturated) = (0, 0, 0, 0, 0);
+    let mut coverage = Coverage::default();
+    let (mut after, mut degraded, mut saturated) = (0, 0, 0);
     let mut last = 0.0;
     for r in simulate_records(&spec) {
         let o = p.push(&record_to_sample(&r));
@@ -42,19 +44,16 @@ fn paper_test(unit_seed: u64, rate_dps: f64, cfg: PipelineConfig) -> Run {
         let e = wrap_deg(o.heading_deg - truth);
         assert!(e.is_finite() && o.heading_std_deg.is_finite());
         saturated += usize::from(o.flags.contains(Flags::SATURATED));
-        if !o.flags.contains(Flags::CALIBRATING) {
-            running += 1;
-            covered += usize::from(e.abs() <= 3.0 * o.heading_std_deg);
-            if saturated > 0 {
-                after += 1;
-                degraded += usize::from(o.flags.contains(Flags::DEGRADED));
-            }
+        coverage.push(e, &o);
+        if saturated > 0 && !o.flags.contains(Flags::CALIBRATING) {
+            after += 1;
+            degraded += usize::from(o.flags.contains(Flags::DEGRADED));
         }
         last = e;
     }
     Run {
         final_error_deg: last,
-        coverage: covered as f64 / running.max(1) as f64,
+        coverage: coverage.covered as f64 / coverage.running.max(1) as f64,
         degraded_after: degraded as f64 / after.max(1) as f64,
         saturated,
     }

@@ -135,9 +135,9 @@ impl World {
         // errors (as `coverage` does for its own units).
         if std::env::var_os("L3GD20D_SWEEP_CAL_Z").is_some() {
             let v = turning_vibration(&inputs[0], spin.odr_hz);
-            let kv = f.k_vibration.map_or(0.0, |e| e.value);
-            let mb = f.k0_dps.value + kv * v;
+            let mb = f.motion_bias_at(v);
             let se = f.motion_bias_se_at(v).unwrap_or(0.0);
+            let kv = f.k_vibration.map_or(0.0, |e| e.value);
             let truth = self.shift;
             let kv_se = f.k_vibration.and_then(|e| e.std_err).unwrap_or(f64::NAN);
             eprintln!(
@@ -593,8 +593,7 @@ pub(super) fn coverage(args: &Args, fan: bool) {
                 // The simulator's shift is defined at the robot's rocking
                 // level, which the spin runs at.
                 let v = turning_vibration(&inputs[0], spin.odr_hz);
-                let kv = f.k_vibration.map_or(0.0, |e| e.value);
-                let mb = f.k0_dps.value + kv * v;
+                let mb = f.motion_bias_at(v);
                 // k0's and k_vibration's correlation counted.
                 let mb_se = f.motion_bias_se_at(v).unwrap_or(0.0);
                 let t = |e: &l3gd20d::calib::Estimate, truth: f64| {

@@ -570,13 +570,12 @@ fn covariance(
             }
         }
         if q > 0.0 {
+            // Going back in time, `tail` sums the rows after this one (none
+            // after the last, whose own interval is then empty).
             let mut tail = DVector::<f64>::zeros(n);
-            let mut later = f64::INFINITY;
+            let mut later = block[block.len() - 1].at;
             for r in block.iter().rev() {
-                // Going back in time: the rows from this one on.
-                if later.is_finite() {
-                    wander += &tail * tail.transpose() * (q * (later - r.at).max(0.0));
-                }
+                wander += &tail * tail.transpose() * (q * (later - r.at).max(0.0));
                 for k in 0..n {
                     tail[k] += r.w * r.x[cols[k]] * r.t;
                 }

@@ -100,8 +100,7 @@ impl Fitted {
         let point = |v: f64| MotionBiasPoint {
             vibration: v,
             temperature_c: 0.0,
-            offset_dps: (self.k0_dps.value + self.k_vibration.map_or(0.0, |e| e.value) * v)
-                / self.scale_z.value,
+            offset_dps: self.motion_bias_at(v) / self.scale_z.value,
         };
         let (lo, hi) = self.vibration_range;
         // The fit is a line in the vibration: the table holds it from the
@@ -148,6 +147,12 @@ impl Fitted {
             .k_vibration
             .map_or(Some(0.0), |e| e.std_err.map(|s| s * self.vibration_range.1))?;
         Some(k0.hypot(kv) / self.scale_z.value)
+    }
+
+    /// The bias in motion `k0 + k_vibration x vibration`, deg/s (measured
+    /// units; the table divides it by `scale_z`).
+    pub fn motion_bias_at(&self, vibration: f64) -> f64 {
+        self.k0_dps.value + self.k_vibration.map_or(0.0, |e| e.value) * vibration
     }
 
     /// Standard error of `k0 + k_vibration x vibration`, deg/s (measured

@@ -39,6 +39,7 @@ impl Decoder {
         let k = self.sensitivity_dps;
         let temp_abs_c = -f64::from(s.temp_raw);
         let temp0 = *self.temp0.get_or_insert(temp_abs_c);
+        let full_scale = |c: i16| c == i16::MAX || c == i16::MIN;
         Decoded {
             w: [
                 f64::from(s.raw[0]) * k,
@@ -47,8 +48,8 @@ impl Decoder {
             ],
             temp_abs_c,
             temp_rel_c: temp_abs_c - temp0,
-            saturated: s.raw.iter().any(|&c| c == i16::MAX || c == i16::MIN),
-            saturated_z: s.raw[2] == i16::MAX || s.raw[2] == i16::MIN,
+            saturated: s.raw.iter().any(|&c| full_scale(c)),
+            saturated_z: full_scale(s.raw[2]),
         }
     }
 }
