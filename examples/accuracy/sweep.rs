@@ -141,9 +141,11 @@ impl World {
             let truth = self.shift;
             let kv_se = f.k_vibration.and_then(|e| e.std_err).unwrap_or(f64::NAN);
             eprintln!(
-                "cal-z unit={} seed={seed} vibration={v:.2} bias={mb:.4} se={se:.4} truth={truth} \
-                 z={:.2} k_vibration={kv:.5}+-{kv_se:.5}",
+                "cal-z unit={} seed={seed} kind={} fan={} vibration={v:.2} bias={mb:.4} se={se:.4} \
+                 truth={truth} z={:.2} k_vibration={kv:.5}+-{kv_se:.5}",
                 self.unit_seed,
+                self.kind.name().replace(' ', "_"),
+                self.fan,
                 (mb - truth) / se,
             );
         }
@@ -213,8 +215,10 @@ fn exact_table(mut c: Calibration, w: &World, how: &str) -> Result<Calibration, 
             "L3GD20D_SWEEP_EXACT_TABLE: only for KIND 1 (constant while motors run)".into(),
         );
     }
+    // In the pipeline's units: after the calibration's z scale.
+    let scale_z = c.scale[2];
     for p in &mut c.motion_bias {
-        p.offset_dps = w.shift;
+        p.offset_dps = w.shift * scale_z;
     }
     match how {
         "nostop" => c.motion_bias_stop_deg = None,
