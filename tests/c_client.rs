@@ -120,7 +120,10 @@ impl Drop for Daemon {
     }
 }
 
-fn run_example(exe: &Path, prefix: &str, lib: &Path) {
+/// Runs a subscriber example against the daemon; on failure the message
+/// holds the daemon's log too (a sequence gap the example reports is a
+/// publish the daemon logged as failed, or the example not reading).
+fn run_example(exe: &Path, prefix: &str, lib: &Path, daemon_log: &Path) {
     let out = Command::new(exe)
         .args([prefix, "200"])
         .env("LD_LIBRARY_PATH", lib)
@@ -133,13 +136,18 @@ fn run_example(exe: &Path, prefix: &str, lib: &Path) {
         String::from_utf8_lossy(&out.stderr)
     );
     eprintln!("{}: {}\n{text}", exe.display(), out.status);
+    let log = || {
+        std::fs::read_to_string(daemon_log)
+            .unwrap_or_else(|e| format!("(no daemon log {}: {e})", daemon_log.display()))
+    };
     assert!(
         out.status.success(),
-        "{} failed ({}):\n{text}",
+        "{} failed ({}):\n{text}\ndaemon log:\n{}",
         exe.display(),
-        out.status
+        out.status,
+        log()
     );
-    assert!(text.contains("PASS"), "{text}");
+    assert!(text.contains("PASS"), "{text}\ndaemon log:\n{}", log());
 }
 
 #[test]
@@ -189,7 +197,8 @@ fn c_and_cpp_examples_build_against_the_installed_layout_and_pass_against_the_da
     let config = dir.path().join("l3gd20d.toml");
     std::fs::write(&config, "[pipeline]\nstartup_s = 1.0\n").unwrap();
     let service_prefix = format!("l3gd20d-test-{}-c-client", std::process::id());
-    let log = std::fs::File::create(dir.path().join("daemon.log")).unwrap();
+    let log_path = dir.path().join("daemon.log");
+    let log = std::fs::File::create(&log_path).unwrap();
     let _daemon = Daemon(
         Command::new(BIN)
             // A robot standing still: the start-up calibration and the
@@ -204,14 +213,20 @@ fn c_and_cpp_examples_build_against_the_installed_layout_and_pass_against_the_da
     );
     let lib = prefix.join("lib");
     // C++ and Rust first: the C example ends with a re-calibration.
-    run_example(&cpp_exe, &service_prefix, &lib);
+    run_example(&cpp_exe, &service_prefix, &lib, &log_path);
     run_example(
         &profile_dir.join("examples/subscribe"),
         &service_prefix,
         &lib,
+        &log_path,
     );
-    run_example(&c_exe, &service_prefix, &lib);
-    run_example(&static_exe, &service_prefix, Path::new("/nonexistent"));
+    run_example(&c_exe, &service_prefix, &lib, &log_path);
+    run_example(
+        &static_exe,
+        &service_prefix,
+        Path::new("/nonexistent"),
+        &log_path,
+    );
 }
 
 /// The README's Subscribing section shows C, C++ and Rust as lines of the
