@@ -84,6 +84,25 @@ fn turning_beyond_the_full_scale_is_degraded_and_covered_by_the_std() {
 }
 
 #[test]
+fn a_clipped_turn_that_start_up_counted_is_covered_too() {
+    // At 500 deg/s the first turn is well into its clipped part when the
+    // start-up window, still until then, is judged: start-up counts that
+    // block's rotation, and the running phase starts 76 deg off. The
+    // running phase's std used to start from the bias alone (2.5 deg) and
+    // took a second of clipped samples to catch up: 98.7 % covered. Now
+    // start-up's clipped samples count as the running phase's do.
+    for unit in [21, 22, 33] {
+        let r = paper_test(unit, 500.0, PipelineConfig::default());
+        assert!(r.saturated > 1000, "unit {unit}: {} saturated", r.saturated);
+        assert!(
+            r.coverage >= 0.995,
+            "unit {unit}: coverage {:.4}",
+            r.coverage
+        );
+    }
+}
+
+#[test]
 fn trusting_the_clipped_reading_is_what_lied() {
     // `saturation_excess_share = 0` is the std as it was: the same runs are
     // covered on a small share of their samples.

@@ -270,7 +270,8 @@ impl Phase {
             .with_zero_rate_level(startup::datasheet_zero_rate_level_dps(
                 device.sensitivity_dps,
             ))
-            .with_motion_bias(startup_motion_bias(config, calibrated, persisted)),
+            .with_motion_bias(startup_motion_bias(config, calibrated, persisted))
+            .with_saturation_share(config.uncertainty.saturation_excess_share),
         ))
     }
 }
@@ -547,6 +548,9 @@ impl Pipeline {
                     &self.unit.config.startup,
                     d.temp_abs_c,
                 );
+                if d.saturated_z {
+                    startup.clipped(d.w[2], step.dt);
+                }
                 match startup.step(&d.w, step.dt, d.temp_abs_c, table) {
                     StartupStep::Collecting { provisional, .. } => {
                         let out = HeadingOutput {

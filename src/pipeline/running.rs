@@ -127,7 +127,7 @@ impl Running {
         } else {
             0.0
         };
-        let running = Running {
+        let mut running = Running {
             result: res,
             bias: GyroBias::new(res.bias, cfg.xy_bias_tau_s),
             noise,
@@ -173,6 +173,9 @@ impl Running {
         if res.source == BiasSource::StillWindow {
             unit.temperature
                 .add_still(res.temp_abs_c, res.bias, res.still_s);
+        }
+        if res.saturated_deg > 0.0 {
+            running.budget.clipped_at_start(res.saturated_deg);
         }
         running
     }
@@ -222,7 +225,11 @@ impl Running {
         }
         out.heading_deg = self.kalman.heading();
         out.bias_dps = self.bias.z_startup_dps();
-        out.heading_std_deg = self.kalman.heading_std().max(MIN_STD_DEG);
+        out.heading_std_deg = self
+            .kalman
+            .heading_std()
+            .hypot(self.budget.saturated_deg())
+            .max(MIN_STD_DEG);
         out.motion_state = if self.frozen_heading.is_some() {
             MotionState::Still
         } else {

@@ -151,6 +151,11 @@ pub struct StartupResult {
     pub restarts: u32,
     /// The absolute temperature (`-temp_raw`) averaged over the still stretch.
     pub temp_abs_c: f64,
+    /// Of the rotation in `heading_deg`, what z samples clipped at full
+    /// scale read, |deg/s| x s: the true rotation there was larger by an
+    /// unknown amount, which the running phase's std counts as it counts its
+    /// own clipped samples (`[pipeline.uncertainty] saturation_excess_share`).
+    pub saturated_deg: f64,
 }
 
 #[derive(Clone, Copy, Debug, Default)]
@@ -656,6 +661,12 @@ pub struct Startup {
     /// Sum of dt^2 of the motion sums (the provisional std's noise term).
     moving_dt2: f64,
     block_wdt: f64,
+    /// |w_z| dt of the clipped samples in the motion sums, and in the block.
+    moving_sat: f64,
+    block_sat: f64,
+    /// The running phase's `saturation_excess_share`: the provisional std
+    /// counts the clipped samples as it does.
+    saturation_share: f64,
     restarts: u32,
     /// Zero-rate level allowed by the datasheet, deg/s.
     zero_level_dps: f64,
@@ -699,6 +710,9 @@ impl Startup {
             moving_dt: 0.0,
             moving_dt2: 0.0,
             block_wdt: 0.0,
+            moving_sat: 0.0,
+            block_sat: 0.0,
+            saturation_share: 0.0,
             restarts: 0,
             zero_level_dps: datasheet_zero_rate_level_dps(8.75e-3),
             motion_bias_std_dps: 0.0,
@@ -711,6 +725,26 @@ impl Startup {
             estimate_std: 0.0,
             last: None,
             pauses: Pauses::default(),
+        }
+    }
+
+    /// The running phase's `saturation_excess_share` (default 0: clipped
+    /// samples add nothing to the provisional std).
+    pub fn with_saturation_share(mut self, share: f64) -> Self {
+        self.saturation_share = if share.is_finite() {
+            share.max(0.0)
+        } else {
+            0.0
+        };
+        self
+    }
+
+    /// The next sample's z reading is clipped at full scale (before
+    /// [`Self::step`] of that sample): its |reading| x dt is what the motion
+    /// sums may lack beyond it.
+    pub fn clipped(&mut self, w_z: f64, dt: f64) {
+        if w_z.is_finite() && dt.is_finite() {
+            self.block_sat += w_z.abs() * dt.max(0.0);
         }
     }
 
@@ -877,6 +911,7 @@ impl Startup {
         if self.block.dur >= self.cfg.block_s.min(self.startup_s.max(1e-9)) - tol {
             let block = std::mem::take(&mut self.block);
             let wdt = std::mem::take(&mut self.block_wdt);
+            let sat = std::mem::take(&mut self.block_sat);
             let block_motion = std::mem::take(&mut self.block_motion_vs_window);
             self.block_moving = false;
             if !block_motion && self.block_is_still(&block) {
@@ -892,7 +927,7 @@ impl Startup {
                 if self.window.blocks > 0.0
                     && self.window.all.dur >= self.startup_s - self.cfg.block_s - 1e-9
                 {
-                    self.add_moving(wdt, &block);
+                    self.add_moving(wdt, sat, &block);
                     let win = self.window;
                     return self.done(self.result(&win, BiasSource::StillWindow), w, dt, true);
                 }
@@ -904,15 +939,16 @@ impl Startup {
                     self.restarts += 1;
                 }
                 self.window = WindowAcc::default();
-                self.add_moving(wdt, &block);
+                self.add_moving(wdt, sat, &block);
                 own = Some(true);
             }
         }
         if self.elapsed >= self.timeout_s {
             // The unjudged partial block counts as motion.
             let wdt = std::mem::take(&mut self.block_wdt);
+            let sat = std::mem::take(&mut self.block_sat);
             let block = std::mem::take(&mut self.block);
-            self.add_moving(wdt, &block);
+            self.add_moving(wdt, sat, &block);
             if self.window.all.dur > self.best.all.dur {
                 self.best = self.window;
             }
@@ -978,8 +1014,9 @@ impl Startup {
         (off, off && measured)
     }
 
-    fn add_moving(&mut self, wdt: f64, block: &Acc) {
+    fn add_moving(&mut self, wdt: f64, sat: f64, block: &Acc) {
         self.moving_wdt += wdt;
+        self.moving_sat += sat;
         self.moving_dt += block.dur;
         self.moving_dt2 += block.dt2;
     }
@@ -1018,14 +1055,20 @@ impl Startup {
         own: bool,
     ) -> Option<Provisional> {
         let with_block = self.block_moving || (self.moving_dt > 0.0 && self.block.n > 0.0);
-        let (wdt, t, dt2) = if with_block {
+        let (wdt, t, dt2, sat) = if with_block {
             (
                 self.moving_wdt + self.block_wdt,
                 self.moving_dt + self.block.dur,
                 self.moving_dt2 + self.block.dt2,
+                self.moving_sat + self.block_sat,
             )
         } else {
-            (self.moving_wdt, self.moving_dt, self.moving_dt2)
+            (
+                self.moving_wdt,
+                self.moving_dt,
+                self.moving_dt2,
+                self.moving_sat,
+            )
         };
         if !with_block && t == 0.0 && self.last.is_none() {
             // Still since the start: heading exactly 0.
@@ -1046,7 +1089,8 @@ impl Startup {
         // A scale error is a factor on the whole rotation: it acts on the
         // net heading, not on the turns back and forth.
         let bias_std = r.bias_std[2].hypot(self.motion_bias_std_dps);
-        let var = (bias_std * t).powi(2) + r.noise[2].powi(2) * dt2;
+        let clipped = self.saturation_share * sat / 3.0;
+        let var = (bias_std * t).powi(2) + r.noise[2].powi(2) * dt2 + clipped * clipped;
         self.estimate_std = (var + (PROVISIONAL_SCALE_STD * target).powi(2)).sqrt();
         let p = Provisional {
             heading_deg: target + offset,
@@ -1100,6 +1144,7 @@ impl Startup {
             bias_std_z: noise[2] * (lf_factor_z / n).sqrt(),
             lf_factor_z,
             heading_deg: self.moving_heading(bias[2]),
+            saturated_deg: self.moving_sat,
             still_s: win.all.dur,
             source,
             restarts: self.restarts,
@@ -1153,6 +1198,46 @@ mod tests {
         assert!((r.noise[0] - 0.2).abs() < 0.02, "{:?}", r.noise);
         assert!(r.heading_deg.abs() < 1e-9);
         assert!((r.still_s - 10.0).abs() < 0.02);
+    }
+
+    #[test]
+    fn clipped_motion_in_the_start_up_counts_in_the_provisional_std_and_the_result() {
+        // 9.6 s still, then a turn read at a clipped 286.7 deg/s: the block
+        // in motion closes the start-up; what the clipped samples read is in
+        // the result, and the provisional std counts a third of it.
+        let run = |share: f64| {
+            let mut st =
+                Startup::new(StartupConfig::default(), 10.0, 30.0).with_saturation_share(share);
+            let mut n = Noise(7);
+            let mut std = 0.0;
+            for i in 0..1200 {
+                let clipped = i >= 960;
+                let z = if clipped { 286.7 } else { 0.5 + 0.1 * n.next() };
+                if clipped {
+                    st.clipped(z, 0.01);
+                }
+                match st.step(&[0.1 * n.next(), 0.1 * n.next(), z], 0.01, 25.0, None) {
+                    StartupStep::Collecting {
+                        provisional: Some(p),
+                        ..
+                    } => std = p.std_deg,
+                    StartupStep::Done(r) => return (r, std),
+                    StartupStep::Collecting { .. } => {}
+                }
+            }
+            panic!("start-up did not end");
+        };
+        let (r, std) = run(1.0);
+        assert_eq!(r.source, BiasSource::StillWindow);
+        assert!(r.saturated_deg > 100.0, "{}", r.saturated_deg);
+        assert!(
+            (r.saturated_deg - r.heading_deg - 0.5 * (r.saturated_deg / 286.7)).abs() < 1.0,
+            "read {} vs heading {}",
+            r.saturated_deg,
+            r.heading_deg
+        );
+        let (_, without) = run(0.0);
+        assert!(std > without + 0.25 * r.saturated_deg, "{std} vs {without}");
     }
 
     #[test]

@@ -36,7 +36,10 @@
 //!   not in it either: the rotation beyond the reading, up to
 //!   `saturation_excess_share` of it (default 1: a true rate up to twice the
 //!   full scale), at 3 sigma, summed linearly (one sign through a turn).
-//!   Nothing measures it afterwards but a pull. On the paper's test at 300
+//!   Nothing measures it afterwards but a pull. Clipped samples the
+//!   start-up counted as motion (a turn that began as its window closed)
+//!   count from the running phase's first sample ([`Budget::clipped_at_start`]).
+//!   On the paper's test at 300
 //!   deg/s (250 dps full scale) the heading ended 23-193 deg off with the
 //!   std covering 2-26 % of the samples; now 99-100 %, DEGRADED.
 //!
@@ -170,6 +173,19 @@ impl Budget {
     /// as much.
     pub fn reference_learnt(&mut self, std_deg: f64) {
         self.reference_std_deg = finite_nonneg(std_deg);
+    }
+
+    /// Start-up counted rotation whose clipped z samples read `read_deg`
+    /// (|deg/s| x s): their excess beyond full scale counts as the running
+    /// phase's own clipped samples do.
+    pub fn clipped_at_start(&mut self, read_deg: f64) {
+        let share = finite_nonneg(self.cfg.saturation_excess_share);
+        self.saturated_deg += share * finite_nonneg(read_deg) / 3.0;
+    }
+
+    /// The std of the clipped samples' excess so far, deg.
+    pub fn saturated_deg(&self) -> f64 {
+        self.saturated_deg
     }
 
     pub fn degraded_std_deg(&self) -> f64 {
