@@ -492,6 +492,14 @@ pub fn pipeline_ranges(p: &PipelineConfig) -> Vec<(&'static str, f64, f64, f64, 
             100.0,
             "",
         ),
+        // Added with issue 15 (the early allowance under a calibration).
+        (
+            "motion_bias.zero_rate_path_calibrated_dps",
+            mb.zero_rate_path_calibrated_dps,
+            0.0,
+            10.0,
+            "deg/s",
+        ),
     ];
     if let Some(r) = hde.reference_deg {
         v.push(("hde.reference_deg", r, -360.0, 360.0, "deg"));

@@ -95,6 +95,16 @@ pub struct MotionBiasConfig {
     /// straight run does not), bounded below by this, deg/s. Equal to
     /// `zero_rate_path_dps`: a fixed allowance. Default 0.05.
     pub zero_rate_path_min_dps: f64,
+    /// The allowance until [`PATH_WINDOW`] periods are in when a
+    /// calibration's table is in force, deg/s (at most
+    /// `zero_rate_path_dps`). The table's prior is tight (its standard error
+    /// and [`CALIBRATION_WANDER_DPS`]), so periods weighed with the wide
+    /// allowance hardly move the estimate before the allowance is learnt,
+    /// while a calibrated unit's table is typically 0.015-0.025 deg/s off
+    /// and a pause measures to about 0.1. Without a table the wide
+    /// allowance holds (the estimate's prior is wide, and following early
+    /// periods sooner adds their noise). Default 0.1.
+    pub zero_rate_path_calibrated_dps: f64,
     /// A zero-rate period counts once this long (after its guards), s.
     /// Default 0.15.
     pub zero_rate_min_s: f64,
@@ -144,6 +154,7 @@ impl Default for MotionBiasConfig {
             zero_rate: true,
             zero_rate_path_dps: 0.3,
             zero_rate_path_min_dps: 0.05,
+            zero_rate_path_calibrated_dps: 0.1,
             zero_rate_min_s: 0.15,
             zero_rate_guard_s: 0.05,
             zero_rate_chunk_s: 2.0,
@@ -380,15 +391,20 @@ impl MotionBias {
     }
 
     /// The allowance for the robot's own yaw over a zero-rate period, deg/s
-    /// (1 sigma): `zero_rate_path_dps` until [`PATH_WINDOW`] periods are in,
-    /// then the rms of their excess spread, within
-    /// [`zero_rate_path_min_dps`, `zero_rate_path_dps`].
+    /// (1 sigma): `zero_rate_path_dps` until [`PATH_WINDOW`] periods are in
+    /// (`zero_rate_path_calibrated_dps` with a calibration's table), then
+    /// the rms of their excess spread, within [`zero_rate_path_min_dps`,
+    /// `zero_rate_path_dps`].
     ///
     /// [`zero_rate_path_min_dps`]: MotionBiasConfig::zero_rate_path_min_dps
     pub fn zero_rate_path(&self) -> f64 {
         let max = nonneg(self.cfg.zero_rate_path_dps);
         if self.path_n < PATH_WINDOW {
-            return max;
+            return if self.curves.is_empty() {
+                max
+            } else {
+                nonneg(self.cfg.zero_rate_path_calibrated_dps).min(max)
+            };
         }
         let min = nonneg(self.cfg.zero_rate_path_min_dps).min(max);
         let mean = self.path_excess.iter().sum::<f64>() / PATH_WINDOW as f64;
@@ -1425,14 +1441,42 @@ mod tests {
     }
 
     #[test]
+    fn the_early_allowance_is_the_calibrated_one_under_a_table() {
+        let table = [p(1.0, 0.0, -0.6)];
+        let cfg = MotionBiasConfig::default();
+        assert_eq!(MotionBias::new(cfg.clone(), &[]).zero_rate_path(), 0.3);
+        assert_eq!(MotionBias::new(cfg.clone(), &table).zero_rate_path(), 0.1);
+        // Never above the configured upper bound.
+        let narrow = MotionBiasConfig {
+            zero_rate_path_dps: 0.05,
+            ..cfg
+        };
+        assert_eq!(MotionBias::new(narrow, &table).zero_rate_path(), 0.05);
+    }
+
+    #[test]
     fn with_a_calibration_zero_rate_periods_refine_the_table_a_little() {
         let table = [p(1.0, 0.0, -0.6)];
+        // The table is 0.05 deg/s off: one period moves it part of the way
+        // (the table's prior, refine_prior_dps = 0.1, against the period's
+        // noise and the calibrated early allowance of 0.1), many move it
+        // most of the way. With the uncalibrated allowance of 0.3 one period
+        // would hardly move it.
+        let wide = MotionBiasConfig {
+            zero_rate_path_calibrated_dps: 0.3,
+            ..MotionBiasConfig::default()
+        };
+        let mut w = MotionBias::new(wide, &table);
+        w.zero_rate(&zr(0.05, 1.0));
+        assert!(
+            w.online_offset() > 0.0 && w.online_offset() < 0.01,
+            "{}",
+            w.online_offset()
+        );
         let mut m = MotionBias::new(MotionBiasConfig::default(), &table);
-        // The table is 0.05 deg/s off: one period moves it a little, many
-        // move it most of the way.
         m.zero_rate(&zr(0.05, 1.0));
         assert!(
-            m.online_offset() > 0.0 && m.online_offset() < 0.01,
+            m.online_offset() > 0.015 && m.online_offset() < 0.03,
             "{}",
             m.online_offset()
         );
