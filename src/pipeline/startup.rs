@@ -731,11 +731,7 @@ impl Startup {
     /// The running phase's `saturation_excess_share` (default 0: clipped
     /// samples add nothing to the provisional std).
     pub fn with_saturation_share(mut self, share: f64) -> Self {
-        self.saturation_share = if share.is_finite() {
-            share.max(0.0)
-        } else {
-            0.0
-        };
+        self.saturation_share = share;
         self
     }
 
@@ -1089,7 +1085,7 @@ impl Startup {
         // A scale error is a factor on the whole rotation: it acts on the
         // net heading, not on the turns back and forth.
         let bias_std = r.bias_std[2].hypot(self.motion_bias_std_dps);
-        let clipped = self.saturation_share * sat / 3.0;
+        let clipped = super::uncertainty::clipped_excess_std_deg(self.saturation_share, sat);
         let var = (bias_std * t).powi(2) + r.noise[2].powi(2) * dt2 + clipped * clipped;
         self.estimate_std = (var + (PROVISIONAL_SCALE_STD * target).powi(2)).sqrt();
         let p = Provisional {

@@ -179,8 +179,7 @@ impl Budget {
     /// (|deg/s| x s): their excess beyond full scale counts as the running
     /// phase's own clipped samples do.
     pub fn clipped_at_start(&mut self, read_deg: f64) {
-        let share = finite_nonneg(self.cfg.saturation_excess_share);
-        self.saturated_deg += share * finite_nonneg(read_deg) / 3.0;
+        self.saturated_deg += clipped_excess_std_deg(self.cfg.saturation_excess_share, read_deg);
     }
 
     /// The std of the clipped samples' excess so far, deg.
@@ -342,6 +341,14 @@ impl Budget {
             + self.timing_deg * self.timing_deg;
         v.sqrt().max(MIN_STD_DEG)
     }
+}
+
+/// The std of what clipped z samples that read `read_deg` (|deg/s| x s)
+/// may lack beyond full scale, deg: `share` (`saturation_excess_share`) of
+/// the reading at 3 sigma. Start-up's provisional std and the running
+/// phase's first one count it alike.
+pub fn clipped_excess_std_deg(share: f64, read_deg: f64) -> f64 {
+    finite_nonneg(share) * finite_nonneg(read_deg) / 3.0
 }
 
 fn finite_nonneg(v: f64) -> f64 {
