@@ -334,6 +334,13 @@ pub fn pipeline_ranges(p: &PipelineConfig) -> Vec<(&'static str, f64, f64, f64, 
         ("hde.max_curve_deg", hde.max_curve_deg, 0.0, 90.0, "deg"),
         ("hde.tau_s", hde.tau_s, 0.01, 3600.0, "s"),
         ("hde.min_vibration_k", hde.min_vibration_k, 0.0, 1000.0, ""),
+        (
+            "hde.min_rocking_dps",
+            hde.min_rocking_dps,
+            0.0,
+            100.0,
+            "deg/s",
+        ),
         ("fault.stuck_s", f.stuck_s, 0.0, 3600.0, "s"),
         (
             "fault.stuck_samples",

@@ -39,6 +39,18 @@ pub struct HdeConfig {
     /// Straight driving needs vibration above this multiple of the still
     /// noise variance of the silent axes (motors running). Default 2.
     pub min_vibration_k: f64,
+    /// ... and the silent axes rocking beyond their still noise by at least
+    /// this rms, deg/s: the motors run (the bias in motion applies, its
+    /// uncertainty grows the heading's std, zero-rate periods measure it,
+    /// drift elimination pulls). A turntable's drive rocks the sensor by a
+    /// few tenths of a deg/s (the simulator's 0.25: no vibration to
+    /// rectify, the paper's bias in motion there is its still bias); a
+    /// robot's motors by several (the simulator's 4). Below it, a turntable
+    /// whose rocking passed `min_vibration_k` took the uncalibrated robot's
+    /// prior for its bias in motion: the paper's test ended with a std of
+    /// 12-35 deg, DEGRADED on 88 % of its samples, for an error of 1-5 deg.
+    /// 0: the variance test alone. Default 0.5.
+    pub min_rocking_dps: f64,
     /// Pull only when the nearest dominant direction is unambiguous: the
     /// distance to it plus this many heading standard deviations stays
     /// within half the spacing (another direction is out of reach); 0: no
@@ -57,6 +69,7 @@ impl Default for HdeConfig {
             max_curve_deg: 2.0,
             tau_s: 2.0,
             min_vibration_k: 2.0,
+            min_rocking_dps: 0.5,
             unambiguous_sigma: 3.0,
         }
     }

@@ -1162,6 +1162,62 @@ mod tests {
         assert!((on - off).abs() < 0.01, "settling {on}, without {off}");
     }
 
+    /// 2 s still, then 60 s of turns at +-90 deg/s (2 s each way) with the
+    /// silent axes rocking at `rocking_dps` rms (13 Hz) over 0.175 deg/s of
+    /// still noise: the heading's std at the end, degrees.
+    fn std_after_turns_rocking(rocking_dps: f64, min_rocking_dps: f64) -> f64 {
+        let mut cfg = config(2.0);
+        cfg.hde.min_rocking_dps = min_rocking_dps;
+        let mut p = Pipeline::new(cfg, dev(), PipelineInit::default());
+        let mut n = Noise(31);
+        let amp = rocking_dps * std::f64::consts::SQRT_2 / 8.75e-3;
+        let mut last = HeadingOutput::default();
+        for i in 0..6200 {
+            let t = i as f64 * 0.01;
+            let (v, z) = if i < 200 {
+                (0.0, 100.0)
+            } else {
+                let turn = if (i - 200) / 200 % 2 == 0 { 1.0 } else { -1.0 };
+                let v = amp * (2.0 * std::f64::consts::PI * 13.0 * t).sin();
+                (v, 100.0 + turn * 90.0 / 8.75e-3)
+            };
+            let raw = [v, -v, z].map(|c| (c + n.counts(20.0)).round() as i16);
+            last = p.push(&sample(t, raw));
+        }
+        last.heading_std_deg
+    }
+
+    #[test]
+    fn a_turntables_rocking_is_not_the_motors_running() {
+        // 0.25 deg/s of rocking (the simulator's turntable) is twice the
+        // still noise's variance: without `min_rocking_dps` that was the
+        // motors running, and the heading's std took the uncalibrated
+        // robot's prior for the bias in motion (0.8 deg/s) over the whole
+        // minute.
+        let turntable = std_after_turns_rocking(0.25, 0.5);
+        let before = std_after_turns_rocking(0.25, 0.0);
+        let robot = std_after_turns_rocking(1.0, 0.5);
+        assert!(turntable < 6.0, "turntable {turntable}");
+        assert!(before > 20.0, "turntable as a robot {before}");
+        assert!(robot > 20.0, "robot {robot}");
+    }
+
+    #[test]
+    fn the_motors_threshold_is_the_larger_of_the_two_tests() {
+        use super::hde::HdeConfig;
+        let noise = [0.2, 0.2, 0.2];
+        let hde = HdeConfig::default();
+        // 0.04 (deg/s)^2 of still noise: 0.04 + 0.25 of rocking.
+        assert!((running::motors_vibration(&hde, noise) - 0.29).abs() < 1e-12);
+        let loud = [2.0, 2.0, 2.0];
+        assert!((running::motors_vibration(&hde, loud) - 8.0).abs() < 1e-12);
+        let off = HdeConfig {
+            min_rocking_dps: 0.0,
+            ..HdeConfig::default()
+        };
+        assert!((running::motors_vibration(&off, noise) - 0.08).abs() < 1e-12);
+    }
+
     /// A calibration whose bias in motion is `offset_dps` (one table point).
     fn bias_in_motion(offset_dps: f64) -> Calibration {
         Calibration {

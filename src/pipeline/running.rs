@@ -6,7 +6,7 @@ use super::bias::GyroBias;
 use super::decode::Decoded;
 use super::degraded::DegradedLatch;
 use super::delay::{DelayLine, delay_samples};
-use super::hde::Hde;
+use super::hde::{Hde, HdeConfig};
 use super::inclination::Inclination;
 use super::kalman::{Kalman, Motion};
 use super::learnt_reference::LearntReference;
@@ -22,6 +22,19 @@ use super::vibration::Vibration;
 use super::zero_rate::ZeroRate;
 use crate::sample::DegradedReasons;
 use crate::sample::{Flags, HeadingOutput, MotionState};
+
+/// The vibration (deg/s)^2 above which the motors run, from the silent
+/// axes' still noise (std, deg/s): `min_vibration_k` times its variance,
+/// and at least `min_rocking_dps` of rocking beyond it.
+pub(super) fn motors_vibration(cfg: &HdeConfig, noise: [f64; 3]) -> f64 {
+    let still = 0.5 * (noise[0].powi(2) + noise[1].powi(2));
+    let rocking = if cfg.min_rocking_dps.is_finite() {
+        cfg.min_rocking_dps.max(0.0).powi(2)
+    } else {
+        0.0
+    };
+    (cfg.min_vibration_k * still).max(still + rocking)
+}
 
 /// Zero-rate periods agree when their implied biases in motion differ by at
 /// most this many standard deviations of the difference (noise and path).
@@ -119,8 +132,7 @@ impl Running {
             stillness.start_still();
         }
         let lookback = delay_samples(cfg.stillness.lookback_s, period);
-        let motors_vibration =
-            cfg.hde.min_vibration_k * 0.5 * (noise[0].powi(2) + noise[1].powi(2));
+        let motors_vibration = motors_vibration(&cfg.hde, noise);
         // Without the vibration stage the motors always run.
         let rocking_floor = if cfg.vibration.enabled {
             motors_vibration
