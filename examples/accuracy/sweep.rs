@@ -250,7 +250,9 @@ fn run_one(case: Case, w: &World, seed: u64, minutes: f64) -> Outcome {
 /// `L3GD20D_SWEEP_EXACT_TABLE=1|nostop` gives the pipeline the true table
 /// ([`exact_table`]); `L3GD20D_SWEEP_TABLE_STD_SCALE=F` multiplies the
 /// fitted table's std and `L3GD20D_SWEEP_CAL_Z=1` prints the fit's bias in
-/// motion against the truth in standard errors (both in the sweep too).
+/// motion against the truth in standard errors (both in the sweep too);
+/// `L3GD20D_SWEEP_RUNS=1` prints each sweep run's final and largest error
+/// and coverage with its `CASE:KIND:FAN:SHIFT:SEED:UNIT` for this trace.
 pub(super) fn trace(p: &[u64]) -> Result<(), String> {
     let case = *Case::ALL.get(p[0] as usize).ok_or("CASE < 4")?;
     let kind = [Kind::VibrationPower, Kind::Constant][p[1].min(1) as usize];
@@ -400,6 +402,32 @@ pub(super) fn run(args: &Args) {
     .into_iter()
     .enumerate()
     .collect();
+    // Diagnosis: L3GD20D_SWEEP_RUNS=1 prints each run's figures.
+    if std::env::var_os("L3GD20D_SWEEP_RUNS").is_some() {
+        for (j, o) in &results {
+            let (c, w, si, seed) = &jobs[*j];
+            let what = match o {
+                Ok(s) => format!(
+                    "final {:.2} max {:.2} coverage {:.2} %",
+                    s.final_deg,
+                    s.max_deg,
+                    s.honesty.map_or(f64::NAN, |h| 100.0 * h.coverage)
+                ),
+                Err(e) => e.clone(),
+            };
+            eprintln!(
+                "run {}:{}:{}:{si}:{seed}:{} shift {} {what}",
+                Case::ALL.iter().position(|x| x == c).unwrap_or(0),
+                match w.kind {
+                    Kind::VibrationPower => 0,
+                    Kind::Constant => 1,
+                },
+                u8::from(w.fan),
+                w.unit_seed,
+                w.shift,
+            );
+        }
+    }
 
     println!(
         "`cargo run --release --example accuracy -- --sweep{}` ({} seed(s) x {} units per cell \

@@ -65,7 +65,10 @@ pub struct MotionBiasConfig {
     /// Default 4.
     pub refine_gate_sigma: f64,
     /// Largest online offset (and vibration slope), deg/s (safety limit).
-    /// Default 2.5: a robot's motion bias reaches 1 deg/s and more.
+    /// Default 5: a robot's motion bias reaches 1 deg/s and more, a unit
+    /// that rectifies strongly at 2-2.5 times the simulator's vibration 2.6-4
+    /// (at 2.5 the estimate stopped there: the room at -2 deg/s of shift
+    /// ended 4.75 / 5.44 deg off at the median of its cells, now 3.7).
     pub refine_max_dps: f64,
     /// Prior standard deviation of the online motion offset without a
     /// calibration, deg/s: a robot unit's bias in motion is up to about 1
@@ -148,7 +151,7 @@ impl Default for MotionBiasConfig {
             refine_still_s: 2.0,
             refine_scale_walk: 0.00005,
             refine_gate_sigma: 4.0,
-            refine_max_dps: 2.5,
+            refine_max_dps: 5.0,
             uncalibrated_prior_dps: 0.8,
             uncalibrated_vibration_prior_dps: 0.5,
             zero_rate: true,
@@ -1231,10 +1234,13 @@ mod tests {
         let mut capped = MotionBias::new(MotionBiasConfig::default(), &[]);
         for _ in 0..20 {
             capped.moving(5.0, 0.0);
-            let r = 4.0 - capped.online_offset_at(2.0);
+            let r = 7.0 - capped.online_offset_at(2.0);
             capped.zero_rate(&zr(r, 2.0));
         }
-        assert_eq!(capped.online_offset(), 2.5);
+        assert_eq!(
+            capped.online_offset(),
+            MotionBiasConfig::default().refine_max_dps
+        );
         assert!(!capped.beyond_prior(1.5));
     }
 
