@@ -407,6 +407,13 @@ pub fn pipeline_ranges(p: &PipelineConfig) -> Vec<(&'static str, f64, f64, f64, 
             10.0,
             "deg/s",
         ),
+        (
+            "motion_bias.zero_rate_slow_dps",
+            mb.zero_rate_slow_dps,
+            0.0,
+            20.0,
+            "deg/s",
+        ),
         // Added with issue 16, last for the same reason.
         (
             "hde.unambiguous_sigma",

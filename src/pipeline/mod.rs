@@ -1218,6 +1218,91 @@ mod tests {
         assert!((running::motors_vibration(&off, noise) - 0.08).abs() < 1e-12);
     }
 
+    /// 2 s still (bias 100 counts), then `cycles` of a 1 s turn at +-90
+    /// deg/s and a 0.5 s pause, the motors rocking the silent axes (2.5
+    /// deg/s rms) throughout and adding `motion_bias_dps` to z: the final
+    /// heading error, degrees (the truth ends where it began).
+    fn pauses_with_a_bias_in_motion(motion_bias_dps: f64, slow_dps: f64, cycles: usize) -> f64 {
+        let mut cfg = config(2.0);
+        cfg.motion_bias.zero_rate_slow_dps = slow_dps;
+        let mut p = Pipeline::new(cfg, dev(), PipelineInit::default());
+        let mut n = Noise(41);
+        let mb = motion_bias_dps / 8.75e-3;
+        let mut t = 0.0;
+        let mut last = HeadingOutput::default();
+        let mut push = |p: &mut Pipeline, t: f64, z: f64, moving: bool| {
+            let v = if moving { rocking(t) } else { 0.0 };
+            let z = 100.0 + z + if moving { mb } else { 0.0 };
+            let raw = [v, -v, z].map(|c| (c + n.counts(20.0)).round() as i16);
+            p.push(&sample(t, raw))
+        };
+        for _ in 0..200 {
+            last = push(&mut p, t, 0.0, false);
+            t += 0.01;
+        }
+        for c in 0..cycles {
+            let turn = if c % 2 == 0 { 90.0 } else { -90.0 } / 8.75e-3;
+            for _ in 0..100 {
+                last = push(&mut p, t, turn, true);
+                t += 0.01;
+            }
+            for _ in 0..50 {
+                last = push(&mut p, t, 0.0, true);
+                t += 0.01;
+            }
+        }
+        last.heading_deg
+    }
+
+    #[test]
+    fn a_bias_in_motion_beyond_the_turn_threshold_is_learnt_from_the_pauses() {
+        // 4 deg/s: every pause reads as a slow turn (over 3 deg/s).
+        let learnt = pauses_with_a_bias_in_motion(4.0, 6.0, 20);
+        let off = pauses_with_a_bias_in_motion(4.0, 0.0, 20);
+        // 30 s of motion at 4 deg/s: 120 deg unless the pauses teach it.
+        assert!(off.abs() > 100.0, "without slow pauses {off}");
+        assert!(learnt.abs() < 5.0, "with them {learnt}");
+        // A unit within the threshold is learnt either way.
+        let within = pauses_with_a_bias_in_motion(1.0, 6.0, 20);
+        assert!(within.abs() < 5.0, "{within}");
+    }
+
+    /// 2 s still, then a 1 s turn at 90 deg/s, `straight_s` of straight
+    /// driving and 30 s of a steady arc at 4 deg/s, the motors rocking the
+    /// silent axes from the turn on: the final heading, degrees.
+    fn arc_after(straight_s: f64) -> f64 {
+        let mut p = Pipeline::new(config(2.0), dev(), PipelineInit::default());
+        let mut n = Noise(43);
+        let straight = (straight_s * 100.0) as usize;
+        let mut last = HeadingOutput::default();
+        for i in 0..(300 + straight + 3000) {
+            let t = i as f64 * 0.01;
+            let (v, z) = match i {
+                0..200 => (0.0, 0.0),
+                200..300 => (rocking(t), 90.0),
+                _ if i < 300 + straight => (rocking(t), 0.0),
+                _ => (rocking(t), 4.0),
+            };
+            let raw = [v, -v, 100.0 + z / 8.75e-3].map(|c| (c + n.counts(20.0)).round() as i16);
+            last = p.push(&sample(t, raw));
+        }
+        last.heading_deg
+    }
+
+    #[test]
+    fn a_steady_slow_arc_is_not_taken_for_a_pause() {
+        // The truth: 90 deg of turn and 120 of arc. An arc that begins
+        // half a second or more after the turn is not a slow-turn pause
+        // (a spiral, a curved wall), even before any period was used.
+        for straight_s in [1.0, 3.0] {
+            let h = arc_after(straight_s);
+            assert!(
+                (h - 210.0).abs() < 5.0,
+                "after {straight_s} s straight: {h}"
+            );
+        }
+    }
+
     /// A calibration whose bias in motion is `offset_dps` (one table point).
     fn bias_in_motion(offset_dps: f64) -> Calibration {
         Calibration {

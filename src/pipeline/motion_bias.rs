@@ -126,6 +126,20 @@ pub struct MotionBiasConfig {
     /// A zero-rate period that implies an online bias in motion beyond this
     /// is taken for a slow curve and ignored, deg/s. Default 1.5.
     pub zero_rate_max_dps: f64,
+    /// Until a zero-rate period has been used, a pause that follows a turn
+    /// counts as yaw-quiet up to this corrected rate, deg/s, although the
+    /// filter calls it a slow turn (above `[pipeline.kalman] turn_rate_dps`,
+    /// 3): a unit whose bias in motion is beyond that (one that rectifies
+    /// strongly at 2-2.5 times the simulator's vibration: 3.5-4 deg/s)
+    /// reads every pause as a slow turn, nothing learnt its bias in motion,
+    /// and the paper's test ended 950-1060 deg off. Such a period must
+    /// begin within half a second of a turn faster than 20 deg/s (a
+    /// spiral's or an arc's slow, steady yaw does not), opens once the
+    /// filter has held the rate in the band for `zero_rate_guard_s` (a
+    /// turn's tail passes it faster), and must pass every test of a
+    /// zero-rate period (its flatness, the agreement with the two before
+    /// it). 0: off. Default 6.
+    pub zero_rate_slow_dps: f64,
     /// A period whose silent axes' rocking power, fitted over time, ends
     /// below this share of what it starts at is the motors spinning down
     /// (the bias in motion decays with them) and measures nothing; 0: no
@@ -163,6 +177,7 @@ impl Default for MotionBiasConfig {
             zero_rate_chunk_s: 2.0,
             zero_rate_flatness: 3.0,
             zero_rate_max_dps: 1.5,
+            zero_rate_slow_dps: 6.0,
             zero_rate_falling_ratio: 0.15,
             refine_max_scale: 0.05,
         }

@@ -36,6 +36,13 @@ pub(super) fn motors_vibration(cfg: &HdeConfig, noise: [f64; 3]) -> f64 {
     (cfg.min_vibration_k * still).max(still + rocking)
 }
 
+/// A slow-turn pause (`zero_rate_slow_dps`) must begin within this long of
+/// a turn faster than [`SLOW_AFTER_TURN_DPS`], s.
+const SLOW_AFTER_S: f64 = 0.5;
+
+/// ... a turn this fast, deg/s (the paper's test turns at 90).
+const SLOW_AFTER_TURN_DPS: f64 = 20.0;
+
 /// Zero-rate periods agree when their implied biases in motion differ by at
 /// most this many standard deviations of the difference (noise and path).
 const AGREE_SIGMA: f64 = 2.0;
@@ -98,6 +105,16 @@ pub(super) struct Running {
     calibrated_scale_std: Option<f64>,
     /// The vibration above which the motors run (see `motors_running`).
     motors_vibration: f64,
+    /// Seconds moved since the filter's rate was last beyond
+    /// [`SLOW_AFTER_TURN_DPS`].
+    since_fast_s: f64,
+    /// The samples since the last one that was not yaw-quiet were all
+    /// quiet, and the first of them a slow turn soon after a fast one (a
+    /// slow-turn pause is open).
+    slow_open: bool,
+    /// Seconds the filter has called the motion a turn within
+    /// `zero_rate_slow_dps`.
+    slow_band_s: f64,
     /// Seconds since the last moving sample with the motors running.
     since_motors_s: f64,
     /// Still samples this soon after the motors ran measure no bias, s,
@@ -162,6 +179,9 @@ impl Running {
             run_start_std: 0.0,
             period,
             motors_vibration,
+            since_fast_s: f64::INFINITY,
+            slow_open: false,
+            slow_band_s: 0.0,
             since_motors_s: f64::INFINITY,
             spin_down_s: cfg.stillness.spin_down_s,
             spin_down_offset_dps: cfg.stillness.spin_down_offset_dps,
@@ -422,7 +442,8 @@ impl Running {
             gap_s,
             saturated_dps: if d.saturated_z { d.w[2].abs() } else { 0.0 },
         });
-        self.learn_zero_rate(motion == Motion::Straight && motors, unit, m, rate);
+        let quiet = motors && self.yaw_quiet(motion, unit, m.dt);
+        self.learn_zero_rate(quiet, unit, m, rate);
         // 14. heading drift elimination.
         let (hde_applied, std) =
             self.eliminate_drift(motion == Motion::Straight && motors, unit, m);
@@ -466,6 +487,35 @@ impl Running {
     /// what is left of it as they spin down would bias a still measurement.
     fn offset_decays(&self) -> bool {
         self.motors_offset_dps.abs() >= self.spin_down_offset_dps
+    }
+
+    /// The yaw is quiet for a zero-rate period: the filter says straight,
+    /// or, until a period has been used, it says a slow turn within
+    /// `zero_rate_slow_dps`, for at least `zero_rate_guard_s`, that began
+    /// within [`SLOW_AFTER_S`] of a fast turn (a unit whose bias in motion
+    /// is beyond the turn threshold reads its pauses so).
+    fn yaw_quiet(&mut self, motion: Motion, unit: &Unit, dt: f64) -> bool {
+        let r = self.kalman.rate().abs();
+        self.since_fast_s = if r > SLOW_AFTER_TURN_DPS {
+            0.0
+        } else {
+            self.since_fast_s + dt
+        };
+        if motion == Motion::Straight {
+            return true;
+        }
+        let cfg = &unit.config.motion_bias;
+        let band = motion == Motion::Turning && r <= cfg.zero_rate_slow_dps;
+        self.slow_band_s = if band { self.slow_band_s + dt } else { 0.0 };
+        // The band must hold for a guard's length before the pause opens:
+        // a turn's tail and the noise pass through it faster.
+        let slow = band
+            && unit.motion_bias.zero_rate_counts().0 == 0
+            && (self.slow_open
+                || (self.since_fast_s <= SLOW_AFTER_S
+                    && self.slow_band_s >= cfg.zero_rate_guard_s));
+        self.slow_open = slow;
+        slow
     }
 
     /// The motors run: the silent axes vibrate well above their still
