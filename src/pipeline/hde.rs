@@ -42,14 +42,16 @@ pub struct HdeConfig {
     /// ... and the silent axes rocking beyond their still noise by at least
     /// this rms, deg/s: the motors run (the bias in motion applies, its
     /// uncertainty grows the heading's std, zero-rate periods measure it,
-    /// drift elimination pulls). A turntable's drive rocks the sensor by a
-    /// few tenths of a deg/s (the simulator's 0.25: no vibration to
-    /// rectify, the paper's bias in motion there is its still bias); a
-    /// robot's motors by several (the simulator's 4). Below it, a turntable
-    /// whose rocking passed `min_vibration_k` took the uncalibrated robot's
-    /// prior for its bias in motion: the paper's test ended with a std of
-    /// 12-35 deg, DEGRADED on 88 % of its samples, for an error of 1-5 deg.
-    /// 0: the variance test alone. Default 0.5.
+    /// drift elimination pulls). 0 (the default): the variance test alone.
+    /// For a bench turntable whose drive rocks the sensor by a few tenths
+    /// of a deg/s (the simulator's 0.25, twice the still noise variance),
+    /// 0.5 keeps that from counting as motors: the paper's test there ends
+    /// with a std of 4.4 deg instead of 12-35 (the uncalibrated robot's
+    /// prior for the bias in motion over every turn), DEGRADED on 41 % of
+    /// its samples instead of 88 %. Not on a robot: one whose motors rock
+    /// the sensor by 0.3-0.5 deg/s rms with a bias in motion of 0.8 deg/s
+    /// then ended the paper's test 213 deg off, covered at 3 % (0.4-9 deg,
+    /// 100 % at 0).
     pub min_rocking_dps: f64,
     /// Pull only when the nearest dominant direction is unambiguous: the
     /// distance to it plus this many heading standard deviations stays
@@ -69,7 +71,7 @@ impl Default for HdeConfig {
             max_curve_deg: 2.0,
             tau_s: 2.0,
             min_vibration_k: 2.0,
-            min_rocking_dps: 0.5,
+            min_rocking_dps: 0.0,
             unambiguous_sigma: 3.0,
         }
     }

@@ -633,6 +633,7 @@ fn input_flags(input: Flags, saturated: bool, gap: bool, stuck: bool) -> Flags {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::pipeline::hde::HdeConfig;
 
     fn dev() -> DeviceInfo {
         DeviceInfo {
@@ -1188,34 +1189,35 @@ mod tests {
     }
 
     #[test]
-    fn a_turntables_rocking_is_not_the_motors_running() {
+    fn a_turntables_rocking_is_the_motors_running_unless_configured() {
         // 0.25 deg/s of rocking (the simulator's turntable) is twice the
-        // still noise's variance: without `min_rocking_dps` that was the
-        // motors running, and the heading's std took the uncalibrated
-        // robot's prior for the bias in motion (0.8 deg/s) over the whole
-        // minute.
+        // still noise's variance: by default the motors run, and the
+        // heading's std takes the uncalibrated robot's prior for the bias
+        // in motion (0.8 deg/s) over the whole minute; a robot's motors may
+        // rock the sensor as little. `min_rocking_dps` 0.5 says it is a
+        // turntable.
         let turntable = std_after_turns_rocking(0.25, 0.5);
-        let before = std_after_turns_rocking(0.25, 0.0);
+        let default = std_after_turns_rocking(0.25, HdeConfig::default().min_rocking_dps);
         let robot = std_after_turns_rocking(1.0, 0.5);
         assert!(turntable < 6.0, "turntable {turntable}");
-        assert!(before > 20.0, "turntable as a robot {before}");
+        assert!(default > 20.0, "by default {default}");
         assert!(robot > 20.0, "robot {robot}");
     }
 
     #[test]
     fn the_motors_threshold_is_the_larger_of_the_two_tests() {
-        use super::hde::HdeConfig;
         let noise = [0.2, 0.2, 0.2];
-        let hde = HdeConfig::default();
-        // 0.04 (deg/s)^2 of still noise: 0.04 + 0.25 of rocking.
-        assert!((running::motors_vibration(&hde, noise) - 0.29).abs() < 1e-12);
-        let loud = [2.0, 2.0, 2.0];
-        assert!((running::motors_vibration(&hde, loud) - 8.0).abs() < 1e-12);
-        let off = HdeConfig {
-            min_rocking_dps: 0.0,
+        let turntable = HdeConfig {
+            min_rocking_dps: 0.5,
             ..HdeConfig::default()
         };
-        assert!((running::motors_vibration(&off, noise) - 0.08).abs() < 1e-12);
+        // 0.04 (deg/s)^2 of still noise: 0.04 + 0.25 of rocking.
+        assert!((running::motors_vibration(&turntable, noise) - 0.29).abs() < 1e-12);
+        let loud = [2.0, 2.0, 2.0];
+        assert!((running::motors_vibration(&turntable, loud) - 8.0).abs() < 1e-12);
+        // By default twice the still noise variance.
+        let hde = HdeConfig::default();
+        assert!((running::motors_vibration(&hde, noise) - 0.08).abs() < 1e-12);
     }
 
     /// 2 s still (bias 100 counts), then `cycles` of a 1 s turn at +-90

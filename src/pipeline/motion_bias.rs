@@ -68,7 +68,7 @@ pub struct MotionBiasConfig {
     /// Default 5: a robot's motion bias reaches 1 deg/s and more, a unit
     /// that rectifies strongly at 2-2.5 times the simulator's vibration 2.6-4
     /// (at 2.5 the estimate stopped there: the room at -2 deg/s of shift
-    /// ended 4.75 / 5.44 deg off at the median of its cells, now 3.7).
+    /// ended 4.46 / 4.90 deg off at the median of its cells, now 4.0).
     pub refine_max_dps: f64,
     /// Prior standard deviation of the online motion offset without a
     /// calibration, deg/s: a robot unit's bias in motion is up to about 1
