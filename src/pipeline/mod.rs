@@ -1225,6 +1225,16 @@ mod tests {
     /// deg/s rms) throughout and adding `motion_bias_dps` to z: the final
     /// heading error, degrees (the truth ends where it began).
     fn pauses_with_a_bias_in_motion(motion_bias_dps: f64, slow_dps: f64, cycles: usize) -> f64 {
+        pauses_with_a_bias_in_motion_run(motion_bias_dps, slow_dps, cycles).0
+    }
+
+    /// [`pauses_with_a_bias_in_motion`]: the final heading error and the
+    /// largest |error| / std after the first cycle.
+    fn pauses_with_a_bias_in_motion_run(
+        motion_bias_dps: f64,
+        slow_dps: f64,
+        cycles: usize,
+    ) -> (f64, f64) {
         let mut cfg = config(2.0);
         cfg.motion_bias.zero_rate_slow_dps = slow_dps;
         let mut p = Pipeline::new(cfg, dev(), PipelineInit::default());
@@ -1232,6 +1242,7 @@ mod tests {
         let mb = motion_bias_dps / 8.75e-3;
         let mut t = 0.0;
         let mut last = HeadingOutput::default();
+        let (mut truth, mut worst) = (0.0, 0.0f64);
         let mut push = |p: &mut Pipeline, t: f64, z: f64, moving: bool| {
             let v = if moving { rocking(t) } else { 0.0 };
             let z = 100.0 + z + if moving { mb } else { 0.0 };
@@ -1243,17 +1254,22 @@ mod tests {
             t += 0.01;
         }
         for c in 0..cycles {
-            let turn = if c % 2 == 0 { 90.0 } else { -90.0 } / 8.75e-3;
-            for _ in 0..100 {
-                last = push(&mut p, t, turn, true);
-                t += 0.01;
-            }
-            for _ in 0..50 {
-                last = push(&mut p, t, 0.0, true);
+            let rate = if c % 2 == 0 { 90.0 } else { -90.0 };
+            for k in 0..150 {
+                let z = if k < 100 { rate / 8.75e-3 } else { 0.0 };
+                last = push(&mut p, t, z, true);
+                // The heading integrates each rate over the period before
+                // its sample.
+                if k < 100 {
+                    truth += rate * 0.01;
+                }
+                if c > 0 && !last.flags.contains(Flags::CALIBRATING) {
+                    worst = worst.max((last.heading_deg - truth).abs() / last.heading_std_deg);
+                }
                 t += 0.01;
             }
         }
-        last.heading_deg
+        (last.heading_deg - truth, worst)
     }
 
     #[test]
@@ -1267,6 +1283,22 @@ mod tests {
         // A unit within the threshold is learnt either way.
         let within = pauses_with_a_bias_in_motion(1.0, 6.0, 20);
         assert!(within.abs() < 5.0, "{within}");
+    }
+
+    #[test]
+    fn a_pause_read_as_a_slow_turn_counts_in_the_std_until_the_bias_is_learnt() {
+        // The first turn's 4 deg of bias in motion are in the heading before
+        // any pause; the first two pauses cannot be used yet (they must
+        // agree with two before them), and the heading carries 4 deg/s more
+        // until the third is: the std says so from the first on (without
+        // it the error reached 4.8 std). What is left uncovered is the first
+        // turn itself (the prior's 0.8 deg/s).
+        let (end, worst) = pauses_with_a_bias_in_motion_run(4.0, 6.0, 20);
+        assert!(end.abs() < 5.0, "{end}");
+        assert!(
+            worst <= 3.0,
+            "largest |error| / std after the first pause {worst}"
+        );
     }
 
     /// 2 s still, then a 1 s turn at 90 deg/s, `straight_s` of straight

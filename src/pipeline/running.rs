@@ -562,6 +562,14 @@ impl Running {
         let predicted = unit.motion_bias.online_std_at(z.vibration);
         let plausible = implied.abs() <= cfg.zero_rate_max_dps
             || z.residual_dps.abs() <= PLAUSIBLE_SIGMA * (sd * sd + predicted * predicted).sqrt();
+        if !plausible
+            && z.residual_dps.abs() > unit.config.kalman.turn_rate_dps
+            && unit.motion_bias.zero_rate_counts().0 == 0
+        {
+            // A pause that read as a slow turn: the unit's bias in motion
+            // may be that large, over all the motion so far.
+            self.budget.motion_bias_suspected(z.residual_dps);
+        }
         if !plausible && agrees && cfg.enabled && cfg.refine_online {
             // Periods that agree on a bias in motion beyond what the
             // estimate allows: not a curve (those come and go) but a unit
@@ -583,6 +591,7 @@ impl Running {
             self.budget.motion_bias_discrepancy(off);
         }
         if let Some(update) = used {
+            self.budget.suspicion_resolved();
             // What the bias in motion proper (not the drift) now says the
             // learnt reference carried.
             let after = unit.motion_bias.online_motion_terms();

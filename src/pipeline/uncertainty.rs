@@ -20,6 +20,11 @@
 //!   covariance. The locked variance is the sum of T_k T_l P_max(k,l) over
 //!   the segments (lengths T, estimate variances P); with no correction at
 //!   all it is the current deviation times the time, as if summed linearly;
+//!   A zero-rate period that reads as a slow turn before any period was
+//!   used (its bias in motion beyond the turn threshold and the prior)
+//!   suggests that bias over all the motion so far: it counts, linearly,
+//!   until a period is used (the estimate's prior is then widened for it
+//!   and the heading corrected, or it was not a bias in motion);
 //! - **the z scale**: its standard deviation (the online estimate's, or
 //!   `calibrated_scale_std` with a calibration) times the net angle turned
 //!   (a scale error cancels over a turn and its return);
@@ -117,6 +122,12 @@ pub struct Budget {
     segment_s: f64,
     /// Seconds moved with the motors running since the last discrepancy.
     since_discrepancy_s: f64,
+    /// Seconds moved with the motors running (what pulls left of them).
+    motors_s: f64,
+    /// A bias in motion beyond the prior that zero-rate periods suggest and
+    /// nothing has confirmed or learnt yet, deg/s: it may have been there
+    /// over all the motion (`motors_s`).
+    suspected_dps: f64,
     /// Net angle turned since the last pull, degrees.
     turned_deg: f64,
     /// Variance of the blind integration over gaps, deg^2.
@@ -159,6 +170,8 @@ impl Budget {
             learnt_s: 0.0,
             segment_s: 0.0,
             since_discrepancy_s: 0.0,
+            motors_s: 0.0,
+            suspected_dps: 0.0,
             turned_deg: 0.0,
             gap_var: 0.0,
             wall_deg: 0.0,
@@ -198,6 +211,7 @@ impl Budget {
         if s.motors {
             self.segment_s += dt;
             self.since_discrepancy_s += dt;
+            self.motors_s += dt;
         } else {
             self.locked_deg += finite_nonneg(self.cfg.quiet_motion_bias_dps) * dt;
         }
@@ -255,6 +269,22 @@ impl Budget {
         self.since_discrepancy_s = 0.0;
     }
 
+    /// A zero-rate period suggests a bias in motion of `offset_dps` (deg/s)
+    /// beyond what the estimate allows, before any period was used (a pause
+    /// that reads as a slow turn): until periods confirm and learn it
+    /// ([`Self::suspicion_resolved`]), the heading may carry it over all the
+    /// motion so far, and its std says so.
+    pub fn motion_bias_suspected(&mut self, offset_dps: f64) {
+        self.suspected_dps = self.suspected_dps.max(finite_nonneg(offset_dps.abs()));
+    }
+
+    /// A zero-rate period was used: what the periods suggested is learnt
+    /// (the estimate's prior was widened for it, and the heading corrected
+    /// over all the motion), or was not a bias in motion.
+    pub fn suspicion_resolved(&mut self) {
+        self.suspected_dps = 0.0;
+    }
+
     /// Motion ended and the heading was corrected by what the calibration
     /// says each motion leaves ([`Calibration::motion_bias_stop_deg`]):
     /// `error_deg` is its standard error. One number for every stop, so its
@@ -278,6 +308,7 @@ impl Budget {
         self.learnt_s *= keep;
         self.segment_s *= keep;
         self.since_discrepancy_s *= keep;
+        self.motors_s *= keep;
         self.turned_deg *= keep;
         self.gap_var *= keep * keep;
         self.saturated_deg *= keep;
@@ -330,6 +361,7 @@ impl Budget {
         };
         let open = self.segment_var(finite_nonneg(motion_bias_std));
         let mb = self.locked_deg
+            + self.suspected_dps * self.motors_s
             + (self.learnt_var + open + finite_nonneg(model_std_deg).powi(2)).sqrt();
         let sc = scale * self.turned_deg.abs();
         let v = finite_nonneg(kalman_std).powi(2)
@@ -381,6 +413,34 @@ mod tests {
             b.moving(&step(true, 0.0));
         }
         assert!((b.heading_std(0.0, 0.5, 0.0, None) - 10.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_suspected_bias_counts_over_all_the_motion_until_resolved() {
+        let mut b = Budget::new(UncertaintyConfig::default());
+        for _ in 0..1000 {
+            b.moving(&step(true, 0.0));
+        }
+        // Not while the motors are off.
+        for _ in 0..1000 {
+            b.moving(&step(false, 0.0));
+        }
+        let before = b.heading_std(0.0, 0.0, 0.0, None);
+        b.motion_bias_suspected(-4.0);
+        b.motion_bias_suspected(3.0);
+        // 10 s of motors at 4 deg/s, on top of 10 s of quiet bias.
+        let suspected = b.heading_std(0.0, 0.0, 0.0, None);
+        assert!((suspected - before - 40.0).abs() < 1e-9, "{suspected}");
+        // A pull takes half of it (and leaves half of the wall's 1 deg).
+        b.pulled(0.5);
+        let pulled = b.heading_std(0.0, 0.0, 0.0, None);
+        assert!((pulled - 0.5 * suspected).abs() < 0.01, "{pulled}");
+        b.suspicion_resolved();
+        assert!(
+            b.heading_std(0.0, 0.0, 0.0, None) < 0.51,
+            "{}",
+            b.heading_std(0.0, 0.0, 0.0, None)
+        );
     }
 
     #[test]
