@@ -562,12 +562,11 @@ impl Running {
         let predicted = unit.motion_bias.online_std_at(z.vibration);
         let plausible = implied.abs() <= cfg.zero_rate_max_dps
             || z.residual_dps.abs() <= PLAUSIBLE_SIGMA * (sd * sd + predicted * predicted).sqrt();
-        if !plausible
-            && z.residual_dps.abs() > unit.config.kalman.turn_rate_dps
-            && unit.motion_bias.zero_rate_counts().0 == 0
-        {
-            // A pause that read as a slow turn: the unit's bias in motion
-            // may be that large, over all the motion so far.
+        if !plausible && unit.motion_bias.zero_rate_counts().0 == 0 {
+            // Before any period is used, one beyond the prior (a pause
+            // that read as a slow turn, or a unit whose bias in motion is
+            // beyond the prior's 3 sigma): the bias in motion may be that
+            // large, over all the motion so far.
             self.budget.motion_bias_suspected(z.residual_dps);
         }
         if !plausible && agrees && cfg.enabled && cfg.refine_online {

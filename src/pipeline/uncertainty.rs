@@ -20,11 +20,13 @@
 //!   covariance. The locked variance is the sum of T_k T_l P_max(k,l) over
 //!   the segments (lengths T, estimate variances P); with no correction at
 //!   all it is the current deviation times the time, as if summed linearly;
-//!   A zero-rate period that reads as a slow turn before any period was
-//!   used (its bias in motion beyond the turn threshold and the prior)
-//!   suggests that bias over all the motion so far: it counts, linearly,
-//!   until a period is used (the estimate's prior is then widened for it
-//!   and the heading corrected, or it was not a bias in motion);
+//!   A zero-rate period beyond the prior before any period was used (a
+//!   unit beyond its 3 sigma, a pause that reads as a slow turn) suggests
+//!   that bias over all the motion so far: it counts, linearly, until a
+//!   period is used (the estimate's prior is then widened for it and the
+//!   heading corrected, or it was not a bias in motion). Counted for good
+//!   instead, it blocked drift elimination's pulls in room runs (a wide
+//!   std makes the nearest direction ambiguous);
 //! - **the z scale**: its standard deviation (the online estimate's, or
 //!   `calibrated_scale_std` with a calibration) times the net angle turned
 //!   (a scale error cancels over a turn and its return);
@@ -270,8 +272,9 @@ impl Budget {
     }
 
     /// A zero-rate period suggests a bias in motion of `offset_dps` (deg/s)
-    /// beyond what the estimate allows, before any period was used (a pause
-    /// that reads as a slow turn): until periods confirm and learn it
+    /// beyond what the estimate allows, before any period was used (a unit
+    /// beyond the prior, a pause that reads as a slow turn): until periods
+    /// confirm and learn it
     /// ([`Self::suspicion_resolved`]), the heading may carry it over all the
     /// motion so far, and its std says so.
     pub fn motion_bias_suspected(&mut self, offset_dps: f64) {
