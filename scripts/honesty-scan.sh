@@ -38,6 +38,13 @@ cases() {
         echo "seed-test u$u warm-up 12 degC|seed-test|--unit-seed $u --seed 5 --warmup-degc 12 --warmup-tau-s 200"
         echo "seed-test u$u z noise 0.2|seed-test|--unit-seed $u --seed 5 --vibration-z-noise 0.2"
     done
+    # A robot whose motors rock the sensor little (a turntable's level)
+    # with a bias in motion while they run.
+    for u in 11 12; do
+        for v in 0.3 0.5; do
+            echo "seed-test u$u vibration $v offset 0.8|seed-test|--unit-seed $u --seed 4 --vibration $v --rectification-offset-dps 0.8"
+        done
+    done
     for u in 41 44 46; do
         for v in 8 10; do
             echo "seed-test u$u vibration $v|seed-test|--unit-seed $u --seed 9 --vibration $v"
