@@ -124,11 +124,10 @@ pub struct Budget {
     segment_s: f64,
     /// Seconds moved with the motors running since the last discrepancy.
     since_discrepancy_s: f64,
-    /// Seconds moved with the motors running (what pulls left of them).
-    motors_s: f64,
     /// A bias in motion beyond the prior that zero-rate periods suggest and
     /// nothing has confirmed or learnt yet, deg/s: it may have been there
-    /// over all the motion (`motors_s`).
+    /// over all the motion with the motors running (`learnt_s` +
+    /// `segment_s`: what pulls left of those seconds).
     suspected_dps: f64,
     /// Net angle turned since the last pull, degrees.
     turned_deg: f64,
@@ -172,7 +171,6 @@ impl Budget {
             learnt_s: 0.0,
             segment_s: 0.0,
             since_discrepancy_s: 0.0,
-            motors_s: 0.0,
             suspected_dps: 0.0,
             turned_deg: 0.0,
             gap_var: 0.0,
@@ -213,7 +211,6 @@ impl Budget {
         if s.motors {
             self.segment_s += dt;
             self.since_discrepancy_s += dt;
-            self.motors_s += dt;
         } else {
             self.locked_deg += finite_nonneg(self.cfg.quiet_motion_bias_dps) * dt;
         }
@@ -311,7 +308,6 @@ impl Budget {
         self.learnt_s *= keep;
         self.segment_s *= keep;
         self.since_discrepancy_s *= keep;
-        self.motors_s *= keep;
         self.turned_deg *= keep;
         self.gap_var *= keep * keep;
         self.saturated_deg *= keep;
@@ -364,7 +360,7 @@ impl Budget {
         };
         let open = self.segment_var(finite_nonneg(motion_bias_std));
         let mb = self.locked_deg
-            + self.suspected_dps * self.motors_s
+            + self.suspected_dps * (self.learnt_s + self.segment_s)
             + (self.learnt_var + open + finite_nonneg(model_std_deg).powi(2)).sqrt();
         let sc = scale * self.turned_deg.abs();
         let v = finite_nonneg(kalman_std).powi(2)
