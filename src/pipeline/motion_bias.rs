@@ -270,13 +270,14 @@ pub struct MotionBias {
     curves: Vec<Curve>,
     /// The table's vibration span widened by [`SPAN_MARGIN`] and its largest
     /// |offset| (low, high, offset), fixed at construction; `None` without
-    /// a table.
+    /// a table and with a table of one vibration level (its ambiguity is
+    /// the online slope's prior then).
     span: Option<(f64, f64, f64)>,
     /// (motion offset deg/s, drift deg/s, scale fraction, vibration slope deg/s).
     theta: [f64; N],
     p: [[f64; N]; N],
-    /// The vibration the online offset is relative to, (deg/s)^2: the first
-    /// zero-rate period's.
+    /// The vibration the online offset is relative to, (deg/s)^2: a table
+    /// of one level's, else the first zero-rate period's.
     vibration_ref: Option<f64>,
     rejected: usize,
     zero_rate_used: usize,
@@ -374,20 +375,44 @@ impl MotionBias {
         p[K][K] = nonneg(prior_k).powi(2);
         p[S][S] = nonneg(cfg.refine_prior_scale).powi(2);
         p[V][V] = nonneg(prior_v).powi(2);
-        let span = (!curves.is_empty()).then(|| {
+        let mut span = (!curves.is_empty()).then(|| {
             let pts = curves.iter().flat_map(|c| c.pts.iter());
-            let (lo, hi, off) = pts.fold((f64::INFINITY, 0.0f64, 0.0f64), |(lo, hi, off), p| {
+            pts.fold((f64::INFINITY, 0.0f64, 0.0f64), |(lo, hi, off), p| {
                 (lo.min(p.0), hi.max(p.0), off.max(p.1.abs()))
-            });
-            (lo / SPAN_MARGIN, hi * SPAN_MARGIN, off)
+            })
         });
+        // A table of one vibration level (what `calibrate` writes when its
+        // recordings did not vary the vibration) cannot tell a rectification,
+        // which scales with the vibration power, from a shift while the
+        // motors run, which does not: at vibration v the two readings of its
+        // offset differ by |offset| x |v / level - 1|. That ambiguity is the
+        // online slope's prior (half of it, per unit of the relative
+        // vibration), with the slope relative to the table's level from the
+        // first sample: zero-rate periods at other levels learn it, and the
+        // heading's covariance carries what they have not. Kept apart as an
+        // extrapolation that nothing learns (below), it grew linearly with
+        // every second moved away from the level, and a room run whose
+        // vibration fell to 5 from the table's 12.5 ended 20 deg off with a
+        // std of 270 deg, DEGRADED for 25 of its 30 minutes: drift
+        // elimination does not pull a heading it calls ambiguous.
+        let mut vibration_ref = None;
+        if let Some((lo, hi, off)) = span
+            && lo > 0.0
+            && lo.is_finite()
+            && hi == lo
+        {
+            vibration_ref = Some(lo);
+            p[V][V] += (0.5 * off).powi(2);
+            span = None;
+        }
+        let span = span.map(|(lo, hi, off)| (lo / SPAN_MARGIN, hi * SPAN_MARGIN, off));
         MotionBias {
             cfg,
             curves,
             span,
             theta: [0.0; N],
             p,
-            vibration_ref: None,
+            vibration_ref,
             rejected: 0,
             zero_rate_used: 0,
             zero_rate_rejected: 0,
@@ -927,14 +952,16 @@ impl MotionBias {
     }
 
     /// What the table cannot say outside the vibration span its points
-    /// cover, deg/s. A calibration at one vibration level (one point, or
-    /// two at the ends of a narrow span) does not tell a rectification,
-    /// which scales with the vibration power, from a shift while the motors
-    /// run, which does not: at vibration v beyond the span's end e, the two
-    /// readings of the same table differ by |offset| x |v / e - 1|; half of
-    /// that is the standard deviation. 0 inside the span widened by
-    /// [`SPAN_MARGIN`] (the 1 s vibration of a steady level fluctuates by
-    /// that much) and without a table (the uncalibrated priors hold then).
+    /// cover, deg/s. A calibration over a narrow span (two points close
+    /// together) hardly tells a rectification, which scales with the
+    /// vibration power, from a shift while the motors run, which does not:
+    /// at vibration v beyond the span's end e, the two readings of the same
+    /// table differ by |offset| x |v / e - 1|; half of that is the standard
+    /// deviation. 0 inside the span widened by [`SPAN_MARGIN`] (the 1 s
+    /// vibration of a steady level fluctuates by that much), without a
+    /// table (the uncalibrated priors hold then) and with a table of one
+    /// level (the online slope's prior holds its ambiguity, and zero-rate
+    /// periods learn it: [`MotionBias::new`]).
     pub fn extrapolation_std(&self, vibration: f64) -> f64 {
         let Some((lo, hi, off)) = self.span.filter(|_| vibration.is_finite()) else {
             return 0.0;
@@ -1426,6 +1453,54 @@ mod tests {
         // Without a table the priors cover it.
         let u = MotionBias::new(MotionBiasConfig::default(), &[]);
         assert_eq!(u.extrapolation_std(4.0), 0.0);
+    }
+
+    #[test]
+    fn a_table_of_one_level_leaves_its_ambiguity_to_the_online_slope_which_periods_learn() {
+        let pt = MotionBiasPoint {
+            vibration: 12.0,
+            temperature_c: 0.0,
+            offset_dps: -0.8,
+        };
+        let cfg = MotionBiasConfig::default();
+        let mut m = MotionBias::new(cfg.clone(), std::slice::from_ref(&pt));
+        // No extrapolation term: the slope's prior holds it, half the
+        // table's offset per unit of relative vibration beside the
+        // calibrated prior's own.
+        assert_eq!(m.extrapolation_std(4.0), 0.0);
+        let prior_k = cfg.refine_prior_dps;
+        let prior_v = (0.5 * prior_k).hypot(0.4);
+        assert!((m.online_std_at(12.0) - prior_k).abs() < 1e-12);
+        let x4: f64 = 4.0 / 12.0 - 1.0;
+        let at4 = prior_k.hypot(x4 * prior_v);
+        assert!((m.online_std_at(4.0) - at4).abs() < 1e-12);
+        // The unit rectifies: -0.8 x 4 / 12 at vibration 4. Zero-rate
+        // periods at both levels read what the table and the online state
+        // miss there, and the state learns it.
+        let truth = |v: f64| -0.8 * v / 12.0;
+        for i in 0..40 {
+            let v = if i % 2 == 0 { 12.0 } else { 4.0 };
+            let residual = truth(v) - (m.table(0.0, v) + m.online_offset_at(v));
+            let z = ZeroRateMeasurement {
+                residual_dps: residual,
+                noise_var: 0.03f64.powi(2),
+                vibration: v,
+                duration_s: 0.3,
+            };
+            m.zero_rate(&z);
+        }
+        let learnt4 = m.table(0.0, 4.0) + m.online_offset_at(4.0);
+        assert!((learnt4 - truth(4.0)).abs() < 0.05, "{learnt4}");
+        let learnt12 = m.table(0.0, 12.0) + m.online_offset_at(12.0);
+        assert!((learnt12 - truth(12.0)).abs() < 0.05, "{learnt12}");
+        assert!(m.online_std_at(4.0) < 0.5 * at4, "{}", m.online_std_at(4.0));
+        // A table of two levels keeps the extrapolation term.
+        let other = MotionBiasPoint {
+            vibration: 14.0,
+            ..pt.clone()
+        };
+        let two = MotionBias::new(cfg, &[pt, other]);
+        assert!(two.extrapolation_std(4.0) > 0.0);
     }
 
     #[test]

@@ -9,8 +9,10 @@
 //!   tracks it (the heading's variance from its state, less what each
 //!   zero-rate period took out of all the past motion: `model_std_deg`);
 //!   `quiet_motion_bias_dps` times the seconds moved while the motors do
-//!   not run. What the model does not know, the table's extrapolation
-//!   beyond its vibration span, counts segment by segment: its deviation
+//!   not run. What the model does not know, the extrapolation of a table
+//!   of two or more vibration levels beyond their span (a one-level
+//!   table's is the model's own: the online slope's prior), counts segment
+//!   by segment: its deviation
 //!   times the seconds moved. A zero-rate period that moves the estimate
 //!   locks that segment in at the new deviation; the segments before it
 //!   stay. Their errors are correlated, not equal: the estimate of a
