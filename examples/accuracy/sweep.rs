@@ -124,7 +124,12 @@ impl World {
         let mut spin = self.spec(ProfileKind::Spin, seed + CAL_SEED_OFFSET, 0.0);
         spin.options.both_ways = true;
         let mut low = self.spec(ProfileKind::SeedTest, seed + 2 * CAL_SEED_OFFSET, 0.0);
-        low.vibration_dps = CAL_LOW_VIBRATION_DPS;
+        // Diagnosis: L3GD20D_SWEEP_CAL_ONE_LEVEL=1 keeps the paper test at
+        // the robot's vibration, so that calibrate writes a table of one
+        // level (it fits no vibration slope).
+        if std::env::var_os("L3GD20D_SWEEP_CAL_ONE_LEVEL").is_none() {
+            low.vibration_dps = CAL_LOW_VIBRATION_DPS;
+        }
         // Diagnosis: the same names in the calibration runs.
         switch_off_by("L3GD20D_CAL_OFF", &mut spin)?;
         switch_off_by("L3GD20D_CAL_OFF", &mut low)?;
@@ -252,7 +257,9 @@ fn run_one(case: Case, w: &World, seed: u64, minutes: f64) -> Outcome {
 /// fitted table's std and `L3GD20D_SWEEP_CAL_Z=1` prints the fit's bias in
 /// motion against the truth in standard errors (both in the sweep too);
 /// `L3GD20D_SWEEP_RUNS=1` prints each sweep run's final and largest error
-/// and coverage with its `CASE:KIND:FAN:SHIFT:SEED:UNIT` for this trace.
+/// and coverage with its `CASE:KIND:FAN:SHIFT:SEED:UNIT` for this trace;
+/// `L3GD20D_SWEEP_CAL_ONE_LEVEL=1` calibrates on two runs at the robot's
+/// vibration (a table of one level) instead of the README's procedure.
 pub(super) fn trace(p: &[u64]) -> Result<(), String> {
     let case = *Case::ALL.get(p[0] as usize).ok_or("CASE < 4")?;
     let kind = [Kind::VibrationPower, Kind::Constant][p[1].min(1) as usize];

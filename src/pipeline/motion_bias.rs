@@ -104,9 +104,11 @@ pub struct MotionBiasConfig {
     /// and [`CALIBRATION_WANDER_DPS`]), so periods weighed with the wide
     /// allowance hardly move the estimate before the allowance is learnt,
     /// while a calibrated unit's table is typically 0.015-0.025 deg/s off
-    /// and a pause measures to about 0.1. Without a table the wide
-    /// allowance holds (the estimate's prior is wide, and following early
-    /// periods sooner adds their noise). Default 0.1.
+    /// and a pause measures to about 0.1. From [`PATH_EARLY`] periods on,
+    /// their own excess scatter when it is larger (a room's straight runs
+    /// weave by 0.3-0.45 deg/s). Without a table the wide allowance holds
+    /// (the estimate's prior is wide, and following early periods sooner
+    /// adds their noise). Default 0.1.
     pub zero_rate_path_calibrated_dps: f64,
     /// A zero-rate period counts once this long (after its guards), s.
     /// Default 0.15.
@@ -332,6 +334,11 @@ pub const SPAN_MARGIN: f64 = 1.25;
 /// variance).
 pub const PATH_WINDOW: usize = 16;
 
+/// With a calibration's table, the first periods' allowance widens to
+/// their own excess spread once this many are in (never narrows before
+/// [`PATH_WINDOW`]).
+pub const PATH_EARLY: usize = 4;
+
 /// Zero-rate innovations are checked for a common offset over a growing
 /// block, from this many on: a bias in motion that the estimate misses
 /// shows in all of them (a calibration made on another floor, a changed
@@ -435,19 +442,30 @@ impl MotionBias {
 
     /// The allowance for the robot's own yaw over a zero-rate period, deg/s
     /// (1 sigma): `zero_rate_path_dps` until [`PATH_WINDOW`] periods are in
-    /// (`zero_rate_path_calibrated_dps` with a calibration's table), then
-    /// the rms of their excess spread, within [`zero_rate_path_min_dps`,
-    /// `zero_rate_path_dps`].
+    /// (`zero_rate_path_calibrated_dps` with a calibration's table, or from
+    /// [`PATH_EARLY`] periods on the rms of their excess spread when that is
+    /// larger), then the rms of their excess spread, within
+    /// [`zero_rate_path_min_dps`, `zero_rate_path_dps`].
     ///
     /// [`zero_rate_path_min_dps`]: MotionBiasConfig::zero_rate_path_min_dps
     pub fn zero_rate_path(&self) -> f64 {
         let max = nonneg(self.cfg.zero_rate_path_dps);
         if self.path_n < PATH_WINDOW {
-            return if self.curves.is_empty() {
-                max
-            } else {
-                nonneg(self.cfg.zero_rate_path_calibrated_dps).min(max)
-            };
+            if self.curves.is_empty() {
+                return max;
+            }
+            // A table's narrow allowance holds until the periods scatter
+            // beyond it: a room's straight runs weave by 0.3-0.45 deg/s, and
+            // weighed as 0.1 deg/s measurements their first periods taught a
+            // one-level table's slope (whose prior is wide) a wrong value:
+            // a run 4.9 deg off in its first minute, 1.5 with this.
+            let cal = nonneg(self.cfg.zero_rate_path_calibrated_dps).min(max);
+            if self.path_n < PATH_EARLY {
+                return cal;
+            }
+            let n = self.path_n;
+            let mean = self.path_excess[..n].iter().sum::<f64>() / n as f64;
+            return mean.max(0.0).sqrt().clamp(cal, max);
         }
         let min = nonneg(self.cfg.zero_rate_path_min_dps).min(max);
         let mean = self.path_excess.iter().sum::<f64>() / PATH_WINDOW as f64;
@@ -1548,6 +1566,28 @@ mod tests {
             ..cfg
         };
         assert_eq!(MotionBias::new(narrow, &table).zero_rate_path(), 0.05);
+    }
+
+    #[test]
+    fn under_a_table_periods_that_scatter_widen_the_early_allowance_from_the_fourth() {
+        // A weave of +-0.4 deg/s (a room's straight runs) against the
+        // table's 0.1: from PATH_EARLY periods on their own spread, at most
+        // the configured bound.
+        let table = [p(1.0, 0.0, -0.6)];
+        let mut m = MotionBias::new(MotionBiasConfig::default(), &table);
+        for i in 0..PATH_EARLY {
+            assert_eq!(m.zero_rate_path(), 0.1, "after {i}");
+            let weave = if i % 2 == 0 { 0.4 } else { -0.4 };
+            m.zero_rate(&zr(weave - m.online_offset_at(1.0), 1.0));
+        }
+        let widened = m.zero_rate_path();
+        assert!(widened > 0.25 && widened <= 0.3, "{widened}");
+        // Periods that agree to their noise keep the table's allowance.
+        let mut q = MotionBias::new(MotionBiasConfig::default(), &table);
+        for _ in 0..PATH_WINDOW - 1 {
+            q.zero_rate(&zr(0.0, 1.0));
+        }
+        assert_eq!(q.zero_rate_path(), 0.1);
     }
 
     #[test]
