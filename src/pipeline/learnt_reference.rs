@@ -13,12 +13,13 @@
 //! the estimate's std at the latest period's vibration). Changes during the
 //! first run, before it is learnt, are gathered for it.
 
-/// Seconds moved: in all, and weighted by the online slope's
-/// relative-vibration regressor.
+use super::motion_bias::Regressors;
+
+/// Seconds moved: in all, and weighted by the online slopes' regressors.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 struct Moved {
     s: f64,
-    xv_s: f64,
+    x_s: Regressors,
 }
 
 /// The motion before a reference's run, the heading's std and its
@@ -42,23 +43,23 @@ pub struct LearntReference {
 }
 
 impl LearntReference {
-    /// One moving sample: `dt` s, the online slope's regressor `xv`.
-    pub fn moving(&mut self, dt: f64, xv: f64) {
+    /// One moving sample: `dt` s, the online slopes' regressors `x`.
+    pub fn moving(&mut self, dt: f64, x: Regressors) {
         self.moved.s += dt;
-        self.moved.xv_s += xv * dt;
+        self.moved.x_s = self.moved.x_s.add(x, dt);
     }
 
-    /// A straight run starts, at heading std `std_deg`; `along(s, xv_s)` is
+    /// A straight run starts, at heading std `std_deg`; `along(s, x_s)` is
     /// the std (deg) the estimate's uncertainty leaves along a motion of
-    /// `s` seconds whose regressor integrates to `xv_s`: while no reference
+    /// `s` seconds whose regressors integrate to `x_s`: while no reference
     /// is learnt, the run may become it.
-    pub fn run_started(&mut self, std_deg: f64, along: impl FnOnce(f64, f64) -> f64) {
+    pub fn run_started(&mut self, std_deg: f64, along: impl FnOnce(f64, Regressors) -> f64) {
         if !self.learnt {
             let before = self.moved;
             self.run = RunStart {
                 before,
                 std_deg,
-                motion_std_deg: along(before.s, before.xv_s),
+                motion_std_deg: along(before.s, before.x_s),
             };
             self.pending_deg = 0.0;
         }
@@ -72,24 +73,26 @@ impl LearntReference {
     }
 
     /// The online estimate moved by `d_offset_dps` (offset) and
-    /// `d_slope_dps` (vibration slope); `along` as for
+    /// `d_slopes` (the slopes, per unit of their regressors); `along` as for
     /// [`Self::run_started`], with the estimate's uncertainty now. Once a
     /// reference is learnt: the shift to give it, deg, and its new std,
     /// deg; before, the shift is gathered for the run under way.
     pub fn estimate_moved(
         &mut self,
         d_offset_dps: f64,
-        d_slope_dps: f64,
-        along: impl FnOnce(f64, f64) -> f64,
+        d_slopes: Regressors,
+        along: impl FnOnce(f64, Regressors) -> f64,
     ) -> Option<(f64, f64)> {
         let before = self.run.before;
-        let shift = -(d_offset_dps * before.s + d_slope_dps * before.xv_s);
+        let shift = -(d_offset_dps * before.s
+            + d_slopes.vibration * before.x_s.vibration
+            + d_slopes.beyond * before.x_s.beyond);
         if !self.learnt {
             self.pending_deg += shift;
             return None;
         }
         let rest = (self.run.std_deg.powi(2) - self.run.motion_std_deg.powi(2)).max(0.0);
-        let now = along(before.s, before.xv_s);
+        let now = along(before.s, before.x_s);
         Some((shift, (rest + now * now).sqrt()))
     }
 }
@@ -98,9 +101,18 @@ impl LearntReference {
 mod tests {
     use super::*;
 
-    /// An estimate of offset std `k` and slope std `v`, independent.
-    fn along(k: f64, v: f64) -> impl Fn(f64, f64) -> f64 {
-        move |s, xv_s| ((k * s).powi(2) + (v * xv_s).powi(2)).sqrt()
+    /// An estimate of offset std `k` and vibration slope std `v`,
+    /// independent.
+    fn along(k: f64, v: f64) -> impl Fn(f64, Regressors) -> f64 {
+        move |s, x_s| ((k * s).powi(2) + (v * x_s.vibration).powi(2)).sqrt()
+    }
+
+    /// The vibration regressor `v` alone.
+    fn xv(v: f64) -> Regressors {
+        Regressors {
+            vibration: v,
+            beyond: 0.0,
+        }
     }
 
     #[test]
@@ -108,16 +120,16 @@ mod tests {
         let mut r = LearntReference::default();
         // 20 s moved, regressor 0.5 over the last 10 s.
         for i in 0..2000 {
-            r.moving(0.01, if i >= 1000 { 0.5 } else { 0.0 });
+            r.moving(0.01, xv(if i >= 1000 { 0.5 } else { 0.0 }));
         }
         r.run_started(3.0, along(0.1, 0.0));
         // During the first run, before it is learnt: gathered.
-        assert_eq!(r.estimate_moved(0.02, 0.0, along(0.08, 0.0)), None);
-        r.moving(0.01, 0.5);
+        assert_eq!(r.estimate_moved(0.02, xv(0.0), along(0.08, 0.0)), None);
+        r.moving(0.01, xv(0.5));
         assert!((r.learnt() + 0.02 * 20.0).abs() < 1e-9);
         // A later run does not move the span: it is the reference's.
         r.run_started(1.0, along(0.01, 0.0));
-        let (shift, std) = r.estimate_moved(0.01, 0.04, along(0.05, 0.2)).unwrap();
+        let (shift, std) = r.estimate_moved(0.01, xv(0.04), along(0.05, 0.2)).unwrap();
         assert!((shift + 0.01 * 20.0 + 0.04 * 5.0).abs() < 1e-9, "{shift}");
         // 3 deg at the run's start, of which 0.1 x 20 s the bias in motion;
         // now 0.05 x 20 s and 0.2 x 5 s.
@@ -131,21 +143,21 @@ mod tests {
         // 0); the estimate has since learnt its slope at another level, so
         // its std there is small while the offset's stays large.
         let mut r = LearntReference::default();
-        r.moving(20.0, 0.0);
+        r.moving(20.0, xv(0.0));
         r.run_started(5.0, along(0.3, 0.5));
         r.learnt();
-        let (_, std) = r.estimate_moved(0.0, 0.1, along(0.2, 0.01)).unwrap();
+        let (_, std) = r.estimate_moved(0.0, xv(0.1), along(0.2, 0.01)).unwrap();
         assert!((std - 4.0).abs() < 1e-9, "{std}");
     }
 
     #[test]
     fn a_run_that_is_not_learnt_leaves_nothing_behind() {
         let mut r = LearntReference::default();
-        r.moving(10.0, 0.0);
+        r.moving(10.0, xv(0.0));
         r.run_started(2.0, along(0.1, 0.0));
-        r.estimate_moved(0.05, 0.0, along(0.05, 0.0));
+        r.estimate_moved(0.05, xv(0.0), along(0.05, 0.0));
         // It ended short; the next run starts afresh.
-        r.moving(5.0, 0.0);
+        r.moving(5.0, xv(0.0));
         r.run_started(2.0, along(0.05, 0.0));
         assert_eq!(r.learnt(), 0.0);
     }

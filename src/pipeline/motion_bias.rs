@@ -223,13 +223,37 @@ fn interp(pts: &[(f64, f64)], x: f64) -> f64 {
 }
 
 /// Online state: motion offset, still-bias drift since the last still
-/// period, scale error, and the motion offset's slope against the relative
-/// vibration (`vibration / reference - 1`).
+/// period, scale error, the motion offset's slope against the relative
+/// vibration (`vibration / reference - 1`), and its slope beyond the
+/// vibration span of a table of two or more levels (0 inside the span and
+/// without such a table: [`Regressors::beyond`]).
 const K: usize = 0;
 const D: usize = 1;
 const S: usize = 2;
 const V: usize = 3;
-const N: usize = 4;
+const E: usize = 4;
+const N: usize = 5;
+
+/// A moving sample's regressors of the online slopes (or their integrals
+/// over a span of motion, in seconds).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Regressors {
+    /// The relative vibration, `vibration / reference - 1` (slope V).
+    pub vibration: f64,
+    /// How far beyond the table's vibration span, relative to its nearer
+    /// end (slope E): `vibration / end - 1`, 0 inside.
+    pub beyond: f64,
+}
+
+impl Regressors {
+    /// `self + r x dt`.
+    pub fn add(self, r: Regressors, dt: f64) -> Regressors {
+        Regressors {
+            vibration: self.vibration + r.vibration * dt,
+            beyond: self.beyond + r.beyond * dt,
+        }
+    }
+}
 
 /// How far a unit's bias in motion moves between its calibration runs and
 /// later use (another floor, temperature, wear), deg/s: added to the
@@ -270,11 +294,11 @@ pub struct ZeroRateUpdate {
 pub struct MotionBias {
     cfg: MotionBiasConfig,
     curves: Vec<Curve>,
-    /// The table's vibration span widened by [`SPAN_MARGIN`] and its largest
-    /// |offset| (low, high, offset), fixed at construction; `None` without
-    /// a table and with a table of one vibration level (its ambiguity is
-    /// the online slope's prior then).
-    span: Option<(f64, f64, f64)>,
+    /// The vibration span of a table of two or more levels, widened by
+    /// [`SPAN_MARGIN`] (low, high): beyond it the slope E applies. `None`
+    /// without a table and with a table of one level (the slope V holds its
+    /// ambiguity then).
+    band: Option<(f64, f64)>,
     /// (motion offset deg/s, drift deg/s, scale fraction, vibration slope deg/s).
     theta: [f64; N],
     p: [[f64; N]; N],
@@ -382,7 +406,7 @@ impl MotionBias {
         p[K][K] = nonneg(prior_k).powi(2);
         p[S][S] = nonneg(cfg.refine_prior_scale).powi(2);
         p[V][V] = nonneg(prior_v).powi(2);
-        let mut span = (!curves.is_empty()).then(|| {
+        let span = (!curves.is_empty()).then(|| {
             let pts = curves.iter().flat_map(|c| c.pts.iter());
             pts.fold((f64::INFINITY, 0.0f64, 0.0f64), |(lo, hi, off), p| {
                 (lo.min(p.0), hi.max(p.0), off.max(p.1.abs()))
@@ -402,21 +426,35 @@ impl MotionBias {
         // vibration fell to 5 from the table's 12.5 ended 20 deg off with a
         // std of 270 deg, DEGRADED for 25 of its 30 minutes: drift
         // elimination does not pull a heading it calls ambiguous.
+        //
+        // A table of two or more levels tells the two apart within its span
+        // (its slope is measured), but not beyond: there it holds its end's
+        // offset, and the bias may go on with the slope or not. That is the
+        // slope E's prior, acting only beyond the span (widened by
+        // [`SPAN_MARGIN`]: the 1 s vibration of a steady level fluctuates
+        // by that much), so the in-span slope V keeps its own. Counted as a
+        // std term that nothing learnt instead, a room whose vibration went
+        // beyond the span ended 9-56 deg off with a std of 400-1500 deg,
+        // DEGRADED 94-99 % of the run.
         let mut vibration_ref = None;
+        let mut band = None;
         if let Some((lo, hi, off)) = span
             && lo > 0.0
             && lo.is_finite()
-            && hi == lo
+            && hi.is_finite()
         {
-            vibration_ref = Some(lo);
-            p[V][V] += (0.5 * off).powi(2);
-            span = None;
+            if hi == lo {
+                vibration_ref = Some(lo);
+                p[V][V] += (0.5 * off).powi(2);
+            } else {
+                band = Some((lo / SPAN_MARGIN, hi * SPAN_MARGIN));
+                p[E][E] = (0.5 * off).powi(2);
+            }
         }
-        let span = span.map(|(lo, hi, off)| (lo / SPAN_MARGIN, hi * SPAN_MARGIN, off));
         MotionBias {
             cfg,
             curves,
-            span,
+            band,
             theta: [0.0; N],
             p,
             vibration_ref,
@@ -546,6 +584,31 @@ impl MotionBias {
         }
     }
 
+    /// How far `vibration` is beyond the table's span, relative to the
+    /// span's nearer end (slope E's regressor): 0 inside it, without a
+    /// table of two or more levels, and for a vibration that is not finite.
+    pub fn beyond_regressor(&self, vibration: f64) -> f64 {
+        let Some((lo, hi)) = self.band.filter(|_| vibration.is_finite()) else {
+            return 0.0;
+        };
+        let x = if vibration < lo {
+            vibration / lo - 1.0
+        } else if vibration > hi {
+            vibration / hi - 1.0
+        } else {
+            0.0
+        };
+        x.clamp(X_V_RANGE.0, X_V_RANGE.1)
+    }
+
+    /// Both slopes' regressors at a vibration.
+    pub fn regressors(&self, vibration: f64) -> Regressors {
+        Regressors {
+            vibration: self.vibration_regressor(vibration),
+            beyond: self.beyond_regressor(vibration),
+        }
+    }
+
     /// One Kalman step on the online state for a measurement
     /// `e = x . d_theta + noise(r)`: returns the heading error it says the
     /// past motion left (deg, from the heading's covariance with the state),
@@ -642,9 +705,9 @@ impl MotionBias {
         // the turned angle's, which the budget counts): its terms are 0 and
         // left out (the others in the same order).
         let mut v = self.heading_var;
-        for i in [K, D, V] {
+        for i in [K, D, V, E] {
             v += 2.0 * c[i] * x[i];
-            for j in [K, D, V] {
+            for j in [K, D, V, E] {
                 v += x[i] * p[i][j] * x[j];
             }
         }
@@ -652,8 +715,7 @@ impl MotionBias {
     }
 
     /// Standard deviation of the heading error the bias in motion left,
-    /// as the online state knows it, deg (the table's extrapolation beyond
-    /// its span is not in it: [`Self::extrapolation_std`]).
+    /// as the online state knows it, deg.
     pub fn heading_std(&self) -> f64 {
         if self.cfg.enabled {
             self.heading_var_now().sqrt()
@@ -662,13 +724,14 @@ impl MotionBias {
         }
     }
 
-    /// `dt` s of motion at relative vibration regressor `xv`: the heading
+    /// `dt` s of motion at the slopes' regressors `x`: the heading
     /// integrated the online state's error over it.
-    pub fn moving(&mut self, dt: f64, xv: f64) {
-        if dt.is_finite() && xv.is_finite() && dt > 0.0 {
+    pub fn moving(&mut self, dt: f64, x: Regressors) {
+        if dt.is_finite() && x.vibration.is_finite() && x.beyond.is_finite() && dt > 0.0 {
             self.pending[K] += dt;
             self.pending[D] += dt;
-            self.pending[V] += xv * dt;
+            self.pending[V] += x.vibration * dt;
+            self.pending[E] += x.beyond * dt;
             self.unwalked_s += dt;
             self.carried_s += dt;
         }
@@ -738,6 +801,7 @@ impl MotionBias {
             }
         }
         self.theta[V] = self.theta[V].clamp(-m, m);
+        self.theta[E] = self.theta[E].clamp(-m, m);
         let ms = nonneg(self.cfg.refine_max_scale);
         self.theta[S] = self.theta[S].clamp(-ms, ms);
     }
@@ -750,6 +814,9 @@ impl MotionBias {
             p[D][D] += nonneg(self.cfg.refine_drift_walk).powi(2) * t;
             p[S][S] += nonneg(self.cfg.refine_scale_walk).powi(2) * t;
             p[V][V] += nonneg(self.cfg.refine_offset_walk).powi(2) * t;
+            if self.band.is_some() {
+                p[E][E] += nonneg(self.cfg.refine_offset_walk).powi(2) * t;
+            }
         }
     }
 
@@ -798,9 +865,9 @@ impl MotionBias {
         // error (nor a short pull for proof of a small offset).
         let x = if self.cfg.zero_rate {
             r += (self.online_std().0 * t).powi(2);
-            [0.0, 0.0, turned_deg, 0.0]
+            [0.0, 0.0, turned_deg, 0.0, 0.0]
         } else {
-            [t, t, turned_deg, 0.0]
+            [t, t, turned_deg, 0.0, 0.0]
         };
         if self.update(x, -correction_deg, r, false).is_none() {
             self.rejected += 1;
@@ -830,9 +897,9 @@ impl MotionBias {
         if self.vibration_ref.is_none() && z.vibration > 0.0 {
             self.vibration_ref = Some(z.vibration);
         }
-        let xv = self.vibration_regressor(z.vibration);
+        let xr = self.regressors(z.vibration);
         let before = self.online_offset_at(z.vibration);
-        let x = [1.0, 1.0, 0.0, xv];
+        let x = [1.0, 1.0, 0.0, xr.vibration, xr.beyond];
         let explained = self.variance_along(x) + nonneg(z.noise_var);
         let path = self.zero_rate_path();
         if let Some(last) = self.last_path
@@ -935,14 +1002,22 @@ impl MotionBias {
     }
 
     /// The online bias in motion proper, without the drift learnt in
-    /// motion: (offset deg/s, slope deg/s per unit of relative vibration).
-    pub fn online_motion_terms(&self) -> (f64, f64) {
-        (self.theta[K], self.theta[V])
+    /// motion: the offset (deg/s) and the slopes (deg/s per unit of each
+    /// regressor).
+    pub fn online_motion_terms(&self) -> (f64, Regressors) {
+        (
+            self.theta[K],
+            Regressors {
+                vibration: self.theta[V],
+                beyond: self.theta[E],
+            },
+        )
     }
 
     /// The online part of the offset at a vibration, deg/s.
     pub fn online_offset_at(&self, vibration: f64) -> f64 {
-        self.online_offset() + self.theta[V] * self.vibration_regressor(vibration)
+        let x = self.regressors(vibration);
+        self.online_offset() + self.theta[V] * x.vibration + self.theta[E] * x.beyond
     }
 
     /// Standard deviations of the online (offset deg/s, scale fraction).
@@ -952,46 +1027,23 @@ impl MotionBias {
     }
 
     /// Standard deviation of the bias in motion at a vibration, deg/s: the
-    /// online state's, and beyond the table's vibration span its
-    /// extrapolation's ([`Self::extrapolation_std`]).
+    /// online state's (beyond a table's vibration span its slope E's
+    /// prior holds what the table cannot say there).
     pub fn online_std_at(&self, vibration: f64) -> f64 {
-        let x = [1.0, 1.0, 0.0, self.vibration_regressor(vibration)];
-        let e = self.extrapolation_std(vibration);
-        (self.variance_along(x).max(0.0) + e * e).sqrt()
+        let r = self.regressors(vibration);
+        let x = [1.0, 1.0, 0.0, r.vibration, r.beyond];
+        self.variance_along(x).max(0.0).sqrt()
     }
 
     /// Standard deviation of the heading error the online state's error
-    /// leaves over a span of motion, deg: `s` seconds moved and `xv_s` the
-    /// relative-vibration regressor integrated over them (offset, drift and
-    /// slope with their covariances, as [`Self::online_std_at`] for one
+    /// leaves over a span of motion, deg: `s` seconds moved and `x` the
+    /// slopes' regressors integrated over them (offset, drift and slopes
+    /// with their covariances, as [`Self::online_std_at`] for one
     /// vibration).
-    pub fn std_along_motion(&self, s: f64, xv_s: f64) -> f64 {
-        self.variance_along([s, s, 0.0, xv_s]).max(0.0).sqrt()
-    }
-
-    /// What the table cannot say outside the vibration span its points
-    /// cover, deg/s. A calibration over a narrow span (two points close
-    /// together) hardly tells a rectification, which scales with the
-    /// vibration power, from a shift while the motors run, which does not:
-    /// at vibration v beyond the span's end e, the two readings of the same
-    /// table differ by |offset| x |v / e - 1|; half of that is the standard
-    /// deviation. 0 inside the span widened by [`SPAN_MARGIN`] (the 1 s
-    /// vibration of a steady level fluctuates by that much), without a
-    /// table (the uncalibrated priors hold then) and with a table of one
-    /// level (the online slope's prior holds its ambiguity, and zero-rate
-    /// periods learn it: [`MotionBias::new`]).
-    pub fn extrapolation_std(&self, vibration: f64) -> f64 {
-        let Some((lo, hi, off)) = self.span.filter(|_| vibration.is_finite()) else {
-            return 0.0;
-        };
-        let rel = if vibration < lo && lo > 0.0 {
-            (lo - vibration) / lo
-        } else if vibration > hi && hi > 0.0 {
-            (vibration - hi) / hi
-        } else {
-            0.0
-        };
-        0.5 * off * rel.min(X_V_RANGE.1)
+    pub fn std_along_motion(&self, s: f64, x: Regressors) -> f64 {
+        self.variance_along([s, s, 0.0, x.vibration, x.beyond])
+            .max(0.0)
+            .sqrt()
     }
 
     /// Variance of `x . theta` under the online state's covariance.
@@ -1251,7 +1303,7 @@ mod tests {
         for &n in noise {
             let used = m.online_offset_at(2.0);
             for _ in 0..(turn_s * 100.0) as usize {
-                m.moving(0.01, 0.0);
+                m.moving(0.01, Regressors::default());
                 h += (k - used) * 0.01;
             }
             let u = m.zero_rate(&zr(k - used + n, 2.0)).expect("used");
@@ -1270,7 +1322,7 @@ mod tests {
         // of motion carry 220 deg before the first period.
         let run = |widen: bool| {
             let mut m = MotionBias::new(MotionBiasConfig::default(), &[]);
-            m.moving(100.0, 0.0);
+            m.moving(100.0, Regressors::default());
             if widen {
                 assert!(m.beyond_prior(2.2));
                 // The heading's std says what the motion carries.
@@ -1293,7 +1345,7 @@ mod tests {
         assert!(!m.beyond_prior(2.2));
         let mut capped = MotionBias::new(MotionBiasConfig::default(), &[]);
         for _ in 0..20 {
-            capped.moving(5.0, 0.0);
+            capped.moving(5.0, Regressors::default());
             let r = 7.0 - capped.online_offset_at(2.0);
             capped.zero_rate(&zr(r, 2.0));
         }
@@ -1337,7 +1389,7 @@ mod tests {
     fn a_pull_leaves_the_heading_less_to_correct() {
         let mut m = MotionBias::new(MotionBiasConfig::default(), &[]);
         for _ in 0..1000 {
-            m.moving(0.01, 0.0);
+            m.moving(0.01, Regressors::default());
         }
         let mut pulled = m.clone();
         pulled.heading_pulled(1.0);
@@ -1358,7 +1410,7 @@ mod tests {
         let mut m = MotionBias::new(MotionBiasConfig::default(), &[]);
         assert_eq!(m.heading_std(), 0.0);
         for _ in 0..1000 {
-            m.moving(0.01, 0.0);
+            m.moving(0.01, Regressors::default());
         }
         // 10 s at the uncalibrated prior, 0.8 deg/s.
         assert!((m.heading_std() - 8.0).abs() < 1e-9, "{}", m.heading_std());
@@ -1374,7 +1426,7 @@ mod tests {
         );
         // More motion at the better estimate adds less than before.
         for _ in 0..1000 {
-            m.moving(0.01, 0.0);
+            m.moving(0.01, Regressors::default());
         }
         let later = m.heading_std();
         assert!(later < after + 10.0 * 0.7 * 0.5, "{later}");
@@ -1387,7 +1439,7 @@ mod tests {
             ..MotionBiasConfig::default()
         };
         let mut off = MotionBias::new(cfg, &[]);
-        off.moving(10.0, 0.0);
+        off.moving(10.0, Regressors::default());
         assert_eq!(off.heading_std(), 0.0);
     }
 
@@ -1450,27 +1502,56 @@ mod tests {
     }
 
     #[test]
-    fn a_table_is_uncertain_beyond_its_vibration_span_only() {
+    fn a_table_is_uncertain_beyond_its_vibration_span_only_and_learns_there() {
         let pt = |v: f64| MotionBiasPoint {
             vibration: v,
             temperature_c: 0.0,
             offset_dps: -0.8,
         };
-        let m = MotionBias::new(MotionBiasConfig::default(), &[pt(10.0), pt(12.0)]);
-        // Inside the span and its margin: nothing.
+        let mut m = MotionBias::new(MotionBiasConfig::default(), &[pt(10.0), pt(12.0)]);
+        // Inside the span and its margin (8 to 15): slope E does not act.
         for v in [8.0, 10.0, 11.0, 15.0] {
-            assert_eq!(m.extrapolation_std(v), 0.0, "{v}");
+            assert_eq!(m.beyond_regressor(v), 0.0, "{v}");
         }
-        // Half way down to no vibration below the margin's end (8): 0.4 x
-        // 0.5 = 0.2 deg/s, on top of the online state's.
-        assert!((m.extrapolation_std(4.0) - 0.2).abs() < 1e-12);
-        let inside = m.online_std_at(10.0);
-        assert!((m.online_std_at(4.0) - inside.hypot(0.2)).abs() < 1e-12);
+        let inside = |m: &MotionBias, v: f64| {
+            let x = [1.0, 1.0, 0.0, m.vibration_regressor(v), 0.0];
+            m.variance_along(x).sqrt()
+        };
+        // Half way down to no vibration below the margin's end (8): half
+        // the offset's 0.8 per unit of the regressor, times 0.5 = 0.2
+        // deg/s, on top of the rest of the online state's.
+        assert_eq!(m.beyond_regressor(4.0), -0.5);
+        assert!((m.online_std_at(4.0) - inside(&m, 4.0).hypot(0.2)).abs() < 1e-12);
         // Twice the top of the margin (15): 0.4 x 1.0.
-        assert!((m.extrapolation_std(30.0) - 0.4).abs() < 1e-12);
+        assert!((m.online_std_at(30.0) - inside(&m, 30.0).hypot(0.4)).abs() < 1e-12);
         // Without a table the priors cover it.
         let u = MotionBias::new(MotionBiasConfig::default(), &[]);
-        assert_eq!(u.extrapolation_std(4.0), 0.0);
+        assert_eq!(u.beyond_regressor(4.0), 0.0);
+        // The unit goes on with the table's slope beyond it... here it is
+        // flat within the span and halves below it: zero-rate periods at
+        // vibration 4 and inside the span learn that, and its std there
+        // shrinks.
+        let truth = |v: f64| if v < 8.0 { -0.4 } else { -0.8 };
+        let before = m.online_std_at(4.0);
+        for i in 0..40 {
+            let v = if i % 2 == 0 { 11.0 } else { 4.0 };
+            let residual = truth(v) - (m.table(0.0, v) + m.online_offset_at(v));
+            m.zero_rate(&ZeroRateMeasurement {
+                residual_dps: residual,
+                noise_var: 0.03f64.powi(2),
+                vibration: v,
+                duration_s: 0.3,
+            });
+        }
+        let at4 = m.table(0.0, 4.0) + m.online_offset_at(4.0);
+        assert!((at4 - truth(4.0)).abs() < 0.05, "{at4}");
+        let at11 = m.table(0.0, 11.0) + m.online_offset_at(11.0);
+        assert!((at11 - truth(11.0)).abs() < 0.05, "{at11}");
+        assert!(
+            m.online_std_at(4.0) < 0.5 * before,
+            "{}",
+            m.online_std_at(4.0)
+        );
     }
 
     #[test]
@@ -1482,10 +1563,10 @@ mod tests {
         };
         let cfg = MotionBiasConfig::default();
         let mut m = MotionBias::new(cfg.clone(), std::slice::from_ref(&pt));
-        // No extrapolation term: the slope's prior holds it, half the
-        // table's offset per unit of relative vibration beside the
-        // calibrated prior's own.
-        assert_eq!(m.extrapolation_std(4.0), 0.0);
+        // The slope V's prior holds it, half the table's offset per unit of
+        // relative vibration beside the calibrated prior's own; slope E
+        // does not act.
+        assert_eq!(m.beyond_regressor(4.0), 0.0);
         let prior_k = cfg.refine_prior_dps;
         let prior_v = (0.5 * prior_k).hypot(0.4);
         assert!((m.online_std_at(12.0) - prior_k).abs() < 1e-12);
@@ -1512,13 +1593,13 @@ mod tests {
         let learnt12 = m.table(0.0, 12.0) + m.online_offset_at(12.0);
         assert!((learnt12 - truth(12.0)).abs() < 0.05, "{learnt12}");
         assert!(m.online_std_at(4.0) < 0.5 * at4, "{}", m.online_std_at(4.0));
-        // A table of two levels keeps the extrapolation term.
+        // A table of two levels leaves it to slope E, beyond its span.
         let other = MotionBiasPoint {
             vibration: 14.0,
             ..pt.clone()
         };
         let two = MotionBias::new(cfg, &[pt, other]);
-        assert!(two.extrapolation_std(4.0) > 0.0);
+        assert!(two.beyond_regressor(4.0) < 0.0);
     }
 
     #[test]

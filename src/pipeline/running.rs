@@ -10,7 +10,7 @@ use super::hde::{Hde, HdeConfig};
 use super::inclination::Inclination;
 use super::kalman::{Kalman, Motion};
 use super::learnt_reference::LearntReference;
-use super::motion_bias::ZeroRateMeasurement;
+use super::motion_bias::{Regressors, ZeroRateMeasurement};
 use super::motion_noise::MotionNoise;
 use super::pulled_runs::PulledRuns;
 use super::settling::Settling;
@@ -232,12 +232,14 @@ impl Running {
     }
 
     /// The heading's std now, degrees (the filter's and the systematic
-    /// parts, at vibration `vibr`).
-    fn heading_std(&self, unit: &Unit, vibr: f64) -> f64 {
+    /// parts).
+    fn heading_std(&self, unit: &Unit) -> f64 {
         let (_, scale_std) = unit.motion_bias.online_std();
         self.budget.heading_std_with(
             self.kalman.heading_std(),
-            unit.motion_bias.extrapolation_std(vibr),
+            // Nothing beyond the online state: a table's ambiguity beyond
+            // its vibration span is its slopes' prior.
+            0.0,
             unit.motion_bias.heading_std(),
             scale_std,
             self.calibrated_scale_std,
@@ -332,7 +334,7 @@ impl Running {
         out.bias_dps = self.bias.z_dps(self.kalman.bias(), stepped.motion_offset);
         out.heading_std_deg = match stepped.std {
             Some(std) => std,
-            None => self.heading_std(unit, vibr),
+            None => self.heading_std(unit),
         };
         let std = out.heading_std_deg;
         self.std_above = std > self.budget.degraded_std_deg() || std.is_nan();
@@ -408,8 +410,8 @@ impl Running {
         let y = m.kb + (m.y - m.kb) * k - motion_offset;
         let rate = self.kalman.moving_with(y, r_meas, r_heading, m.dt);
         self.moved = true;
-        let xv = unit.motion_bias.vibration_regressor(m.vibr);
-        self.pulled_runs.moving(m.dt, xv);
+        let x = unit.motion_bias.regressors(m.vibr);
+        self.pulled_runs.moving(m.dt, x.vibration);
         self.inclination.step(cz, m.dt, !d.saturated);
         let motion = self.kalman.motion();
         let turning = matches!(motion, Motion::Turning | Motion::Accelerating);
@@ -427,11 +429,11 @@ impl Running {
         }
         // 13. zero-rate periods in motion.
         let motors = self.motors_running(unit, m.vibr);
-        self.reference.moving(m.dt, xv);
+        self.reference.moving(m.dt, x);
         if motors {
             // The bias in motion applies: the heading integrates the online
             // estimate's error (as the budget counts it, motors on only).
-            unit.motion_bias.moving(m.dt, xv);
+            unit.motion_bias.moving(m.dt, x);
             self.since_motors_s = 0.0;
             self.motors_offset_dps = motion_offset;
         }
@@ -594,11 +596,15 @@ impl Running {
             // What the bias in motion proper (not the drift) now says the
             // learnt reference carried.
             let after = unit.motion_bias.online_motion_terms();
+            let slopes_moved = Regressors {
+                vibration: after.1.vibration - before.1.vibration,
+                beyond: after.1.beyond - before.1.beyond,
+            };
             let mb = &unit.motion_bias;
             if let Some((shift, std)) =
                 self.reference
-                    .estimate_moved(after.0 - before.0, after.1 - before.1, |s, xv_s| {
-                        mb.std_along_motion(s, xv_s)
+                    .estimate_moved(after.0 - before.0, slopes_moved, |s, x_s| {
+                        mb.std_along_motion(s, x_s)
                     })
             {
                 self.hde.shift_reference(shift);
@@ -606,9 +612,9 @@ impl Running {
             }
             self.kalman.anchor_heading(-update.heading_error_deg, 0.0);
             // The budget's segments keep what the online state does not
-            // know: the table's extrapolation beyond its span.
-            self.budget
-                .motion_bias_corrected(unit.motion_bias.extrapolation_std(z.vibration));
+            // know: nothing of the table (its ambiguity beyond its span is
+            // the online slopes' prior).
+            self.budget.motion_bias_corrected(0.0);
         }
     }
 
@@ -620,7 +626,7 @@ impl Running {
     fn eliminate_drift(&mut self, straight: bool, unit: &mut Unit, m: &Yaw) -> (bool, Option<f64>) {
         // Drift elimination reads the std only on straight samples.
         let std = if straight {
-            self.heading_std(unit, m.vibr)
+            self.heading_std(unit)
         } else {
             0.0
         };
@@ -630,7 +636,7 @@ impl Running {
             self.run_start_std = std;
             let mb = &unit.motion_bias;
             self.reference
-                .run_started(std, |s, xv_s| mb.std_along_motion(s, xv_s));
+                .run_started(std, |s, x_s| mb.std_along_motion(s, x_s));
         }
         if h.reference_learnt {
             // The reference is the heading at the run's start: its error

@@ -9,10 +9,15 @@
 //!   tracks it (the heading's variance from its state, less what each
 //!   zero-rate period took out of all the past motion: `model_std_deg`);
 //!   `quiet_motion_bias_dps` times the seconds moved while the motors do
-//!   not run. What the model does not know, the extrapolation of a table
-//!   of two or more vibration levels beyond their span (a one-level
-//!   table's is the model's own: the online slope's prior), counts segment
-//!   by segment: its deviation
+//!   not run. A calibration table's ambiguity at vibrations it did not
+//!   see is the model's own (its slopes' priors: the vibration slope for a
+//!   table of one level, the slope beyond the span for one of more), so
+//!   zero-rate periods there learn it. The budget can still count a
+//!   deviation the model does not know, segment by segment (the pipeline
+//!   passes none since the table's extrapolation became the model's:
+//!   counted here it grew linearly with nothing to learn it, and rooms
+//!   beyond a table's span ended 9-56 deg off with a std of 400-1500
+//!   deg): its deviation
 //!   times the seconds moved. A zero-rate period that moves the estimate
 //!   locks that segment in at the new deviation; the segments before it
 //!   stay. Their errors are correlated, not equal: the estimate of a
