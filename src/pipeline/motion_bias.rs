@@ -246,6 +246,13 @@ pub struct Regressors {
 }
 
 impl Regressors {
+    /// The state's sensitivity to `t` s of motion (or 1 for a rate) at
+    /// these regressors (their integrals over it): offset and drift, no
+    /// scale, the slopes.
+    fn row(self, t: f64) -> [f64; N] {
+        [t, t, 0.0, self.vibration, self.beyond]
+    }
+
     /// `self + r x dt`.
     pub fn add(self, r: Regressors, dt: f64) -> Regressors {
         Regressors {
@@ -421,7 +428,7 @@ impl MotionBias {
         // vibration), with the slope relative to the table's level from the
         // first sample: zero-rate periods at other levels learn it, and the
         // heading's covariance carries what they have not. Kept apart as an
-        // extrapolation that nothing learns (below), it grew linearly with
+        // extrapolation std that nothing learnt, it grew linearly with
         // every second moved away from the level, and a room run whose
         // vibration fell to 5 from the table's 12.5 ended 20 deg off with a
         // std of 270 deg, DEGRADED for 25 of its 30 minutes: drift
@@ -897,9 +904,8 @@ impl MotionBias {
         if self.vibration_ref.is_none() && z.vibration > 0.0 {
             self.vibration_ref = Some(z.vibration);
         }
-        let xr = self.regressors(z.vibration);
         let before = self.online_offset_at(z.vibration);
-        let x = [1.0, 1.0, 0.0, xr.vibration, xr.beyond];
+        let x = self.regressors(z.vibration).row(1.0);
         let explained = self.variance_along(x) + nonneg(z.noise_var);
         let path = self.zero_rate_path();
         if let Some(last) = self.last_path
@@ -1030,8 +1036,7 @@ impl MotionBias {
     /// online state's (beyond a table's vibration span its slope E's
     /// prior holds what the table cannot say there).
     pub fn online_std_at(&self, vibration: f64) -> f64 {
-        let r = self.regressors(vibration);
-        let x = [1.0, 1.0, 0.0, r.vibration, r.beyond];
+        let x = self.regressors(vibration).row(1.0);
         self.variance_along(x).max(0.0).sqrt()
     }
 
@@ -1041,9 +1046,7 @@ impl MotionBias {
     /// with their covariances, as [`Self::online_std_at`] for one
     /// vibration).
     pub fn std_along_motion(&self, s: f64, x: Regressors) -> f64 {
-        self.variance_along([s, s, 0.0, x.vibration, x.beyond])
-            .max(0.0)
-            .sqrt()
+        self.variance_along(x.row(s)).max(0.0).sqrt()
     }
 
     /// Variance of `x . theta` under the online state's covariance.
@@ -1527,10 +1530,9 @@ mod tests {
         // Without a table the priors cover it.
         let u = MotionBias::new(MotionBiasConfig::default(), &[]);
         assert_eq!(u.beyond_regressor(4.0), 0.0);
-        // The unit goes on with the table's slope beyond it... here it is
-        // flat within the span and halves below it: zero-rate periods at
-        // vibration 4 and inside the span learn that, and its std there
-        // shrinks.
+        // The unit's bias is flat within the span and halves below it:
+        // zero-rate periods at vibration 4 and inside the span learn that,
+        // and its std there shrinks.
         let truth = |v: f64| if v < 8.0 { -0.4 } else { -0.8 };
         let before = m.online_std_at(4.0);
         for i in 0..40 {
