@@ -10,12 +10,12 @@
 //! Each case calibrates a simulated unit with `calibrate`'s fit and runs a
 //! 30-minute room at another vibration level through the pipeline.
 
+mod common;
+
+use common::Replayed;
 use l3gd20d::calib::{FitInput, FitOptions, fit};
-use l3gd20d::evaluate::Coverage;
 use l3gd20d::pipeline::{Calibration, DeviceInfo, Pipeline, PipelineConfig, PipelineInit};
 use l3gd20d::recording::Record;
-use l3gd20d::replay::record_to_sample;
-use l3gd20d::sample::wrap_deg;
 use l3gd20d::sim::{ProfileKind, SimSpec, UnitParams, simulate_records};
 
 /// A robot unit whose z bias in motion is `shift_dps` at the simulator's
@@ -58,15 +58,8 @@ fn calibrate(unit_seed: u64, shift_dps: f64, test_vibration_dps: f64) -> Calibra
         .calibration()
 }
 
-struct Run {
-    final_error_deg: f64,
-    final_std_deg: f64,
-    coverage: f64,
-    degraded: f64,
-}
-
 /// A 30-minute room run at `vibration_dps` with the calibration.
-fn room(unit_seed: u64, shift_dps: f64, vibration_dps: f64, cal: &Calibration) -> Run {
+fn room(unit_seed: u64, shift_dps: f64, vibration_dps: f64, cal: &Calibration) -> Replayed {
     let mut s = spec(ProfileKind::Room, unit_seed, 1, shift_dps);
     s.vibration_dps = vibration_dps;
     let recs: Vec<Record> = simulate_records(&s).collect();
@@ -75,33 +68,16 @@ fn room(unit_seed: u64, shift_dps: f64, vibration_dps: f64, cal: &Calibration) -
         ..PipelineInit::default()
     };
     let mut p = Pipeline::new(PipelineConfig::default(), device(&s), init);
-    let mut coverage = Coverage::default();
-    let (mut last, mut std) = (0.0, 0.0);
-    for r in &recs {
-        let o = p.push(&record_to_sample(r));
-        let truth = r.truth_heading_deg.expect("the simulator writes the truth");
-        let e = wrap_deg(o.heading_deg - truth);
-        assert!(e.is_finite() && o.heading_std_deg.is_finite());
-        coverage.push(e, &o);
-        last = e;
-        std = o.heading_std_deg;
-    }
-    let running = coverage.running.max(1) as f64;
-    Run {
-        final_error_deg: last,
-        final_std_deg: std,
-        coverage: coverage.covered as f64 / running,
-        degraded: coverage.degraded as f64 / running,
-    }
+    common::replay_against_truth(&mut p, &recs)
 }
 
-fn check(what: &str, r: &Run) {
+fn check(what: &str, r: &Replayed) {
     eprintln!(
         "{what}: final error {:.2} deg, std {:.2}, coverage {:.1} %, DEGRADED {:.1} %",
         r.final_error_deg,
         r.final_std_deg,
-        100.0 * r.coverage,
-        100.0 * r.degraded
+        100.0 * r.covered(),
+        100.0 * r.degraded()
     );
     assert!(
         r.final_error_deg.abs() < 3.0,
@@ -114,14 +90,14 @@ fn check(what: &str, r: &Run) {
         r.final_std_deg
     );
     assert!(
-        r.coverage >= 0.99,
+        r.covered() >= 0.99,
         "{what}: coverage {:.1} %",
-        100.0 * r.coverage
+        100.0 * r.covered()
     );
     assert!(
-        r.degraded < 0.05,
+        r.degraded() < 0.05,
         "{what}: DEGRADED on {:.1} % of the run",
-        100.0 * r.degraded
+        100.0 * r.degraded()
     );
 }
 

@@ -6,11 +6,10 @@
 //! Refusing every such period left the motion bias unlearnt: the heading
 //! went 110-180 deg off (and its std covered only 35-86 % of the samples).
 
-use l3gd20d::evaluate::Coverage;
+mod common;
+
 use l3gd20d::pipeline::{DeviceInfo, Pipeline, PipelineConfig, PipelineInit};
 use l3gd20d::recording::Record;
-use l3gd20d::replay::record_to_sample;
-use l3gd20d::sample::wrap_deg;
 use l3gd20d::sim::{ProfileKind, SimSpec, UnitParams, simulate_records};
 
 struct Run {
@@ -34,18 +33,10 @@ fn room(unit_seed: u64, seed: u64, shift_dps: f64, minutes: f64) -> Run {
     };
     let recs: Vec<Record> = simulate_records(&spec).collect();
     let mut p = Pipeline::new(PipelineConfig::default(), device, PipelineInit::default());
-    let (mut coverage, mut last) = (Coverage::default(), 0.0);
-    for r in &recs {
-        let o = p.push(&record_to_sample(r));
-        let truth = r.truth_heading_deg.expect("the simulator writes the truth");
-        let e = wrap_deg(o.heading_deg - truth);
-        assert!(e.is_finite() && o.heading_std_deg.is_finite());
-        coverage.push(e, &o);
-        last = e;
-    }
+    let out = common::replay_against_truth(&mut p, &recs);
     Run {
-        final_error_deg: last,
-        coverage: coverage.covered as f64 / coverage.running.max(1) as f64,
+        final_error_deg: out.final_error_deg,
+        coverage: out.covered(),
     }
 }
 

@@ -356,3 +356,47 @@ pub fn real_dir() -> Option<PathBuf> {
     eprintln!("skipping: {} not found", dir.display());
     None
 }
+
+/// What a simulated recording replayed against its truth column gave.
+pub struct Replayed {
+    /// Running samples covered by 3 std, and DEGRADED.
+    pub coverage: l3gd20d::evaluate::Coverage,
+    /// The last sample's error (signed, wrapped) and std, deg.
+    pub final_error_deg: f64,
+    pub final_std_deg: f64,
+}
+
+impl Replayed {
+    /// Share of the running samples (CALIBRATING clear) within 3 std.
+    pub fn covered(&self) -> f64 {
+        self.coverage.covered as f64 / self.coverage.running.max(1) as f64
+    }
+
+    /// Share of the running samples flagged DEGRADED.
+    pub fn degraded(&self) -> f64 {
+        self.coverage.degraded as f64 / self.coverage.running.max(1) as f64
+    }
+}
+
+/// Replays simulated `recs` through `p`, every output finite, each error
+/// against the truth column.
+pub fn replay_against_truth(
+    p: &mut l3gd20d::pipeline::Pipeline,
+    recs: &[l3gd20d::recording::Record],
+) -> Replayed {
+    let mut out = Replayed {
+        coverage: l3gd20d::evaluate::Coverage::default(),
+        final_error_deg: 0.0,
+        final_std_deg: 0.0,
+    };
+    for r in recs {
+        let o = p.push(&l3gd20d::replay::record_to_sample(r));
+        let truth = r.truth_heading_deg.expect("the simulator writes the truth");
+        let e = l3gd20d::sample::wrap_deg(o.heading_deg - truth);
+        assert!(e.is_finite() && o.heading_std_deg.is_finite());
+        out.coverage.push(e, &o);
+        out.final_error_deg = e;
+        out.final_std_deg = o.heading_std_deg;
+    }
+    out
+}
