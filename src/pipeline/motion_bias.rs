@@ -574,10 +574,17 @@ impl MotionBias {
 
     /// The offset to subtract from the yaw rate in motion, deg/s.
     pub fn offset(&self, temperature_c: f64, vibration: f64) -> f64 {
+        self.offset_with(temperature_c, vibration, self.regressors(vibration))
+    }
+
+    /// [`Self::offset`] with the slopes' regressors at that vibration
+    /// already at hand (a moving sample's, which the heading also
+    /// integrates).
+    pub fn offset_with(&self, temperature_c: f64, vibration: f64, x: Regressors) -> f64 {
         if !self.cfg.enabled {
             return 0.0;
         }
-        self.table(temperature_c, vibration) + self.online_offset_at(vibration)
+        self.table(temperature_c, vibration) + self.online_offset_with(x)
     }
 
     /// The relative-vibration regressor of the online slope: 0 at the
@@ -1022,7 +1029,11 @@ impl MotionBias {
 
     /// The online part of the offset at a vibration, deg/s.
     pub fn online_offset_at(&self, vibration: f64) -> f64 {
-        let x = self.regressors(vibration);
+        self.online_offset_with(self.regressors(vibration))
+    }
+
+    /// The online part of the offset at the slopes' regressors `x`, deg/s.
+    fn online_offset_with(&self, x: Regressors) -> f64 {
         self.online_offset() + self.theta[V] * x.vibration + self.theta[E] * x.beyond
     }
 

@@ -395,7 +395,8 @@ impl Running {
             self.end_still_period(unit);
         }
         // 10. motion bias, 11. the Kalman filter.
-        let motion_offset = unit.motion_bias.offset(d.temp_rel_c, m.vibr);
+        let x = unit.motion_bias.regressors(m.vibr);
+        let motion_offset = unit.motion_bias.offset_with(d.temp_rel_c, m.vibr, x);
         let r_meas = m.noise_z2 + m.vibr;
         let r_heading = self.motion_noise.variance(m.vibr);
         if exited || gap_s > 0.0 {
@@ -410,7 +411,6 @@ impl Running {
         let y = m.kb + (m.y - m.kb) * k - motion_offset;
         let rate = self.kalman.moving_with(y, r_meas, r_heading, m.dt);
         self.moved = true;
-        let x = unit.motion_bias.regressors(m.vibr);
         self.pulled_runs.moving(m.dt, x.vibration);
         self.inclination.step(cz, m.dt, !d.saturated);
         let motion = self.kalman.motion();
